@@ -1,0 +1,214 @@
+"""Stereo rig: two pinhole cameras and the left-to-right transform, with rectification.
+
+Calibration files are OpenCV FileStorage YAML with the SCARED keys ``M1 D1 M2 D2 R T``
+(``X_right = R @ X_left + T``, T in mm), as written by ``cv2.stereoCalibrate``. radioguide also
+writes ``image_width`` and ``image_height``; files without them (such as SCARED's
+``endoscope_calibration.yaml``) need the image size from the caller.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.errors import CalibrationError
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.geometry.se3 import invert_transform, make_transform
+from radioguide.utils.atomic import atomic_path
+
+__all__ = ["Rectification", "StereoRig", "load_stereo_calibration", "save_stereo_calibration"]
+
+REQUIRED_KEYS = ("M1", "D1", "M2", "D2", "R", "T")
+
+
+@dataclass(frozen=True)
+class Rectification:
+    """Output of :meth:`StereoRig.rectify` (``cv2.stereoRectify``), plus remap tables.
+
+    Attributes:
+        R1: (3, 3) rotation from the left camera frame to the rectified left frame.
+        R2: (3, 3) rotation from the right camera frame to the rectified right frame.
+        P1: (3, 4) projection matrix of the rectified left camera.
+        P2: (3, 4) projection matrix of the rectified right camera (``P2[0, 3] = -f * b``).
+        Q: (4, 4) disparity-to-depth matrix.
+        map_left: Pair of float32 remap tables for the left image.
+        map_right: Pair of float32 remap tables for the right image.
+    """
+
+    R1: NDArray[np.float64]
+    R2: NDArray[np.float64]
+    P1: NDArray[np.float64]
+    P2: NDArray[np.float64]
+    Q: NDArray[np.float64]
+    map_left: tuple[NDArray[np.float32], NDArray[np.float32]]
+    map_right: tuple[NDArray[np.float32], NDArray[np.float32]]
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length of the rectified pair in pixels."""
+        return float(self.P1[0, 0])
+
+    @property
+    def baseline_mm(self) -> float:
+        """Baseline of the rectified pair in mm."""
+        return float(-self.P2[0, 3] / self.P2[0, 0])
+
+    def remap(self, left: NDArray, right: NDArray) -> tuple[NDArray, NDArray]:
+        """Rectify an image pair (bilinear).
+
+        Args:
+            left: Left image, (H, W) or (H, W, C).
+            right: Right image of the same size.
+
+        Returns:
+            The rectified left and right images.
+        """
+        lr = cv2.remap(left, *self.map_left, cv2.INTER_LINEAR)
+        rr = cv2.remap(right, *self.map_right, cv2.INTER_LINEAR)
+        return lr, rr
+
+
+@dataclass(frozen=True, eq=False)
+class StereoRig:
+    """A calibrated stereo pair.
+
+    Attributes:
+        left: Left camera intrinsics (the reference frame of the rig).
+        right: Right camera intrinsics.
+        R: (3, 3) rotation, left camera frame to right camera frame.
+        T: (3,) translation in mm, so that ``X_right = R @ X_left + T``.
+    """
+
+    left: PinholeCamera
+    right: PinholeCamera
+    R: NDArray[np.float64]
+    T: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        R = np.asarray(self.R, dtype=np.float64).reshape(3, 3)
+        T = np.asarray(self.T, dtype=np.float64).reshape(3)
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise CalibrationError("R must be a rotation matrix")
+        if not np.all(np.isfinite(T)) or np.linalg.norm(T) <= 0:
+            raise CalibrationError("the stereo baseline must be a finite, non-zero translation")
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "T", T)
+
+    @property
+    def T_right_left(self) -> NDArray[np.float64]:
+        """(4, 4) transform from the left camera frame to the right camera frame."""
+        return make_transform(self.R, self.T)
+
+    @property
+    def T_left_right(self) -> NDArray[np.float64]:
+        """(4, 4) transform from the right camera frame to the left camera frame."""
+        return invert_transform(self.T_right_left)
+
+    @property
+    def baseline_mm(self) -> float:
+        """Distance between the two camera centres in mm."""
+        return float(np.linalg.norm(self.T))
+
+    def rectify(self, alpha: float = 0.0) -> Rectification:
+        """Compute the rectifying transforms and remap tables (``cv2.stereoRectify``).
+
+        Args:
+            alpha: OpenCV's free-scaling parameter: 0 keeps only valid pixels, 1 keeps all.
+
+        Returns:
+            The rectification.
+        """
+        if self.left.size != self.right.size:
+            raise CalibrationError("rectification needs both cameras at the same image size")
+        R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
+            self.left.K, self.left.dist, self.right.K, self.right.dist, self.left.size,
+            self.R, self.T, flags=cv2.CALIB_ZERO_DISPARITY, alpha=alpha)
+        map_l = cv2.initUndistortRectifyMap(self.left.K, self.left.dist, R1, P1, self.left.size,
+                                            cv2.CV_32FC1)
+        map_r = cv2.initUndistortRectifyMap(self.right.K, self.right.dist, R2, P2,
+                                            self.right.size, cv2.CV_32FC1)
+        return Rectification(R1=R1, R2=R2, P1=P1, P2=P2, Q=Q, map_left=map_l, map_right=map_r)
+
+
+def _read_matrix(fs: cv2.FileStorage, key: str, path: Path) -> NDArray[np.float64]:
+    node = fs.getNode(key)
+    if node.empty():
+        raise CalibrationError(f"{path}: calibration key '{key}' is missing")
+    mat = node.mat()
+    if mat is None:
+        raise CalibrationError(f"{path}: calibration key '{key}' is not a matrix")
+    mat = np.asarray(mat, dtype=np.float64)
+    if not np.all(np.isfinite(mat)):
+        raise CalibrationError(f"{path}: calibration key '{key}' has non-finite values")
+    return mat
+
+
+def load_stereo_calibration(path: str | os.PathLike[str],
+                            image_size: tuple[int, int] | None = None) -> StereoRig:
+    """Read a stereo calibration from OpenCV FileStorage YAML (SCARED keys).
+
+    Args:
+        path: The YAML file (e.g. SCARED's ``endoscope_calibration.yaml``).
+        image_size: ``(width, height)``, used when the file does not store it.
+
+    Returns:
+        The rig.
+
+    Raises:
+        CalibrationError: If the file is missing or unreadable, a key is missing or malformed,
+            or the image size is known from neither the file nor the caller.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise CalibrationError(f"{p}: calibration file not found")
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        raise CalibrationError(f"{p}: not an OpenCV FileStorage file ({exc.msg.strip()})") from exc
+    if not fs.isOpened():
+        raise CalibrationError(f"{p}: cannot open as OpenCV FileStorage")
+    try:
+        mats = {k: _read_matrix(fs, k, p) for k in REQUIRED_KEYS}
+        w_node, h_node = fs.getNode("image_width"), fs.getNode("image_height")
+        if not w_node.empty() and not h_node.empty():
+            size = (int(w_node.real()), int(h_node.real()))
+        elif image_size is not None:
+            size = (int(image_size[0]), int(image_size[1]))
+        else:
+            raise CalibrationError(f"{p}: no image_width/image_height; pass the image size")
+    finally:
+        fs.release()
+    for key in ("M1", "M2", "R"):
+        if mats[key].shape != (3, 3):
+            raise CalibrationError(f"{p}: '{key}' must be 3x3, got {mats[key].shape}")
+    if mats["T"].size != 3:
+        raise CalibrationError(f"{p}: 'T' must have 3 elements, got {mats['T'].size}")
+    left = PinholeCamera(K=mats["M1"], width=size[0], height=size[1], dist=mats["D1"])
+    right = PinholeCamera(K=mats["M2"], width=size[0], height=size[1], dist=mats["D2"])
+    return StereoRig(left=left, right=right, R=mats["R"], T=mats["T"].reshape(3))
+
+
+def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str]) -> None:
+    """Write a rig as OpenCV FileStorage YAML (SCARED keys plus the image size), atomically.
+
+    Args:
+        rig: The rig.
+        path: Destination ``.yaml`` file.
+    """
+    with atomic_path(path) as tmp:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        fs.write("M1", rig.left.K)
+        fs.write("D1", rig.left.dist.reshape(1, -1))
+        fs.write("M2", rig.right.K)
+        fs.write("D2", rig.right.dist.reshape(1, -1))
+        fs.write("R", rig.R)
+        fs.write("T", rig.T.reshape(3, 1))
+        fs.write("image_width", rig.left.width)
+        fs.write("image_height", rig.left.height)
+        fs.release()
+

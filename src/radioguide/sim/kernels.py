@@ -1,0 +1,450 @@
+"""Numba kernels of the phantom's ray caster (internal).
+
+Everything here works in the tissue frame (mm). A camera ray is ``X(t) = O + t * D`` with ``D``
+the camera-frame direction ``(x/z, y/z, 1)`` rotated into the tissue frame, so the ray parameter
+``t`` *is* the camera depth z. Exactness comes from solving every intersection to machine
+precision: the tissue is a uniform cubic B-spline height field ``z = h(x, y)`` intersected by a
+safeguarded Newton iteration, the tools are capped cylinders intersected in closed form.
+
+Part ids: 0 nothing, 1 tissue, 2 probe body, 3 probe front face, 4 cable, 5 grasper.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__: list[str] = []  # internal module
+
+PART_NONE, PART_TISSUE, PART_PROBE_BODY, PART_PROBE_FACE, PART_CABLE, PART_GRASPER = range(6)
+CYL_FIELDS = 22  # R_local_tissue (9), origin (3), r, z0, z1, part side/cap0/cap1, sphere (4)
+MARCH_STEP_MM = 1.0
+NEWTON_TOL_MM = 1e-3
+_EPS_T = 1e-9
+
+
+@nb.njit(cache=True, inline="always")
+def spline_eval(coef, x0, y0, inv_g, x, y):
+    """Height and gradient of the uniform cubic B-spline height field at (x, y)."""
+    ny, nx = coef.shape
+    u = (x - x0) * inv_g
+    v = (y - y0) * inv_g
+    if u < 1.0 or v < 1.0 or u >= nx - 2.0 or v >= ny - 2.0:
+        return 0.0, 0.0, 0.0
+    i0 = int(math.floor(u))
+    j0 = int(math.floor(v))
+    s = u - i0
+    t = v - j0
+    s2, t2 = s * s, t * t
+    s3, t3 = s2 * s, t2 * t
+    ms, mt = 1.0 - s, 1.0 - t
+    wu0 = ms * ms * ms * (1.0 / 6.0)
+    wu1 = (3.0 * s3 - 6.0 * s2 + 4.0) * (1.0 / 6.0)
+    wu2 = (-3.0 * s3 + 3.0 * s2 + 3.0 * s + 1.0) * (1.0 / 6.0)
+    wu3 = s3 * (1.0 / 6.0)
+    du0 = -0.5 * ms * ms
+    du1 = 1.5 * s2 - 2.0 * s
+    du2 = -1.5 * s2 + s + 0.5
+    du3 = 0.5 * s2
+    wv0 = mt * mt * mt * (1.0 / 6.0)
+    wv1 = (3.0 * t3 - 6.0 * t2 + 4.0) * (1.0 / 6.0)
+    wv2 = (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * (1.0 / 6.0)
+    wv3 = t3 * (1.0 / 6.0)
+    dv0 = -0.5 * mt * mt
+    dv1 = 1.5 * t2 - 2.0 * t
+    dv2 = -1.5 * t2 + t + 0.5
+    dv3 = 0.5 * t2
+    r0 = coef[j0 - 1]
+    r1 = coef[j0]
+    r2 = coef[j0 + 1]
+    r3 = coef[j0 + 2]
+    a0 = wu0 * r0[i0 - 1] + wu1 * r0[i0] + wu2 * r0[i0 + 1] + wu3 * r0[i0 + 2]
+    a1 = wu0 * r1[i0 - 1] + wu1 * r1[i0] + wu2 * r1[i0 + 1] + wu3 * r1[i0 + 2]
+    a2 = wu0 * r2[i0 - 1] + wu1 * r2[i0] + wu2 * r2[i0 + 1] + wu3 * r2[i0 + 2]
+    a3 = wu0 * r3[i0 - 1] + wu1 * r3[i0] + wu2 * r3[i0 + 1] + wu3 * r3[i0 + 2]
+    b0 = du0 * r0[i0 - 1] + du1 * r0[i0] + du2 * r0[i0 + 1] + du3 * r0[i0 + 2]
+    b1 = du0 * r1[i0 - 1] + du1 * r1[i0] + du2 * r1[i0 + 1] + du3 * r1[i0 + 2]
+    b2 = du0 * r2[i0 - 1] + du1 * r2[i0] + du2 * r2[i0 + 1] + du3 * r2[i0 + 2]
+    b3 = du0 * r3[i0 - 1] + du1 * r3[i0] + du2 * r3[i0 + 1] + du3 * r3[i0 + 2]
+    h = wv0 * a0 + wv1 * a1 + wv2 * a2 + wv3 * a3
+    hx = wv0 * b0 + wv1 * b1 + wv2 * b2 + wv3 * b3
+    hy = dv0 * a0 + dv1 * a1 + dv2 * a2 + dv3 * a3
+    return h, hx * inv_g, hy * inv_g
+
+
+@nb.njit(cache=True, inline="always")
+def _f(ox, oy, oz, dx, dy, dz, t, coef, x0, y0, inv_g):
+    h, hx, hy = spline_eval(coef, x0, y0, inv_g, ox + t * dx, oy + t * dy)
+    return oz + t * dz - h, dz - hx * dx - hy * dy
+
+
+@nb.njit(cache=True)
+def _refine_bracket(ox, oy, oz, dx, dy, dz, ta, tb, coef, x0, y0, inv_g):
+    """Safeguarded Newton on [ta, tb] with f(ta) > 0 >= f(tb); returns the root."""
+    t = 0.5 * (ta + tb)
+    for _ in range(80):
+        f, df = _f(ox, oy, oz, dx, dy, dz, t, coef, x0, y0, inv_g)
+        if f > 0.0:
+            ta = t
+        else:
+            tb = t
+        if abs(f) < 1e-10 or tb - ta < 1e-12 * (1.0 + tb):
+            return t
+        tn = t - f / df if df != 0.0 else 0.5 * (ta + tb)
+        if not (ta < tn < tb):
+            tn = 0.5 * (ta + tb)
+        t = tn
+    return t
+
+
+@nb.njit(cache=True)
+def tissue_march(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax):
+    """First intersection of a ray with the height field (or the z = 0 plane beyond it).
+
+    Marches in steps of MARCH_STEP_MM from where the ray enters the slab ``0 <= z <= zmax``
+    and refines the first sign change. Returns the ray parameter, or -1.0 when the ray misses.
+    """
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    ta = tmin
+    if oz + ta * dz > zmax:
+        if dz >= 0.0:
+            return -1.0
+        ta = (zmax - oz) / dz
+    if dz < 0.0:
+        tend = -oz / dz + 1e-9  # the z = 0 plane is on or below the surface everywhere
+    elif dz > 0.0:
+        tend = (zmax - oz) / dz
+    else:
+        tend = ta + 2000.0 / length
+    fa, _ = _f(ox, oy, oz, dx, dy, dz, ta, coef, x0, y0, inv_g)
+    if fa <= 0.0:
+        return ta  # the ray starts on or below the surface
+    step = MARCH_STEP_MM / length
+    t = ta
+    while t < tend:
+        tn = min(t + step, tend)
+        fn, _ = _f(ox, oy, oz, dx, dy, dz, tn, coef, x0, y0, inv_g)
+        if fn <= 0.0:
+            return _refine_bracket(ox, oy, oz, dx, dy, dz, t, tn, coef, x0, y0, inv_g)
+        t = tn
+    return -1.0
+
+
+@nb.njit(cache=True, inline="always")
+def _newton_from(ox, oy, oz, dx, dy, dz, t0, coef, x0, y0, inv_g):
+    """Newton from a close initial guess: (t, dh/dx, dh/dy), t = -1.0 if it does not converge.
+
+    Stops once a step is below NEWTON_TOL_MM; Newton converges quadratically, so the error
+    left is of the order of the square of that step (well below 1e-6 mm).
+    """
+    t = t0
+    for _ in range(8):
+        h, hx, hy = spline_eval(coef, x0, y0, inv_g, ox + t * dx, oy + t * dy)
+        df = dz - hx * dx - hy * dy
+        if df >= -1e-12:
+            return -1.0, 0.0, 0.0  # grazing or back-facing: let the march decide
+        dt = (oz + t * dz - h) / df
+        t -= dt
+        if abs(dt) < NEWTON_TOL_MM:
+            return t, hx, hy
+    return -1.0, 0.0, 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def cylinder_hit(cyl, k, ox, oy, oz, dx, dy, dz, tmin):
+    """Closed-form ray / capped-cylinder intersection; returns (t, part, lx, ly, lz, face)."""
+    sx = ox - cyl[k, 18]
+    sy = oy - cyl[k, 19]
+    sz = oz - cyl[k, 20]
+    dd = dx * dx + dy * dy + dz * dz
+    proj = (sx * dx + sy * dy + sz * dz) / dd
+    px, py, pz = sx - proj * dx, sy - proj * dy, sz - proj * dz
+    if px * px + py * py + pz * pz > cyl[k, 21] * cyl[k, 21]:
+        return -1.0, 0, 0.0, 0.0, 0.0, 0
+    qx, qy, qz = ox - cyl[k, 9], oy - cyl[k, 10], oz - cyl[k, 11]
+    lox = cyl[k, 0] * qx + cyl[k, 1] * qy + cyl[k, 2] * qz
+    loy = cyl[k, 3] * qx + cyl[k, 4] * qy + cyl[k, 5] * qz
+    loz = cyl[k, 6] * qx + cyl[k, 7] * qy + cyl[k, 8] * qz
+    ldx = cyl[k, 0] * dx + cyl[k, 1] * dy + cyl[k, 2] * dz
+    ldy = cyl[k, 3] * dx + cyl[k, 4] * dy + cyl[k, 5] * dz
+    ldz = cyl[k, 6] * dx + cyl[k, 7] * dy + cyl[k, 8] * dz
+    r, z0, z1 = cyl[k, 12], cyl[k, 13], cyl[k, 14]
+    best = -1.0
+    face = 0
+    a = ldx * ldx + ldy * ldy
+    if a > 1e-18:
+        b = 2.0 * (lox * ldx + loy * ldy)
+        c = lox * lox + loy * loy - r * r
+        disc = b * b - 4.0 * a * c
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            for sgn in (-1.0, 1.0):
+                t = (-b + sgn * sq) / (2.0 * a)
+                if t > tmin and (best < 0.0 or t < best):
+                    z = loz + t * ldz
+                    if z0 <= z <= z1:
+                        best = t
+                        face = 0
+    if abs(ldz) > 1e-18:
+        for ci in range(2):
+            zc = z0 if ci == 0 else z1
+            t = (zc - loz) / ldz
+            if t > tmin and (best < 0.0 or t < best):
+                hx = lox + t * ldx
+                hy = loy + t * ldy
+                if hx * hx + hy * hy <= r * r:
+                    best = t
+                    face = 1 + ci
+    if best < 0.0:
+        return -1.0, 0, 0.0, 0.0, 0.0, 0
+    part = int(cyl[k, 15 + face])
+    return best, part, lox + best * ldx, loy + best * ldy, loz + best * ldz, face
+
+
+@nb.njit(cache=True)
+def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, cyl):
+    """First hit of one ray with the whole scene: (t, part), t = -1.0 on a miss."""
+    t = tissue_march(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax)
+    part = PART_TISSUE if t >= 0.0 else PART_NONE
+    for k in range(cyl.shape[0]):
+        tc, pc, _, _, _, _ = cylinder_hit(cyl, k, ox, oy, oz, dx, dy, dz, tmin)
+        if tc >= 0.0 and (t < 0.0 or tc < t):
+            t = tc
+            part = pc
+    return t, part
+
+
+@nb.njit(cache=True, inline="always")
+def _tex_bilinear(tex, fu, fv, mirror):
+    th, tw = tex.shape[0], tex.shape[1]
+    if mirror:
+        pu = 2.0 * tw
+        pv = 2.0 * th
+        fu = fu - pu * math.floor(fu / pu)
+        fv = fv - pv * math.floor(fv / pv)
+        if fu >= tw:
+            fu = pu - fu
+        if fv >= th:
+            fv = pv - fv
+    fu = min(max(fu - 0.5, 0.0), tw - 1.0)
+    fv = min(max(fv - 0.5, 0.0), th - 1.0)
+    iu = min(int(fu), tw - 2) if tw > 1 else 0
+    iv = min(int(fv), th - 2) if th > 1 else 0
+    au = fu - iu
+    av = fv - iv
+    iu1 = min(iu + 1, tw - 1)
+    iv1 = min(iv + 1, th - 1)
+    return iu, iv, iu1, iv1, au, av
+
+
+@nb.njit(cache=True, inline="always")
+def _point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab, ks, shininess):
+    """Lambert + Blinn-Phong radiance at a point.
+
+    The factor 1e4 scales a white surface 100 mm from the light, facing it, to 1.0.
+    """
+    lx, ly, lz = light[0] - px, light[1] - py, light[2] - pz
+    r2 = lx * lx + ly * ly + lz * lz
+    rl = math.sqrt(r2)
+    lx, ly, lz = lx / rl, ly / rl, lz / rl
+    vx, vy, vz = ox - px, oy - py, oz - pz
+    rv = math.sqrt(vx * vx + vy * vy + vz * vz)
+    vx, vy, vz = vx / rv, vy / rv, vz / rv
+    if nx_ * vx + ny_ * vy + nz_ * vz < 0.0:  # seen from behind (a cap seen edge-on)
+        nx_, ny_, nz_ = -nx_, -ny_, -nz_
+    ndl = nx_ * lx + ny_ * ly + nz_ * lz
+    if ndl <= 0.0:
+        return 0.0, 0.0, 0.0
+    hx, hy, hz = lx + vx, ly + vy, lz + vz
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    ndh = max((nx_ * hx + ny_ * hy + nz_ * hz) / hn, 0.0)
+    spec = ks * ndh**shininess if ks > 0.0 else 0.0
+    k = 1.0e4 / r2
+    return (ar * ndl + spec) * k, (ag * ndl + spec) * k, (ab * ndl + spec) * k
+
+
+@nb.njit(cache=True, inline="always")
+def _bilerp(tex, iv, iu, iv1, iu1, au, av, c):
+    return ((1 - au) * (1 - av) * tex[iv, iu, c] + au * (1 - av) * tex[iv, iu1, c]
+            + (1 - au) * av * tex[iv1, iu, c] + au * av * tex[iv1, iu1, c])
+
+
+@nb.njit(cache=True, inline="always")
+def _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, c, lut):
+    return ((1 - au) * (1 - av) * lut[tex[iv, iu, c]] + au * (1 - av) * lut[tex[iv, iu1, c]]
+            + (1 - au) * av * lut[tex[iv1, iu, c]] + au * av * lut[tex[iv1, iu1, c]])
+
+
+@nb.njit(parallel=True, cache=True)
+def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, cyl, cyl_box, coarse,
+                  tex, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far, materials,
+                  light, shade,
+                  out_t, out_part, out_albedo, out_normal, out_spec, out_local, out_rad):
+    """Ray-cast every pixel; fill the G-buffer and the radiance under a point light.
+
+    out_t: depth (camera z, mm; 0 where nothing), out_part: part id, out_albedo: linear RGB,
+    out_normal: unit normal in the tissue frame, out_spec: (ks, shininess), out_local: hit point
+    in the part's frame (the probe frame for the probe; NaN for tissue), out_rad: Lambert +
+    Blinn-Phong radiance from the point light at ``light`` (tissue frame) with inverse-square
+    fall-off, or the albedo when ``shade`` is False. ``tex`` is the tissue texture as uint8
+    (sRGB-coded RGB, wetness * 255), decoded through ``tex_lut`` (256 linear values) before
+    bilinear filtering. ``cyl_box`` holds, per cylinder, the
+    bounding rectangle ``(x_min, x_max, y_min, y_max)`` of its projection in ideal normalised
+    image coordinates (a ray outside it cannot hit the cylinder).
+    """
+    H, W = rays.shape[0], rays.shape[1]
+    ch = (H - 1) // coarse + 2
+    cw = (W - 1) // coarse + 2
+    ct = np.empty((ch, cw))
+    ox, oy, oz = O[0], O[1], O[2]
+    for cj in nb.prange(ch):
+        v = min(cj * coarse, H - 1)
+        for ci in range(cw):
+            u = min(ci * coarse, W - 1)
+            rx, ry, rz = rays[v, u, 0], rays[v, u, 1], rays[v, u, 2]
+            dx = R_tc[0, 0] * rx + R_tc[0, 1] * ry + R_tc[0, 2] * rz
+            dy = R_tc[1, 0] * rx + R_tc[1, 1] * ry + R_tc[1, 2] * rz
+            dz = R_tc[2, 0] * rx + R_tc[2, 1] * ry + R_tc[2, 2] * rz
+            ct[cj, ci] = tissue_march(ox, oy, oz, dx, dy, dz, _EPS_T, coef, x0, y0, inv_g, zmax)
+    tw_m = marker.shape[1]
+    th_m = marker.shape[0]
+    for v in nb.prange(H):
+        cj = v // coarse
+        fv = (v - cj * coarse) / coarse
+        v1 = min((cj + 1) * coarse, H - 1)
+        if v1 > cj * coarse:
+            fv = (v - cj * coarse) / (v1 - cj * coarse)
+        for u in range(W):
+            ci = u // coarse
+            u1 = min((ci + 1) * coarse, W - 1)
+            fu = 0.0
+            if u1 > ci * coarse:
+                fu = (u - ci * coarse) / (u1 - ci * coarse)
+            rx, ry, rz = rays[v, u, 0], rays[v, u, 1], rays[v, u, 2]
+            dx = R_tc[0, 0] * rx + R_tc[0, 1] * ry + R_tc[0, 2] * rz
+            dy = R_tc[1, 0] * rx + R_tc[1, 1] * ry + R_tc[1, 2] * rz
+            dz = R_tc[2, 0] * rx + R_tc[2, 1] * ry + R_tc[2, 2] * rz
+            a00, a01 = ct[cj, ci], ct[cj, ci + 1]
+            a10, a11 = ct[cj + 1, ci], ct[cj + 1, ci + 1]
+            lo = min(min(a00, a01), min(a10, a11))
+            hi = max(max(a00, a01), max(a10, a11))
+            t = -1.0
+            gx = gy = 0.0
+            if lo > 0.0 and hi - lo < 0.02 * lo + 1.0:
+                t0 = ((1 - fu) * (1 - fv) * a00 + fu * (1 - fv) * a01
+                      + (1 - fu) * fv * a10 + fu * fv * a11)
+                t, gx, gy = _newton_from(ox, oy, oz, dx, dy, dz, t0, coef, x0, y0, inv_g)
+                if t > 0.0 and abs(t - t0) > 0.05 * t0 + 2.0:
+                    t = -1.0
+            if t <= 0.0:
+                t = tissue_march(ox, oy, oz, dx, dy, dz, _EPS_T, coef, x0, y0, inv_g, zmax)
+                if t > 0.0:
+                    _, gx, gy = spline_eval(coef, x0, y0, inv_g, ox + t * dx, oy + t * dy)
+            part = PART_TISSUE if t > 0.0 else PART_NONE
+            lx = ly = lz = math.nan
+            cface = 0
+            ck = -1
+            for k in range(cyl.shape[0]):
+                if (rx < cyl_box[k, 0] or rx > cyl_box[k, 1] or ry < cyl_box[k, 2]
+                        or ry > cyl_box[k, 3]):
+                    continue
+                tc, pc, hx_, hy_, hz_, fc = cylinder_hit(cyl, k, ox, oy, oz, dx, dy, dz, _EPS_T)
+                if tc > 0.0 and (t <= 0.0 or tc < t):
+                    t = tc
+                    part = pc
+                    lx, ly, lz = hx_, hy_, hz_
+                    cface = fc
+                    ck = k
+            if part == PART_NONE:
+                out_t[v, u] = 0.0
+                out_part[v, u] = 0
+                for c in range(3):
+                    out_albedo[v, u, c] = 0.0
+                    out_normal[v, u, c] = 0.0
+                    out_local[v, u, c] = math.nan
+                out_spec[v, u, 0] = 0.0
+                out_spec[v, u, 1] = 1.0
+                for c in range(3):
+                    out_rad[v, u, c] = 0.0
+                continue
+            out_t[v, u] = t
+            out_part[v, u] = part
+            px, py = ox + t * dx, oy + t * dy
+            ks = materials[part, 3]
+            mode = int(materials[part, 5])
+            ar, ag, ab = materials[part, 0], materials[part, 1], materials[part, 2]
+            if part == PART_TISSUE:
+                n = math.sqrt(gx * gx + gy * gy + 1.0)
+                nx_, ny_, nz_ = -gx / n, -gy / n, 1.0 / n
+                iu, iv, iu1, iv1, au, av = _tex_bilinear(
+                    tex, (px - tex_x0) * tex_inv_s, (py - tex_y0) * tex_inv_s, True)
+                ar = _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, 0, tex_lut)
+                ag = _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, 1, tex_lut)
+                ab = _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, 2, tex_lut)
+                ks = ks * _bilerp(tex, iv, iu, iv1, iu1, au, av, 3) * (1.0 / 255.0)
+                for c in range(3):
+                    out_local[v, u, c] = math.nan
+            else:
+                if cface == 0:
+                    nlx, nly, nlz = lx / cyl[ck, 12], ly / cyl[ck, 12], 0.0
+                else:
+                    nlx, nly, nlz = 0.0, 0.0, (-1.0 if cface == 1 else 1.0)
+                # local -> tissue: R_tissue_local = transpose of the stored rows
+                nx_ = cyl[ck, 0] * nlx + cyl[ck, 3] * nly + cyl[ck, 6] * nlz
+                ny_ = cyl[ck, 1] * nlx + cyl[ck, 4] * nly + cyl[ck, 7] * nlz
+                nz_ = cyl[ck, 2] * nlx + cyl[ck, 5] * nly + cyl[ck, 8] * nlz
+                out_local[v, u, 0] = lx
+                out_local[v, u, 1] = ly
+                out_local[v, u, 2] = lz
+                if mode == 2 and cface == 0 and th_m > 0:
+                    theta = math.atan2(ly, lx)
+                    if theta < 0.0:
+                        theta += 2.0 * math.pi
+                    mv = th_m * (-lz - z_near) / (z_far - z_near)
+                    if 0.0 <= mv <= th_m:
+                        mu = tw_m * theta / (2.0 * math.pi) - 0.5
+                        mu = mu - tw_m * math.floor(mu / tw_m)
+                        iu = int(mu)
+                        au = mu - iu
+                        iu1 = (iu + 1) % tw_m
+                        iu = iu % tw_m
+                        fvv = min(max(mv - 0.5, 0.0), th_m - 1.0)
+                        iv = min(int(fvv), max(th_m - 2, 0))
+                        av = fvv - iv
+                        iv1 = min(iv + 1, th_m - 1)
+                        ar = _bilerp(marker, iv, iu, iv1, iu1, au, av, 0)
+                        ag = _bilerp(marker, iv, iu, iv1, iu1, au, av, 1)
+                        ab = _bilerp(marker, iv, iu, iv1, iu1, au, av, 2)
+            out_albedo[v, u, 0] = ar
+            out_albedo[v, u, 1] = ag
+            out_albedo[v, u, 2] = ab
+            out_normal[v, u, 0] = nx_
+            out_normal[v, u, 1] = ny_
+            out_normal[v, u, 2] = nz_
+            out_spec[v, u, 0] = ks
+            out_spec[v, u, 1] = materials[part, 4]
+            if not shade:
+                out_rad[v, u, 0] = ar
+                out_rad[v, u, 1] = ag
+                out_rad[v, u, 2] = ab
+                continue
+            pz = oz + t * dz
+            r0, r1, r2 = _point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab,
+                                      ks, materials[part, 4])
+            out_rad[v, u, 0] = r0
+            out_rad[v, u, 1] = r1
+            out_rad[v, u, 2] = r2
+
+
+@nb.njit(parallel=True, cache=True)
+def spline_eval_many(coef, x0, y0, inv_g, x, y):
+    """Vectorised :func:`spline_eval` over (N,) positions."""
+    n = x.shape[0]
+    h = np.empty(n)
+    hx = np.empty(n)
+    hy = np.empty(n)
+    for i in nb.prange(n):
+        h[i], hx[i], hy[i] = spline_eval(coef, x0, y0, inv_g, x[i], y[i])
+    return h, hx, hy

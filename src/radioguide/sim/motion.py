@@ -1,0 +1,253 @@
+"""Camera and probe motion: random working poses, the rotation-stage protocol, smooth sweeps.
+
+Working ranges follow the thesis: the probe tip 20-40 mm from the tissue along its axis, the
+laparoscope 40-220 mm from the probe (ch. 3 and 7); the rotation stage turns the phantom in 10
+steps of 36 degrees under a fixed camera and probe (ch. 7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.errors import ConfigError
+from radioguide.geometry.se3 import (
+    axis_angle_to_matrix,
+    invert_transform,
+    look_at,
+    make_transform,
+    rotation_z,
+)
+from radioguide.sim.render import FramePose
+from radioguide.sim.scene import Scene
+
+__all__ = ["PoseRanges", "random_poses", "rotation_stage_poses", "sweep_trajectory"]
+
+
+@dataclass(frozen=True)
+class PoseRanges:
+    """Sampling ranges of random working poses.
+
+    Attributes:
+        probe_distance_mm: Tip-to-surface distance along the axis, mm.
+        camera_distance_mm: Camera-centre-to-tip distance, mm.
+        probe_tilt_deg: Largest angle between the probe axis and the surface normal.
+        camera_tilt_deg: Largest angle between the camera direction and the surface normal.
+        image_margin: Fraction of the image size the tip keeps from the border.
+    """
+
+    probe_distance_mm: tuple[float, float] = (20.0, 40.0)
+    camera_distance_mm: tuple[float, float] = (40.0, 220.0)
+    probe_tilt_deg: float = 40.0
+    camera_tilt_deg: float = 55.0
+    image_margin: float = 0.12
+
+    def __post_init__(self) -> None:
+        for lo, hi in (self.probe_distance_mm, self.camera_distance_mm):
+            if not 0 < lo <= hi:
+                raise ConfigError(f"a distance range must satisfy 0 < low <= high, got {lo}..{hi}")
+
+
+def _tilted(normal: NDArray, max_tilt: float, rng: np.random.Generator) -> NDArray:
+    """A unit vector within ``max_tilt`` radians of ``normal`` (uniform on the cap)."""
+    cos_t = rng.uniform(np.cos(max_tilt), 1.0)
+    sin_t = np.sqrt(1 - cos_t**2)
+    phi = rng.uniform(0, 2 * np.pi)
+    helper = np.array([1.0, 0, 0]) if abs(normal[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = np.cross(normal, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    return cos_t * normal + sin_t * (np.cos(phi) * e1 + np.sin(phi) * e2)
+
+
+def _probe_pose(axis: NDArray, tip: NDArray, roll: float) -> NDArray:
+    """Probe pose with +z along ``axis``, rolled by ``roll`` about it."""
+    helper = np.array([1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.array([0, 1.0, 0])
+    x = np.cross(helper, axis)
+    x /= np.linalg.norm(x)
+    R = np.column_stack([x, np.cross(axis, x), axis])
+    return make_transform(R @ rotation_z(roll), tip)
+
+
+def check_pose(scene: Scene, pose: FramePose, ranges: PoseRanges) -> bool:
+    """Whether a pose is a valid working view.
+
+    Valid means: the tip in both images, both cameras above the tissue and clear of the probe
+    and grasper, and the axis meeting the tissue within the probe-distance range.
+    """
+    surf = scene.surface
+    tip = pose.T_tissue_probe[:3, 3]
+    axis = pose.T_tissue_probe[:3, 2]
+    s = surf.intersect_ray(tip, axis)
+    lo, hi = ranges.probe_distance_mm
+    if not np.isfinite(s) or not lo - 1e-6 <= s <= hi + 1e-6:
+        return False
+    rig = scene.rig
+    for cam, T_tc in ((rig.left, pose.T_tissue_cam),
+                      (rig.right, pose.T_tissue_cam @ rig.T_left_right)):
+        c = T_tc[:3, 3]
+        if c[2] < float(surf.height(c[0], c[1])) + 5.0:
+            return False
+        p_cam = invert_transform(T_tc) @ np.append(tip, 1.0)
+        if p_cam[2] <= 0:
+            return False
+        px = cam.project(p_cam[:3])
+        margin = ranges.image_margin * min(cam.width, cam.height)
+        if not bool(cam.in_image(px, margin=margin)):
+            return False
+        # Keep the lens away from the tools: the probe's back, cable and grasper shaft.
+        local = invert_transform(pose.T_tissue_probe) @ np.append(c, 1.0)
+        if np.hypot(local[0], local[1]) < scene.probe.radius_mm + 8.0 and local[2] < 5.0:
+            return False
+        cyl = scene.probe.cylinders(pose.T_tissue_probe)
+        for k in range(cyl.shape[0]):
+            R_lt = cyl[k, :9].reshape(3, 3)
+            q = R_lt @ (c - cyl[k, 9:12])
+            z0, z1 = cyl[k, 13], cyl[k, 14]
+            if z0 - 10 <= q[2] <= z1 + 10 and np.hypot(q[0], q[1]) < cyl[k, 12] + 10.0:
+                return False
+    return True
+
+
+def random_poses(scene: Scene, count: int, rng: np.random.Generator,
+                 ranges: PoseRanges | None = None, max_tries: int = 200) -> list[FramePose]:
+    """Independent random working poses (probe over the tissue, camera viewing it).
+
+    Args:
+        scene: The scene.
+        count: Number of poses.
+        rng: Random generator.
+        ranges: Sampling ranges.
+        max_tries: Attempts per pose before the request is declared impossible.
+
+    Returns:
+        The poses.
+
+    Raises:
+        ConfigError: If no valid pose is found (e.g. ranges that put the probe outside the view).
+    """
+    ranges = ranges or PoseRanges()
+    return [_one_pose(scene, rng, ranges, max_tries) for _ in range(count)]
+
+
+def _one_pose(scene: Scene, rng: np.random.Generator, ranges: PoseRanges,
+              max_tries: int, centre_radius_mm: float | None = None) -> FramePose:
+    surf = scene.surface
+    x_min, x_max, y_min, y_max = scene.surface.extent_mm
+    cx, cy = (x_min + x_max) / 2, (y_min + y_max) / 2
+    for _ in range(max_tries):
+        if centre_radius_mm is None:
+            x = rng.uniform(x_min + 60, x_max - 60)
+            y = rng.uniform(y_min + 50, y_max - 50)
+        else:
+            r = centre_radius_mm * np.sqrt(rng.uniform())
+            a = rng.uniform(0, 2 * np.pi)
+            x, y = cx + r * np.cos(a), cy + r * np.sin(a)
+        target = np.array([x, y, float(surf.height(x, y))])
+        n = surf.normal(x, y)
+        axis = -_tilted(n, np.deg2rad(ranges.probe_tilt_deg), rng)
+        dist = rng.uniform(*ranges.probe_distance_mm)
+        tip = target - dist * axis
+        T_tp = _probe_pose(axis, tip, rng.uniform(0, 2 * np.pi))
+        view_dir = _tilted(np.array([0, 0, 1.0]), np.deg2rad(ranges.camera_tilt_deg), rng)
+        if abs(float(view_dir @ axis)) > np.cos(np.deg2rad(25)):
+            continue  # seen end-on
+        eye = tip + rng.uniform(*ranges.camera_distance_mm) * view_dir
+        look = tip + 0.5 * (target - tip) + rng.normal(0, 4.0, 3)
+        up = axis_angle_to_matrix(-view_dir * rng.uniform(-0.6, 0.6)) @ np.array([0, 1.0, 0])
+        try:
+            T_tc = look_at(eye, look, up)
+        except ValueError:
+            continue
+        pose = FramePose(T_tissue_cam=T_tc, T_tissue_probe=T_tp)
+        if check_pose(scene, pose, ranges):
+            return pose
+    raise ConfigError("no valid camera/probe pose found within the requested ranges "
+                      "(is the probe outside the view?)")
+
+
+def rotation_stage_poses(scene: Scene, n_setups: int, rng: np.random.Generator,
+                         steps: int = 10, step_deg: float = 36.0,
+                         ranges: PoseRanges | None = None) -> list[FramePose]:
+    """The thesis's rotation-stage protocol: per camera-probe set-up, the phantom turns.
+
+    The camera and probe stay fixed in the lab while the phantom turns about a vertical axis
+    through its centre, giving ``steps`` tissue profiles per set-up (thesis ch. 7: 10 x 36 deg).
+    A set-up is kept only if every stage position is a valid working view.
+
+    Returns:
+        ``n_setups * steps`` poses, set-up major.
+    """
+    base = ranges or PoseRanges(probe_distance_mm=(15.0, 60.0), camera_distance_mm=(50.0, 160.0))
+    x_min, x_max, y_min, y_max = scene.surface.extent_mm
+    centre = np.array([(x_min + x_max) / 2, (y_min + y_max) / 2, 0.0])
+    out: list[FramePose] = []
+    for _ in range(n_setups):
+        for _ in range(200):
+            p0 = _one_pose(scene, rng, base, 200, centre_radius_mm=45.0)
+            setup = []
+            for k in range(steps):
+                phi = np.deg2rad(step_deg * k)
+                T_lab_tissue = (make_transform(np.eye(3), centre)
+                                @ make_transform(rotation_z(phi), np.zeros(3))
+                                @ make_transform(np.eye(3), -centre))
+                T_tissue_lab = invert_transform(T_lab_tissue)
+                setup.append(FramePose(T_tissue_lab @ p0.T_tissue_cam,
+                                       T_tissue_lab @ p0.T_tissue_probe))
+            if all(check_pose(scene, p, base) for p in setup):
+                out.extend(setup)
+                break
+        else:
+            raise ConfigError("could not find a camera/probe set-up valid at every stage position")
+    return out
+
+
+def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: float = 25.0,
+                     camera_motion_mm: float = 0.0, probe_distance_mm: float = 25.0
+                     ) -> list[FramePose]:
+    """A smooth scan: the probe sweeps over the tissue, the camera still or drifting slowly.
+
+    The probe's target point follows a Lissajous path over a 70 x 50 mm patch; the axis follows
+    the smoothed surface normal at ``probe_distance_mm`` from the surface.
+
+    Args:
+        scene: The scene.
+        count: Number of frames.
+        rng: Random generator (chooses the patch and phases).
+        fps: Frame rate, frames/s.
+        camera_motion_mm: Amplitude of a slow camera drift, mm (0 = still).
+        probe_distance_mm: Tip-to-surface distance, mm.
+
+    Returns:
+        The poses, time-stamped.
+    """
+    surf = scene.surface
+    x_min, x_max, y_min, y_max = surf.extent_mm
+    cx = rng.uniform(x_min + 110, x_max - 110)
+    cy = rng.uniform(y_min + 85, y_max - 85)
+    centre = np.array([cx, cy, float(surf.height(cx, cy))])
+    eye0 = centre + np.array([rng.uniform(-30, 30), -70.0, 130.0])
+    duration = count / fps
+    w1, w2 = 2 * np.pi / max(duration, 1e-3) * np.array([1.0, 1.5])
+    ph = rng.uniform(0, 2 * np.pi)
+    poses = []
+    for i in range(count):
+        t = i / fps
+        x = cx + 35.0 * np.sin(w1 * t)
+        y = cy + 25.0 * np.sin(w2 * t + ph)
+        n = np.mean([surf.normal(x + dx, y + dy) for dx, dy in
+                     ((-8, 0), (8, 0), (0, -8), (0, 8), (0, 0))], axis=0)
+        n = 0.5 * n / np.linalg.norm(n) + 0.5 * np.array([0.0, -0.35, 0.94])
+        axis = -n / np.linalg.norm(n)
+        target = np.array([x, y, float(surf.height(x, y))])
+        tip = target - probe_distance_mm * axis
+        s = surf.intersect_ray(tip, axis)
+        if np.isfinite(s):
+            tip = tip + (s - probe_distance_mm) * axis
+        T_tp = _probe_pose(axis, tip, 0.4 * np.sin(0.5 * w1 * t))
+        drift = camera_motion_mm * np.array([np.sin(0.3 * w1 * t), np.cos(0.2 * w1 * t) - 1, 0])
+        T_tc = look_at(eye0 + drift, centre + np.array([0, 0, 15.0]), np.array([0, 1.0, 0]))
+        poses.append(FramePose(T_tissue_cam=T_tc, T_tissue_probe=T_tp, time_s=t))
+    return poses

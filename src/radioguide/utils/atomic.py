@@ -1,0 +1,63 @@
+"""Atomic file output: write to a temporary file in the same folder, then rename.
+
+A reader (or a resumed run) therefore never sees a half-written file under its final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+__all__ = ["atomic_path", "write_bytes_atomic", "write_text_atomic"]
+
+
+@contextlib.contextmanager
+def atomic_path(final_path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path next to ``final_path``; rename it into place on success.
+
+    The temporary name keeps the final suffix, so writers that pick a format from the suffix
+    (``cv2.imwrite``, ``numpy.save``, ``cv2.VideoWriter``) behave as they would on the final name.
+    On an exception the temporary file is removed and ``final_path`` is left untouched.
+
+    Args:
+        final_path: Where the file must end up.
+
+    Yields:
+        The temporary path to write to.
+    """
+    final = Path(final_path)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=f".tmp{final.suffix}",
+                                    dir=final.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, final)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_bytes_atomic(final_path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``final_path`` atomically.
+
+    Args:
+        final_path: Destination file.
+        data: Bytes to write.
+    """
+    with atomic_path(final_path) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_text_atomic(final_path: str | os.PathLike[str], text: str) -> None:
+    """Write UTF-8 ``text`` to ``final_path`` atomically.
+
+    Args:
+        final_path: Destination file.
+        text: Text to write.
+    """
+    write_bytes_atomic(final_path, text.encode("utf-8"))
