@@ -27,11 +27,11 @@ __all__ = ["FramePose", "FrameTruth", "GBuffer", "RenderedFrame", "RenderedView"
 _MATERIALS = np.array([
     # r, g, b, ks, shininess, texture mode (0 flat, 1 tissue, 2 marker)
     [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],  # nothing
-    [0.0, 0.0, 0.0, 0.9, 45.0, 1.0],  # tissue (albedo and wetness from the texture)
+    [0.0, 0.0, 0.0, 0.6, 90.0, 1.0],  # tissue (albedo and wetness from the texture)
     [0.045, 0.045, 0.05, 0.25, 30.0, 2.0],  # probe body
     [0.035, 0.035, 0.035, 0.3, 40.0, 0.0],  # probe front face
     [0.015, 0.015, 0.015, 0.1, 10.0, 0.0],  # cable
-    [0.33, 0.34, 0.36, 0.9, 60.0, 0.0],  # grasper (steel)
+    [0.12, 0.125, 0.13, 0.6, 60.0, 0.0],  # grasper (steel)
 ])
 
 _SRGB_LUT = shading_kernels.srgb_lut()

@@ -1,0 +1,1 @@
+"""The ``radioguide`` command line (typer); a thin layer over the library."""

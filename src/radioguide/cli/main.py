@@ -1,0 +1,41 @@
+"""Entry point of the ``radioguide`` command."""
+
+from __future__ import annotations
+
+import typer
+
+import radioguide
+from radioguide.cli.sim import sim_app
+
+app = typer.Typer(name="radioguide", no_args_is_help=True, add_completion=False,
+                  help="Radio-guided minimally invasive surgery: probe tracking, sensing area, "
+                       "depth, AR, and a stereo-laparoscope phantom.")
+app.add_typer(sim_app, name="sim")
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"radioguide {radioguide.__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    """Radio-guided surgery toolkit."""
+
+
+@app.command()
+def demo(out: str = typer.Option("demo_out", help="Output folder."),
+         frames: int = typer.Option(40, min=1, help="Number of video frames."),
+         seed: int = typer.Option(0, help="Random seed.")) -> None:
+    """Render a short phantom scanning session (stereo video + ground truth)."""
+    from radioguide.cli.sim import video
+
+    video(out=out, frames=frames, seed=seed, fps=25.0, width=640, height=512,
+          camera_motion=5.0, overwrite=True)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
