@@ -168,8 +168,8 @@ def load_stereo_calibration(path: str | os.PathLike[str],
         raise CalibrationError(f"{p}: calibration file not found")
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        raise CalibrationError(f"{p}: not an OpenCV FileStorage file ({exc.msg.strip()})") from exc
+    except (cv2.error, SystemError) as exc:  # OpenCV's parser raises either on junk
+        raise CalibrationError(f"{p}: not an OpenCV FileStorage YAML/XML file") from exc
     if not fs.isOpened():
         raise CalibrationError(f"{p}: cannot open as OpenCV FileStorage")
     try:

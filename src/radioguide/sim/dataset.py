@@ -194,9 +194,9 @@ def write_dataset(request: DatasetRequest, out: str | Path, overwrite: bool = Fa
     previous: FramePose | None = None
     for i, pose in enumerate(poses):
         if not (out / "gt" / f"{frame_id(i)}.json").is_file():
+            blur_from = previous if request.preset == "session" else None
             frame = renderer.render_frame(pose, seed=_frame_seed(request.seed, i),
-                                          laser=request.laser,
-                                          previous=previous if request.preset == "session" else None)
+                                          laser=request.laser, previous=blur_from)
             sl = None
             if request.structured_light:
                 from radioguide.sim.structured_light import render_structured_light
