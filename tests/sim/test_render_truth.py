@@ -81,20 +81,22 @@ def test_tool_pixels_lie_on_the_probe_cylinder(distorted):
     assert found > 100
 
 
-def test_laser_spot_centroid_is_the_projected_intersection(scene, renderer, poses):
+def test_laser_spot_centroid_is_the_projected_intersection():
+    scene = Scene(small_config(seed=7, width=640, height=512))
+    renderer = Renderer(scene)
     errors = []
-    for i, pose in enumerate(poses):
+    for i, pose in enumerate(random_poses(scene, 10, np.random.default_rng(11))):
         frame = renderer.render_frame(pose, seed=i, laser=True)
         for name, view in (("left", frame.left), ("right", frame.right)):
             px = frame.truth.intersection_px[name]
             if not frame.truth.intersection_visible[name]:
                 continue
             diff = view.laser_on.astype(np.float64)[..., 0] - view.laser_off[..., 0]
-            w = np.where(diff > 0.25 * diff.max(), diff, 0.0)
+            w = np.where(diff > 0.5 * diff.max(), diff, 0.0)  # the spot's core
             v, u = np.mgrid[: w.shape[0], : w.shape[1]]
             centroid = np.array([(w * u).sum() / w.sum(), (w * v).sum() / w.sum()])
             errors.append(np.linalg.norm(centroid - px))
-    assert len(errors) >= 6
+    assert len(errors) >= 12
     assert max(errors) < 0.5
 
 

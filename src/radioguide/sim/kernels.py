@@ -100,13 +100,17 @@ def _refine_bracket(ox, oy, oz, dx, dy, dz, ta, tb, coef, x0, y0, inv_g):
 
 
 @nb.njit(cache=True)
-def tissue_march(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax):
+def tissue_march(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, gmax):
     """First intersection of a ray with the height field (or the z = 0 plane beyond it).
 
-    Marches in steps of MARCH_STEP_MM from where the ray enters the slab ``0 <= z <= zmax``
-    and refines the first sign change. Returns the ray parameter, or -1.0 when the ray misses.
+    Marches from where the ray enters the slab ``0 <= z <= zmax`` and refines the first sign
+    change of ``f(t) = z(t) - h(x(t), y(t))``. Steps are ``max(f / L, MARCH_STEP_MM)`` with
+    ``L = |dz| + gmax * |(dx, dy)|`` a Lipschitz bound of f (``gmax`` bounds the slope of h),
+    so far from the surface the march is fast and it never steps over a crossing wider than
+    MARCH_STEP_MM. Returns the ray parameter, or -1.0 when the ray misses.
     """
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    lip = abs(dz) + gmax * math.sqrt(dx * dx + dy * dy)
     ta = tmin
     if oz + ta * dz > zmax:
         if dz >= 0.0:
@@ -118,18 +122,42 @@ def tissue_march(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax):
         tend = (zmax - oz) / dz
     else:
         tend = ta + 2000.0 / length
+    # Beyond the spline's extent the surface is the z = 0 plane: clip the march to the part of
+    # the ray over the extent, and hit the plane analytically elsewhere.
+    ny, nx = coef.shape
+    g = 1.0 / inv_g
+    lo_t, hi_t = ta, tend
+    for axis_o, axis_d, bmin, bmax in ((ox, dx, x0 + g, x0 + (nx - 3) * g),
+                                       (oy, dy, y0 + g, y0 + (ny - 3) * g)):
+        if abs(axis_d) < 1e-15:
+            if axis_o < bmin or axis_o > bmax:
+                hi_t = lo_t - 1.0
+        else:
+            t1 = (bmin - axis_o) / axis_d
+            t2 = (bmax - axis_o) / axis_d
+            lo_t = max(lo_t, min(t1, t2))
+            hi_t = min(hi_t, max(t1, t2))
+    t_plane = -oz / dz if dz < 0.0 else -1.0
+    if hi_t < lo_t:  # never over the phantom
+        return t_plane if t_plane >= tmin else -1.0
+    if t_plane >= tmin and t_plane < lo_t:
+        return t_plane  # reaches the table before the phantom
+    ta = lo_t
+    tend = hi_t
     fa, _ = _f(ox, oy, oz, dx, dy, dz, ta, coef, x0, y0, inv_g)
     if fa <= 0.0:
         return ta  # the ray starts on or below the surface
-    step = MARCH_STEP_MM / length
+    min_step = MARCH_STEP_MM / length
     t = ta
+    f = fa
     while t < tend:
-        tn = min(t + step, tend)
+        tn = min(t + max(f / lip, min_step), tend)
         fn, _ = _f(ox, oy, oz, dx, dy, dz, tn, coef, x0, y0, inv_g)
         if fn <= 0.0:
             return _refine_bracket(ox, oy, oz, dx, dy, dz, t, tn, coef, x0, y0, inv_g)
         t = tn
-    return -1.0
+        f = fn
+    return t_plane if t_plane >= tend else -1.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -204,9 +232,9 @@ def cylinder_hit(cyl, k, ox, oy, oz, dx, dy, dz, tmin):
 
 
 @nb.njit(cache=True)
-def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, cyl):
+def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, gmax, cyl):
     """First hit of one ray with the whole scene: (t, part), t = -1.0 on a miss."""
-    t = tissue_march(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax)
+    t = tissue_march(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, gmax)
     part = PART_TISSUE if t >= 0.0 else PART_NONE
     for k in range(cyl.shape[0]):
         tc, pc, _, _, _, _ = cylinder_hit(cyl, k, ox, oy, oz, dx, dy, dz, tmin)
@@ -219,7 +247,7 @@ def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, cyl):
 @nb.njit(cache=True, inline="always")
 def _tex_bilinear(tex, fu, fv, mirror):
     th, tw = tex.shape[0], tex.shape[1]
-    if mirror:
+    if mirror and not (0.0 <= fu < tw and 0.0 <= fv < th):
         pu = 2.0 * tw
         pv = 2.0 * th
         fu = fu - pu * math.floor(fu / pu)
@@ -260,7 +288,8 @@ def _point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab, ks, s
     hx, hy, hz = lx + vx, ly + vy, lz + vz
     hn = math.sqrt(hx * hx + hy * hy + hz * hz)
     ndh = max((nx_ * hx + ny_ * hy + nz_ * hz) / hn, 0.0)
-    spec = ks * ndh**shininess if ks > 0.0 else 0.0
+    # Schlick's rational stand-in for ndh ** shininess (no pow in the inner loop)
+    spec = ks * ndh / (shininess - shininess * ndh + ndh) if ks > 0.0 else 0.0
     k = 1.0e4 / r2
     return (ar * ndl + spec) * k, (ag * ndl + spec) * k, (ab * ndl + spec) * k
 
@@ -278,7 +307,7 @@ def _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, c, lut):
 
 
 @nb.njit(parallel=True, cache=True)
-def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, cyl, cyl_box, coarse,
+def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, coarse,
                   tex, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far, materials,
                   light, shade,
                   out_t, out_part, out_albedo, out_normal, out_spec, out_local, out_rad):
@@ -307,7 +336,8 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, cyl, cyl_box, coarse
             dx = R_tc[0, 0] * rx + R_tc[0, 1] * ry + R_tc[0, 2] * rz
             dy = R_tc[1, 0] * rx + R_tc[1, 1] * ry + R_tc[1, 2] * rz
             dz = R_tc[2, 0] * rx + R_tc[2, 1] * ry + R_tc[2, 2] * rz
-            ct[cj, ci] = tissue_march(ox, oy, oz, dx, dy, dz, _EPS_T, coef, x0, y0, inv_g, zmax)
+            ct[cj, ci] = tissue_march(ox, oy, oz, dx, dy, dz, _EPS_T, coef, x0, y0, inv_g, zmax,
+                                      gmax)
     tw_m = marker.shape[1]
     th_m = marker.shape[0]
     for v in nb.prange(H):
@@ -316,6 +346,8 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, cyl, cyl_box, coarse
         v1 = min((cj + 1) * coarse, H - 1)
         if v1 > cj * coarse:
             fv = (v - cj * coarse) / (v1 - cj * coarse)
+        t_prev1 = -1.0  # tissue depths of the two previous pixels of this row (Newton starts)
+        t_prev2 = -1.0
         for u in range(W):
             ci = u // coarse
             u1 = min((ci + 1) * coarse, W - 1)
@@ -335,13 +367,20 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, cyl, cyl_box, coarse
             if lo > 0.0 and hi - lo < 0.02 * lo + 1.0:
                 t0 = ((1 - fu) * (1 - fv) * a00 + fu * (1 - fv) * a01
                       + (1 - fu) * fv * a10 + fu * fv * a11)
-                t, gx, gy = _newton_from(ox, oy, oz, dx, dy, dz, t0, coef, x0, y0, inv_g)
+                start = t0
+                if t_prev1 > 0.0 and t_prev2 > 0.0:
+                    guess = 2.0 * t_prev1 - t_prev2  # linear extrapolation along the row
+                    if abs(guess - t0) < 0.01 * t0 + 0.5:
+                        start = guess
+                t, gx, gy = _newton_from(ox, oy, oz, dx, dy, dz, start, coef, x0, y0, inv_g)
                 if t > 0.0 and abs(t - t0) > 0.05 * t0 + 2.0:
                     t = -1.0
             if t <= 0.0:
-                t = tissue_march(ox, oy, oz, dx, dy, dz, _EPS_T, coef, x0, y0, inv_g, zmax)
+                t = tissue_march(ox, oy, oz, dx, dy, dz, _EPS_T, coef, x0, y0, inv_g, zmax, gmax)
                 if t > 0.0:
                     _, gx, gy = spline_eval(coef, x0, y0, inv_g, ox + t * dx, oy + t * dy)
+            t_prev2 = t_prev1
+            t_prev1 = t
             part = PART_TISSUE if t > 0.0 else PART_NONE
             lx = ly = lz = math.nan
             cface = 0

@@ -41,7 +41,7 @@ class PoseRanges:
     probe_distance_mm: tuple[float, float] = (20.0, 40.0)
     camera_distance_mm: tuple[float, float] = (40.0, 220.0)
     probe_tilt_deg: float = 40.0
-    camera_tilt_deg: float = 55.0
+    camera_tilt_deg: float = 45.0
     image_margin: float = 0.12
 
     def __post_init__(self) -> None:

@@ -207,7 +207,7 @@ class Renderer:
     @cached_property
     def _tissue_args(self) -> tuple:
         s = self.scene.surface
-        return (s.coefficients, s.x0, s.y0, 1.0 / s.spacing_mm, s.max_height_mm)
+        return (s.coefficients, s.x0, s.y0, 1.0 / s.spacing_mm, s.max_height_mm, s.max_slope)
 
     def geometry(self, camera: PinholeCamera, T_tissue_cam: NDArray[np.float64],
                  T_tissue_probe: NDArray[np.float64],

@@ -53,6 +53,14 @@ class TissueSurface:
         return float(self.coefficients.max())
 
     @property
+    def max_slope(self) -> float:
+        """An upper bound of ``|grad h|`` (the derivative spline's control values bound it)."""
+        c = self.coefficients
+        gx = np.abs(np.diff(c, axis=1)).max() / self.spacing_mm
+        gy = np.abs(np.diff(c, axis=0)).max() / self.spacing_mm
+        return float(np.hypot(gx, gy))
+
+    @property
     def extent_mm(self) -> tuple[float, float, float, float]:
         """``(x_min, x_max, y_min, y_max)`` of the area where the spline is defined."""
         ny, nx = self.coefficients.shape
@@ -112,7 +120,8 @@ class TissueSurface:
         o = np.asarray(origin, dtype=np.float64)
         d = np.asarray(direction, dtype=np.float64)
         t = kernels.tissue_march(o[0], o[1], o[2], d[0], d[1], d[2], t_min, self.coefficients,
-                                 self.x0, self.y0, 1.0 / self.spacing_mm, self.max_height_mm)
+                                 self.x0, self.y0, 1.0 / self.spacing_mm, self.max_height_mm,
+                                 self.max_slope)
         return float(t) if t >= 0.0 else float("nan")
 
 
