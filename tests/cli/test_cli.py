@@ -24,6 +24,9 @@ def test_help(args):
     (["--preset", "tracking", "--frames", "0"], "frames must be positive"),
     (["--preset", "bogus", "--frames", "2"], "unknown preset"),
     (["--preset", "tracking", "--frames", "2", "--baseline", "-1"], "baseline must be positive"),
+    (["--preset", "tracking", "--frames", "1", "--camera-distance", "1", "2", "--width", "96",
+      "--height", "80"], "outside the view"),
+    (["--preset", "tracking", "--frames", "1", "--texture", "/no/such.png"], "not found"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, extra, message):
     res = runner.invoke(app, ["sim", "dataset", "--out", str(tmp_path / "o"), *extra])

@@ -8,16 +8,24 @@ from pathlib import Path
 import typer
 
 from radioguide.cli.common import handle_errors, progress_bar
-from radioguide.sim.scene import LaparoscopeConfig, RenderSettings, SceneConfig
+from radioguide.errors import DataError
+from radioguide.sim.scene import LaparoscopeConfig, PhantomConfig, RenderSettings, SceneConfig
 
 sim_app = typer.Typer(no_args_is_help=True, help="The synthetic stereo-laparoscope phantom.")
 
 
 def _scene_config(width: int, height: int, baseline: float, fov: float,
-                  jpeg: int | None = None, motion_blur: int = 1) -> SceneConfig:
+                  jpeg: int | None = None, motion_blur: int = 1, exposure: float | None = None,
+                  texture: Path | None = None, marker_texture: Path | None = None) -> SceneConfig:
+    for path in (texture, marker_texture):
+        if path is not None and not path.is_file():
+            raise DataError(f"{path}: texture image not found")
     lap = LaparoscopeConfig(width=width, height=height, baseline_mm=baseline, fov_x_deg=fov)
     return replace(SceneConfig(), laparoscope=lap,
-                   render=RenderSettings(jpeg_quality=jpeg, motion_blur_samples=motion_blur))
+                   phantom=PhantomConfig(texture_path=str(texture) if texture else None),
+                   marker_texture_path=str(marker_texture) if marker_texture else None,
+                   render=RenderSettings(jpeg_quality=jpeg, motion_blur_samples=motion_blur,
+                                         exposure=exposure))
 
 
 @sim_app.command()
@@ -32,14 +40,28 @@ def dataset(
     baseline: float = typer.Option(5.0, help="Stereo baseline, mm."),
     fov: float = typer.Option(70.0, help="Horizontal field of view, degrees."),
     structured_light: bool = typer.Option(False, help="Also render the structured-light stack."),
+    texture: Path | None = typer.Option(None, help="Tissue image to use as the texture."),
+    marker_texture: Path | None = typer.Option(
+        None, help="Marker image wrapped on the probe (tracking, session presets)."),
+    exposure: float | None = typer.Option(None, help="Fixed exposure gain (default: auto)."),
+    jpeg: int | None = typer.Option(None, min=1, max=100, help="JPEG-compress images (quality)."),
+    motion_blur: int = typer.Option(1, min=1, help="Sub-frames per frame (session preset)."),
+    camera_distance: tuple[float, float] = typer.Option(
+        (40.0, 220.0), help="Camera-to-probe distance range, mm (tracking preset)."),
+    probe_distance: tuple[float, float] = typer.Option(
+        (20.0, 40.0), help="Probe-tip-to-tissue distance range, mm (tracking preset)."),
     overwrite: bool = typer.Option(False, help="Replace what is in a non-empty output folder."),
 ) -> None:
     """Write a phantom dataset with exact ground truth (native layout; Jerry/Coffbee export)."""
     from radioguide.sim.dataset import DatasetRequest, write_dataset
+    from radioguide.sim.motion import PoseRanges
 
-    request = DatasetRequest(preset=preset, frames=frames, seed=seed,
-                             scene=_scene_config(width, height, baseline, fov),
-                             structured_light=structured_light)
+    cfg = _scene_config(width, height, baseline, fov, jpeg, motion_blur, exposure, texture,
+                        marker_texture)
+    ranges = PoseRanges(probe_distance_mm=probe_distance, camera_distance_mm=camera_distance)
+    request = DatasetRequest(preset=preset, frames=frames, seed=seed, scene=cfg,
+                             structured_light=structured_light,
+                             ranges=ranges if ranges != PoseRanges() else None)
     with progress_bar(f"sim {preset}", frames) as update:
         path = write_dataset(request, out, overwrite=overwrite, progress=update)
     typer.echo(f"wrote {frames} frames to {path}")

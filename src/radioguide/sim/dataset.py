@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import shutil
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,12 @@ import numpy as np
 import radioguide
 from radioguide.errors import ConfigError, DataError
 from radioguide.geometry.stereo import save_stereo_calibration
-from radioguide.sim.motion import random_poses, rotation_stage_poses, sweep_trajectory
+from radioguide.sim.motion import (
+    PoseRanges,
+    random_poses,
+    rotation_stage_poses,
+    sweep_trajectory,
+)
 from radioguide.sim.render import FramePose, RenderedFrame, Renderer
 from radioguide.sim.scene import Scene, SceneConfig
 from radioguide.utils.atomic import atomic_path
@@ -61,6 +66,7 @@ class DatasetRequest:
         seed: Master seed (scene and poses).
         scene: Scene configuration; the preset fixes the probe variant.
         structured_light: Also render the structured-light pattern stack per frame.
+        ranges: Working ranges of the random poses (``tracking``; None = defaults).
     """
 
     preset: str
@@ -68,6 +74,7 @@ class DatasetRequest:
     seed: int = 0
     scene: SceneConfig | None = None
     structured_light: bool = False
+    ranges: PoseRanges | None = None
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
@@ -90,6 +97,7 @@ class DatasetRequest:
         """JSON form, compared on resume."""
         return {"preset": self.preset, "frames": self.frames, "seed": self.seed,
                 "structured_light": self.structured_light,
+                "ranges": asdict(self.ranges) if self.ranges is not None else None,
                 "scene": self.scene_config().to_dict()}
 
 
@@ -128,7 +136,7 @@ def make_poses(scene: Scene, request: DatasetRequest) -> list[FramePose]:
     """The preset's camera/probe poses (deterministic in the seed)."""
     rng = np.random.default_rng(np.random.SeedSequence([request.seed, 1]))
     if request.preset == "tracking":
-        return random_poses(scene, request.frames, rng)
+        return random_poses(scene, request.frames, rng, request.ranges)
     if request.preset in ("jerry", "coffbee"):
         setups = -(-request.frames // 10)
         return rotation_stage_poses(scene, setups, rng)[: request.frames]

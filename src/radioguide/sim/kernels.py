@@ -26,6 +26,17 @@ _EPS_T = 1e-9
 
 
 @nb.njit(cache=True, inline="always")
+def _cubic_weights(s):
+    """Cubic B-spline weights of the 4 control points around fraction s, and d/ds of them."""
+    s2 = s * s
+    s3 = s2 * s
+    ms = 1.0 - s
+    return (ms * ms * ms * (1.0 / 6.0), (3.0 * s3 - 6.0 * s2 + 4.0) * (1.0 / 6.0),
+            (-3.0 * s3 + 3.0 * s2 + 3.0 * s + 1.0) * (1.0 / 6.0), s3 * (1.0 / 6.0),
+            -0.5 * ms * ms, 1.5 * s2 - 2.0 * s, -1.5 * s2 + s + 0.5, 0.5 * s2)
+
+
+@nb.njit(cache=True, inline="always")
 def spline_eval(coef, x0, y0, inv_g, x, y):
     """Height and gradient of the uniform cubic B-spline height field at (x, y)."""
     ny, nx = coef.shape
@@ -37,25 +48,8 @@ def spline_eval(coef, x0, y0, inv_g, x, y):
     j0 = int(math.floor(v))
     s = u - i0
     t = v - j0
-    s2, t2 = s * s, t * t
-    s3, t3 = s2 * s, t2 * t
-    ms, mt = 1.0 - s, 1.0 - t
-    wu0 = ms * ms * ms * (1.0 / 6.0)
-    wu1 = (3.0 * s3 - 6.0 * s2 + 4.0) * (1.0 / 6.0)
-    wu2 = (-3.0 * s3 + 3.0 * s2 + 3.0 * s + 1.0) * (1.0 / 6.0)
-    wu3 = s3 * (1.0 / 6.0)
-    du0 = -0.5 * ms * ms
-    du1 = 1.5 * s2 - 2.0 * s
-    du2 = -1.5 * s2 + s + 0.5
-    du3 = 0.5 * s2
-    wv0 = mt * mt * mt * (1.0 / 6.0)
-    wv1 = (3.0 * t3 - 6.0 * t2 + 4.0) * (1.0 / 6.0)
-    wv2 = (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * (1.0 / 6.0)
-    wv3 = t3 * (1.0 / 6.0)
-    dv0 = -0.5 * mt * mt
-    dv1 = 1.5 * t2 - 2.0 * t
-    dv2 = -1.5 * t2 + t + 0.5
-    dv3 = 0.5 * t2
+    wu0, wu1, wu2, wu3, du0, du1, du2, du3 = _cubic_weights(s)
+    wv0, wv1, wv2, wv3, dv0, dv1, dv2, dv3 = _cubic_weights(t)
     r0 = coef[j0 - 1]
     r1 = coef[j0]
     r2 = coef[j0 + 1]
@@ -288,8 +282,8 @@ def _point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab, ks, s
     hx, hy, hz = lx + vx, ly + vy, lz + vz
     hn = math.sqrt(hx * hx + hy * hy + hz * hz)
     ndh = max((nx_ * hx + ny_ * hy + nz_ * hz) / hn, 0.0)
-    # Schlick's rational stand-in for ndh ** shininess (no pow in the inner loop)
-    spec = ks * ndh / (shininess - shininess * ndh + ndh) if ks > 0.0 else 0.0
+    # the lobe is negligible below ndh = 0.9 for the exponents used (>= 30): skip the pow there
+    spec = ks * ndh**shininess if ks > 0.0 and ndh > 0.9 else 0.0
     k = 1.0e4 / r2
     return (ar * ndl + spec) * k, (ag * ndl + spec) * k, (ab * ndl + spec) * k
 

@@ -27,8 +27,8 @@ __all__ = ["FramePose", "FrameTruth", "GBuffer", "RenderedFrame", "RenderedView"
 _MATERIALS = np.array([
     # r, g, b, ks, shininess, texture mode (0 flat, 1 tissue, 2 marker)
     [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],  # nothing
-    [0.0, 0.0, 0.0, 0.6, 90.0, 1.0],  # tissue (albedo and wetness from the texture)
-    [0.045, 0.045, 0.05, 0.25, 30.0, 2.0],  # probe body
+    [0.0, 0.0, 0.0, 0.6, 70.0, 1.0],  # tissue (albedo and wetness from the texture)
+    [0.025, 0.025, 0.028, 0.25, 30.0, 2.0],  # probe body
     [0.035, 0.035, 0.035, 0.3, 40.0, 0.0],  # probe front face
     [0.015, 0.015, 0.015, 0.1, 10.0, 0.0],  # cable
     [0.12, 0.125, 0.13, 0.6, 60.0, 0.0],  # grasper (steel)
