@@ -172,3 +172,23 @@ def test_marker_texture_follows_the_mapping_convention():
         np.testing.assert_allclose(albedo[m, 1], v[m] / H, atol=2e-3)
         checked += int(m.sum())
     assert checked > 200
+
+
+def test_tissue_albedo_is_the_texture_at_the_surface_point(scene, renderer, poses):
+    """Texel (j, i) covers x in [i s, (i+1) s), y in [j s, (j+1) s): sample it independently."""
+    from radioguide.sim.texture import encode_texture_u8, srgb_to_linear
+
+    tex = srgb_to_linear(encode_texture_u8(scene.texture)[..., :3])
+    s = scene.config.phantom.mm_per_texel
+    cam = scene.rig.left
+    pose = poses[0]
+    gb = renderer.geometry(cam, pose.T_tissue_cam, pose.T_tissue_probe)
+    vs, us = np.nonzero(gb.part == PART_TISSUE)
+    pts = apply_transform(pose.T_tissue_cam, cam.backproject(
+        np.column_stack([us, vs]).astype(float), gb.depth[vs, us]))
+    cols, rows = pts[:, 0] / s - 0.5, pts[:, 1] / s - 0.5
+    inside = (cols > 0) & (rows > 0) & (cols < tex.shape[1] - 1) & (rows < tex.shape[0] - 1)
+    for c in range(3):
+        ref = map_coordinates(tex[..., c], [rows[inside], cols[inside]], order=1)
+        np.testing.assert_allclose(gb.albedo[vs[inside], us[inside], c], ref, atol=1e-4)
+    assert inside.sum() > 10000

@@ -239,8 +239,7 @@ def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, gmax, cyl
 
 
 @nb.njit(cache=True, inline="always")
-def _tex_bilinear(tex, fu, fv, mirror):
-    th, tw = tex.shape[0], tex.shape[1]
+def _tex_bilinear(th, tw, fu, fv, mirror):
     if mirror and not (0.0 <= fu < tw and 0.0 <= fv < th):
         pu = 2.0 * tw
         pv = 2.0 * th
@@ -294,16 +293,10 @@ def _bilerp(tex, iv, iu, iv1, iu1, au, av, c):
             + (1 - au) * av * tex[iv1, iu, c] + au * av * tex[iv1, iu1, c])
 
 
-@nb.njit(cache=True, inline="always")
-def _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, c, lut):
-    return ((1 - au) * (1 - av) * lut[tex[iv, iu, c]] + au * (1 - av) * lut[tex[iv, iu1, c]]
-            + (1 - au) * av * lut[tex[iv1, iu, c]] + au * av * lut[tex[iv1, iu1, c]])
-
-
 @nb.njit(parallel=True, cache=True)
 def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, coarse,
-                  tex, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far, materials,
-                  light, shade,
+                  tex, tex_h, tex_w, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far,
+                  materials, light, shade,
                   out_t, out_part, out_albedo, out_normal, out_spec, out_local, out_rad):
     """Ray-cast every pixel; fill the G-buffer and the radiance under a point light.
 
@@ -311,9 +304,10 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
     out_normal: unit normal in the tissue frame, out_spec: (ks, shininess), out_local: hit point
     in the part's frame (the probe frame for the probe; NaN for tissue), out_rad: Lambert +
     Blinn-Phong radiance from the point light at ``light`` (tissue frame) with inverse-square
-    fall-off, or the albedo when ``shade`` is False. ``tex`` is the tissue texture as uint8
-    (sRGB-coded RGB, wetness * 255), decoded through ``tex_lut`` (256 linear values) before
-    bilinear filtering. ``cyl_box`` holds, per cylinder, the
+    fall-off, or the albedo when ``shade`` is False. ``tex`` is the tissue texture
+    (``tex_h`` x ``tex_w`` texels, uint8 sRGB-coded RGB and wetness * 255) in 8 x 8 tiles, shape
+    (tiles_y, tiles_x, 8, 8, 4), so that bilinear neighbours share cache lines; it is decoded
+    through ``tex_lut`` (256 linear values) before filtering. ``cyl_box`` holds, per cylinder, the
     bounding rectangle ``(x_min, x_max, y_min, y_max)`` of its projection in ideal normalised
     image coordinates (a ray outside it cannot hit the cylinder).
     """
@@ -412,11 +406,23 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
                 n = math.sqrt(gx * gx + gy * gy + 1.0)
                 nx_, ny_, nz_ = -gx / n, -gy / n, 1.0 / n
                 iu, iv, iu1, iv1, au, av = _tex_bilinear(
-                    tex, (px - tex_x0) * tex_inv_s, (py - tex_y0) * tex_inv_s, True)
-                ar = _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, 0, tex_lut)
-                ag = _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, 1, tex_lut)
-                ab = _bilerp_lut(tex, iv, iu, iv1, iu1, au, av, 2, tex_lut)
-                ks = ks * _bilerp(tex, iv, iu, iv1, iu1, au, av, 3) * (1.0 / 255.0)
+                    tex_h, tex_w, (px - tex_x0) * tex_inv_s, (py - tex_y0) * tex_inv_s, True)
+                w00 = (1 - au) * (1 - av)
+                w01 = au * (1 - av)
+                w10 = (1 - au) * av
+                w11 = au * av
+                t00 = tex[iv >> 3, iu >> 3, iv & 7, iu & 7]
+                t01 = tex[iv >> 3, iu1 >> 3, iv & 7, iu1 & 7]
+                t10 = tex[iv1 >> 3, iu >> 3, iv1 & 7, iu & 7]
+                t11 = tex[iv1 >> 3, iu1 >> 3, iv1 & 7, iu1 & 7]
+                ar = (w00 * tex_lut[t00[0]] + w01 * tex_lut[t01[0]] + w10 * tex_lut[t10[0]]
+                      + w11 * tex_lut[t11[0]])
+                ag = (w00 * tex_lut[t00[1]] + w01 * tex_lut[t01[1]] + w10 * tex_lut[t10[1]]
+                      + w11 * tex_lut[t11[1]])
+                ab = (w00 * tex_lut[t00[2]] + w01 * tex_lut[t01[2]] + w10 * tex_lut[t10[2]]
+                      + w11 * tex_lut[t11[2]])
+                ks = ks * (w00 * t00[3] + w01 * t01[3] + w10 * t10[3] + w11 * t11[3]) * (
+                    1.0 / 255.0)
                 for c in range(3):
                     out_local[v, u, c] = math.nan
             else:

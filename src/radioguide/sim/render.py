@@ -20,7 +20,7 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import apply_transform, invert_transform, make_transform
 from radioguide.sim import kernels, shading_kernels
 from radioguide.sim.scene import Scene
-from radioguide.sim.texture import encode_texture_u8, srgb_to_linear
+from radioguide.sim.texture import encode_texture_u8, srgb_to_linear, tile_texture
 
 __all__ = ["FramePose", "FrameTruth", "GBuffer", "RenderedFrame", "RenderedView", "Renderer"]
 
@@ -196,7 +196,7 @@ class Renderer:
         if not self._settings.specular or not self._settings.shading:
             self._materials[:, 3] = 0.0
         self._caches: dict[tuple[int, int, bytes], _CameraCache] = {}
-        self._texture_u8 = encode_texture_u8(scene.texture)
+        self._texture_tiles = tile_texture(encode_texture_u8(scene.texture))
 
     def _cache(self, camera: PinholeCamera) -> _CameraCache:
         key = (camera.width, camera.height, camera.K.tobytes() + camera.dist.tobytes())
@@ -232,7 +232,8 @@ class Renderer:
             cache.rays, np.ascontiguousarray(T_tissue_cam[:3, :3]),
             np.ascontiguousarray(T_tissue_cam[:3, 3]), *self._tissue_args,
             cyl, _cylinder_boxes(cyl, invert_transform(T_tissue_cam)), self._settings.coarse_step,
-            self._texture_u8, _SRGB_DECODE, 0.0, 0.0, 1.0 / self.scene.config.phantom.mm_per_texel,
+            self._texture_tiles, *self.scene.texture.shape[:2], _SRGB_DECODE, 0.0, 0.0,
+            1.0 / self.scene.config.phantom.mm_per_texel,
             self._marker, self._z_near, self._z_far, self._materials, light,
             self._settings.shading, gb.depth, gb.part, gb.albedo, gb.normal, gb.spec, gb.local,
             gb.radiance)
@@ -350,7 +351,7 @@ class Renderer:
             if gain is None:
                 gain = self.auto_gain(radiance, gb.part)
             rgb = self.finish(radiance, cam, gain, _mix(seed, k, 0))
-            depth = np.where(gb.part > 0, gb.depth, 0.0).astype(np.float32)
+            depth = gb.depth.astype(np.float32)  # the ray caster writes 0 where nothing
             view = RenderedView(rgb=rgb, depth=depth, part=gb.part.copy())
             if laser:
                 lr = self.laser_radiance(cam, T_tc, gb, pose.T_tissue_probe,

@@ -23,6 +23,7 @@ __all__ = [
     "load_texture_image",
     "procedural_tissue_texture",
     "srgb_to_linear",
+    "tile_texture",
 ]
 
 _BASE_RED = np.array([0.55, 0.13, 0.10], dtype=np.float32)
@@ -56,6 +57,19 @@ def encode_texture_u8(texture: NDArray[np.float32]) -> NDArray[np.uint8]:
     out[..., :3] = linear_to_srgb_u8(texture[..., :3])
     out[..., 3] = np.floor(np.clip(texture[..., 3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
     return out
+
+
+def tile_texture(texture_u8: NDArray[np.uint8], tile: int = 8) -> NDArray[np.uint8]:
+    """Rearrange an (H, W, C) texture into (ceil(H/tile), ceil(W/tile), tile, tile, C) tiles.
+
+    Texel (j, i) lands at ``[j // tile, i // tile, j % tile, i % tile]``; the edge is padded by
+    repetition. The renderer reads tiles because neighbouring texels then share cache lines.
+    """
+    h, w, c = texture_u8.shape
+    ph, pw = -(-h // tile) * tile, -(-w // tile) * tile
+    padded = np.pad(texture_u8, ((0, ph - h), (0, pw - w), (0, 0)), mode="edge")
+    tiles = padded.reshape(ph // tile, tile, pw // tile, tile, c).transpose(0, 2, 1, 3, 4)
+    return np.ascontiguousarray(tiles)
 
 
 def _noise(rng: np.random.Generator, shape: tuple[int, int], scale_px: float) -> NDArray:
