@@ -229,6 +229,12 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
     cy = rng.uniform(y_min + 85, y_max - 85)
     centre = np.array([cx, cy, float(surf.height(cx, cy))])
     eye0 = centre + np.array([rng.uniform(-30, 30), -70.0, 130.0])
+    # Lean the probe's back (cable, grasper) across the line of sight, so the camera sees the
+    # probe from the side: "up" made perpendicular to the viewing direction, plus a sideways lean.
+    view = (centre - eye0) / np.linalg.norm(centre - eye0)
+    up_perp = np.array([0.0, 0.0, 1.0]) - view[2] * view
+    up_perp /= np.linalg.norm(up_perp)
+    side = np.cross(view, up_perp)
     duration = count / fps
     w1, w2 = 2 * np.pi / max(duration, 1e-3) * np.array([1.0, 1.5])
     ph = rng.uniform(0, 2 * np.pi)
@@ -239,7 +245,7 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
         y = cy + 25.0 * np.sin(w2 * t + ph)
         n = np.mean([surf.normal(x + dx, y + dy) for dx, dy in
                      ((-8, 0), (8, 0), (0, -8), (0, 8), (0, 0))], axis=0)
-        n = 0.5 * n / np.linalg.norm(n) + 0.5 * np.array([0.0, -0.35, 0.94])
+        n = 0.25 * n / np.linalg.norm(n) + 0.6 * up_perp + 0.5 * side
         axis = -n / np.linalg.norm(n)
         target = np.array([x, y, float(surf.height(x, y))])
         tip = target - probe_distance_mm * axis
