@@ -5,12 +5,14 @@ from __future__ import annotations
 import typer
 
 import radioguide
+from radioguide.cli.marker import marker_app
 from radioguide.cli.sim import sim_app
 
 app = typer.Typer(name="radioguide", no_args_is_help=True, add_completion=False,
                   help="Radio-guided minimally invasive surgery: probe tracking, sensing area, "
                        "depth, AR, and a stereo-laparoscope phantom.")
 app.add_typer(sim_app, name="sim")
+app.add_typer(marker_app, name="marker")
 
 
 def _version(value: bool) -> None:

@@ -16,14 +16,14 @@ sim_app = typer.Typer(no_args_is_help=True, help="The synthetic stereo-laparosco
 
 def _scene_config(width: int, height: int, baseline: float, fov: float,
                   jpeg: int | None = None, motion_blur: int = 1, exposure: float | None = None,
-                  texture: Path | None = None, marker_texture: Path | None = None) -> SceneConfig:
-    for path in (texture, marker_texture):
+                  texture: Path | None = None, marker: Path | None = None) -> SceneConfig:
+    for path in (texture, marker):
         if path is not None and not path.is_file():
-            raise DataError(f"{path}: texture image not found")
+            raise DataError(f"{path}: file not found")
     lap = LaparoscopeConfig(width=width, height=height, baseline_mm=baseline, fov_x_deg=fov)
     return replace(SceneConfig(), laparoscope=lap,
                    phantom=PhantomConfig(texture_path=str(texture) if texture else None),
-                   marker_texture_path=str(marker_texture) if marker_texture else None,
+                   marker_path=str(marker) if marker else None,
                    render=RenderSettings(jpeg_quality=jpeg, motion_blur_samples=motion_blur,
                                          exposure=exposure))
 
@@ -41,8 +41,8 @@ def dataset(
     fov: float = typer.Option(70.0, help="Horizontal field of view, degrees."),
     structured_light: bool = typer.Option(False, help="Also render the structured-light stack."),
     texture: Path | None = typer.Option(None, help="Tissue image to use as the texture."),
-    marker_texture: Path | None = typer.Option(
-        None, help="Marker image wrapped on the probe (tracking, session presets)."),
+    marker: Path | None = typer.Option(
+        None, help="marker.json of the marker on the probe (tracking, session presets)."),
     exposure: float | None = typer.Option(None, help="Fixed exposure gain (default: auto)."),
     jpeg: int | None = typer.Option(None, min=1, max=100, help="JPEG-compress images (quality)."),
     motion_blur: int = typer.Option(1, min=1, help="Sub-frames per frame (session preset)."),
@@ -57,7 +57,7 @@ def dataset(
     from radioguide.sim.motion import PoseRanges
 
     cfg = _scene_config(width, height, baseline, fov, jpeg, motion_blur, exposure, texture,
-                        marker_texture)
+                        marker)
     ranges = PoseRanges(probe_distance_mm=probe_distance, camera_distance_mm=camera_distance)
     request = DatasetRequest(preset=preset, frames=frames, seed=seed, scene=cfg,
                              structured_light=structured_light,

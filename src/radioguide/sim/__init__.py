@@ -8,7 +8,7 @@ Quick start::
 """
 
 from radioguide.sim.motion import PoseRanges, random_poses, rotation_stage_poses, sweep_trajectory
-from radioguide.sim.probe import MarkerTexture, ProbeModel, placeholder_marker_texture
+from radioguide.sim.probe import MarkerTexture, ProbeModel
 from radioguide.sim.render import FramePose, FrameTruth, RenderedFrame, RenderedView, Renderer
 from radioguide.sim.scene import (
     LaparoscopeConfig,
@@ -41,7 +41,6 @@ __all__ = [
     "SceneConfig",
     "TissueSurface",
     "make_phantom_surface",
-    "placeholder_marker_texture",
     "random_poses",
     "rotation_stage_poses",
     "sweep_trajectory",

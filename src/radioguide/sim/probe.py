@@ -11,14 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError
 from radioguide.sim import kernels
 
-__all__ = ["MarkerTexture", "ProbeModel", "placeholder_marker_texture"]
+__all__ = ["MarkerTexture", "ProbeModel"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,46 +42,6 @@ class MarkerTexture:
         if not 0.0 <= self.z_near_mm < self.z_far_mm:
             raise ConfigError("marker needs 0 <= z_near_mm < z_far_mm")
         object.__setattr__(self, "albedo", a)
-
-
-def placeholder_marker_texture(radius_mm: float = 6.0, z_near_mm: float = 4.0,
-                               z_far_mm: float = 30.0, px_per_mm: float = 20.0) -> MarkerTexture:
-    """A simple dots-and-checkers test texture with a green stripe at the tip end.
-
-    It follows the texture mapping exactly and is what the phantom renders until a real marker
-    (``radioguide.marker``) is supplied; it is not the thesis's dual-pattern design.
-
-    Args:
-        radius_mm: Probe radius, mm (sets the texture width, the circumference).
-        z_near_mm: Tip-side edge of the marker, mm from the front face.
-        z_far_mm: Far edge, mm from the front face.
-        px_per_mm: Texture resolution.
-
-    Returns:
-        The marker texture.
-    """
-    w = round(2 * np.pi * radius_mm * px_per_mm)
-    h = round((z_far_mm - z_near_mm) * px_per_mm)
-    img = np.full((h, w, 3), 0.85, np.float32)
-    stripe = round(2.5 * px_per_mm)
-    img[:stripe] = (0.05, 0.55, 0.08)
-    n_lines = 8
-    pitch = 3.0 * px_per_mm
-    for k in range(n_lines):
-        cu = (k + 0.5) * w / n_lines
-        rows = np.arange(stripe + pitch, h - pitch / 2, pitch)
-        for cv in rows:
-            if k % 2 == 0:
-                cv2.circle(img, (round(cu * 16), round(cv * 16)), round(0.9 * px_per_mm * 16),
-                           (0.03, 0.03, 0.03), -1, cv2.LINE_AA, shift=4)
-            else:
-                s = 0.9 * px_per_mm
-                for dj, di in ((0, 0), (1, 1)):
-                    x0 = cu - s + di * s
-                    y0 = cv - s + dj * s
-                    cv2.rectangle(img, (round(x0), round(y0)),
-                                  (round(x0 + s) - 1, round(y0 + s) - 1), (0.03, 0.03, 0.03), -1)
-    return MarkerTexture(albedo=img, z_near_mm=z_near_mm, z_far_mm=z_far_mm)
 
 
 def _frame_with_z(direction: NDArray[np.float64]) -> NDArray[np.float64]:

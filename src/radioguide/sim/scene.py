@@ -10,17 +10,20 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from radioguide.errors import ConfigError
+from radioguide.errors import ConfigError, DataError
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import make_transform, rotation_y
 from radioguide.geometry.stereo import StereoRig
-from radioguide.sim.probe import MarkerTexture, ProbeModel, placeholder_marker_texture
+from radioguide.marker.design import MarkerDesign
+from radioguide.marker.files import load_marker
+from radioguide.sim.probe import MarkerTexture, ProbeModel
 from radioguide.sim.sources import GammaSource, sample_sources
 from radioguide.sim.surface import TissueSurface, make_phantom_surface
-from radioguide.sim.texture import load_texture_image, procedural_tissue_texture
+from radioguide.sim.texture import load_texture_image, procedural_tissue_texture, srgb_to_linear
 
 __all__ = [
     "LaparoscopeConfig",
@@ -187,9 +190,12 @@ class SceneConfig:
         laser: The laser module.
         projector: The structured-light projector.
         probe_variant: "plain" (dark probe, Jerry/Coffbee) or "marker".
-        marker_texture_path: Marker image for the "marker" variant (None = placeholder).
-        marker_z_near_mm: Marker tip-side edge, mm from the front face.
-        marker_z_far_mm: Marker far edge, mm from the front face.
+        marker_path: A ``marker.json`` (``radioguide marker print``) for the "marker" variant;
+            None uses the default dual-pattern design (``MarkerDesign.for_working_range()``).
+        marker_texture_path: Instead of a marker.json, any image following the texture mapping,
+            wrapped between ``marker_z_near_mm`` and ``marker_z_far_mm``.
+        marker_z_near_mm: Tip-side edge of ``marker_texture_path``, mm from the front face.
+        marker_z_far_mm: Far edge of ``marker_texture_path``, mm from the front face.
         grasper: Whether a grasper holds the probe.
     """
 
@@ -200,6 +206,7 @@ class SceneConfig:
     laser: LaserConfig = field(default_factory=LaserConfig)
     projector: ProjectorConfig = field(default_factory=ProjectorConfig)
     probe_variant: str = "plain"
+    marker_path: str | None = None
     marker_texture_path: str | None = None
     marker_z_near_mm: float = 4.0
     marker_z_far_mm: float = 30.0
@@ -245,18 +252,27 @@ class Scene:
 
     @staticmethod
     def _load_marker(cfg: SceneConfig) -> MarkerTexture:
-        if cfg.marker_texture_path is None:
-            return placeholder_marker_texture(6.0, cfg.marker_z_near_mm, cfg.marker_z_far_mm)
-        import cv2
-
-        from radioguide.errors import DataError
-        from radioguide.sim.texture import srgb_to_linear
-
-        img = cv2.imread(str(Path(cfg.marker_texture_path)), cv2.IMREAD_COLOR)
-        if img is None:
-            raise DataError(f"{cfg.marker_texture_path}: cannot read the marker texture")
-        return MarkerTexture(albedo=srgb_to_linear(img[..., ::-1]),
-                             z_near_mm=cfg.marker_z_near_mm, z_far_mm=cfg.marker_z_far_mm)
+        if cfg.marker_texture_path is not None and cfg.marker_path is None:
+            img = cv2.imread(str(Path(cfg.marker_texture_path)), cv2.IMREAD_COLOR)
+            if img is None:
+                raise DataError(f"{cfg.marker_texture_path}: cannot read the marker texture")
+            return MarkerTexture(albedo=srgb_to_linear(img[..., ::-1]),
+                                 z_near_mm=cfg.marker_z_near_mm, z_far_mm=cfg.marker_z_far_mm)
+        if cfg.marker_path is None:
+            design = MarkerDesign.for_working_range()
+            rgb = design.texture(40.0)
+        else:
+            marker = load_marker(cfg.marker_path)
+            design = marker.design
+            img = cv2.imread(str(marker.texture_path), cv2.IMREAD_COLOR)
+            if img is None:
+                raise DataError(f"{marker.texture_path}: cannot read the marker texture")
+            rgb = img[..., ::-1]
+        if abs(design.radius_mm - ProbeModel().radius_mm) > 1e-6:
+            raise ConfigError(f"the marker is for a {design.radius_mm} mm radius probe; the "
+                              f"phantom's probe has {ProbeModel().radius_mm} mm")
+        return MarkerTexture(albedo=srgb_to_linear(np.ascontiguousarray(rgb)),
+                             z_near_mm=design.z_near_mm, z_far_mm=design.z_far_mm)
 
     @property
     def T_left_right(self) -> NDArray[np.float64]:

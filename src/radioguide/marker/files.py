@@ -1,0 +1,170 @@
+"""Marker files: ``marker.json``, the printable texture (PNG at a DPI) and an SVG at scale.
+
+``marker.json`` holds ``radius_mm``, ``z_near_mm``, ``z_far_mm``, the texture file and its size
+in texels, the design parameters and every feature (``id``, ``kind`` dot|vertex, ``line``,
+``row``, ``xyz`` in frame P, mm). The texture follows the mapping of ``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.errors import DataError
+from radioguide.marker.design import Feature, MarkerDesign
+from radioguide.utils.atomic import atomic_path, write_text_atomic
+from radioguide.utils.jsonio import write_json_atomic
+
+__all__ = ["MarkerFile", "load_marker", "write_marker"]
+
+MM_PER_INCH = 25.4
+
+
+@dataclass(frozen=True)
+class MarkerFile:
+    """A marker as read from ``marker.json``.
+
+    Attributes:
+        design: The design parameters.
+        features: The features (frame P, mm).
+        texture_path: The texture image next to the JSON file.
+        texture_size: ``(width, height)`` of the texture in texels.
+    """
+
+    design: MarkerDesign
+    features: list[Feature]
+    texture_path: Path
+    texture_size: tuple[int, int]
+
+    def points(self, kind: str | None = None) -> NDArray[np.float64]:
+        """(N, 3) feature positions, optionally of one kind."""
+        return np.array([f.xyz for f in self.features if kind in (None, f.kind)])
+
+
+def _write_png(path: Path, rgb: NDArray[np.uint8], dpi: float) -> None:
+    with atomic_path(path) as tmp:
+        ok, buf = cv2.imencode(".png", rgb[..., ::-1])
+        if not ok:
+            raise DataError(f"{path}: cannot encode PNG")
+        tmp.write_bytes(_png_with_dpi(buf.tobytes(), dpi))
+
+
+def _png_with_dpi(png: bytes, dpi: float) -> bytes:
+    """Insert a pHYs chunk so that printers know the physical size."""
+    import struct
+    import zlib
+
+    ppm = round(dpi / MM_PER_INCH * 1000.0)  # pixels per metre
+    data = struct.pack(">IIB", ppm, ppm, 1)
+    chunk = struct.pack(">I", len(data)) + b"pHYs" + data
+    chunk += struct.pack(">I", zlib.crc32(b"pHYs" + data) & 0xFFFFFFFF)
+    ihdr_end = 8 + 8 + 13 + 4  # signature, IHDR length+type, IHDR data, CRC
+    return png[:ihdr_end] + chunk + png[ihdr_end:]
+
+
+def _svg(design: MarkerDesign) -> str:
+    """The marker at physical scale (mm user units), with a 10 mm scale bar and cut marks."""
+    w = 2 * np.pi * design.radius_mm
+    h = design.length_mm
+    m = 10.0  # margin for the marks and the scale bar
+    su = 1.0  # mm per mm around (SVG works in mm directly)
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w + 2 * m:.3f}mm" '
+           f'height="{h + 2 * m + 8:.3f}mm" viewBox="{-m:.3f} {-m:.3f} {w + 2 * m:.3f} '
+           f'{h + 2 * m + 8:.3f}">',
+           f'<rect x="0" y="0" width="{w:.4f}" height="{h:.4f}" fill="rgb(235,235,235)"/>',
+           f'<rect x="0" y="0" width="{w:.4f}" height="{design.stripe_mm:.4f}" '
+           'fill="rgb(30,160,60)"/>']
+    s = design.square_mm
+    for line in range(design.n_lines):
+        cu = w * (line + 0.5) / design.n_lines
+        if design.line_kind(line) == "dot":
+            for row in range(design.rows):
+                cv_ = design.row_depth(row) - design.z_near_mm
+                out.append(f'<circle cx="{cu:.4f}" cy="{cv_:.4f}" '
+                           f'r="{design.dot_diameter_mm / 2 * su:.4f}" fill="rgb(20,20,20)"/>')
+        else:
+            for k in range(design.rows + 1):
+                v0 = design.stripe_mm + design.gap_mm + k * s
+                for side in (0, 1):
+                    if (side + k) % 2 == 0:
+                        out.append(f'<rect x="{cu + (side - 1) * s:.4f}" y="{v0:.4f}" '
+                                   f'width="{s:.4f}" height="{s:.4f}" fill="rgb(20,20,20)"/>')
+    for x, y in ((0, 0), (w, 0), (0, h), (w, h)):  # cut marks just outside each corner
+        dx = -1 if x == 0 else 1
+        dy = -1 if y == 0 else 1
+        out.append(f'<path d="M {x + dx * 2:.3f} {y:.3f} h {dx * 6:.3f} M {x:.3f} '
+                   f'{y + dy * 2:.3f} v {dy * 6:.3f}" stroke="black" stroke-width="0.2"/>')
+    yb = h + m
+    out.append(f'<path d="M 0 {yb:.3f} h 10" stroke="black" stroke-width="0.5"/>')
+    out.append(f'<text x="11" y="{yb + 1.2:.3f}" font-size="3" font-family="sans-serif">'
+               f'10 mm; wrap around a {2 * design.radius_mm:g} mm probe, green end at the tip'
+               '</text>')
+    out.append("</svg>")
+    return "\n".join(out) + "\n"
+
+
+def write_marker(design: MarkerDesign, out: str | os.PathLike[str], dpi: float = 1200.0,
+                 texture_px_per_mm: float = 40.0) -> Path:
+    """Write a marker's files into ``out``.
+
+    The files: ``marker.json``, ``marker_texture.png`` (for rendering), ``marker_print.png``
+    (at ``dpi``, with its physical size in the PNG header) and ``marker_print.svg`` (at scale,
+    with cut marks and a 10 mm scale bar).
+
+    Args:
+        design: The marker design.
+        out: Output folder.
+        dpi: Resolution of the printable PNG.
+        texture_px_per_mm: Resolution of the texture referenced by ``marker.json``.
+
+    Returns:
+        The path of ``marker.json``.
+    """
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    texture = design.texture(texture_px_per_mm)
+    _write_png(folder / "marker_texture.png", texture, texture_px_per_mm * MM_PER_INCH)
+    _write_png(folder / "marker_print.png", design.texture(dpi / MM_PER_INCH), dpi)
+    write_text_atomic(folder / "marker_print.svg", _svg(design))
+    meta = {
+        "radius_mm": design.radius_mm, "z_near_mm": design.z_near_mm,
+        "z_far_mm": design.z_far_mm, "texture": "marker_texture.png",
+        "texture_size_px": [texture.shape[1], texture.shape[0]],
+        "design": design.to_dict(),
+        "features": [{"id": f.id, "kind": f.kind, "line": f.line, "row": f.row,
+                      "xyz": list(f.xyz)} for f in design.features()],
+    }
+    write_json_atomic(folder / "marker.json", meta)
+    return folder / "marker.json"
+
+
+def load_marker(path: str | os.PathLike[str]) -> MarkerFile:
+    """Read ``marker.json``.
+
+    Raises:
+        DataError: If the file is missing, not JSON, lacks keys, or its texture is missing.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"{p}: marker file not found")
+    try:
+        meta = json.loads(p.read_text())
+        design = MarkerDesign(**meta["design"])
+        features = [Feature(int(f["id"]), str(f["kind"]), int(f["line"]), int(f["row"]),
+                            tuple(float(c) for c in f["xyz"]))  # type: ignore[arg-type]
+                    for f in meta["features"]]
+        texture = p.parent / meta["texture"]
+        size = (int(meta["texture_size_px"][0]), int(meta["texture_size_px"][1]))
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise DataError(f"{p}: malformed marker.json ({exc.__class__.__name__}: {exc})") from exc
+    if any(f.kind not in ("dot", "vertex") or len(f.xyz) != 3 for f in features):
+        raise DataError(f"{p}: malformed marker.json (feature kind or xyz)")
+    if not texture.is_file():
+        raise DataError(f"{p}: texture {texture.name} not found next to marker.json")
+    return MarkerFile(design=design, features=features, texture_path=texture, texture_size=size)

@@ -1,0 +1,85 @@
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from radioguide.errors import ConfigError, DataError
+from radioguide.marker import MarkerDesign, load_marker, write_marker
+
+
+def _texture_coords(design, xyz, size):
+    w, h = size
+    theta = np.mod(np.arctan2(xyz[:, 1], xyz[:, 0]), 2 * np.pi)
+    u = w * theta / (2 * np.pi)
+    v = h * (-xyz[:, 2] - design.z_near_mm) / (design.z_far_mm - design.z_near_mm)
+    return np.column_stack([u, v]) - 0.5  # continuous texture coords -> pixel-centre coords
+
+
+def test_adjacent_lines_are_coplanar():
+    d = MarkerDesign.for_working_range()
+    for line in range(d.n_lines):
+        pts = np.array([f.xyz for f in d.features() if f.line in (line, (line + 1) % d.n_lines)])
+        centred = pts - pts.mean(0)
+        assert np.linalg.svd(centred, compute_uv=False)[-1] < 1e-9
+        assert np.allclose(np.hypot(pts[:, 0], pts[:, 1]), d.radius_mm)
+
+
+def test_dot_centres_in_the_texture_follow_the_mapping():
+    d = MarkerDesign.for_working_range()
+    img = d.texture(40.0)
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats((gray < 128).astype(np.uint8))
+    dots = d.points("dot")
+    expected = _texture_coords(d, dots, (img.shape[1], img.shape[0]))
+    small = [centroids[k] for k in range(1, n)
+             if stats[k, cv2.CC_STAT_AREA] < math.pi * (d.dot_diameter_mm * 25) ** 2]
+    small = np.array(small)
+    dist = np.linalg.norm(expected[:, None] - small[None], axis=2).min(1)
+    assert dist.max() < 0.15  # texels
+
+
+def test_vertices_in_the_texture_follow_the_mapping():
+    d = MarkerDesign.for_working_range()
+    img = d.texture(40.0)
+    gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    expected = _texture_coords(d, d.points("vertex"), (img.shape[1], img.shape[0]))
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+    refined = cv2.cornerSubPix(gray, expected.astype(np.float32).reshape(-1, 1, 2) + 1.3,
+                               (9, 9), (-1, -1), crit).reshape(-1, 2)
+    assert np.abs(refined - expected).max() < 0.2
+
+
+def test_marker_files_round_trip(tmp_path):
+    d = MarkerDesign.for_working_range(far_mm=180.0)
+    path = write_marker(d, tmp_path, dpi=600)
+    m = load_marker(path)
+    assert m.design == d and len(m.features) == d.n_lines * d.rows
+    np.testing.assert_allclose(m.points(), d.points())
+    meta = json.loads(path.read_text())
+    assert meta["radius_mm"] == 6.0 and meta["z_far_mm"] == pytest.approx(d.z_far_mm)
+    png = (tmp_path / "marker_print.png").read_bytes()
+    assert b"pHYs" in png[:100]
+    svg = (tmp_path / "marker_print.svg").read_text()
+    assert f'width="{2 * math.pi * 6 + 20:.3f}mm"' in svg and "10 mm" in svg
+    img = cv2.imread(str(tmp_path / "marker_print.png"))
+    assert img.shape[1] == round(2 * math.pi * 6 / 25.4 * 600)
+
+
+def test_malformed_marker_json(tmp_path):
+    (tmp_path / "marker.json").write_text("{not json")
+    with pytest.raises(DataError, match="malformed"):
+        load_marker(tmp_path / "marker.json")
+    (tmp_path / "marker.json").write_text(json.dumps({"design": {}, "features": []}))
+    with pytest.raises(DataError, match="malformed"):
+        load_marker(tmp_path / "marker.json")
+    with pytest.raises(DataError, match="not found"):
+        load_marker(tmp_path / "nothing.json")
+
+
+def test_bad_designs():
+    with pytest.raises(ConfigError):
+        MarkerDesign(n_lines=5)
+    with pytest.raises(ConfigError):
+        MarkerDesign(square_mm=3.0)
