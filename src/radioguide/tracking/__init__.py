@@ -1,0 +1,15 @@
+"""Marker-based probe tracking and 6-DoF pose (thesis ch. 3)."""
+
+from radioguide.tracking.chess import chess_corners, chess_response
+from radioguide.tracking.detect import Detections, DetectorParams, detect_features
+from radioguide.tracking.tracker import ProbeTracker, TrackResult
+
+__all__ = [
+    "Detections",
+    "DetectorParams",
+    "ProbeTracker",
+    "TrackResult",
+    "chess_corners",
+    "chess_response",
+    "detect_features",
+]

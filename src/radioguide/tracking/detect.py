@@ -1,0 +1,156 @@
+"""Feature detection for the dual-pattern marker: dots, chessboard vertices, the green stripe.
+
+Dots come from ``cv2.SimpleBlobDetector`` (dark, round, convex), vertices from the ChESS
+detector (:mod:`radioguide.tracking.chess`). Both are searched only near the marker's white
+background (bright, unsaturated pixels), and a dot that sits on a vertex's checker squares is
+dropped: the black squares meeting at a vertex look like blobs (thesis ch. 3). The green stripe
+is segmented in HSV, which separates colour from intensity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.tracking.chess import chess_corners
+
+__all__ = ["Detections", "DetectorParams", "detect_features"]
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    """Detector settings (pixel units).
+
+    Attributes:
+        chess_radius: ChESS ring radius.
+        min_dot_area: Smallest dot area.
+        max_dot_area: Largest dot area.
+        white_min_value: Marker background: minimum HSV value (0-255).
+        white_max_saturation: Marker background: maximum HSV saturation (0-255).
+        green_hue: Hue range of the stripe (OpenCV hue, 0-180).
+        green_min_saturation: Minimum saturation of the stripe.
+        green_min_chroma: Minimum excess of green over red and blue (0-255).
+        min_marker_area: Smallest white region (px) taken as part of the marker.
+    """
+
+    chess_radius: float = 4.0
+    min_dot_area: float = 5.0
+    max_dot_area: float = 4000.0
+    white_min_value: int = 110
+    white_max_saturation: int = 70
+    green_hue: tuple[int, int] = (40, 90)
+    green_min_saturation: int = 80
+    green_min_chroma: int = 30
+    min_marker_area: float = 40.0
+
+
+@dataclass
+class Detections:
+    """Features found in one image (full-image pixel coordinates).
+
+    Attributes:
+        dots: (N, 2) dot centres.
+        dot_sizes: (N,) dot diameters, px.
+        vertices: (M, 2) vertex positions.
+        green: (K, 2) pixels of the green stripe.
+        marker_mask: (H, W) bool, the neighbourhood of the marker's white background.
+    """
+
+    dots: NDArray[np.float64]
+    dot_sizes: NDArray[np.float64]
+    vertices: NDArray[np.float64]
+    green: NDArray[np.float64]
+    marker_mask: NDArray[np.bool_]
+
+
+def _blob_detector(p: DetectorParams) -> cv2.SimpleBlobDetector:
+    bp = cv2.SimpleBlobDetector_Params()
+    bp.filterByColor = True
+    bp.blobColor = 0
+    bp.minThreshold, bp.maxThreshold, bp.thresholdStep = 30, 220, 15
+    bp.minRepeatability = 2
+    bp.minDistBetweenBlobs = 2.0
+    bp.filterByArea = True
+    bp.minArea, bp.maxArea = p.min_dot_area, p.max_dot_area
+    bp.filterByCircularity = True
+    bp.minCircularity = 0.5
+    bp.filterByInertia = True
+    bp.minInertiaRatio = 0.25
+    bp.filterByConvexity = True
+    bp.minConvexity = 0.85
+    return cv2.SimpleBlobDetector_create(bp)
+
+
+def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | None = None,
+                    params: DetectorParams | None = None) -> Detections:
+    """Detect dots, vertices and the green stripe.
+
+    Args:
+        rgb: (H, W, 3) uint8 RGB image.
+        roi: Optional ``(x0, y0, x1, y1)`` search window (the tracker's fast path).
+        params: Detector settings.
+
+    Returns:
+        The detections, in full-image coordinates.
+    """
+    p = params or DetectorParams()
+    h, w = rgb.shape[:2]
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
+    x0, y0 = max(0, int(x0)), max(0, int(y0))
+    x1, y1 = min(w, int(x1)), min(h, int(y1))
+    full_mask = np.zeros((h, w), bool)
+    empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)),
+                       full_mask)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return empty
+    crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
+    hsv = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)
+    white = (hsv[..., 2] >= p.white_min_value) & (hsv[..., 1] <= p.white_max_saturation)
+    white_u8 = cv2.morphologyEx(white.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    # the marker: white regions with their holes (the dots, the squares) filled in
+    contours, _ = cv2.findContours(white_u8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours = [c for c in contours if cv2.contourArea(c) >= p.min_marker_area]
+    if not contours:
+        return empty
+    filled = np.zeros_like(white_u8)
+    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    near = cv2.dilate(filled, np.ones((7, 7), np.uint8)) > 0
+    full_mask[y0:y1, x0:x1] = near
+    # the green stripe borders the white region: look for it in a generous box around it
+    bx, by, bw, bh = cv2.boundingRect(np.vstack(contours))
+    gpad = int(0.4 * max(bw, bh)) + 8
+    gx0, gy0 = max(0, bx - gpad), max(0, by - gpad)
+    ghsv = hsv[gy0:by + bh + gpad, gx0:bx + bw + gpad]
+    grgb = crop[gy0:by + bh + gpad, gx0:bx + bw + gpad].astype(np.int16)
+    green = ((ghsv[..., 0] >= p.green_hue[0]) & (ghsv[..., 0] <= p.green_hue[1])
+             & (ghsv[..., 1] >= p.green_min_saturation) & (ghsv[..., 2] >= 60)
+             # dark noisy pixels have random hue and high saturation: demand real chroma
+             & (grgb[..., 1] - np.maximum(grgb[..., 0], grgb[..., 2]) >= p.green_min_chroma))
+    gy, gx = np.nonzero(green)
+    green_pts = np.column_stack([gx + gx0 + x0, gy + gy0 + y0]).astype(np.float64)
+    # search only the marker's bounding box from here on
+    pad = 8
+    cx0, cy0 = max(0, bx - pad), max(0, by - pad)
+    cx1, cy1 = min(crop.shape[1], bx + bw + pad), min(crop.shape[0], by + bh + pad)
+    x0, y0 = x0 + cx0, y0 + cy0
+    crop, near = crop[cy0:cy1, cx0:cx1], near[cy0:cy1, cx0:cx1]
+    gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
+    # vertices
+    vpts, _ = chess_corners(gray, radius=p.chess_radius)
+    if len(vpts):
+        iv = np.clip(np.round(vpts).astype(int), 0, [gray.shape[1] - 1, gray.shape[0] - 1])
+        vpts = vpts[near[iv[:, 1], iv[:, 0]]]
+    # dots
+    keypoints = _blob_detector(p).detect(gray, mask=near.astype(np.uint8) * 255)
+    dots = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
+    sizes = np.array([k.size for k in keypoints], dtype=np.float64)
+    if len(dots) and len(vpts):
+        d = np.linalg.norm(dots[:, None] - vpts[None], axis=2).min(1)
+        keep = d > 1.6 * sizes  # a checker square's centre is ~0.7 square from its vertex
+        dots, sizes = dots[keep], sizes[keep]
+    off = np.array([x0, y0], dtype=np.float64)
+    return Detections(dots=dots + off, dot_sizes=sizes, vertices=vpts + off,
+                      green=green_pts, marker_mask=full_mask)

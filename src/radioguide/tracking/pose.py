@@ -1,0 +1,210 @@
+"""Identify marker features and estimate the probe pose (IPPE on two-line units, then all points).
+
+A unit is two neighbouring lines of different kinds: generators of the cylinder, hence coplanar,
+so ``cv2.SOLVEPNP_IPPE`` (T. Collins and A. Bartoli, "Infinitesimal plane-based pose
+estimation", IJCV 2014) applies. Which rows the visible features are is unknown: every
+consistent labelling is posed, IPPE's two solutions are kept only if the features face the
+camera and lie in front of it, the relative row shift between the two lines is fixed by the
+reprojection error, and the absolute shift (invisible to reprojection: the pattern repeats along
+the axis) by the green stripe, whose predicted image must be green. The pose is then refined on
+every feature that projects near a detection (``cv2.solvePnPRefineLM``).
+
+Roll about the axis is fixed only up to the marker's symmetry (a turn by two lines looks the
+same); it does not move the tip, the axis or the sensing area.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.marker.design import MarkerDesign
+from radioguide.tracking.lines import FeatureLine
+
+__all__ = ["PoseEstimate", "estimate_unit_pose", "refine_pose", "stripe_score"]
+
+
+@dataclass
+class PoseEstimate:
+    """A pose with its support.
+
+    Attributes:
+        rvec: (3,) Rodrigues vector of ``T_cam_probe``.
+        tvec: (3,) translation of ``T_cam_probe``, mm.
+        image_points: (N, 2) detections used.
+        model_points: (N, 3) their marker features in frame P.
+        kinds: (N,) ``"dot"``/``"vertex"``.
+        reproj_err_px: RMS reprojection error.
+        stripe: Stripe score in [-1, 1] (1: the predicted stripe is green and its neighbours not).
+    """
+
+    rvec: NDArray[np.float64]
+    tvec: NDArray[np.float64]
+    image_points: NDArray[np.float64]
+    model_points: NDArray[np.float64]
+    kinds: NDArray[np.str_]
+    reproj_err_px: float
+    stripe: float
+
+
+def _rms(cam: PinholeCamera, rvec: NDArray, tvec: NDArray, obj: NDArray, img: NDArray) -> float:
+    proj, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist)
+    return float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
+
+
+def _faces_camera(rvec: NDArray, tvec: NDArray, obj: NDArray) -> bool:
+    """All features in front of the camera with their outward normals towards it."""
+    R, _ = cv2.Rodrigues(rvec)
+    p = obj @ R.T + tvec
+    normal = (obj * [1.0, 1.0, 0.0]) @ R.T
+    return bool(np.all(p[:, 2] > 0) and np.all(np.einsum("ij,ij->i", normal, -p) > 0))
+
+
+def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: NDArray,
+                 green_mask: NDArray[np.bool_]) -> float:
+    """How well the predicted green stripe matches the image's green pixels, in [-1, 1].
+
+    Samples the camera-facing half of the cylinder in three bands (in front of the stripe, on
+    it, behind it): the score is the green fraction on the stripe minus that around it.
+    """
+    R, _ = cv2.Rodrigues(rvec)
+    centre = tvec
+    toward = -(centre + R @ np.array([0, 0, -design.z_near_mm]))
+    toward_p = R.T @ toward
+    phi0 = np.arctan2(toward_p[1], toward_p[0])
+    phis = phi0 + np.linspace(-1.0, 1.0, 15)
+    r = design.radius_mm
+    z_edge = design.z_near_mm
+    bands = {"before": (z_edge - 1.2, z_edge - 0.4),
+             "on": (z_edge + 0.25 * design.stripe_mm, z_edge + 0.75 * design.stripe_mm),
+             "after": (z_edge + design.stripe_mm + 0.3, z_edge + design.stripe_mm + 0.8)}
+    h, w = green_mask.shape
+    frac = {}
+    for name, (a, b) in bands.items():
+        zs = -np.linspace(a, b, 3)
+        pts = np.array([[r * np.cos(p), r * np.sin(p), z] for p in phis for z in zs])
+        proj, _ = cv2.projectPoints(pts, rvec, tvec, cam.K, cam.dist)
+        uv = np.round(proj.reshape(-1, 2)).astype(int)
+        ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        frac[name] = float(green_mask[uv[ok, 1], uv[ok, 0]].mean()) if ok.any() else 0.0
+    return frac["on"] - max(frac["before"], frac["after"])
+
+
+def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: FeatureLine,
+                       line_b: FeatureLine, green_mask: NDArray[np.bool_]
+                       ) -> PoseEstimate | None:
+    """Label a unit of two lines and pose it.
+
+    Any two lines of the marker are parallel generators of the cylinder, hence coplanar; the
+    thesis's unit is a dot line and its neighbouring vertex line, but two lines of one kind two
+    apart serve too (when one pattern is not detected).
+
+    Args:
+        cam: The camera.
+        design: The marker.
+        line_a: A line (its index is fixed to 0 for dots, 1 for vertices: roll is symmetric).
+        line_b: Another line, neighbouring ``line_a`` across the axis in the image.
+        green_mask: (H, W) green pixels of the image.
+
+    Returns:
+        The best pose, or None when no labelling gives a valid pose.
+    """
+    n = design.n_lines
+    idx_a = 0 if line_a.kind == "dot" else 1
+    gap = 1 if line_a.kind != line_b.kind else 2
+    candidates: list[PoseEstimate] = []
+    for tip_first in (True, False):
+        seq = [(ln.points, ln.steps if tip_first else ln.steps.max() - ln.steps, ln.kind)
+               for ln in (line_a, line_b)]
+        span_a, span_b = int(seq[0][1].max()), int(seq[1][1].max())
+        for idx_b in ((idx_a + gap) % n, (idx_a - gap) % n):
+            th_a, th_b = design.line_angle(idx_a), design.line_angle(idx_b)
+            for o_a in range(0, design.rows - span_a):
+                for o_b in range(max(0, o_a - 2), min(design.rows - span_b, o_a + 3)):
+                    obj, img, kinds = [], [], []
+                    for (pts, steps, kind), th, o in ((seq[0], th_a, o_a), (seq[1], th_b, o_b)):
+                        for pt, st in zip(pts, steps, strict=True):
+                            obj.append((design.radius_mm * np.cos(th),
+                                        design.radius_mm * np.sin(th),
+                                        -design.row_depth(int(o + st))))
+                            img.append(pt)
+                            kinds.append(kind)
+                    obj_a, img_a = np.array(obj), np.array(img)
+                    k, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj_a, img_a, cam.K, cam.dist,
+                                                             flags=cv2.SOLVEPNP_IPPE)
+                    for rv, tv in zip(rvecs[:k], tvecs[:k], strict=True):
+                        rv, tv = rv.reshape(3), tv.reshape(3)
+                        if not (np.all(np.isfinite(rv)) and np.all(np.isfinite(tv))):
+                            continue
+                        if not _faces_camera(rv, tv, obj_a):
+                            continue
+                        err = _rms(cam, rv, tv, obj_a, img_a)
+                        candidates.append(PoseEstimate(rv, tv, img_a, obj_a, np.array(kinds),
+                                                       err, 0.0))
+    if not candidates:
+        return None
+    # the reprojection error fixes the relative row shift of the two lines; among the labellings
+    # that fit about equally well (they differ by a shift along the axis, or by the direction
+    # of the axis) the green stripe decides
+    e_min = min(c.reproj_err_px for c in candidates)
+    close = [c for c in candidates if c.reproj_err_px <= 1.3 * e_min + 0.3]
+    for c in close:
+        c.stripe = stripe_score(cam, design, c.rvec, c.tvec, green_mask)
+    return max(close, key=lambda c: (round(c.stripe, 2), -c.reproj_err_px))
+
+
+def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,
+                dots: NDArray[np.float64], vertices: NDArray[np.float64],
+                gate_px: float | None = None) -> PoseEstimate:
+    """Add every feature that projects near a detection of its kind, and refine (LM).
+
+    Args:
+        cam: The camera.
+        design: The marker.
+        est: Initial pose.
+        dots: (N, 2) detected dots.
+        vertices: (M, 2) detected vertices.
+        gate_px: Matching radius (default: 0.35 x the projected pitch).
+
+    Returns:
+        The refined pose (the input if refinement does not improve it).
+    """
+    rvec, tvec = est.rvec.copy(), est.tvec.copy()
+    current = est
+    for _ in range(2):
+        obj, img, kinds = [], [], []
+        R, _ = cv2.Rodrigues(rvec)
+        for kind, det in (("dot", dots), ("vertex", vertices)):
+            if len(det) == 0:
+                continue
+            model = design.points(kind)
+            p_cam = model @ R.T + tvec
+            normal = (model * [1.0, 1.0, 0.0]) @ R.T
+            facing = np.einsum("ij,ij->i", normal, -p_cam) / np.linalg.norm(p_cam, axis=1)
+            proj, _ = cv2.projectPoints(model, rvec, tvec, cam.K, cam.dist)
+            proj = proj.reshape(-1, 2)
+            f = cam.K[0, 0]
+            pitch_px = f * design.square_mm / np.maximum(p_cam[:, 2], 1e-6)
+            gate = 0.35 * pitch_px if gate_px is None else np.full(len(model), gate_px)
+            dist = np.linalg.norm(proj[:, None] - det[None], axis=2)
+            j = dist.argmin(1)
+            ok = (dist[np.arange(len(model)), j] < gate) & (facing > 0.15 * design.radius_mm)
+            for i in np.nonzero(ok)[0]:
+                obj.append(model[i])
+                img.append(det[j[i]])
+                kinds.append(kind)
+        if len(obj) < 4:
+            break
+        obj_a, img_a = np.array(obj), np.array(img)
+        rv, tv = cv2.solvePnPRefineLM(obj_a, img_a, cam.K, cam.dist, rvec.copy(), tvec.copy())
+        rv, tv = rv.reshape(3), tv.reshape(3)
+        err = _rms(cam, rv, tv, obj_a, img_a)
+        if not np.all(np.isfinite(tv)) or tv[2] <= 0 or err > max(2.0 * current.reproj_err_px, 1.5):
+            break
+        rvec, tvec = rv, tv
+        current = PoseEstimate(rv, tv, img_a, obj_a, np.array(kinds), err, est.stripe)
+    return current

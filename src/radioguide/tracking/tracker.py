@@ -1,0 +1,210 @@
+"""Track the probe frame by frame: detect and identify the marker, pose it, or follow it by
+optical flow when detection fails.
+
+Per frame: search near the last pose (fast path) or the whole image (when lost); group the
+features into lines; pose every unit of two neighbouring lines (:mod:`radioguide.tracking.pose`)
+and keep the best after refinement on all features. When that fails, the last frame's
+identified features are followed with pyramidal Lucas-Kanade (J.-Y. Bouguet, "Pyramidal
+implementation of the affine Lucas Kanade feature tracker", 2001) with a forward-backward check,
+and posed again. A probe that cannot be found is a result: ``detected`` False, NaN pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.marker.design import MarkerDesign
+from radioguide.tracking.detect import Detections, DetectorParams, detect_features
+from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
+from radioguide.tracking.pose import PoseEstimate, estimate_unit_pose, refine_pose
+
+__all__ = ["ProbeTracker", "TrackResult"]
+
+_NAN_T = np.full((4, 4), np.nan)
+
+
+@dataclass
+class TrackResult:
+    """The tracker's answer for one frame (left camera frame, mm).
+
+    Attributes:
+        detected: Whether a pose was found.
+        tracked_by: ``"detection"``, ``"optical_flow"`` or ``"none"``.
+        T_cam_probe: (4, 4) probe pose (NaN when not detected).
+        reproj_err_px: RMS reprojection error (NaN when not detected).
+        pattern: Patterns used: ``"dots"``, ``"vertices"``, ``"both"`` or ``"none"``.
+        n_features: Number of features the pose rests on.
+        quality: In [0, 1]: support, fit and stripe agreement together (0 when lost).
+        image_points: (N, 2) the features used.
+    """
+
+    detected: bool
+    tracked_by: str
+    T_cam_probe: NDArray[np.float64] = field(default_factory=lambda: _NAN_T.copy())
+    reproj_err_px: float = math.nan
+    pattern: str = "none"
+    n_features: int = 0
+    quality: float = 0.0
+    image_points: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def tip_mm(self) -> NDArray[np.float64]:
+        """(3,) the probe tip in the camera frame."""
+        return self.T_cam_probe[:3, 3].copy()
+
+    @property
+    def axis_dir(self) -> NDArray[np.float64]:
+        """(3,) unit probe axis in the camera frame (towards the tissue)."""
+        return self.T_cam_probe[:3, 2].copy()
+
+
+def _pattern(kinds: NDArray[np.str_]) -> str:
+    has_d, has_v = bool(np.any(kinds == "dot")), bool(np.any(kinds == "vertex"))
+    return "both" if has_d and has_v else ("dots" if has_d else ("vertices" if has_v else "none"))
+
+
+def _to_T(est: PoseEstimate) -> NDArray[np.float64]:
+    R, _ = cv2.Rodrigues(est.rvec)
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = est.tvec
+    return T
+
+
+class ProbeTracker:
+    """Marker-based probe tracker for one camera.
+
+    Args:
+        camera: The camera's intrinsics (and distortion).
+        design: The marker on the probe.
+        params: Detector settings.
+        use_optical_flow: Follow the marker by optical flow when detection fails.
+    """
+
+    def __init__(self, camera: PinholeCamera, design: MarkerDesign,
+                 params: DetectorParams | None = None, use_optical_flow: bool = True) -> None:
+        self.camera = camera
+        self.design = design
+        self.params = params or DetectorParams()
+        self.use_optical_flow = use_optical_flow
+        self._last: PoseEstimate | None = None
+        self._last_gray: NDArray[np.uint8] | None = None
+
+    def reset(self) -> None:
+        """Forget the previous frame (the next one is searched in full)."""
+        self._last = None
+        self._last_gray = None
+
+    def _roi(self) -> tuple[int, int, int, int] | None:
+        if self._last is None:
+            return None
+        pts = self._project_all(self._last)
+        if len(pts) == 0:
+            return None
+        x0, y0 = pts.min(0)
+        x1, y1 = pts.max(0)
+        m = 0.6 * max(x1 - x0, y1 - y0) + 20
+        return (int(x0 - m), int(y0 - m), int(x1 + m), int(y1 + m))
+
+    def _project_all(self, est: PoseEstimate) -> NDArray[np.float64]:
+        model = np.vstack([self.design.points(), [[0, 0, 0], [0, 0, -self.design.z_far_mm]]])
+        proj, _ = cv2.projectPoints(model, est.rvec, est.tvec, self.camera.K, self.camera.dist)
+        return proj.reshape(-1, 2)
+
+    def _from_detections(self, det: Detections, shape: tuple[int, int]) -> PoseEstimate | None:
+        axis = axis_direction([det.dots, det.vertices])
+        if axis is None:
+            return None
+        ref = np.vstack([det.dots, det.vertices]).mean(0)
+        lines: list[FeatureLine] = (group_lines(det.dots, "dot", axis, ref)
+                                    + group_lines(det.vertices, "vertex", axis, ref))
+        if len(lines) < 2:
+            return None
+        lines.sort(key=lambda ln: ln.offset)
+        green = np.zeros(shape, np.uint8)
+        g = det.green.astype(int)
+        green[g[:, 1], g[:, 0]] = 1
+        green_mask = cv2.dilate(green, np.ones((5, 5), np.uint8)) > 0
+        units = sorted(zip(lines[:-1], lines[1:], strict=True),
+                       key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
+        best: PoseEstimate | None = None
+        for a, b in units[:3]:
+            est = estimate_unit_pose(self.camera, self.design, a, b, green_mask)
+            if est is None:
+                continue
+            est = refine_pose(self.camera, self.design, est, det.dots, det.vertices)
+            if best is None or (len(est.image_points), -est.reproj_err_px) > (
+                    len(best.image_points), -best.reproj_err_px):
+                best = est
+        return best
+
+    def _from_flow(self, gray: NDArray[np.uint8]) -> PoseEstimate | None:
+        last = self._last
+        if last is None or self._last_gray is None or len(last.image_points) < 6:
+            return None
+        p0 = last.image_points.astype(np.float32).reshape(-1, 1, 2)
+        lk = {"winSize": (21, 21), "maxLevel": 3,
+              "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
+        p1, st, _ = cv2.calcOpticalFlowPyrLK(self._last_gray, gray, p0, None, **lk)
+        p0b, stb, _ = cv2.calcOpticalFlowPyrLK(gray, self._last_gray, p1, None, **lk)
+        fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
+        good = (st.ravel() == 1) & (stb.ravel() == 1) & (fb < 0.5)
+        if good.sum() < 6:
+            return None
+        obj, img = last.model_points[good], p1.reshape(-1, 2)[good].astype(np.float64)
+        ok, rv, tv = cv2.solvePnP(obj, img, self.camera.K, self.camera.dist,
+                                  last.rvec.copy(), last.tvec.copy(), useExtrinsicGuess=True,
+                                  flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok or not np.all(np.isfinite(tv)) or tv[2, 0] <= 0:
+            return None
+        rv, tv = rv.reshape(3), tv.reshape(3)
+        proj, _ = cv2.projectPoints(obj, rv, tv, self.camera.K, self.camera.dist)
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
+        return PoseEstimate(rv, tv, img, obj, last.kinds[good], err, last.stripe)
+
+    def process(self, rgb: NDArray[np.uint8]) -> TrackResult:
+        """Track the probe in one frame.
+
+        Args:
+            rgb: (H, W, 3) uint8 RGB image of the camera the tracker was made for.
+
+        Returns:
+            The result; never raises on image content (blur, glare, no probe).
+        """
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        est: PoseEstimate | None = None
+        how = "none"
+        roi = self._roi()
+        det = detect_features(rgb, roi, self.params)
+        est = self._from_detections(det, gray.shape)
+        if est is None and roi is not None:  # fast path missed: search the whole frame
+            det = detect_features(rgb, None, self.params)
+            est = self._from_detections(det, gray.shape)
+        if est is not None and est.reproj_err_px < 2.0 and est.stripe > 0.2:
+            how = "detection"
+        elif self.use_optical_flow:
+            flow = self._from_flow(gray)
+            if flow is not None and flow.reproj_err_px < 2.0:
+                est, how = flow, "optical_flow"
+            elif est is not None and est.reproj_err_px >= 2.0:
+                est = None
+        if how == "none" and est is not None and (est.reproj_err_px >= 2.0 or est.stripe <= 0.2):
+            est = None
+        if est is None:
+            self.reset()
+            return TrackResult(detected=False, tracked_by="none")
+        if how == "none":
+            how = "detection"
+        self._last, self._last_gray = est, gray
+        n = len(est.image_points)
+        quality = float(np.clip(n / 20.0, 0, 1) * np.exp(-est.reproj_err_px / 1.5)
+                        * (0.5 + 0.5 * np.clip(est.stripe, 0, 1)))
+        return TrackResult(detected=True, tracked_by=how, T_cam_probe=_to_T(est),
+                           reproj_err_px=est.reproj_err_px, pattern=_pattern(est.kinds),
+                           n_features=n, quality=quality, image_points=est.image_points)
