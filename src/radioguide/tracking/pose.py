@@ -123,16 +123,24 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
         span_a, span_b = int(seq[0][1].max()), int(seq[1][1].max())
         for idx_b in ((idx_a + gap) % n, (idx_a - gap) % n):
             th_a, th_b = design.line_angle(idx_a), design.line_angle(idx_b)
-            for o_a in range(0, design.rows - span_a):
-                for o_b in range(max(0, o_a - 2), min(design.rows - span_b, o_a + 3)):
+            # row of a line's first point; points whose row falls off the marker are dropped
+            # (a line can carry a spurious point at its end)
+            for o_a in range(min(0, design.rows - 1 - span_a), design.rows - min(span_a, 2)):
+                for o_b in range(o_a - 2, o_a + 3):
+                    if o_b + span_b < 2 or o_b > design.rows - 3:
+                        continue
                     obj, img, kinds = [], [], []
                     for (pts, steps, kind), th, o in ((seq[0], th_a, o_a), (seq[1], th_b, o_b)):
                         for pt, st in zip(pts, steps, strict=True):
+                            row = int(o + st)
+                            if not 0 <= row < design.rows:
+                                continue
                             obj.append((design.radius_mm * np.cos(th),
-                                        design.radius_mm * np.sin(th),
-                                        -design.row_depth(int(o + st))))
+                                        design.radius_mm * np.sin(th), -design.row_depth(row)))
                             img.append(pt)
                             kinds.append(kind)
+                    if len(obj) < 6:
+                        continue
                     obj_a, img_a = np.array(obj), np.array(img)
                     k, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj_a, img_a, cam.K, cam.dist,
                                                              flags=cv2.SOLVEPNP_IPPE)
@@ -154,7 +162,7 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     close = [c for c in candidates if c.reproj_err_px <= 1.3 * e_min + 0.3]
     for c in close:
         c.stripe = stripe_score(cam, design, c.rvec, c.tvec, green_mask)
-    return max(close, key=lambda c: (round(c.stripe, 2), -c.reproj_err_px))
+    return max(close, key=lambda c: (round(c.stripe, 1), len(c.image_points), -c.reproj_err_px))
 
 
 def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,

@@ -1,5 +1,4 @@
-"""Track the probe frame by frame: detect and identify the marker, pose it, or follow it by
-optical flow when detection fails.
+"""Track the probe frame by frame: detect, identify and pose the marker, or follow it.
 
 Per frame: search near the last pose (fast path) or the whole image (when lost); group the
 features into lines; pose every unit of two neighbouring lines (:mod:`radioguide.tracking.pose`)
@@ -69,6 +68,12 @@ def _pattern(kinds: NDArray[np.str_]) -> str:
     return "both" if has_d and has_v else ("dots" if has_d else ("vertices" if has_v else "none"))
 
 
+def _pitch(line: FeatureLine) -> float:
+    """Median image spacing of one row step along a line, px."""
+    gaps = np.linalg.norm(np.diff(line.points, axis=0), axis=1) / np.maximum(np.diff(line.steps), 1)
+    return float(np.median(gaps))
+
+
 def _to_T(est: PoseEstimate) -> NDArray[np.float64]:
     R, _ = cv2.Rodrigues(est.rvec)
     T = np.eye(4)
@@ -124,13 +129,16 @@ class ProbeTracker:
         ref = np.vstack([det.dots, det.vertices]).mean(0)
         lines: list[FeatureLine] = (group_lines(det.dots, "dot", axis, ref)
                                     + group_lines(det.vertices, "vertex", axis, ref))
+        # a "dot line" on top of a vertex line is the checker squares seen as blobs
+        vert = [ln for ln in lines if ln.kind == "vertex"]
+        lines = [ln for ln in lines if ln.kind == "vertex" or all(
+            abs(ln.offset - v.offset) > 0.5 * _pitch(v) for v in vert)]
         if len(lines) < 2:
             return None
         lines.sort(key=lambda ln: ln.offset)
-        green = np.zeros(shape, np.uint8)
+        green_mask = np.zeros(shape, bool)
         g = det.green.astype(int)
-        green[g[:, 1], g[:, 0]] = 1
-        green_mask = cv2.dilate(green, np.ones((5, 5), np.uint8)) > 0
+        green_mask[g[:, 1], g[:, 0]] = True
         units = sorted(zip(lines[:-1], lines[1:], strict=True),
                        key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
         best: PoseEstimate | None = None
@@ -139,10 +147,22 @@ class ProbeTracker:
             if est is None:
                 continue
             est = refine_pose(self.camera, self.design, est, det.dots, det.vertices)
+            if len(est.image_points) < 0.5 * self._expected_visible(est):
+                continue  # the pose predicts many features that are not there: a wrong labelling
             if best is None or (len(est.image_points), -est.reproj_err_px) > (
                     len(best.image_points), -best.reproj_err_px):
                 best = est
         return best
+
+    def _expected_visible(self, est: PoseEstimate) -> int:
+        """Features the pose says face the camera squarely (within 60 degrees), in the image."""
+        R, _ = cv2.Rodrigues(est.rvec)
+        model = self.design.points()
+        p = model @ R.T + est.tvec
+        normal = (model * [1.0, 1.0, 0.0]) @ R.T / self.design.radius_mm
+        facing = np.einsum("ij,ij->i", normal, -p) / np.linalg.norm(p, axis=1) > 0.5
+        inside = self.camera.in_image(self.camera.project(p))
+        return int(np.sum(facing & inside))
 
     def _from_flow(self, gray: NDArray[np.uint8]) -> PoseEstimate | None:
         last = self._last
@@ -161,9 +181,9 @@ class ProbeTracker:
         ok, rv, tv = cv2.solvePnP(obj, img, self.camera.K, self.camera.dist,
                                   last.rvec.copy(), last.tvec.copy(), useExtrinsicGuess=True,
                                   flags=cv2.SOLVEPNP_ITERATIVE)
-        if not ok or not np.all(np.isfinite(tv)) or tv[2, 0] <= 0:
+        rv, tv = np.asarray(rv).reshape(3), np.asarray(tv).reshape(3)
+        if not ok or not np.all(np.isfinite(tv)) or tv[2] <= 0:
             return None
-        rv, tv = rv.reshape(3), tv.reshape(3)
         proj, _ = cv2.projectPoints(obj, rv, tv, self.camera.K, self.camera.dist)
         err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
         return PoseEstimate(rv, tv, img, obj, last.kinds[good], err, last.stripe)

@@ -1,0 +1,77 @@
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from radioguide.marker import MarkerDesign
+from radioguide.sim import Renderer, Scene, SceneConfig, random_poses
+from radioguide.sim.motion import PoseRanges
+from radioguide.tracking import ProbeTracker
+
+
+@pytest.fixture(scope="module")
+def marker_scene():
+    scene = Scene(replace(SceneConfig(seed=3, probe_variant="marker")))
+    return scene, Renderer(scene), MarkerDesign.for_working_range()
+
+
+def _errors(res, truth):
+    tip = np.linalg.norm(res.tip_mm - truth.tip_mm)
+    ang = np.degrees(np.arccos(np.clip(res.axis_dir @ truth.axis_dir, -1.0, 1.0)))
+    return tip, ang
+
+
+def test_pose_against_phantom_truth_at_100mm(marker_scene):
+    scene, renderer, design = marker_scene
+    poses = random_poses(scene, 10, np.random.default_rng(21),
+                         PoseRanges(camera_distance_mm=(90.0, 110.0)))
+    tips, angs = [], []
+    for i, pose in enumerate(poses):
+        frame = renderer.render_frame(pose, seed=i)
+        res = ProbeTracker(scene.rig.left, design).process(frame.left.rgb)
+        if res.detected:
+            assert res.tracked_by == "detection"
+            assert res.n_features >= 6 and 0 < res.quality <= 1 and res.reproj_err_px < 2
+            tip, ang = _errors(res, frame.truth)
+            tips.append(tip)
+            angs.append(ang)
+    assert len(tips) >= 6
+    assert np.median(tips) < 0.5 and np.median(angs) < 0.5
+    assert max(tips) < 2.0  # no wrong labelling reported as a detection
+
+
+def test_lost_probe_is_a_result_not_an_error(marker_scene):
+    scene, renderer, design = marker_scene
+    tracker = ProbeTracker(scene.rig.left, design)
+    h, w = scene.rig.left.height, scene.rig.left.width
+    rng = np.random.default_rng(0)
+    for img in (np.zeros((h, w, 3), np.uint8), np.full((h, w, 3), 255, np.uint8),
+                rng.integers(0, 256, (h, w, 3), dtype=np.uint8)):
+        res = tracker.process(img)
+        assert not res.detected and res.tracked_by == "none" and res.quality == 0.0
+        assert np.isnan(res.T_cam_probe).all() and np.isnan(res.reproj_err_px)
+    plain = Scene(SceneConfig(seed=3, probe_variant="plain"))
+    pose = random_poses(plain, 1, np.random.default_rng(1))[0]
+    frame = Renderer(plain).render_frame(pose, seed=0)
+    assert not ProbeTracker(plain.rig.left, design).process(frame.left.rgb).detected
+
+
+def test_optical_flow_carries_the_pose_when_the_stripe_is_hidden(marker_scene):
+    scene, renderer, design = marker_scene
+    poses = random_poses(scene, 8, np.random.default_rng(21),
+                         PoseRanges(camera_distance_mm=(90.0, 110.0)))
+    for pose in poses:
+        tracker = ProbeTracker(scene.rig.left, design)
+        first = renderer.render_frame(pose, seed=0)
+        if not tracker.process(first.left.rgb).detected:
+            continue
+        second = renderer.render_frame(pose, seed=1)  # same pose, new sensor noise
+        img = second.left.rgb.copy()
+        green = (img[..., 1].astype(int) - np.maximum(img[..., 0], img[..., 2])) > 30
+        img[green] = (60, 60, 60)  # the stripe is smudged: detection cannot orient the marker
+        res = tracker.process(img)
+        assert res.detected and res.tracked_by == "optical_flow"
+        tip, ang = _errors(res, second.truth)
+        assert tip < 1.0 and ang < 1.0
+        return
+    pytest.fail("no pose was detected in the first frame")
