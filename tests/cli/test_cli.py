@@ -52,3 +52,56 @@ def test_video(tmp_path):
     assert len(lines) == 3 and json.loads(lines[2])["frame"] == 2
     res = runner.invoke(app, ["sim", "video", "--out", str(tmp_path), "--frames", "3"])
     assert res.exit_code == 2 and "--overwrite" in res.stderr
+
+
+@pytest.fixture(scope="module")
+def tracked_inputs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("track")
+    assert runner.invoke(app, ["marker", "print", "--out", str(root / "mk")]).exit_code == 0
+    res = runner.invoke(app, ["sim", "video", "--out", str(root / "vid"), "--frames", "6",
+                              "--width", "320", "--height", "256"])
+    assert res.exit_code == 0, res.stderr
+    return root
+
+
+def test_track_writes_one_line_per_frame(tracked_inputs, tmp_path):
+    root = tracked_inputs
+    out = tmp_path / "poses.jsonl"
+    res = runner.invoke(app, ["track", "--left", str(root / "vid" / "left.mp4"),
+                              "--calib", str(root / "vid" / "calibration.yaml"),
+                              "--marker", str(root / "mk" / "marker.json"), "--out", str(out),
+                              "--overlay", str(tmp_path / "o.mp4")])
+    assert res.exit_code == 0, res.stderr
+    lines = [json.loads(ln) for ln in out.read_text().splitlines()]
+    assert [ln["frame"] for ln in lines] == list(range(6))
+    keys = {"frame", "time_s", "detected", "tracked_by", "T_cam_probe", "tip_mm", "axis_dir",
+            "tip_px", "reproj_err_px", "pattern", "n_features", "quality"}
+    assert all(set(ln) == keys for ln in lines)
+    assert (tmp_path / "o.mp4").stat().st_size > 0
+
+
+def test_track_bad_inputs(tracked_inputs, tmp_path):
+    root = tracked_inputs
+    base = ["track", "--left", str(root / "vid" / "left.mp4"),
+            "--calib", str(root / "vid" / "calibration.yaml"),
+            "--marker", str(root / "mk" / "marker.json"), "--out", str(tmp_path / "p.jsonl")]
+    bad_marker = tmp_path / "m.json"
+    bad_marker.write_text("{}")
+    (tmp_path / "v.mp4").write_bytes(b"not a video")
+    from radioguide.geometry import save_stereo_calibration
+    from radioguide.sim import LaparoscopeConfig
+
+    save_stereo_calibration(LaparoscopeConfig(width=640, height=512).rig(), tmp_path / "big.yaml")
+    cases = [
+        (["--calib", str(tmp_path / "big.yaml")], "calibration is for 640x512"),
+        (["--left", str(tmp_path / "v.mp4")], "unreadable video"),
+        (["--marker", str(bad_marker)], "malformed marker.json"),
+        (["--calib", str(tmp_path / "none.yaml")], "not found"),
+    ]
+    for extra, message in cases:
+        args = list(base)
+        for k in range(0, len(extra), 2):
+            args[args.index(extra[k]) + 1] = extra[k + 1]
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2 and message in res.stderr, (extra, res.stderr)
+    assert not (tmp_path / "p.jsonl").exists()

@@ -7,12 +7,14 @@ import typer
 import radioguide
 from radioguide.cli.marker import marker_app
 from radioguide.cli.sim import sim_app
+from radioguide.cli.track import track
 
 app = typer.Typer(name="radioguide", no_args_is_help=True, add_completion=False,
                   help="Radio-guided minimally invasive surgery: probe tracking, sensing area, "
                        "depth, AR, and a stereo-laparoscope phantom.")
 app.add_typer(sim_app, name="sim")
 app.add_typer(marker_app, name="marker")
+app.command()(track)
 
 
 def _version(value: bool) -> None:

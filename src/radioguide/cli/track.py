@@ -1,0 +1,66 @@
+"""``radioguide track``: track the probe in a video or image folder."""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+from pathlib import Path
+
+import typer
+
+from radioguide.cli.common import handle_errors, progress_bar
+
+
+@handle_errors
+def track(
+    left: Path = typer.Option(..., help="Left (or only) video file or image folder."),
+    calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
+    marker: Path = typer.Option(..., help="marker.json of the probe's marker."),
+    out: Path = typer.Option(..., help="Output JSON-lines file, one line per frame."),
+    overlay: Path | None = typer.Option(None, help="Also write an annotated mp4 video."),
+    fps: float = typer.Option(25.0, help="Frame rate of an image folder."),
+    no_flow: bool = typer.Option(False, help="Disable the optical-flow fallback."),
+) -> None:
+    """Track the probe (6-DoF pose) in every frame; one JSON line per frame."""
+    import cv2
+    import numpy as np
+
+    from radioguide.errors import DataError
+    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.marker import load_marker
+    from radioguide.tracking import ProbeTracker
+    from radioguide.tracking.overlay import draw_tracking
+    from radioguide.utils.atomic import atomic_path
+    from radioguide.utils.frames import FrameSource
+    from radioguide.utils.jsonio import dumps_clean
+
+    source = FrameSource(left, fps=fps)
+    rig = load_stereo_calibration(calib, image_size=source.size)
+    if rig.left.size != source.size:
+        raise DataError(f"{left}: frames are {source.size[0]}x{source.size[1]} but the "
+                        f"calibration is for {rig.left.width}x{rig.left.height}")
+    design = load_marker(marker).design
+    tracker = ProbeTracker(rig.left, design, use_optical_flow=not no_flow)
+    with ExitStack() as stack:
+        fh = open(stack.enter_context(atomic_path(out)), "w", encoding="utf-8")  # noqa: SIM115
+        stack.callback(fh.close)
+        writer = None
+        if overlay is not None:
+            tmp_video = stack.enter_context(atomic_path(overlay))
+            writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"mp4v"),
+                                     source.fps, source.size)
+            stack.callback(writer.release)
+        with progress_bar("track", source.count or 1) as update:
+            for i, t, rgb in source:
+                res = tracker.process(rgb)
+                tip_px = rig.left.project(res.tip_mm) if res.detected else np.full(2, np.nan)
+                fh.write(dumps_clean({
+                    "frame": i, "time_s": t, "detected": res.detected,
+                    "tracked_by": res.tracked_by, "T_cam_probe": res.T_cam_probe,
+                    "tip_mm": res.tip_mm, "axis_dir": res.axis_dir, "tip_px": tip_px,
+                    "reproj_err_px": res.reproj_err_px, "pattern": res.pattern,
+                    "n_features": res.n_features, "quality": res.quality}) + "\n")
+                if writer is not None:
+                    writer.write(np.ascontiguousarray(
+                        draw_tracking(rgb, rig.left, res)[..., ::-1]))
+                update(i + 1, max(source.count, i + 1))
+    typer.echo(f"wrote {out}" + (f" and {overlay}" if overlay else ""))
