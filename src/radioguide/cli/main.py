@@ -8,6 +8,7 @@ import radioguide
 from radioguide.cli.marker import marker_app
 from radioguide.cli.sim import sim_app
 from radioguide.cli.track import track
+from radioguide.cli.validate import validate_app
 
 app = typer.Typer(name="radioguide", no_args_is_help=True, add_completion=False,
                   help="Radio-guided minimally invasive surgery: probe tracking, sensing area, "
@@ -15,6 +16,7 @@ app = typer.Typer(name="radioguide", no_args_is_help=True, add_completion=False,
 app.add_typer(sim_app, name="sim")
 app.add_typer(marker_app, name="marker")
 app.command()(track)
+app.add_typer(validate_app, name="validate")
 
 
 def _version(value: bool) -> None:

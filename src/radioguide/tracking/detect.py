@@ -34,6 +34,8 @@ class DetectorParams:
         green_min_saturation: Minimum saturation of the stripe.
         green_min_chroma: Minimum excess of green over red and blue (0-255).
         min_marker_area: Smallest white region (px) taken as part of the marker.
+        use_dots: Detect the circular dots (False: vertices only, for the validation study).
+        use_vertices: Detect the chessboard vertices (False: dots only).
     """
 
     chess_radius: float = 4.0
@@ -45,6 +47,8 @@ class DetectorParams:
     green_min_saturation: int = 80
     green_min_chroma: int = 30
     min_marker_area: float = 40.0
+    use_dots: bool = True
+    use_vertices: bool = True
 
 
 @dataclass
@@ -139,16 +143,22 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     crop, near = crop[cy0:cy1, cx0:cx1], near[cy0:cy1, cx0:cx1]
     gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
     # vertices
-    vpts, _ = chess_corners(gray, radius=p.chess_radius)
+    vpts = chess_corners(gray, radius=p.chess_radius)[0] if p.use_vertices else np.zeros((0, 2))
     if len(vpts):
         iv = np.clip(np.round(vpts).astype(int), 0, [gray.shape[1] - 1, gray.shape[0] - 1])
         vpts = vpts[near[iv[:, 1], iv[:, 0]]]
     # dots
-    keypoints = _blob_detector(p).detect(gray, mask=near.astype(np.uint8) * 255)
+    keypoints = (_blob_detector(p).detect(gray, mask=near.astype(np.uint8) * 255)
+                 if p.use_dots else [])
     dots = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
     sizes = np.array([k.size for k in keypoints], dtype=np.float64)
-    if len(dots) and len(vpts):
-        d = np.linalg.norm(dots[:, None] - vpts[None], axis=2).min(1)
+    vtest = vpts
+    if len(dots) and not p.use_vertices:
+        # checker squares look like blobs: find the vertices for this test even when they are
+        # not used for the pose
+        vtest = chess_corners(gray, radius=p.chess_radius)[0]
+    if len(dots) and len(vtest):
+        d = np.linalg.norm(dots[:, None] - vtest[None], axis=2).min(1)
         keep = d > 1.6 * sizes  # a checker square's centre is ~0.7 square from its vertex
         dots, sizes = dots[keep], sizes[keep]
     off = np.array([x0, y0], dtype=np.float64)

@@ -1,0 +1,44 @@
+import json
+
+import numpy as np
+
+from radioguide.geometry import axis_angle_to_matrix, make_transform, rotation_z
+from radioguide.validation import TrackingStudy, TrackingStudyConfig
+from radioguide.validation.scenarios import camera_frame_pose
+from radioguide.validation.tracking_report import write_tracking_report
+from radioguide.validation.tracking_study import align_roll, pose_errors
+
+
+def test_camera_frame_pose_puts_the_marker_on_the_optical_axis():
+    T = camera_frame_pose(120.0, roll=0.3, pitch=1.0, yaw=0.2, marker_centre_mm=16.0)
+    centre = T[:3, :3] @ [0, 0, -16.0] + T[:3, 3]
+    np.testing.assert_allclose(centre, [0, 0, 120.0], atol=1e-9)
+    side = camera_frame_pose(100.0)
+    np.testing.assert_allclose(side[:3, 2], [1.0, 0, 0], atol=1e-12)  # axis across the image
+    end_on = camera_frame_pose(100.0, yaw=np.pi / 2)
+    assert abs(abs(end_on[2, 2]) - 1.0) < 1e-12  # yaw 90 deg: along the optical axis
+
+
+def test_align_roll_and_errors():
+    T = make_transform(axis_angle_to_matrix([0.2, -0.4, 1.0]), [3.0, 4.0, 100.0])
+    turned = T.copy()
+    turned[:3, :3] = T[:3, :3] @ rotation_z(np.pi / 2)
+    np.testing.assert_allclose(align_roll(turned, T), T, atol=1e-12)
+    assert pose_errors(turned, T) == (0.0, 0.0)  # roll changes neither the tip nor the axis
+
+
+def test_quick_study_writes_a_report(tmp_path):
+    study = TrackingStudy(TrackingStudyConfig.quick())
+    results = study.run()
+    path = write_tracking_report(results, tmp_path, {"width": 640, "height": 512, "seed": 0})
+    text = path.read_text()
+    for heading in ("Pose error at 100 mm", "AX = YB", "Detection limits", "Detection rates",
+                    "Occlusion", "Projection error"):
+        assert heading in text
+    assert "1.78 ± 0.81" in text  # the thesis's number is beside ours
+    data = json.loads((tmp_path / "results.json").read_text())
+    both = data["results"]["pose_error_100mm"]["both"]
+    assert both["of"] == 12 and both["detected"] >= 1
+    if both["detected"]:
+        assert both["tip_mm"]["mean"] < 3.0
+    assert (tmp_path / "limits.png").stat().st_size > 1000
