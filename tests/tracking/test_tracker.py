@@ -56,22 +56,53 @@ def test_lost_probe_is_a_result_not_an_error(marker_scene):
     assert not ProbeTracker(plain.rig.left, design).process(frame.left.rgb).detected
 
 
-def test_optical_flow_carries_the_pose_when_the_stripe_is_hidden(marker_scene):
+def test_fast_path_keeps_the_pose_when_the_stripe_is_hidden(marker_scene):
     scene, renderer, design = marker_scene
     poses = random_poses(scene, 8, np.random.default_rng(21),
                          PoseRanges(camera_distance_mm=(90.0, 110.0)))
     for pose in poses:
         tracker = ProbeTracker(scene.rig.left, design)
-        first = renderer.render_frame(pose, seed=0)
-        if not tracker.process(first.left.rgb).detected:
+        if not tracker.process(renderer.render_frame(pose, seed=0).left.rgb).detected:
             continue
         second = renderer.render_frame(pose, seed=1)  # same pose, new sensor noise
         img = second.left.rgb.copy()
         green = (img[..., 1].astype(int) - np.maximum(img[..., 0], img[..., 2])) > 30
-        img[green] = (60, 60, 60)  # the stripe is smudged: detection cannot orient the marker
-        res = tracker.process(img)
+        img[green] = (60, 60, 60)  # the stripe is smudged: a fresh search cannot orient it
+        assert not ProbeTracker(scene.rig.left, design).process(img).detected
+        res = tracker.process(img)  # but the last pose labels the features
+        assert res.detected and res.tracked_by == "detection"
+        tip, ang = _errors(res, second.truth)
+        assert tip < 1.0 and ang < 1.0
+        return
+    pytest.fail("no pose was detected in the first frame")
+
+
+def test_optical_flow_carries_the_pose_when_detection_fails(marker_scene, monkeypatch):
+    import radioguide.tracking.tracker as tracker_module
+    from radioguide.tracking.detect import detect_features
+
+    scene, renderer, design = marker_scene
+    poses = random_poses(scene, 8, np.random.default_rng(21),
+                         PoseRanges(camera_distance_mm=(90.0, 110.0)))
+    for pose in poses:
+        tracker = ProbeTracker(scene.rig.left, design)
+        if not tracker.process(renderer.render_frame(pose, seed=0).left.rgb).detected:
+            continue
+        second = renderer.render_frame(pose, seed=1)
+        # the detector finds nothing (glare, smudge): only optical flow can answer
+        monkeypatch.setattr(tracker_module, "detect_features",
+                            lambda rgb, roi=None, params=None: detect_features(
+                                np.zeros_like(rgb), roi, params))
+        res = tracker.process(second.left.rgb)
         assert res.detected and res.tracked_by == "optical_flow"
         tip, ang = _errors(res, second.truth)
         assert tip < 1.0 and ang < 1.0
+        no_flow = ProbeTracker(scene.rig.left, design, use_optical_flow=False)
+        monkeypatch.undo()
+        no_flow.process(renderer.render_frame(pose, seed=0).left.rgb)
+        monkeypatch.setattr(tracker_module, "detect_features",
+                            lambda rgb, roi=None, params=None: detect_features(
+                                np.zeros_like(rgb), roi, params))
+        assert not no_flow.process(second.left.rgb).detected
         return
     pytest.fail("no pose was detected in the first frame")

@@ -154,6 +154,16 @@ class ProbeTracker:
                 best = est
         return best
 
+    def _from_last_pose(self, det: Detections) -> PoseEstimate | None:
+        """Match detections to the model projected with the last pose, then refine."""
+        last = self._last
+        assert last is not None
+        est = refine_pose(self.camera, self.design, last, det.dots, det.vertices)
+        if (est is last or len(est.image_points) < 8
+                or len(est.image_points) < 0.6 * self._expected_visible(est)):
+            return None
+        return est
+
     def _expected_visible(self, est: PoseEstimate) -> int:
         """Features the pose says face the camera squarely (within 60 degrees), in the image."""
         R, _ = cv2.Rodrigues(est.rvec)
@@ -202,7 +212,10 @@ class ProbeTracker:
         how = "none"
         roi = self._roi()
         det = detect_features(rgb, roi, self.params)
-        est = self._from_detections(det, gray.shape)
+        if self._last is not None:  # fast path: label the features by the last pose
+            est = self._from_last_pose(det)
+        if est is None:
+            est = self._from_detections(det, gray.shape)
         if est is None and roi is not None:  # fast path missed: search the whole frame
             det = detect_features(rgb, None, self.params)
             est = self._from_detections(det, gray.shape)
