@@ -45,7 +45,7 @@ def _line(design, cam, T, line, rows):
     feats = [f for f in design.features() if f.line == line and f.row in rows]
     pts = _project(cam, T, np.array([f.xyz for f in feats]))
     kind = design.line_kind(line)
-    return FeatureLine(kind, np.arange(len(feats)), pts, np.array(rows) - rows[0], 0.0)
+    return FeatureLine(kind, pts, np.array(rows) - rows[0], 0.0)
 
 
 def test_unit_pose_matches_truth_and_solvepnp():

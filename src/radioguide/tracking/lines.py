@@ -23,17 +23,53 @@ class FeatureLine:
 
     Attributes:
         kind: ``"dot"`` or ``"vertex"``.
-        indices: Indices into the detection array, ordered along ``direction``.
-        points: (N, 2) the points, in the same order.
+        points: (N, 2) the points, ordered along the axis direction.
         steps: (N,) row index of each point relative to the first (gaps skip rows).
         offset: Signed distance of the line from the reference point across the axis, px.
     """
 
     kind: str
-    indices: NDArray[np.intp]
     points: NDArray[np.float64]
     steps: NDArray[np.intp]
     offset: float
+
+
+def _merge_duplicates(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Merge detections much closer to each other than the typical spacing.
+
+    One feature is sometimes found twice (e.g. by the blob detector at two thresholds).
+    """
+    if len(points) < 3:
+        return points
+    d = np.linalg.norm(points[:, None] - points[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    typical = float(np.median(d.min(1)))
+    keep = np.ones(len(points), bool)
+    out = points.copy()
+    for i in range(len(points)):
+        if not keep[i]:
+            continue
+        close = np.nonzero(keep & (d[i] < 0.4 * typical))[0]
+        if close.size:
+            group = np.concatenate([[i], close])
+            out[i] = points[group].mean(0)
+            keep[close] = False
+    return out[keep]
+
+
+def _gap_steps(gaps: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Rows spanned by each gap (2 where a feature was missed), robust to perspective.
+
+    Perspective makes the spacing change steadily along a line, so each gap is compared with
+    its neighbours' (the smallest gap among the two on either side), not with one global unit.
+    """
+    n = len(gaps)
+    out = np.ones(n, dtype=np.intp)
+    for i in range(n):
+        near = np.concatenate([gaps[max(0, i - 2):i], gaps[i + 1:i + 3]])
+        local = float(near.min()) if near.size else float(gaps[i])
+        out[i] = max(1, round(gaps[i] / local))
+    return out
 
 
 def axis_direction(points: list[NDArray[np.float64]]) -> NDArray[np.float64] | None:
@@ -77,6 +113,7 @@ def group_lines(points: NDArray[np.float64], kind: str, axis: NDArray[np.float64
     Returns:
         The lines (unordered across the axis).
     """
+    points = _merge_duplicates(points)
     n = len(points)
     if n < min_points:
         return []
@@ -109,15 +146,12 @@ def group_lines(points: NDArray[np.float64], kind: str, axis: NDArray[np.float64
         pts = points[idx]
         gaps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         unit = np.median(gaps)
-        if unit <= 0:
+        if unit <= 0 or np.any(gaps < 0.4 * unit):  # two lines merged, or a duplicate
             continue
-        rel = gaps / unit
-        if np.any(rel < 0.5):  # two lines merged or a duplicate: keep it out
-            continue
-        steps = np.concatenate([[0], np.cumsum(np.maximum(1, np.round(rel)).astype(int))])
+        steps = np.concatenate([[0], np.cumsum(_gap_steps(gaps))])
         off = float(np.mean((pts - ref) @ normal))
         resid = (pts - ref) @ normal - off
         if np.abs(resid).max() > 0.35 * unit + 1.0:
             continue
-        lines.append(FeatureLine(kind, idx, pts, steps.astype(np.intp), off))
+        lines.append(FeatureLine(kind, pts, steps.astype(np.intp), off))
     return lines

@@ -158,8 +158,11 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     # the reprojection error fixes the relative row shift of the two lines; among the labellings
     # that fit about equally well (they differ by a shift along the axis, or by the direction
     # of the axis) the green stripe decides
+    # labellings that drop many points fit fewer points, hence better: compare like with like
+    n_max = max(len(c.image_points) for c in candidates)
+    candidates = [c for c in candidates if len(c.image_points) >= 0.8 * n_max]
     e_min = min(c.reproj_err_px for c in candidates)
-    close = [c for c in candidates if c.reproj_err_px <= 1.3 * e_min + 0.3]
+    close = [c for c in candidates if c.reproj_err_px <= 1.5 * e_min + 0.5]
     for c in close:
         c.stripe = stripe_score(cam, design, c.rvec, c.tvec, green_mask)
     return max(close, key=lambda c: (round(c.stripe, 1), len(c.image_points), -c.reproj_err_px))

@@ -147,7 +147,8 @@ class ProbeTracker:
             if est is None:
                 continue
             est = refine_pose(self.camera, self.design, est, det.dots, det.vertices)
-            if len(est.image_points) < 0.5 * self._expected_visible(est):
+            if (len(est.image_points) < 0.7 * self._expected_visible(est)
+                    or est.reproj_err_px > 1.2):
                 continue  # the pose predicts many features that are not there: a wrong labelling
             if best is None or (len(est.image_points), -est.reproj_err_px) > (
                     len(best.image_points), -best.reproj_err_px):
