@@ -62,6 +62,27 @@ def chess_response(gray: NDArray, radius: float = 5.0, blur_sigma: float = 0.8) 
     return out
 
 
+def _x_junctions(img: NDArray[np.float32], xs: NDArray, ys: NDArray, radius: float
+                 ) -> NDArray[np.bool_]:
+    """Check the ring around candidates: two dark and two bright arcs of similar size.
+
+    The ChESS response is also high between two dark dots seen across a bright gap (opposite
+    ring samples dark, the others bright); there the dark arcs are short. A vertex has four
+    sectors of about a quarter turn each.
+    """
+    if len(xs) == 0:
+        return np.zeros(0, bool)
+    ang = 2.0 * np.pi * np.arange(32) / 32.0
+    px = (xs[:, None] + radius * np.cos(ang)[None]).astype(np.float32)
+    py = (ys[:, None] + radius * np.sin(ang)[None]).astype(np.float32)
+    ring = cv2.remap(img, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    mid = 0.5 * (ring.min(1, keepdims=True) + ring.max(1, keepdims=True))
+    dark = ring < mid
+    changes = np.count_nonzero(dark != np.roll(dark, 1, axis=1), axis=1)
+    frac = dark.mean(1)
+    return (changes == 4) & (frac >= 0.3) & (frac <= 0.7)
+
+
 def chess_corners(gray: NDArray, radius: float = 5.0, threshold: float | None = None,
                   nms_radius: int = 3, blur_sigma: float = 0.8, subpix: bool = True
                   ) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
@@ -88,6 +109,10 @@ def chess_corners(gray: NDArray, radius: float = 5.0, threshold: float | None = 
     k = 2 * nms_radius + 1
     local_max = cv2.dilate(resp, np.ones((k, k), np.uint8))
     ys, xs = np.nonzero((resp >= local_max) & (resp > thr))
+    img = np.asarray(gray, dtype=np.float32)
+    smooth = cv2.GaussianBlur(img, (0, 0), blur_sigma) if blur_sigma > 0 else img
+    ok = _x_junctions(smooth, xs, ys, radius)
+    ys, xs = ys[ok], xs[ok]
     vals = resp[ys, xs]
     order = np.argsort(-vals)
     pts = np.column_stack([xs[order], ys[order]]).astype(np.float32)

@@ -25,7 +25,7 @@ class DetectorParams:
     """Detector settings (pixel units).
 
     Attributes:
-        chess_radius: ChESS ring radius.
+        chess_radii: ChESS ring radii (small ones for small squares, large ones for large).
         min_dot_area: Smallest dot area.
         max_dot_area: Largest dot area.
         white_min_value: Marker background: minimum HSV value (0-255).
@@ -38,7 +38,7 @@ class DetectorParams:
         use_vertices: Detect the chessboard vertices (False: dots only).
     """
 
-    chess_radius: float = 4.0
+    chess_radii: tuple[float, ...] = (3.0,)
     min_dot_area: float = 5.0
     max_dot_area: float = 4000.0
     white_min_value: int = 110
@@ -86,6 +86,17 @@ def _blob_detector(p: DetectorParams) -> cv2.SimpleBlobDetector:
     bp.filterByConvexity = True
     bp.minConvexity = 0.85
     return cv2.SimpleBlobDetector_create(bp)
+
+
+def _vertices(gray: NDArray[np.uint8], radii: tuple[float, ...]) -> NDArray[np.float64]:
+    """ChESS vertices at several ring radii, merged (detections within 2 px are one)."""
+    found: list[NDArray[np.float64]] = []
+    for r in radii:
+        pts, _ = chess_corners(gray, radius=r)
+        for q in pts:
+            if all(np.linalg.norm(q - f) > 2.0 for f in found):
+                found.append(q)
+    return np.array(found, dtype=np.float64).reshape(-1, 2)
 
 
 def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | None = None,
@@ -143,7 +154,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     crop, near = crop[cy0:cy1, cx0:cx1], near[cy0:cy1, cx0:cx1]
     gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
     # vertices
-    vpts = chess_corners(gray, radius=p.chess_radius)[0] if p.use_vertices else np.zeros((0, 2))
+    vpts = _vertices(gray, p.chess_radii) if p.use_vertices else np.zeros((0, 2))
     if len(vpts):
         iv = np.clip(np.round(vpts).astype(int), 0, [gray.shape[1] - 1, gray.shape[0] - 1])
         vpts = vpts[near[iv[:, 1], iv[:, 0]]]
@@ -156,7 +167,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     if len(dots) and not p.use_vertices:
         # checker squares look like blobs: find the vertices for this test even when they are
         # not used for the pose
-        vtest = chess_corners(gray, radius=p.chess_radius)[0]
+        vtest = _vertices(gray, p.chess_radii)
     if len(dots) and len(vtest):
         d = np.linalg.norm(dots[:, None] - vtest[None], axis=2).min(1)
         keep = d > 1.6 * sizes  # a checker square's centre is ~0.7 square from its vertex
