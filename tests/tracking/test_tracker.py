@@ -106,3 +106,22 @@ def test_optical_flow_carries_the_pose_when_detection_fails(marker_scene, monkey
         assert not no_flow.process(second.left.rgb).detected
         return
     pytest.fail("no pose was detected in the first frame")
+
+
+def test_stereo_refinement_is_at_least_as_accurate(marker_scene):
+    from radioguide.tracking import StereoProbeTracker
+
+    scene, renderer, design = marker_scene
+    poses = random_poses(scene, 10, np.random.default_rng(8),
+                         PoseRanges(camera_distance_mm=(90.0, 130.0)))
+    mono, stereo = [], []
+    for i, pose in enumerate(poses):
+        frame = renderer.render_frame(pose, seed=i)
+        m = ProbeTracker(scene.rig.left, design).process(frame.left.rgb)
+        s = StereoProbeTracker(scene.rig, design).process(frame.left.rgb, frame.right.rgb)
+        if m.detected and s.detected:
+            assert s.n_features >= m.n_features
+            mono.append(_errors(m, frame.truth)[0])
+            stereo.append(_errors(s, frame.truth)[0])
+    assert len(mono) >= 5
+    assert np.mean(stereo) <= np.mean(mono) * 1.05 and np.mean(stereo) < 0.5

@@ -13,12 +13,14 @@ from radioguide.cli.common import handle_errors, progress_bar
 @handle_errors
 def track(
     left: Path = typer.Option(..., help="Left (or only) video file or image folder."),
+    right: Path | None = typer.Option(None, help="Right video or folder: stereo refinement."),
     calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
     marker: Path = typer.Option(..., help="marker.json of the probe's marker."),
     out: Path = typer.Option(..., help="Output JSON-lines file, one line per frame."),
     overlay: Path | None = typer.Option(None, help="Also write an annotated mp4 video."),
     fps: float = typer.Option(25.0, help="Frame rate of an image folder."),
     no_flow: bool = typer.Option(False, help="Disable the optical-flow fallback."),
+    smooth: bool = typer.Option(False, help="One-Euro temporal smoothing of the pose."),
 ) -> None:
     """Track the probe (6-DoF pose) in every frame; one JSON line per frame."""
     import cv2
@@ -27,7 +29,7 @@ def track(
     from radioguide.errors import DataError
     from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.marker import load_marker
-    from radioguide.tracking import ProbeTracker
+    from radioguide.tracking import OneEuroPoseFilter, ProbeTracker, StereoProbeTracker
     from radioguide.tracking.overlay import draw_tracking
     from radioguide.utils.atomic import atomic_path
     from radioguide.utils.frames import FrameSource
@@ -39,7 +41,18 @@ def track(
         raise DataError(f"{left}: frames are {source.size[0]}x{source.size[1]} but the "
                         f"calibration is for {rig.left.width}x{rig.left.height}")
     design = load_marker(marker).design
+    right_source = None
+    if right is not None:
+        right_source = FrameSource(right, fps=fps)
+        if right_source.size != rig.right.size:
+            raise DataError(f"{right}: frames are {right_source.size[0]}x{right_source.size[1]}"
+                            f" but the calibration is for {rig.right.width}x{rig.right.height}")
+        if source.count and right_source.count and source.count != right_source.count:
+            raise DataError(f"left has {source.count} frames, right has {right_source.count}")
+        stereo = StereoProbeTracker(rig, design, use_optical_flow=not no_flow)
     tracker = ProbeTracker(rig.left, design, use_optical_flow=not no_flow)
+    smoother = OneEuroPoseFilter() if smooth else None
+    right_frames = iter(right_source) if right_source is not None else None
     with ExitStack() as stack:
         fh = open(stack.enter_context(atomic_path(out)), "w", encoding="utf-8")  # noqa: SIM115
         stack.callback(fh.close)
@@ -51,7 +64,15 @@ def track(
             stack.callback(writer.release)
         with progress_bar("track", source.count or 1) as update:
             for i, t, rgb in source:
-                res = tracker.process(rgb)
+                if right_frames is not None:
+                    nxt = next(right_frames, None)
+                    if nxt is None:
+                        raise DataError(f"{right}: ends at frame {i}, before {left}")
+                    res = stereo.process(rgb, nxt[2])
+                else:
+                    res = tracker.process(rgb)
+                if smoother is not None:
+                    res.T_cam_probe = smoother(res.T_cam_probe, t)
                 tip_px = rig.left.project(res.tip_mm) if res.detected else np.full(2, np.nan)
                 fh.write(dumps_clean({
                     "frame": i, "time_s": t, "detected": res.detected,

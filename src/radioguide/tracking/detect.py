@@ -82,7 +82,7 @@ def _blob_detector(p: DetectorParams) -> cv2.SimpleBlobDetector:
     bp.filterByCircularity = True
     bp.minCircularity = 0.5
     bp.filterByInertia = True
-    bp.minInertiaRatio = 0.25
+    bp.minInertiaRatio = 0.05  # dots near the limb are thin ellipses
     bp.filterByConvexity = True
     bp.minConvexity = 0.85
     return cv2.SimpleBlobDetector_create(bp)

@@ -136,9 +136,11 @@ def group_lines(points: NDArray[np.float64], kind: str, axis: NDArray[np.float64
     for i, j in zip(*np.nonzero(np.triu(link)), strict=True):
         parent[find(i)] = find(j)
     normal = np.array([-axis[1], axis[0]])
+    groups = [np.array([i for i in range(n) if find(i) == root]) for root in
+              {find(i) for i in range(n)}]
+    groups = _merge_fragments(points, groups, axis, normal)
     lines: list[FeatureLine] = []
-    for root in {find(i) for i in range(n)}:
-        idx = np.array([i for i in range(n) if find(i) == root])
+    for idx in groups:
         if len(idx) < min_points:
             continue
         t = (points[idx] - ref) @ axis
@@ -155,3 +157,45 @@ def group_lines(points: NDArray[np.float64], kind: str, axis: NDArray[np.float64
             continue
         lines.append(FeatureLine(kind, pts, steps.astype(np.intp), off))
     return lines
+
+
+def _merge_fragments(points: NDArray[np.float64], groups: list[NDArray[np.intp]],
+                     axis: NDArray[np.float64], normal: NDArray[np.float64]
+                     ) -> list[NDArray[np.intp]]:
+    """Join chains that are pieces of one line (a feature missed or occluded between them).
+
+    Two chains are joined when each one's fitted line passes within a third of its spacing of
+    the other's points and they do not overlap along the axis.
+    """
+    groups = [g for g in groups if len(g) >= 2]
+    merged = True
+    while merged:
+        merged = False
+        for a in range(len(groups)):
+            for b in range(a + 1, len(groups)):
+                ga, gb = groups[a], groups[b]
+                pa, pb = points[ga], points[gb]
+                spacing = min(_spacing(pa, axis), _spacing(pb, axis))
+                ta, tb = pa @ axis, pb @ axis
+                if min(ta.max(), tb.max()) >= max(ta.min(), tb.min()):
+                    continue  # they overlap along the axis: side by side, not in a row
+                if (abs(float(np.mean(pa @ normal) - np.mean(pb @ normal))) < 0.33 * spacing
+                        and _collinear(np.vstack([pa, pb]), 0.33 * spacing)):
+                    groups[a] = np.concatenate([ga, gb])
+                    del groups[b]
+                    merged = True
+                    break
+            if merged:
+                break
+    return groups
+
+
+def _spacing(pts: NDArray[np.float64], axis: NDArray[np.float64]) -> float:
+    t = np.sort(pts @ axis)
+    return float(np.median(np.diff(t))) if len(t) > 1 else np.inf
+
+
+def _collinear(pts: NDArray[np.float64], tol: float) -> bool:
+    centred = pts - pts.mean(0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    return bool(np.abs(centred @ vt[1]).max() < tol)

@@ -101,6 +101,11 @@ class ProbeTracker:
         self._last: PoseEstimate | None = None
         self._last_gray: NDArray[np.uint8] | None = None
 
+    @property
+    def last_estimate(self) -> PoseEstimate | None:
+        """The pose and correspondences of the last frame (None when lost)."""
+        return self._last
+
     def reset(self) -> None:
         """Forget the previous frame (the next one is searched in full)."""
         self._last = None

@@ -1,0 +1,108 @@
+"""Stereo tracking: track in both views and refine one pose on both views' features.
+
+The right view constrains the depth along the left camera's viewing ray, which one view
+measures least well. Each view is tracked on its own (:class:`ProbeTracker`); the right pose,
+brought into the left camera frame, has its roll label turned to the left's (the marker's
+symmetry leaves the labels free by a multiple of 90 degrees), and a Levenberg-Marquardt fit
+(``scipy.optimize.least_squares``) minimises the reprojection error in both images.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from radioguide.geometry.se3 import make_transform, rotation_angle, rotation_z
+from radioguide.geometry.stereo import StereoRig
+from radioguide.marker.design import MarkerDesign
+from radioguide.tracking.detect import DetectorParams
+from radioguide.tracking.tracker import ProbeTracker, TrackResult
+
+__all__ = ["StereoProbeTracker"]
+
+
+class StereoProbeTracker:
+    """Track the probe in a calibrated stereo pair; poses are in the left camera frame.
+
+    Args:
+        rig: The stereo rig.
+        design: The marker.
+        params: Detector settings.
+        use_optical_flow: Optical-flow fallback in each view.
+    """
+
+    def __init__(self, rig: StereoRig, design: MarkerDesign, params: DetectorParams | None = None,
+                 use_optical_flow: bool = True) -> None:
+        self.rig = rig
+        self.left = ProbeTracker(rig.left, design, params, use_optical_flow)
+        self.right = ProbeTracker(rig.right, design, params, use_optical_flow)
+        self.symmetry = design.n_lines // 2
+
+    def process(self, left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8]) -> TrackResult:
+        """Track one stereo frame.
+
+        Returns:
+            The left-frame result; ``n_features`` counts both views' features when both are used.
+        """
+        res_l = self.left.process(left_rgb)
+        res_r = self.right.process(right_rgb)
+        if not res_r.detected:
+            return res_l
+        T_l_r = self.rig.T_left_right
+        T_from_right = T_l_r @ res_r.T_cam_probe
+        if not res_l.detected:
+            return TrackResult(detected=True, tracked_by=res_r.tracked_by, T_cam_probe=T_from_right,
+                               reproj_err_px=res_r.reproj_err_px, pattern=res_r.pattern,
+                               n_features=res_r.n_features, quality=res_r.quality)
+        k = self._roll_steps(res_l.T_cam_probe, T_from_right)
+        est_l, est_r = self.left.last_estimate, self.right.last_estimate
+        if est_l is None or est_r is None:
+            return res_l
+        turn = rotation_z(-2 * np.pi * k / self.symmetry)
+        model_r = est_r.model_points @ turn.T
+        T = self._refine(res_l.T_cam_probe, est_l.model_points, est_l.image_points, model_r,
+                         est_r.image_points)
+        if T is None:
+            return res_l
+        err = self._rms(T, est_l.model_points, est_l.image_points, model_r, est_r.image_points)
+        return TrackResult(detected=True, tracked_by=res_l.tracked_by, T_cam_probe=T,
+                           reproj_err_px=err, pattern=res_l.pattern,
+                           n_features=res_l.n_features + res_r.n_features,
+                           quality=max(res_l.quality, res_r.quality),
+                           image_points=res_l.image_points)
+
+    def _roll_steps(self, T_left: NDArray, T_right_in_left: NDArray) -> int:
+        best, best_angle = 0, np.inf
+        for k in range(self.symmetry):
+            R = T_right_in_left[:3, :3] @ rotation_z(2 * np.pi * k / self.symmetry)
+            ang = rotation_angle(R.T @ T_left[:3, :3])
+            if ang < best_angle:
+                best, best_angle = k, ang
+        return best
+
+    def _residuals(self, x: NDArray, ml: NDArray, ql: NDArray, mr: NDArray, qr: NDArray
+                   ) -> NDArray:
+        R, _ = cv2.Rodrigues(x[:3])
+        T = make_transform(R, x[3:])
+        T_r = self.rig.T_right_left @ T
+        pl, _ = cv2.projectPoints(ml, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], self.rig.left.K,
+                                  self.rig.left.dist)
+        pr, _ = cv2.projectPoints(mr, cv2.Rodrigues(T_r[:3, :3])[0], T_r[:3, 3],
+                                  self.rig.right.K, self.rig.right.dist)
+        return np.concatenate([(pl.reshape(-1, 2) - ql).ravel(), (pr.reshape(-1, 2) - qr).ravel()])
+
+    def _refine(self, T0: NDArray, ml: NDArray, ql: NDArray, mr: NDArray, qr: NDArray
+                ) -> NDArray | None:
+        x0 = np.concatenate([cv2.Rodrigues(T0[:3, :3])[0].ravel(), T0[:3, 3]])
+        sol = least_squares(self._residuals, x0, args=(ml, ql, mr, qr), method="lm")
+        if not sol.success or not np.all(np.isfinite(sol.x)) or sol.x[5] <= 0:
+            return None
+        R, _ = cv2.Rodrigues(sol.x[:3])
+        return make_transform(R, sol.x[3:])
+
+    def _rms(self, T: NDArray, ml: NDArray, ql: NDArray, mr: NDArray, qr: NDArray) -> float:
+        x = np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
+        r = self._residuals(x, ml, ql, mr, qr).reshape(-1, 2)
+        return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
