@@ -105,3 +105,14 @@ def test_track_bad_inputs(tracked_inputs, tmp_path):
         res = runner.invoke(app, args)
         assert res.exit_code == 2 and message in res.stderr, (extra, res.stderr)
     assert not (tmp_path / "p.jsonl").exists()
+
+
+def test_track_stereo_and_smoothing(tracked_inputs, tmp_path):
+    root = tracked_inputs
+    out = tmp_path / "stereo.jsonl"
+    res = runner.invoke(app, ["track", "--left", str(root / "vid" / "left.mp4"),
+                              "--right", str(root / "vid" / "right.mp4"), "--smooth",
+                              "--calib", str(root / "vid" / "calibration.yaml"),
+                              "--marker", str(root / "mk" / "marker.json"), "--out", str(out)])
+    assert res.exit_code == 0, res.stderr
+    assert len(out.read_text().splitlines()) == 6
