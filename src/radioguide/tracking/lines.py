@@ -141,22 +141,37 @@ def group_lines(points: NDArray[np.float64], kind: str, axis: NDArray[np.float64
     groups = _merge_fragments(points, groups, axis, normal)
     lines: list[FeatureLine] = []
     for idx in groups:
-        if len(idx) < min_points:
-            continue
-        t = (points[idx] - ref) @ axis
-        idx = idx[np.argsort(t)]
-        pts = points[idx]
-        gaps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        unit = np.median(gaps)
-        if unit <= 0 or np.any(gaps < 0.4 * unit):  # two lines merged, or a duplicate
-            continue
-        steps = np.concatenate([[0], np.cumsum(_gap_steps(gaps))])
-        off = float(np.mean((pts - ref) @ normal))
-        resid = (pts - ref) @ normal - off
-        if np.abs(resid).max() > 0.35 * unit + 1.0:
-            continue
-        lines.append(FeatureLine(kind, pts, steps.astype(np.intp), off))
+        line = _clean_line(points, idx, kind, axis, normal, ref, min_points)
+        if line is not None:
+            lines.append(line)
     return lines
+
+
+def _clean_line(points: NDArray[np.float64], idx: NDArray[np.intp], kind: str,
+                axis: NDArray[np.float64], normal: NDArray[np.float64], ref: NDArray[np.float64],
+                min_points: int) -> FeatureLine | None:
+    """Order a chain along the axis, drop points off its line or too close to a neighbour."""
+    if len(idx) < min_points:
+        return None
+    idx = idx[np.argsort((points[idx] - ref) @ axis)]
+    across = (points[idx] - ref) @ normal
+    unit = float(np.median(np.linalg.norm(np.diff(points[idx], axis=0), axis=1)))
+    if unit <= 0:
+        return None
+    on_line = np.abs(across - np.median(across)) <= 0.3 * unit + 1.0
+    idx = idx[on_line]
+    keep = [0] if len(idx) else []
+    for k in range(1, len(idx)):  # a point much closer than the pitch is a duplicate
+        if np.linalg.norm(points[idx[k]] - points[idx[keep[-1]]]) >= 0.4 * unit:
+            keep.append(k)
+    idx = idx[keep]
+    if len(idx) < min_points:
+        return None
+    pts = points[idx]
+    gaps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    steps = np.concatenate([[0], np.cumsum(_gap_steps(gaps))])
+    off = float(np.mean((pts - ref) @ normal))
+    return FeatureLine(kind, pts, steps.astype(np.intp), off)
 
 
 def _merge_fragments(points: NDArray[np.float64], groups: list[NDArray[np.intp]],

@@ -171,12 +171,12 @@ class ProbeTracker:
         return est
 
     def _expected_visible(self, est: PoseEstimate) -> int:
-        """Features the pose says face the camera squarely (within 60 degrees), in the image."""
+        """Features the pose says face the camera squarely (within 45 degrees), in the image."""
         R, _ = cv2.Rodrigues(est.rvec)
         model = self.design.points()
         p = model @ R.T + est.tvec
         normal = (model * [1.0, 1.0, 0.0]) @ R.T / self.design.radius_mm
-        facing = np.einsum("ij,ij->i", normal, -p) / np.linalg.norm(p, axis=1) > 0.5
+        facing = np.einsum("ij,ij->i", normal, -p) / np.linalg.norm(p, axis=1) > 0.7
         inside = self.camera.in_image(self.camera.project(p))
         return int(np.sum(facing & inside))
 
