@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
+from radioguide.geometry.se3 import rotation_angle
 from radioguide.marker.design import MarkerDesign
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
@@ -180,29 +181,71 @@ class ProbeTracker:
         inside = self.camera.in_image(self.camera.project(p))
         return int(np.sum(facing & inside))
 
+    def _flow_seeds(self, last: PoseEstimate) -> tuple[NDArray, NDArray, NDArray]:
+        """The last frame's features plus the predicted image of the others facing the camera.
+
+        Features hidden in the last frame are so picked up again when they reappear (the role
+        of the thesis's per-unit homography).
+        """
+        model, img, kinds = [last.model_points], [last.image_points], [last.kinds]
+        R, _ = cv2.Rodrigues(last.rvec)
+        for kind in ("dot", "vertex"):
+            pts = self.design.points(kind)
+            known = np.array([np.any(np.all(np.isclose(last.model_points, q), axis=1))
+                              for q in pts])
+            p = pts @ R.T + last.tvec
+            normal = (pts * [1.0, 1.0, 0.0]) @ R.T / self.design.radius_mm
+            facing = np.einsum("ij,ij->i", normal, -p) / np.linalg.norm(p, axis=1) > 0.5
+            new = ~known & facing
+            if np.any(new):
+                proj, _ = cv2.projectPoints(pts[new], last.rvec, last.tvec, self.camera.K,
+                                            self.camera.dist)
+                model.append(pts[new])
+                img.append(proj.reshape(-1, 2))
+                kinds.append(np.array([kind] * int(new.sum())))
+        return np.vstack(model), np.vstack(img), np.concatenate(kinds)
+
     def _from_flow(self, gray: NDArray[np.uint8]) -> PoseEstimate | None:
+        """Follow the last features with pyramidal LK (forward-backward checked) and re-pose.
+
+        Six or more followed features are posed iteratively from the last pose; four or five on
+        one plane (a two-line unit) with IPPE, keeping the solution nearest the last pose.
+        """
         last = self._last
-        if last is None or self._last_gray is None or len(last.image_points) < 6:
+        if last is None or self._last_gray is None or len(last.image_points) < 4:
             return None
-        p0 = last.image_points.astype(np.float32).reshape(-1, 1, 2)
+        model, seeds, kinds = self._flow_seeds(last)
+        p0 = seeds.astype(np.float32).reshape(-1, 1, 2)
         lk = {"winSize": (21, 21), "maxLevel": 3,
               "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
         p1, st, _ = cv2.calcOpticalFlowPyrLK(self._last_gray, gray, p0, None, **lk)
         p0b, stb, _ = cv2.calcOpticalFlowPyrLK(gray, self._last_gray, p1, None, **lk)
         fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
         good = (st.ravel() == 1) & (stb.ravel() == 1) & (fb < 0.5)
-        if good.sum() < 6:
+        if good.sum() < 4:
             return None
-        obj, img = last.model_points[good], p1.reshape(-1, 2)[good].astype(np.float64)
-        ok, rv, tv = cv2.solvePnP(obj, img, self.camera.K, self.camera.dist,
-                                  last.rvec.copy(), last.tvec.copy(), useExtrinsicGuess=True,
-                                  flags=cv2.SOLVEPNP_ITERATIVE)
+        obj, img = model[good], p1.reshape(-1, 2)[good].astype(np.float64)
+        if len(obj) >= 6:
+            ok, rv, tv = cv2.solvePnP(obj, img, self.camera.K, self.camera.dist,
+                                      last.rvec.copy(), last.tvec.copy(), useExtrinsicGuess=True,
+                                      flags=cv2.SOLVEPNP_ITERATIVE)
+        else:
+            centred = obj - obj.mean(0)
+            if np.linalg.svd(centred, compute_uv=False)[-1] > 1e-6 * self.design.radius_mm:
+                return None  # too few points off one plane
+            n, rvs, tvs, _ = cv2.solvePnPGeneric(obj, img, self.camera.K, self.camera.dist,
+                                                 flags=cv2.SOLVEPNP_IPPE)
+            if n == 0:
+                return None
+            R_last, _ = cv2.Rodrigues(last.rvec)
+            k = min(range(n), key=lambda m: rotation_angle(cv2.Rodrigues(rvs[m])[0].T @ R_last))
+            ok, rv, tv = True, rvs[k], tvs[k]
         rv, tv = np.asarray(rv).reshape(3), np.asarray(tv).reshape(3)
         if not ok or not np.all(np.isfinite(tv)) or tv[2] <= 0:
             return None
         proj, _ = cv2.projectPoints(obj, rv, tv, self.camera.K, self.camera.dist)
         err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
-        return PoseEstimate(rv, tv, img, obj, last.kinds[good], err, last.stripe)
+        return PoseEstimate(rv, tv, img, obj, kinds[good], err, last.stripe)
 
     def process(self, rgb: NDArray[np.uint8]) -> TrackResult:
         """Track the probe in one frame.
