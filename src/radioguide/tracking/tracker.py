@@ -172,9 +172,14 @@ class ProbeTracker:
         return est
 
     def _expected_visible(self, est: PoseEstimate) -> int:
-        """Features the pose says face the camera squarely (within 45 degrees), in the image."""
+        """Features the pose says face the camera squarely (within 45 degrees), in the image.
+
+        Only the patterns the detector looks for count.
+        """
         R, _ = cv2.Rodrigues(est.rvec)
-        model = self.design.points()
+        kinds = [k for k, on in (("dot", self.params.use_dots),
+                                 ("vertex", self.params.use_vertices)) if on]
+        model = np.vstack([self.design.points(k) for k in kinds]) if kinds else np.zeros((0, 3))
         p = model @ R.T + est.tvec
         normal = (model * [1.0, 1.0, 0.0]) @ R.T / self.design.radius_mm
         facing = np.einsum("ij,ij->i", normal, -p) / np.linalg.norm(p, axis=1) > 0.7
