@@ -36,7 +36,10 @@ def _cubic_weights(s):
             -0.5 * ms * ms, 1.5 * s2 - 2.0 * s, -1.5 * s2 + s + 0.5, 0.5 * s2)
 
 
-@nb.njit(cache=True, inline="always")
+_FASTMATH = {"contract", "arcp", "reassoc"}  # no "nnan"/"ninf": NaN is written on purpose
+
+
+@nb.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def spline_eval(coef, x0, y0, inv_g, x, y):
     """Height and gradient of the uniform cubic B-spline height field at (x, y)."""
     ny, nx = coef.shape
@@ -293,7 +296,7 @@ def _bilerp(tex, iv, iu, iv1, iu1, au, av, c):
             + (1 - au) * av * tex[iv1, iu, c] + au * av * tex[iv1, iu1, c])
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(parallel=True, cache=True, fastmath=_FASTMATH)
 def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, coarse,
                   tex, tex_h, tex_w, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far,
                   materials, light, shade,
