@@ -125,3 +125,28 @@ def test_stereo_refinement_is_at_least_as_accurate(marker_scene):
             stereo.append(_errors(s, frame.truth)[0])
     assert len(mono) >= 5
     assert np.mean(stereo) <= np.mean(mono) * 1.05 and np.mean(stereo) < 0.5
+
+
+def test_printed_marker_under_other_light_and_background(tmp_path):
+    """A marker written by `marker print` (other sizes), rendered by the phantom from its
+    marker.json under dimmer fixed exposure and another tissue, is tracked."""
+    from radioguide.marker import load_marker, write_marker
+    from radioguide.sim import RenderSettings
+
+    design = MarkerDesign.for_working_range(far_mm=160.0, n_lines=8)
+    path = write_marker(design, tmp_path)
+    cfg = SceneConfig(seed=11, probe_variant="marker", marker_path=str(path),
+                      render=RenderSettings(exposure=None, auto_exposure_target=0.09,
+                                            read_noise=0.008))
+    scene = Scene(cfg)
+    renderer = Renderer(scene)
+    loaded = load_marker(path).design
+    poses = random_poses(scene, 8, np.random.default_rng(4),
+                         PoseRanges(camera_distance_mm=(80.0, 120.0)))
+    errs = []
+    for i, pose in enumerate(poses):
+        frame = renderer.render_frame(pose, seed=i)
+        res = ProbeTracker(scene.rig.left, loaded).process(frame.left.rgb)
+        if res.detected:
+            errs.append(_errors(res, frame.truth)[0])
+    assert len(errs) >= 4 and np.median(errs) < 0.5 and max(errs) < 2.0
