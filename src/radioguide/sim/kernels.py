@@ -16,6 +16,9 @@ import math
 import numba as nb
 import numpy as np
 
+from radioguide.sim.shading_kernels import bilerp, point_light, tex_bilinear
+from radioguide.sim.spline_kernels import _FASTMATH, spline_eval
+
 __all__: list[str] = []  # internal module
 
 PART_NONE, PART_TISSUE, PART_PROBE_BODY, PART_PROBE_FACE, PART_CABLE, PART_GRASPER = range(6)
@@ -23,52 +26,6 @@ CYL_FIELDS = 22  # R_local_tissue (9), origin (3), r, z0, z1, part side/cap0/cap
 MARCH_STEP_MM = 1.0
 NEWTON_TOL_MM = 1e-3
 _EPS_T = 1e-9
-
-
-@nb.njit(cache=True, inline="always")
-def _cubic_weights(s):
-    """Cubic B-spline weights of the 4 control points around fraction s, and d/ds of them."""
-    s2 = s * s
-    s3 = s2 * s
-    ms = 1.0 - s
-    return (ms * ms * ms * (1.0 / 6.0), (3.0 * s3 - 6.0 * s2 + 4.0) * (1.0 / 6.0),
-            (-3.0 * s3 + 3.0 * s2 + 3.0 * s + 1.0) * (1.0 / 6.0), s3 * (1.0 / 6.0),
-            -0.5 * ms * ms, 1.5 * s2 - 2.0 * s, -1.5 * s2 + s + 0.5, 0.5 * s2)
-
-
-_FASTMATH = {"contract", "arcp", "reassoc"}  # no "nnan"/"ninf": NaN is written on purpose
-
-
-@nb.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def spline_eval(coef, x0, y0, inv_g, x, y):
-    """Height and gradient of the uniform cubic B-spline height field at (x, y)."""
-    ny, nx = coef.shape
-    u = (x - x0) * inv_g
-    v = (y - y0) * inv_g
-    if u < 1.0 or v < 1.0 or u >= nx - 2.0 or v >= ny - 2.0:
-        return 0.0, 0.0, 0.0
-    i0 = int(math.floor(u))
-    j0 = int(math.floor(v))
-    s = u - i0
-    t = v - j0
-    wu0, wu1, wu2, wu3, du0, du1, du2, du3 = _cubic_weights(s)
-    wv0, wv1, wv2, wv3, dv0, dv1, dv2, dv3 = _cubic_weights(t)
-    r0 = coef[j0 - 1]
-    r1 = coef[j0]
-    r2 = coef[j0 + 1]
-    r3 = coef[j0 + 2]
-    a0 = wu0 * r0[i0 - 1] + wu1 * r0[i0] + wu2 * r0[i0 + 1] + wu3 * r0[i0 + 2]
-    a1 = wu0 * r1[i0 - 1] + wu1 * r1[i0] + wu2 * r1[i0 + 1] + wu3 * r1[i0 + 2]
-    a2 = wu0 * r2[i0 - 1] + wu1 * r2[i0] + wu2 * r2[i0 + 1] + wu3 * r2[i0 + 2]
-    a3 = wu0 * r3[i0 - 1] + wu1 * r3[i0] + wu2 * r3[i0 + 1] + wu3 * r3[i0 + 2]
-    b0 = du0 * r0[i0 - 1] + du1 * r0[i0] + du2 * r0[i0 + 1] + du3 * r0[i0 + 2]
-    b1 = du0 * r1[i0 - 1] + du1 * r1[i0] + du2 * r1[i0 + 1] + du3 * r1[i0 + 2]
-    b2 = du0 * r2[i0 - 1] + du1 * r2[i0] + du2 * r2[i0 + 1] + du3 * r2[i0 + 2]
-    b3 = du0 * r3[i0 - 1] + du1 * r3[i0] + du2 * r3[i0 + 1] + du3 * r3[i0 + 2]
-    h = wv0 * a0 + wv1 * a1 + wv2 * a2 + wv3 * a3
-    hx = wv0 * b0 + wv1 * b1 + wv2 * b2 + wv3 * b3
-    hy = dv0 * a0 + dv1 * a1 + dv2 * a2 + dv3 * a3
-    return h, hx * inv_g, hy * inv_g
 
 
 @nb.njit(cache=True, inline="always")
@@ -241,61 +198,6 @@ def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, gmax, cyl
     return t, part
 
 
-@nb.njit(cache=True, inline="always")
-def _tex_bilinear(th, tw, fu, fv, mirror):
-    if mirror and not (0.0 <= fu < tw and 0.0 <= fv < th):
-        pu = 2.0 * tw
-        pv = 2.0 * th
-        fu = fu - pu * math.floor(fu / pu)
-        fv = fv - pv * math.floor(fv / pv)
-        if fu >= tw:
-            fu = pu - fu
-        if fv >= th:
-            fv = pv - fv
-    fu = min(max(fu - 0.5, 0.0), tw - 1.0)
-    fv = min(max(fv - 0.5, 0.0), th - 1.0)
-    iu = min(int(fu), tw - 2) if tw > 1 else 0
-    iv = min(int(fv), th - 2) if th > 1 else 0
-    au = fu - iu
-    av = fv - iv
-    iu1 = min(iu + 1, tw - 1)
-    iv1 = min(iv + 1, th - 1)
-    return iu, iv, iu1, iv1, au, av
-
-
-@nb.njit(cache=True, inline="always")
-def _point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab, ks, shininess):
-    """Lambert + Blinn-Phong radiance at a point.
-
-    The factor 1e4 scales a white surface 100 mm from the light, facing it, to 1.0.
-    """
-    lx, ly, lz = light[0] - px, light[1] - py, light[2] - pz
-    r2 = lx * lx + ly * ly + lz * lz
-    rl = math.sqrt(r2)
-    lx, ly, lz = lx / rl, ly / rl, lz / rl
-    vx, vy, vz = ox - px, oy - py, oz - pz
-    rv = math.sqrt(vx * vx + vy * vy + vz * vz)
-    vx, vy, vz = vx / rv, vy / rv, vz / rv
-    if nx_ * vx + ny_ * vy + nz_ * vz < 0.0:  # seen from behind (a cap seen edge-on)
-        nx_, ny_, nz_ = -nx_, -ny_, -nz_
-    ndl = nx_ * lx + ny_ * ly + nz_ * lz
-    if ndl <= 0.0:
-        return 0.0, 0.0, 0.0
-    hx, hy, hz = lx + vx, ly + vy, lz + vz
-    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
-    ndh = max((nx_ * hx + ny_ * hy + nz_ * hz) / hn, 0.0)
-    # the lobe is negligible below ndh = 0.9 for the exponents used (>= 30): skip the pow there
-    spec = ks * ndh**shininess if ks > 0.0 and ndh > 0.9 else 0.0
-    k = 1.0e4 / r2
-    return (ar * ndl + spec) * k, (ag * ndl + spec) * k, (ab * ndl + spec) * k
-
-
-@nb.njit(cache=True, inline="always")
-def _bilerp(tex, iv, iu, iv1, iu1, au, av, c):
-    return ((1 - au) * (1 - av) * tex[iv, iu, c] + au * (1 - av) * tex[iv, iu1, c]
-            + (1 - au) * av * tex[iv1, iu, c] + au * av * tex[iv1, iu1, c])
-
-
 @nb.njit(parallel=True, cache=True, fastmath=_FASTMATH)
 def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, coarse,
                   tex, tex_h, tex_w, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far,
@@ -408,7 +310,7 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
             if part == PART_TISSUE:
                 n = math.sqrt(gx * gx + gy * gy + 1.0)
                 nx_, ny_, nz_ = -gx / n, -gy / n, 1.0 / n
-                iu, iv, iu1, iv1, au, av = _tex_bilinear(
+                iu, iv, iu1, iv1, au, av = tex_bilinear(
                     tex_h, tex_w, (px - tex_x0) * tex_inv_s, (py - tex_y0) * tex_inv_s, True)
                 w00 = (1 - au) * (1 - av)
                 w01 = au * (1 - av)
@@ -456,9 +358,9 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
                         iv = min(int(fvv), max(th_m - 2, 0))
                         av = fvv - iv
                         iv1 = min(iv + 1, th_m - 1)
-                        ar = _bilerp(marker, iv, iu, iv1, iu1, au, av, 0)
-                        ag = _bilerp(marker, iv, iu, iv1, iu1, au, av, 1)
-                        ab = _bilerp(marker, iv, iu, iv1, iu1, au, av, 2)
+                        ar = bilerp(marker, iv, iu, iv1, iu1, au, av, 0)
+                        ag = bilerp(marker, iv, iu, iv1, iu1, au, av, 1)
+                        ab = bilerp(marker, iv, iu, iv1, iu1, au, av, 2)
             out_albedo[v, u, 0] = ar
             out_albedo[v, u, 1] = ag
             out_albedo[v, u, 2] = ab
@@ -473,20 +375,8 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
                 out_rad[v, u, 2] = ab
                 continue
             pz = oz + t * dz
-            r0, r1, r2 = _point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab,
+            r0, r1, r2 = point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab,
                                       ks, materials[part, 4])
             out_rad[v, u, 0] = r0
             out_rad[v, u, 1] = r1
             out_rad[v, u, 2] = r2
-
-
-@nb.njit(parallel=True, cache=True)
-def spline_eval_many(coef, x0, y0, inv_g, x, y):
-    """Vectorised :func:`spline_eval` over (N,) positions."""
-    n = x.shape[0]
-    h = np.empty(n)
-    hx = np.empty(n)
-    hy = np.empty(n)
-    for i in nb.prange(n):
-        h[i], hx[i], hy[i] = spline_eval(coef, x0, y0, inv_g, x[i], y[i])
-    return h, hx, hy

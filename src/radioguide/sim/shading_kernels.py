@@ -1,4 +1,4 @@
-"""Numba shading kernels of the phantom (internal): point light, laser, projector, sensor.
+"""Numba shading kernels of the phantom (internal): texture, point light, laser, projector, sensor.
 
 Inputs are the G-buffer of :func:`radioguide.sim.kernels.geometry_pass`; outputs are linear
 radiance images, then 8-bit sRGB images.
@@ -12,6 +12,61 @@ import numba as nb
 import numpy as np
 
 __all__: list[str] = []  # internal module
+
+
+@nb.njit(cache=True, inline="always")
+def tex_bilinear(th, tw, fu, fv, mirror):
+    if mirror and not (0.0 <= fu < tw and 0.0 <= fv < th):
+        pu = 2.0 * tw
+        pv = 2.0 * th
+        fu = fu - pu * math.floor(fu / pu)
+        fv = fv - pv * math.floor(fv / pv)
+        if fu >= tw:
+            fu = pu - fu
+        if fv >= th:
+            fv = pv - fv
+    fu = min(max(fu - 0.5, 0.0), tw - 1.0)
+    fv = min(max(fv - 0.5, 0.0), th - 1.0)
+    iu = min(int(fu), tw - 2) if tw > 1 else 0
+    iv = min(int(fv), th - 2) if th > 1 else 0
+    au = fu - iu
+    av = fv - iv
+    iu1 = min(iu + 1, tw - 1)
+    iv1 = min(iv + 1, th - 1)
+    return iu, iv, iu1, iv1, au, av
+
+
+@nb.njit(cache=True, inline="always")
+def point_light(px, py, pz, nx_, ny_, nz_, ox, oy, oz, light, ar, ag, ab, ks, shininess):
+    """Lambert + Blinn-Phong radiance at a point.
+
+    The factor 1e4 scales a white surface 100 mm from the light, facing it, to 1.0.
+    """
+    lx, ly, lz = light[0] - px, light[1] - py, light[2] - pz
+    r2 = lx * lx + ly * ly + lz * lz
+    rl = math.sqrt(r2)
+    lx, ly, lz = lx / rl, ly / rl, lz / rl
+    vx, vy, vz = ox - px, oy - py, oz - pz
+    rv = math.sqrt(vx * vx + vy * vy + vz * vz)
+    vx, vy, vz = vx / rv, vy / rv, vz / rv
+    if nx_ * vx + ny_ * vy + nz_ * vz < 0.0:  # seen from behind (a cap seen edge-on)
+        nx_, ny_, nz_ = -nx_, -ny_, -nz_
+    ndl = nx_ * lx + ny_ * ly + nz_ * lz
+    if ndl <= 0.0:
+        return 0.0, 0.0, 0.0
+    hx, hy, hz = lx + vx, ly + vy, lz + vz
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    ndh = max((nx_ * hx + ny_ * hy + nz_ * hz) / hn, 0.0)
+    # the lobe is negligible below ndh = 0.9 for the exponents used (>= 30): skip the pow there
+    spec = ks * ndh**shininess if ks > 0.0 and ndh > 0.9 else 0.0
+    k = 1.0e4 / r2
+    return (ar * ndl + spec) * k, (ag * ndl + spec) * k, (ab * ndl + spec) * k
+
+
+@nb.njit(cache=True, inline="always")
+def bilerp(tex, iv, iu, iv1, iu1, au, av, c):
+    return ((1 - au) * (1 - av) * tex[iv, iu, c] + au * (1 - av) * tex[iv, iu1, c]
+            + (1 - au) * av * tex[iv1, iu, c] + au * av * tex[iv1, iu1, c])
 
 
 _MASK64 = 0xFFFFFFFFFFFFFFFF

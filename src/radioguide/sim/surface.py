@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import gaussian_filter
 
 from radioguide.errors import ConfigError
-from radioguide.sim import kernels
+from radioguide.sim import kernels, spline_kernels
 
 __all__ = ["TissueSurface", "make_phantom_surface"]
 
@@ -95,7 +95,7 @@ class TissueSurface:
         """Height and its partial derivatives ``(h, dh/dx, dh/dy)`` (mm, unitless, unitless)."""
         xb, yb = np.broadcast_arrays(np.asarray(x, dtype=np.float64),
                                      np.asarray(y, dtype=np.float64))
-        h, hx, hy = kernels.spline_eval_many(self.coefficients, self.x0, self.y0,
+        h, hx, hy = spline_kernels.spline_eval_many(self.coefficients, self.x0, self.y0,
                                              1.0 / self.spacing_mm, xb.ravel(), yb.ravel())
         return h.reshape(xb.shape), hx.reshape(xb.shape), hy.reshape(xb.shape)
 
