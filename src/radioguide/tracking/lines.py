@@ -98,7 +98,7 @@ def axis_direction(points: list[NDArray[np.float64]]) -> NDArray[np.float64] | N
 
 
 def group_lines(points: NDArray[np.float64], kind: str, axis: NDArray[np.float64],
-                ref: NDArray[np.float64], min_points: int = 3, max_angle_deg: float = 20.0
+                ref: NDArray[np.float64], min_points: int = 3, max_angle_deg: float = 30.0
                 ) -> list[FeatureLine]:
     """Chain same-kind features into lines along ``axis``.
 

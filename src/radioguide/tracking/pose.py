@@ -210,12 +210,19 @@ def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,
                 kinds.append(kind)
         if len(obj) < 4:
             break
-        obj_a, img_a = np.array(obj), np.array(img)
+        obj_a, img_a, kinds_a = np.array(obj), np.array(img), np.array(kinds)
         rv, tv = cv2.solvePnPRefineLM(obj_a, img_a, cam.K, cam.dist, rvec.copy(), tvec.copy())
+        # drop matches that do not fit (biased blobs at the limb, wrong neighbours), refit once
+        proj, _ = cv2.projectPoints(obj_a, rv, tv, cam.K, cam.dist)
+        res = np.linalg.norm(proj.reshape(-1, 2) - img_a, axis=1)
+        inl = res <= max(3.0 * float(np.median(res)), 1.0)
+        if inl.sum() >= 4 and not inl.all():
+            obj_a, img_a, kinds_a = obj_a[inl], img_a[inl], kinds_a[inl]
+            rv, tv = cv2.solvePnPRefineLM(obj_a, img_a, cam.K, cam.dist, rv, tv)
         rv, tv = rv.reshape(3), tv.reshape(3)
         err = _rms(cam, rv, tv, obj_a, img_a)
         if not np.all(np.isfinite(tv)) or tv[2] <= 0 or err > max(2.0 * current.reproj_err_px, 1.5):
             break
         rvec, tvec = rv, tv
-        current = PoseEstimate(rv, tv, img_a, obj_a, np.array(kinds), err, est.stripe)
+        current = PoseEstimate(rv, tv, img_a, obj_a, kinds_a, err, est.stripe)
     return current
