@@ -150,3 +150,29 @@ def test_printed_marker_under_other_light_and_background(tmp_path):
         if res.detected:
             errs.append(_errors(res, frame.truth)[0])
     assert len(errs) >= 4 and np.median(errs) < 0.5 and max(errs) < 2.0
+
+
+def test_blur_glare_and_half_out_of_view_are_handled(marker_scene):
+    import cv2
+
+    scene, renderer, design = marker_scene
+    pose = random_poses(scene, 1, np.random.default_rng(21),
+                        PoseRanges(camera_distance_mm=(90.0, 110.0)))[0]
+    frame = renderer.render_frame(pose, seed=0)
+    img = frame.left.rgb
+    tip = frame.truth.tip_px["left"]
+    glare = img.copy()
+    cv2.circle(glare, (round(tip[0]), round(tip[1])), 40, (255, 255, 255), -1)
+    shifted = np.zeros_like(img)
+    dx = int(img.shape[1] - tip[0])  # move the tip to the right border: half the probe is out
+    if dx > 0:
+        shifted[:, dx:] = img[:, : img.shape[1] - dx]
+    variants = {"blur": cv2.GaussianBlur(img, (0, 0), 4.0), "glare": glare, "half out": shifted,
+                "tiny": img[:20, :20].copy()}
+    for name, variant in variants.items():
+        res = ProbeTracker(scene.rig.left, design).process(np.ascontiguousarray(variant))
+        assert 0.0 <= res.quality <= 1.0, name
+        if res.detected:
+            assert np.all(np.isfinite(res.T_cam_probe)) and res.reproj_err_px < 2.0, name
+        else:
+            assert np.isnan(res.T_cam_probe).all(), name

@@ -252,6 +252,24 @@ class ProbeTracker:
         err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
         return PoseEstimate(rv, tv, img, obj, kinds[good], err, last.stripe)
 
+    def _estimate(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8]
+                  ) -> tuple[PoseEstimate | None, str]:
+        """Detection (fast path, then full frame), else optical flow; ``(pose, how)``."""
+        roi = self._roi()
+        det = detect_features(rgb, roi, self.params)
+        est = self._from_last_pose(det) if self._last is not None else None
+        if est is None:
+            est = self._from_detections(det, gray.shape)
+        if est is None and roi is not None:  # fast path missed: search the whole frame
+            est = self._from_detections(detect_features(rgb, None, self.params), gray.shape)
+        if est is not None and est.reproj_err_px < 2.0 and est.stripe > 0.2:
+            return est, "detection"
+        if self.use_optical_flow:
+            flow = self._from_flow(gray)
+            if flow is not None and flow.reproj_err_px < 2.0:
+                return flow, "optical_flow"
+        return None, "none"
+
     def process(self, rgb: NDArray[np.uint8]) -> TrackResult:
         """Track the probe in one frame.
 
@@ -262,32 +280,13 @@ class ProbeTracker:
             The result; never raises on image content (blur, glare, no probe).
         """
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        est: PoseEstimate | None = None
-        how = "none"
-        roi = self._roi()
-        det = detect_features(rgb, roi, self.params)
-        if self._last is not None:  # fast path: label the features by the last pose
-            est = self._from_last_pose(det)
-        if est is None:
-            est = self._from_detections(det, gray.shape)
-        if est is None and roi is not None:  # fast path missed: search the whole frame
-            det = detect_features(rgb, None, self.params)
-            est = self._from_detections(det, gray.shape)
-        if est is not None and est.reproj_err_px < 2.0 and est.stripe > 0.2:
-            how = "detection"
-        elif self.use_optical_flow:
-            flow = self._from_flow(gray)
-            if flow is not None and flow.reproj_err_px < 2.0:
-                est, how = flow, "optical_flow"
-            elif est is not None and est.reproj_err_px >= 2.0:
-                est = None
-        if how == "none" and est is not None and (est.reproj_err_px >= 2.0 or est.stripe <= 0.2):
-            est = None
+        try:
+            est, how = self._estimate(rgb, gray)
+        except (cv2.error, np.linalg.LinAlgError):  # degenerate geometry: report a lost probe
+            est, how = None, "none"
         if est is None:
             self.reset()
             return TrackResult(detected=False, tracked_by="none")
-        if how == "none":
-            how = "detection"
         self._last, self._last_gray = est, gray
         n = len(est.image_points)
         quality = float(np.clip(n / 20.0, 0, 1) * np.exp(-est.reproj_err_px / 1.5)
