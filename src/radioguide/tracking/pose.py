@@ -25,7 +25,13 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.marker.design import MarkerDesign
 from radioguide.tracking.lines import FeatureLine
 
-__all__ = ["PoseEstimate", "estimate_unit_pose", "refine_pose", "stripe_score"]
+__all__ = [
+    "PoseEstimate",
+    "estimate_unit_pose",
+    "facing_cosines",
+    "refine_pose",
+    "stripe_score",
+]
 
 
 @dataclass
@@ -56,12 +62,29 @@ def _rms(cam: PinholeCamera, rvec: NDArray, tvec: NDArray, obj: NDArray, img: ND
     return float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
 
 
+def facing_cosines(model: NDArray, rvec: NDArray, tvec: NDArray) -> NDArray[np.float64]:
+    """For features on the cylinder, the cosine between the outward normal and the line of sight.
+
+    Args:
+        model: (N, 3) feature positions in frame P, mm (on the cylinder).
+        rvec: (3,) Rodrigues vector of ``T_cam_probe``.
+        tvec: (3,) its translation, mm.
+
+    Returns:
+        (N,) cosines: 1 faces the camera squarely, 0 is on the silhouette, < 0 faces away.
+    """
+    R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
+    p = model @ R.T + tvec
+    normal = (model * [1.0, 1.0, 0.0]) @ R.T
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    return np.einsum("ij,ij->i", normal, -p) / np.maximum(np.linalg.norm(p, axis=1), 1e-12)
+
+
 def _faces_camera(rvec: NDArray, tvec: NDArray, obj: NDArray) -> bool:
     """All features in front of the camera with their outward normals towards it."""
     R, _ = cv2.Rodrigues(rvec)
-    p = obj @ R.T + tvec
-    normal = (obj * [1.0, 1.0, 0.0]) @ R.T
-    return bool(np.all(p[:, 2] > 0) and np.all(np.einsum("ij,ij->i", normal, -p) > 0))
+    in_front = np.all((obj @ R.T + tvec)[:, 2] > 0)
+    return bool(in_front and np.all(facing_cosines(obj, rvec, tvec) > 0))
 
 
 def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: NDArray,
@@ -194,8 +217,7 @@ def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,
                 continue
             model = design.points(kind)
             p_cam = model @ R.T + tvec
-            normal = (model * [1.0, 1.0, 0.0]) @ R.T
-            facing = np.einsum("ij,ij->i", normal, -p_cam) / np.linalg.norm(p_cam, axis=1)
+            facing = facing_cosines(model, rvec, tvec)
             proj, _ = cv2.projectPoints(model, rvec, tvec, cam.K, cam.dist)
             proj = proj.reshape(-1, 2)
             f = cam.K[0, 0]
@@ -203,7 +225,7 @@ def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,
             gate = 0.35 * pitch_px if gate_px is None else np.full(len(model), gate_px)
             dist = np.linalg.norm(proj[:, None] - det[None], axis=2)
             j = dist.argmin(1)
-            ok = (dist[np.arange(len(model)), j] < gate) & (facing > 0.15 * design.radius_mm)
+            ok = (dist[np.arange(len(model)), j] < gate) & (facing > 0.15)
             for i in np.nonzero(ok)[0]:
                 obj.append(model[i])
                 img.append(det[j[i]])

@@ -22,7 +22,12 @@ from radioguide.geometry.se3 import rotation_angle
 from radioguide.marker.design import MarkerDesign
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
-from radioguide.tracking.pose import PoseEstimate, estimate_unit_pose, refine_pose
+from radioguide.tracking.pose import (
+    PoseEstimate,
+    estimate_unit_pose,
+    facing_cosines,
+    refine_pose,
+)
 
 __all__ = ["ProbeTracker", "TrackResult"]
 
@@ -180,10 +185,8 @@ class ProbeTracker:
         kinds = [k for k, on in (("dot", self.params.use_dots),
                                  ("vertex", self.params.use_vertices)) if on]
         model = np.vstack([self.design.points(k) for k in kinds]) if kinds else np.zeros((0, 3))
-        p = model @ R.T + est.tvec
-        normal = (model * [1.0, 1.0, 0.0]) @ R.T / self.design.radius_mm
-        facing = np.einsum("ij,ij->i", normal, -p) / np.linalg.norm(p, axis=1) > 0.7
-        inside = self.camera.in_image(self.camera.project(p))
+        facing = facing_cosines(model, est.rvec, est.tvec) > 0.7
+        inside = self.camera.in_image(self.camera.project(model @ R.T + est.tvec))
         return int(np.sum(facing & inside))
 
     def _flow_seeds(self, last: PoseEstimate) -> tuple[NDArray, NDArray, NDArray]:
@@ -193,15 +196,11 @@ class ProbeTracker:
         of the thesis's per-unit homography).
         """
         model, img, kinds = [last.model_points], [last.image_points], [last.kinds]
-        R, _ = cv2.Rodrigues(last.rvec)
         for kind in ("dot", "vertex"):
             pts = self.design.points(kind)
             known = np.array([np.any(np.all(np.isclose(last.model_points, q), axis=1))
                               for q in pts])
-            p = pts @ R.T + last.tvec
-            normal = (pts * [1.0, 1.0, 0.0]) @ R.T / self.design.radius_mm
-            facing = np.einsum("ij,ij->i", normal, -p) / np.linalg.norm(p, axis=1) > 0.5
-            new = ~known & facing
+            new = ~known & (facing_cosines(pts, last.rvec, last.tvec) > 0.5)
             if np.any(new):
                 proj, _ = cv2.projectPoints(pts[new], last.rvec, last.tvec, self.camera.K,
                                             self.camera.dist)
