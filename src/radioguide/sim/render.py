@@ -198,6 +198,10 @@ class Renderer:
         self._caches: dict[tuple[int, int, bytes], _CameraCache] = {}
         self._texture_tiles = tile_texture(encode_texture_u8(scene.texture))
 
+    def rays(self, camera: PinholeCamera) -> NDArray[np.float64]:
+        """(H, W, 3) viewing rays ``(x/z, y/z, 1)`` of every pixel of ``camera`` (cached)."""
+        return self._cache(camera).rays
+
     def _cache(self, camera: PinholeCamera) -> _CameraCache:
         key = (camera.width, camera.height, camera.K.tobytes() + camera.dist.tobytes())
         if key not in self._caches:
@@ -295,7 +299,7 @@ class Renderer:
                            intersection_mm=apply_transform(T_cam_tissue, hit_t),
                            tip_to_surface_mm=float(s))
         cyl = scene.probe.cylinders(pose.T_tissue_probe)
-        for name, cam, T_tc in self._views(pose):
+        for name, cam, T_tc in self.views(pose):
             T_ct = invert_transform(T_tc)
             truth.tip_px[name] = cam.project(apply_transform(T_ct, tip_t))
             px = np.full(2, np.nan)
@@ -313,7 +317,8 @@ class Renderer:
             truth.intersection_visible[name] = visible
         return truth
 
-    def _views(self, pose: FramePose) -> list[tuple[str, PinholeCamera, NDArray[np.float64]]]:
+    def views(self, pose: FramePose) -> list[tuple[str, PinholeCamera, NDArray[np.float64]]]:
+        """``(name, camera, T_tissue_cam)`` of the left and right views of a frame pose."""
         rig = self.scene.rig
         return [("left", rig.left, pose.T_tissue_cam),
                 ("right", rig.right, pose.T_tissue_cam @ rig.T_left_right)]
@@ -338,7 +343,7 @@ class Renderer:
         sub_poses = _interpolate_poses(previous, pose, n_blur) if n_blur > 1 else [pose]
         views: dict[str, RenderedView] = {}
         gain: float | None = None
-        for k, (name, cam, T_tc) in enumerate(self._views(pose)):
+        for k, (name, cam, T_tc) in enumerate(self.views(pose)):
             T_cam_left = invert_transform(T_tc) @ pose.T_tissue_cam
             light = apply_transform(T_cam_left, light_left)
             acc = None

@@ -12,7 +12,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError, DataError
 from radioguide.geometry.camera import PinholeCamera
@@ -273,8 +272,3 @@ class Scene:
                               f"phantom's probe has {ProbeModel().radius_mm} mm")
         return MarkerTexture(albedo=srgb_to_linear(np.ascontiguousarray(rgb)),
                              z_near_mm=design.z_near_mm, z_far_mm=design.z_far_mm)
-
-    @property
-    def T_left_right(self) -> NDArray[np.float64]:
-        """(4, 4) right camera frame to left camera frame."""
-        return self.rig.T_left_right

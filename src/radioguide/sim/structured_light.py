@@ -109,12 +109,12 @@ def render_structured_light(renderer: Renderer, pose: FramePose, seed: int,
     patterns = pattern_stack(renderer)
     cfg = renderer.scene.config.projector
     out: dict[str, StructuredLightCapture] = {}
-    for k, (name, cam, T_tc) in enumerate(renderer._views(pose)):
+    for k, (name, cam, T_tc) in enumerate(renderer.views(pose)):
         gb = renderer.geometry(cam, T_tc, pose.T_tissue_probe)
         h, w = cam.height, cam.width
         up, vp, factor = np.empty((h, w)), np.empty((h, w)), np.empty((h, w))
         shading_kernels.projector_lookup(
-            renderer._cache(cam).rays, np.ascontiguousarray(T_tc[:3, :3]),
+            renderer.rays(cam), np.ascontiguousarray(T_tc[:3, :3]),
             np.ascontiguousarray(T_tc[:3, 3]), gb.depth, gb.part, gb.normal,
             np.ascontiguousarray(T_proj_tissue[:3, :3]), np.ascontiguousarray(T_tissue_proj[:3, 3]),
             proj_cam.K, proj_depth, up, vp, factor)

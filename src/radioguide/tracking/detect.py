@@ -60,14 +60,12 @@ class Detections:
         dot_sizes: (N,) dot diameters, px.
         vertices: (M, 2) vertex positions.
         green: (K, 2) pixels of the green stripe.
-        marker_mask: (H, W) bool, the neighbourhood of the marker's white background.
     """
 
     dots: NDArray[np.float64]
     dot_sizes: NDArray[np.float64]
     vertices: NDArray[np.float64]
     green: NDArray[np.float64]
-    marker_mask: NDArray[np.bool_]
 
 
 def _blob_detector(p: DetectorParams) -> cv2.SimpleBlobDetector:
@@ -116,9 +114,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
     x0, y0 = max(0, int(x0)), max(0, int(y0))
     x1, y1 = min(w, int(x1)), min(h, int(y1))
-    full_mask = np.zeros((h, w), bool)
-    empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)),
-                       full_mask)
+    empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
     if x1 - x0 < 8 or y1 - y0 < 8:
         return empty
     crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
@@ -133,7 +129,6 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     filled = np.zeros_like(white_u8)
     cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
     near = cv2.dilate(filled, np.ones((7, 7), np.uint8)) > 0
-    full_mask[y0:y1, x0:x1] = near
     # the green stripe borders the white region: look for it in a generous box around it
     bx, by, bw, bh = cv2.boundingRect(np.vstack(contours))
     gpad = int(0.4 * max(bw, bh)) + 8
@@ -174,4 +169,4 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
         dots, sizes = dots[keep], sizes[keep]
     off = np.array([x0, y0], dtype=np.float64)
     return Detections(dots=dots + off, dot_sizes=sizes, vertices=vpts + off,
-                      green=green_pts, marker_mask=full_mask)
+                      green=green_pts)
