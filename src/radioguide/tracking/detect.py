@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.tracking.chess import chess_corners
+from radioguide.tracking.lines import axis_direction
 
 __all__ = ["Detections", "DetectorParams", "detect_features"]
 
@@ -84,6 +85,66 @@ def _blob_detector(p: DetectorParams) -> cv2.SimpleBlobDetector:
     bp.filterByConvexity = True
     bp.minConvexity = 0.85
     return cv2.SimpleBlobDetector_create(bp)
+
+
+def _isolated_dark(gray: NDArray[np.uint8], white: NDArray[np.bool_], pts: NDArray[np.float64],
+                   sizes: NDArray[np.float64], min_white: float = 0.72) -> NDArray[np.bool_]:
+    """Which blobs are dark spots enclosed by marker background (the printed dots).
+
+    The blob is segmented around its centre (half way between its darkest pixel and the local
+    background); a ring one to three pixels outside it must be mostly marker white, and the blob
+    must end within its window. Blobs along an edge (a grasper's silhouette, the marker's rim)
+    run out of the window or have tissue and shadow around them; checker squares touch their
+    diagonal neighbours.
+    """
+    h, w = gray.shape
+    keep = np.zeros(len(pts), bool)
+    inner, outer = np.ones((3, 3), np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
+    for i, ((x, y), d) in enumerate(zip(pts, sizes, strict=True)):
+        m = int(np.ceil(1.5 * d)) + 4
+        xi, yi = int(round(x)), int(round(y))
+        xa, xb, ya, yb = max(0, xi - m), min(w, xi + m + 1), max(0, yi - m), min(h, yi + m + 1)
+        patch = gray[ya:yb, xa:xb].astype(np.float32)
+        cy, cx = yi - ya, xi - xa
+        if not (0 <= cy < patch.shape[0] and 0 <= cx < patch.shape[1]):
+            continue
+        core = patch[max(0, cy - 1):cy + 2, max(0, cx - 1):cx + 2]
+        dark = (patch < 0.5 * (float(core.min()) + float(np.percentile(patch, 90)))).astype(
+            np.uint8)
+        _, labels = cv2.connectedComponents(dark, connectivity=8)
+        ys, xs = np.nonzero(labels == labels[cy, cx]) if dark[cy, cx] else ([], [])
+        if len(ys) == 0 or min(ys.min(), xs.min()) == 0 or ys.max() == patch.shape[0] - 1 \
+                or xs.max() == patch.shape[1] - 1:
+            continue
+        blob = (labels == labels[cy, cx]).astype(np.uint8)
+        ring = (cv2.dilate(blob, outer) > 0) & (cv2.dilate(blob, inner) == 0)
+        keep[i] = bool(white[ya:yb, xa:xb][ring].mean() >= min_white)
+    return keep
+
+
+def _between_dots(vertices: NDArray[np.float64], dots: NDArray[np.float64],
+                  sizes: NDArray[np.float64], max_angle_deg: float = 25.0) -> NDArray[np.bool_]:
+    """Which vertices sit midway between two neighbouring dots of a line.
+
+    Two dark dots across a bright gap answer the ChESS test like an X-junction, and at long
+    range the gap blurs to mid-grey. Two checker squares meeting at a true vertex have it
+    midway too, but they lie diagonally to the marker's lines, while neighbouring dots lie
+    along them (the axis direction, from nearest-neighbour links).
+    """
+    out = np.zeros(len(vertices), bool)
+    axis = axis_direction([dots, vertices])
+    if axis is None or len(dots) < 2 or len(vertices) == 0:
+        return out
+    i, j = np.triu_indices(len(dots), 1)
+    sep = dots[j] - dots[i]
+    length = np.linalg.norm(sep, axis=1)
+    along = np.abs(sep @ axis) >= np.cos(np.deg2rad(max_angle_deg)) * length
+    pair = along & (length <= 2.5 * np.maximum(sizes[i], sizes[j]))
+    mids, half = 0.5 * (dots[i] + dots[j])[pair], 0.25 * length[pair]
+    if len(mids):
+        d = np.linalg.norm(vertices[:, None] - mids[None], axis=2)
+        out = np.any(d < half[None], axis=1)
+    return out
 
 
 def _vertices(gray: NDArray[np.uint8], radii: tuple[float, ...]) -> NDArray[np.float64]:
@@ -158,15 +219,20 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
                  if p.use_dots else [])
     dots = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
     sizes = np.array([k.size for k in keypoints], dtype=np.float64)
-    vtest = vpts
-    if len(dots) and not p.use_vertices:
+    if len(dots):
+        ok = _isolated_dark(gray, white[cy0:cy1, cx0:cx1], dots, sizes)
+        dots, sizes = dots[ok], sizes[ok]
+    if len(dots):
         # checker squares look like blobs: find the vertices for this test even when they are
         # not used for the pose
-        vtest = _vertices(gray, p.chess_radii)
-    if len(dots) and len(vtest):
-        d = np.linalg.norm(dots[:, None] - vtest[None], axis=2).min(1)
-        keep = d > 1.6 * sizes  # a checker square's centre is ~0.7 square from its vertex
-        dots, sizes = dots[keep], sizes[keep]
+        vtest = vpts if p.use_vertices else _vertices(gray, p.chess_radii)
+        vtest = vtest[~_between_dots(vtest, dots, sizes)]
+        if p.use_vertices:
+            vpts = vtest
+        if len(vtest):
+            d = np.linalg.norm(dots[:, None] - vtest[None], axis=2).min(1)
+            keep = d > 1.6 * sizes  # a checker square's centre is ~0.7 square from its vertex
+            dots, sizes = dots[keep], sizes[keep]
     off = np.array([x0, y0], dtype=np.float64)
     return Detections(dots=dots + off, dot_sizes=sizes, vertices=vpts + off,
                       green=green_pts)

@@ -117,6 +117,44 @@ def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: 
     return frac["on"] - max(frac["before"], frac["after"])
 
 
+def _common_rows(line_a: FeatureLine, line_b: FeatureLine) -> tuple[NDArray, NDArray]:
+    """Row numbers of both lines' features in one numbering (smallest 0).
+
+    A line's own gaps say how many rows each step skips only relative to its smallest gap,
+    which fails when every other feature is missed. Same-row features of neighbouring lines sit
+    side by side, so the line with more gaps is numbered by where its features fall along the
+    other (interpolating that line's row spacing, which perspective changes along the axis). The
+    relative shift of the two lines is left to the caller.
+    """
+    def skipped(ln: FeatureLine) -> tuple[int, int]:  # rows its own reading says it misses
+        return int(ln.steps.max() - ln.steps.min() + 1 - len(ln.points)), -len(ln.points)
+
+    swap = skipped(line_b) < skipped(line_a)
+    ref, other = (line_b, line_a) if swap else (line_a, line_b)
+    start, end = ref.points[np.argmin(ref.steps)], ref.points[np.argmax(ref.steps)]
+    length = float(np.linalg.norm(end - start))
+    if length <= 0 or len(ref.points) < 2:
+        return line_a.steps.copy(), line_b.steps - line_b.steps.min()
+    direction = (end - start) / length
+    order = np.argsort(ref.steps)
+    t_ref, s_ref = (ref.points[order] - start) @ direction, ref.steps[order].astype(float)
+    t = (other.points - start) @ direction
+    rows = np.interp(t, t_ref, s_ref)
+    lo, hi = t < t_ref[0], t > t_ref[-1]
+    rows[lo] = s_ref[0] - (t_ref[0] - t[lo]) * (s_ref[1] - s_ref[0]) / (t_ref[1] - t_ref[0])
+    rows[hi] = s_ref[-1] + (t[hi] - t_ref[-1]) * (s_ref[-1] - s_ref[-2]) / (t_ref[-1] - t_ref[-2])
+    # same-row features are side by side only up to a shift along the axis (the chord between
+    # the lines is oblique in an oblique view): remove the common fractional part first
+    phase = float(np.angle(np.mean(np.exp(2j * np.pi * rows)))) / (2 * np.pi)
+    other_rows = np.round(rows - phase).astype(np.intp)
+    if np.any(np.diff(other_rows[np.argsort(other.steps)]) <= 0):  # not a clean reading
+        other_rows = other.steps - other.steps.min() + other_rows.min()
+    ref_rows = ref.steps.astype(np.intp)
+    base = min(int(ref_rows.min()), int(other_rows.min()))
+    ref_rows, other_rows = ref_rows - base, other_rows - base
+    return (other_rows, ref_rows) if swap else (ref_rows, other_rows)
+
+
 def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: FeatureLine,
                        line_b: FeatureLine, green_mask: NDArray[np.bool_]
                        ) -> PoseEstimate | None:
@@ -140,18 +178,18 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     idx_a = 0 if line_a.kind == "dot" else 1
     gap = 1 if line_a.kind != line_b.kind else 2
     candidates: list[PoseEstimate] = []
+    rows_a, rows_b = _common_rows(line_a, line_b)
+    span = int(max(rows_a.max(), rows_b.max()))
     for tip_first in (True, False):
-        seq = [(ln.points, ln.steps if tip_first else ln.steps.max() - ln.steps, ln.kind)
-               for ln in (line_a, line_b)]
-        span_a, span_b = int(seq[0][1].max()), int(seq[1][1].max())
+        seq = [(ln.points, r if tip_first else span - r, ln.kind)
+               for ln, r in ((line_a, rows_a), (line_b, rows_b))]
         for idx_b in ((idx_a + gap) % n, (idx_a - gap) % n):
             th_a, th_b = design.line_angle(idx_a), design.line_angle(idx_b)
-            # row of a line's first point; points whose row falls off the marker are dropped
-            # (a line can carry a spurious point at its end)
-            for o_a in range(min(0, design.rows - 1 - span_a), design.rows - min(span_a, 2)):
-                for o_b in range(o_a - 2, o_a + 3):
-                    if o_b + span_b < 2 or o_b > design.rows - 3:
-                        continue
+            # row of the unit's first feature; features whose row falls off the marker are
+            # dropped (a line can carry a spurious point at its end); line b may sit rows off
+            # (in an oblique view same-row features are not side by side)
+            for o_a in range(min(0, design.rows - 1 - span) - 2, design.rows - min(span, 2)):
+                for o_b in range(o_a - 4, o_a + 5):
                     obj, img, kinds = [], [], []
                     for (pts, steps, kind), th, o in ((seq[0], th_a, o_a), (seq[1], th_b, o_b)):
                         for pt, st in zip(pts, steps, strict=True):

@@ -27,11 +27,13 @@ from radioguide.tracking.pose import (
     estimate_unit_pose,
     facing_cosines,
     refine_pose,
+    stripe_score,
 )
 
 __all__ = ["ProbeTracker", "TrackResult"]
 
 _NAN_T = np.full((4, 4), np.nan)
+_MIN_STRIPE = 0.2  # stripe score a detected pose needs (see pose.stripe_score)
 
 
 @dataclass
@@ -78,6 +80,11 @@ def _pitch(line: FeatureLine) -> float:
     """Median image spacing of one row step along a line, px."""
     gaps = np.linalg.norm(np.diff(line.points, axis=0), axis=1) / np.maximum(np.diff(line.steps), 1)
     return float(np.median(gaps))
+
+
+def _rank(est: PoseEstimate) -> tuple[bool, int, float]:
+    """Order of preference among poses: stripe confirmed, support, fit."""
+    return est.stripe > _MIN_STRIPE, len(est.image_points), -est.reproj_err_px
 
 
 def _to_T(est: PoseEstimate) -> NDArray[np.float64]:
@@ -161,8 +168,9 @@ class ProbeTracker:
             if (len(est.image_points) < 0.7 * self._expected_visible(est)
                     or est.reproj_err_px > 1.2):
                 continue  # the pose predicts many features that are not there: a wrong labelling
-            if best is None or (len(est.image_points), -est.reproj_err_px) > (
-                    len(best.image_points), -best.reproj_err_px):
+            # refinement can carry a wrongly shifted labelling to the right pose: score it anew
+            est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec, green_mask)
+            if best is None or _rank(est) > _rank(best):
                 best = est
         return best
 
@@ -261,7 +269,7 @@ class ProbeTracker:
             est = self._from_detections(det, gray.shape)
         if est is None and roi is not None:  # fast path missed: search the whole frame
             est = self._from_detections(detect_features(rgb, None, self.params), gray.shape)
-        if est is not None and est.reproj_err_px < 2.0 and est.stripe > 0.2:
+        if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
             return est, "detection"
         if self.use_optical_flow:
             flow = self._from_flow(gray)
