@@ -64,11 +64,12 @@ def chess_response(gray: NDArray, radius: float = 5.0, blur_sigma: float = 0.8) 
 
 def _x_junctions(img: NDArray[np.float32], xs: NDArray, ys: NDArray, radius: float
                  ) -> NDArray[np.bool_]:
-    """Check the ring around candidates: two dark and two bright arcs of similar size.
+    """Check the ring around candidates: exactly two dark and two bright arcs.
 
-    The ChESS response is also high between two dark dots seen across a bright gap (opposite
-    ring samples dark, the others bright); there the dark arcs are short. A vertex has four
-    sectors of about a quarter turn each.
+    A vertex seen square-on has four sectors of a quarter turn each; seen obliquely the
+    checker is sheared and the dark arcs shrink to about a sixth of the ring each, which is
+    the least accepted. (The ChESS response is also high between two dark dots across a bright
+    gap; the tracker's detector drops such responses by their position between the dots.)
     """
     if len(xs) == 0:
         return np.zeros(0, bool)
@@ -80,7 +81,7 @@ def _x_junctions(img: NDArray[np.float32], xs: NDArray, ys: NDArray, radius: flo
     dark = ring < mid
     changes = np.count_nonzero(dark != np.roll(dark, 1, axis=1), axis=1)
     frac = dark.mean(1)
-    return (changes == 4) & (frac >= 0.3) & (frac <= 0.7)
+    return (changes == 4) & (frac >= 0.15) & (frac <= 0.85)
 
 
 def chess_corners(gray: NDArray, radius: float = 5.0, threshold: float | None = None,

@@ -123,13 +123,15 @@ def _isolated_dark(gray: NDArray[np.uint8], white: NDArray[np.bool_], pts: NDArr
 
 
 def _between_dots(vertices: NDArray[np.float64], dots: NDArray[np.float64],
-                  sizes: NDArray[np.float64], max_angle_deg: float = 25.0) -> NDArray[np.bool_]:
+                  sizes: NDArray[np.float64], ring_radius: float, max_angle_deg: float = 25.0
+                  ) -> NDArray[np.bool_]:
     """Which vertices sit midway between two neighbouring dots of a line.
 
-    Two dark dots across a bright gap answer the ChESS test like an X-junction, and at long
-    range the gap blurs to mid-grey. Two checker squares meeting at a true vertex have it
-    midway too, but they lie diagonally to the marker's lines, while neighbouring dots lie
-    along them (the axis direction, from nearest-neighbour links).
+    Two dark dots across a bright gap answer the ChESS test like an X-junction once the ring
+    reaches both (dots less than about five ring radii apart), and at long range the gap blurs
+    to mid-grey. Two checker squares meeting at a true vertex have it midway too, but they lie
+    diagonally to the marker's lines, while neighbouring dots lie along them (the axis
+    direction, from nearest-neighbour links).
     """
     out = np.zeros(len(vertices), bool)
     axis = axis_direction([dots, vertices])
@@ -139,7 +141,7 @@ def _between_dots(vertices: NDArray[np.float64], dots: NDArray[np.float64],
     sep = dots[j] - dots[i]
     length = np.linalg.norm(sep, axis=1)
     along = np.abs(sep @ axis) >= np.cos(np.deg2rad(max_angle_deg)) * length
-    pair = along & (length <= 2.5 * np.maximum(sizes[i], sizes[j]))
+    pair = along & (length <= np.minimum(2.5 * np.maximum(sizes[i], sizes[j]), 5.0 * ring_radius))
     mids, half = 0.5 * (dots[i] + dots[j])[pair], 0.25 * length[pair]
     if len(mids):
         d = np.linalg.norm(vertices[:, None] - mids[None], axis=2)
@@ -226,7 +228,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
         # checker squares look like blobs: find the vertices for this test even when they are
         # not used for the pose
         vtest = vpts if p.use_vertices else _vertices(gray, p.chess_radii)
-        vtest = vtest[~_between_dots(vtest, dots, sizes)]
+        vtest = vtest[~_between_dots(vtest, dots, sizes, max(p.chess_radii))]
         if p.use_vertices:
             vpts = vtest
         if len(vtest):

@@ -82,9 +82,24 @@ def _pitch(line: FeatureLine) -> float:
     return float(np.median(gaps))
 
 
-def _rank(est: PoseEstimate) -> tuple[bool, int, float]:
-    """Order of preference among poses: stripe confirmed, support, fit."""
-    return est.stripe > _MIN_STRIPE, len(est.image_points), -est.reproj_err_px
+def _choose(posed: list[PoseEstimate]) -> PoseEstimate | None:
+    """The best-supported pose whose stripe is confirmed.
+
+    A confirmed pose resting on far fewer features than an unconfirmed one is not trusted: the
+    unconfirmed one is returned, and fails the caller's stripe test (a miss, not a wrong pose).
+    """
+    if not posed:
+        return None
+    def key(e: PoseEstimate) -> tuple[int, float]:
+        return len(e.image_points), -e.reproj_err_px
+
+    best = max(posed, key=key)
+    confirmed = [e for e in posed if e.stripe > _MIN_STRIPE]
+    if confirmed:
+        best_confirmed = max(confirmed, key=key)
+        if 1.5 * len(best_confirmed.image_points) >= len(best.image_points):
+            return best_confirmed
+    return best
 
 
 def _to_T(est: PoseEstimate) -> NDArray[np.float64]:
@@ -159,20 +174,24 @@ class ProbeTracker:
         green_mask[g[:, 1], g[:, 0]] = True
         units = sorted(zip(lines[:-1], lines[1:], strict=True),
                        key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
-        best: PoseEstimate | None = None
+        posed: list[PoseEstimate] = []
         for a, b in units[:3]:
             est = estimate_unit_pose(self.camera, self.design, a, b, green_mask)
             if est is None:
                 continue
             est = refine_pose(self.camera, self.design, est, det.dots, det.vertices)
-            if (len(est.image_points) < 0.7 * self._expected_visible(est)
-                    or est.reproj_err_px > 1.2):
-                continue  # the pose predicts many features that are not there: a wrong labelling
+            if est.reproj_err_px > 1.2:
+                continue
             # refinement can carry a wrongly shifted labelling to the right pose: score it anew
             est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec, green_mask)
-            if best is None or _rank(est) > _rank(best):
-                best = est
-        return best
+            # a pose that predicts many features that are not there is a wrong labelling; a
+            # clearly confirmed stripe is independent evidence (features hidden by a grasper or
+            # at the image border are predicted but missing)
+            support = 0.5 if est.stripe >= 0.6 else 0.7
+            if len(est.image_points) < support * self._expected_visible(est):
+                continue
+            posed.append(est)
+        return _choose(posed)
 
     def _from_last_pose(self, det: Detections) -> PoseEstimate | None:
         """Match detections to the model projected with the last pose, then refine."""
@@ -185,15 +204,19 @@ class ProbeTracker:
         return est
 
     def _expected_visible(self, est: PoseEstimate) -> int:
-        """Features the pose says face the camera squarely (within 45 degrees), in the image.
+        """Features the pose says face the camera well, in the image.
 
-        Only the patterns the detector looks for count.
+        Well: a facing cosine of at least 0.7 times the best feature's (0.7 when that one faces
+        the camera squarely; less in an oblique view). Only the patterns the detector looks for
+        count.
         """
         R, _ = cv2.Rodrigues(est.rvec)
         kinds = [k for k, on in (("dot", self.params.use_dots),
                                  ("vertex", self.params.use_vertices)) if on]
         model = np.vstack([self.design.points(k) for k in kinds]) if kinds else np.zeros((0, 3))
-        facing = facing_cosines(model, est.rvec, est.tvec) > 0.7
+        cosines = facing_cosines(model, est.rvec, est.tvec)
+        # in an oblique view no feature faces the camera squarely: relative to the best one
+        facing = cosines > 0.7 * max(float(cosines.max(initial=0.0)), 0.5)
         inside = self.camera.in_image(self.camera.project(model @ R.T + est.tvec))
         return int(np.sum(facing & inside))
 
