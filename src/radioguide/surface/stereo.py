@@ -1,0 +1,147 @@
+"""Tissue depth from a calibrated stereo pair: rectify, semi-global matching, WLS filtering.
+
+Semi-global block matching (H. Hirschmuller, "Stereo processing by semiglobal matching and
+mutual information", TPAMI 2008) as ``cv2.StereoSGBM``, with the left-right consistent
+weighted-least-squares disparity filter of ``cv2.ximgproc`` (D. Min et al., "Fast global image
+smoothing based on weighted least squares", TIP 2014). The disparity lives on the rectified
+grid; it is resampled at each original left pixel's rectified position and lifted to the
+left camera frame, so the depth map shares the left image's pixels with the tracker.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.errors import DataError
+from radioguide.geometry.stereo import Rectification, StereoRig
+from radioguide.surface.depth_map import SurfaceEstimate
+
+__all__ = ["StereoConfig", "StereoDepth"]
+
+
+@dataclass(frozen=True)
+class StereoConfig:
+    """Matcher settings.
+
+    Attributes:
+        min_depth_mm: Nearest depth searched (sets the largest disparity).
+        max_depth_mm: Farthest depth kept.
+        block_size: SGBM block size, px (odd).
+        uniqueness: SGBM uniqueness ratio, percent.
+        wls: Apply the WLS filter (False: plain SGBM, the baseline).
+        wls_lambda: WLS smoothness weight.
+        wls_sigma: WLS colour sensitivity.
+        max_lr_difference_px: Largest left-right disparity disagreement kept, px.
+        downscale: Match at 1/downscale of the resolution (1 or 2), for speed.
+    """
+
+    min_depth_mm: float = 30.0
+    max_depth_mm: float = 400.0
+    block_size: int = 5
+    uniqueness: int = 5
+    wls: bool = True
+    wls_lambda: float = 8000.0
+    wls_sigma: float = 1.2
+    max_lr_difference_px: float = 1.0
+    downscale: int = 1
+
+
+class StereoDepth:
+    """Depth maps from stereo pairs of one rig (rectification computed once).
+
+    Args:
+        rig: The calibrated pair.
+        config: Matcher settings.
+    """
+
+    def __init__(self, rig: StereoRig, config: StereoConfig | None = None) -> None:
+        self.rig = rig
+        self.config = config or StereoConfig()
+        if self.config.downscale not in (1, 2):
+            raise DataError("downscale must be 1 or 2")
+        self.rect: Rectification = rig.rectify(alpha=0.0)
+        cam = rig.left
+        u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64),
+                           np.arange(cam.height, dtype=np.float64))
+        pix = np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2)
+        # where each original left pixel lands on the rectified grid
+        rect_px = cv2.undistortPoints(pix, cam.K, cam.dist, R=self.rect.R1, P=self.rect.P1)
+        self._map = rect_px.reshape(cam.height, cam.width, 2).astype(np.float32)
+        f, b = self.rect.focal_px, self.rect.baseline_mm
+        s = self.config.downscale
+        max_disp = f * b / self.config.min_depth_mm / s
+        self._num_disp = int(16 * np.ceil(max_disp / 16))
+        bs = self.config.block_size
+        self._left_matcher = cv2.StereoSGBM.create(
+            minDisparity=0, numDisparities=self._num_disp, blockSize=bs,
+            P1=8 * 3 * bs * bs, P2=32 * 3 * bs * bs, disp12MaxDiff=1,
+            uniquenessRatio=self.config.uniqueness, speckleWindowSize=100, speckleRange=2,
+            mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+
+    def _disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
+        """Rectified-grid disparity in full-resolution pixels (NaN where unknown)."""
+        cfg = self.config
+        lr, rr = self.rect.remap(left, right)
+        if cfg.downscale == 2:
+            lr, rr = cv2.pyrDown(lr), cv2.pyrDown(rr)
+        disp_l = self._left_matcher.compute(lr, rr)
+        if cfg.wls:
+            right_matcher = cv2.ximgproc.createRightMatcher(self._left_matcher)
+            disp_r = right_matcher.compute(rr, lr)
+            wls = cv2.ximgproc.createDisparityWLSFilter(self._left_matcher)
+            wls.setLambda(cfg.wls_lambda)
+            wls.setSigmaColor(cfg.wls_sigma)
+            wls.setLRCthresh(int(round(cfg.max_lr_difference_px * 16)))
+            filtered = wls.filter(disp_l, lr, disparity_map_right=disp_r)
+            conf = wls.getConfidenceMap()
+            disp = filtered.astype(np.float32) / 16.0
+            disp[(conf < 128) | (disp_l < 0)] = np.nan  # unmatched or inconsistent pixels
+        else:
+            disp = disp_l.astype(np.float32) / 16.0
+            disp[disp_l < 0] = np.nan
+        disp[disp <= 0] = np.nan
+        if cfg.downscale == 2:
+            disp = cv2.resize(disp, (disp.shape[1] * 2, disp.shape[0] * 2),
+                              interpolation=cv2.INTER_NEAREST) * 2.0
+        return disp
+
+    def compute(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> SurfaceEstimate:
+        """Depth of a stereo pair in the left camera.
+
+        Args:
+            left: (H, W, 3) uint8 RGB left image (unrectified, as captured).
+            right: The right image, same size.
+
+        Returns:
+            The surface on the left image's pixel grid.
+
+        Raises:
+            DataError: If the images differ in size from each other or the calibration.
+        """
+        cam = self.rig.left
+        for name, img in (("left", left), ("right", right)):
+            if img.shape[:2] != (cam.height, cam.width):
+                raise DataError(f"{name} image is {img.shape[1]} x {img.shape[0]} px but the "
+                                f"calibration is {cam.width} x {cam.height}")
+        gray_l = cv2.cvtColor(np.ascontiguousarray(left), cv2.COLOR_RGB2GRAY)
+        gray_r = cv2.cvtColor(np.ascontiguousarray(right), cv2.COLOR_RGB2GRAY)
+        disp = self._disparity(gray_l, gray_r)
+        # sample at each left pixel's rectified position; nearest keeps holes and edges sharp
+        d = cv2.remap(disp, self._map[..., 0], self._map[..., 1], cv2.INTER_NEAREST,
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+        f, b = self.rect.focal_px, self.rect.baseline_mm
+        P1 = self.rect.P1
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z_rect = f * b / d
+            x_rect = (self._map[..., 0] - P1[0, 2]) / f * z_rect
+            y_rect = (self._map[..., 1] - P1[1, 2]) / P1[1, 1] * z_rect
+        pts_rect = np.stack([x_rect, y_rect, z_rect], axis=-1)
+        z_left = pts_rect @ self.rect.R1[:, 2]  # left = R1^T rect, so z = R1[:, 2] . p_rect
+        ok = np.isfinite(z_left) & (z_left >= self.config.min_depth_mm) & (
+            z_left <= self.config.max_depth_mm)
+        depth = np.where(ok, z_left, 0.0).astype(np.float32)
+        return SurfaceEstimate(depth, cam, "stereo" if self.config.wls else "sgbm")
