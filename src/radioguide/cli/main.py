@@ -7,6 +7,7 @@ import typer
 import radioguide
 from radioguide.cli.marker import marker_app
 from radioguide.cli.sim import sim_app
+from radioguide.cli.surface import sensing, surface
 from radioguide.cli.track import track
 from radioguide.cli.validate import validate_app
 
@@ -16,6 +17,8 @@ app = typer.Typer(name="radioguide", no_args_is_help=True, add_completion=False,
 app.add_typer(sim_app, name="sim")
 app.add_typer(marker_app, name="marker")
 app.command()(track)
+app.command()(surface)
+app.command()(sensing)
 app.add_typer(validate_app, name="validate")
 
 

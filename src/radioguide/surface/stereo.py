@@ -20,7 +20,7 @@ from radioguide.errors import DataError
 from radioguide.geometry.stereo import Rectification, StereoRig
 from radioguide.surface.depth_map import SurfaceEstimate
 
-__all__ = ["StereoConfig", "StereoDepth"]
+__all__ = ["RectifiedGrid", "StereoConfig", "StereoDepth"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,52 @@ class StereoConfig:
     downscale: int = 1
 
 
+class RectifiedGrid:
+    """A rig's rectification and the way back from the rectified grid to the left image.
+
+    Args:
+        rig: The calibrated pair.
+    """
+
+    def __init__(self, rig: StereoRig) -> None:
+        self.rig = rig
+        self.rect: Rectification = rig.rectify(alpha=0.0)
+        cam = rig.left
+        u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64),
+                           np.arange(cam.height, dtype=np.float64))
+        pix = np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2)
+        # where each original left pixel lands on the rectified grid
+        rect_px = cv2.undistortPoints(pix, cam.K, cam.dist, R=self.rect.R1, P=self.rect.P1)
+        self.left_to_rect = rect_px.reshape(cam.height, cam.width, 2).astype(np.float32)
+
+    def left_depth(self, disparity: NDArray[np.float32], min_depth_mm: float = 0.0,
+                   max_depth_mm: float = np.inf) -> NDArray[np.float32]:
+        """Depth on the left image's grid from a rectified-grid disparity.
+
+        Args:
+            disparity: (H, W) rectified left disparity, px (NaN or <= 0 where unknown).
+            min_depth_mm: Nearest depth kept.
+            max_depth_mm: Farthest depth kept.
+
+        Returns:
+            (H, W) float32 z in the left camera frame, mm, 0 where unknown.
+        """
+        m = self.left_to_rect
+        # sample at each left pixel's rectified position; nearest keeps holes and edges sharp
+        d = cv2.remap(np.asarray(disparity, np.float32), m[..., 0], m[..., 1], cv2.INTER_NEAREST,
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+        P1 = self.rect.P1
+        f, b = self.rect.focal_px, self.rect.baseline_mm
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z_rect = np.where(d > 0, f * b / d, np.nan)
+            x_rect = (m[..., 0] - P1[0, 2]) / f * z_rect
+            y_rect = (m[..., 1] - P1[1, 2]) / P1[1, 1] * z_rect
+        pts_rect = np.stack([x_rect, y_rect, z_rect], axis=-1)
+        z_left = pts_rect @ self.rect.R1[:, 2]  # left = R1^T rect, so z = R1[:, 2] . p_rect
+        ok = np.isfinite(z_left) & (z_left >= min_depth_mm) & (z_left <= max_depth_mm)
+        return np.where(ok, z_left, 0.0).astype(np.float32)
+
+
 class StereoDepth:
     """Depth maps from stereo pairs of one rig (rectification computed once).
 
@@ -63,14 +109,8 @@ class StereoDepth:
         self.config = config or StereoConfig()
         if self.config.downscale not in (1, 2):
             raise DataError("downscale must be 1 or 2")
-        self.rect: Rectification = rig.rectify(alpha=0.0)
-        cam = rig.left
-        u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64),
-                           np.arange(cam.height, dtype=np.float64))
-        pix = np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2)
-        # where each original left pixel lands on the rectified grid
-        rect_px = cv2.undistortPoints(pix, cam.K, cam.dist, R=self.rect.R1, P=self.rect.P1)
-        self._map = rect_px.reshape(cam.height, cam.width, 2).astype(np.float32)
+        self.grid = RectifiedGrid(rig)
+        self.rect = self.grid.rect
         f, b = self.rect.focal_px, self.rect.baseline_mm
         s = self.config.downscale
         max_disp = f * b / self.config.min_depth_mm / s
@@ -130,18 +170,5 @@ class StereoDepth:
         gray_l = cv2.cvtColor(np.ascontiguousarray(left), cv2.COLOR_RGB2GRAY)
         gray_r = cv2.cvtColor(np.ascontiguousarray(right), cv2.COLOR_RGB2GRAY)
         disp = self._disparity(gray_l, gray_r)
-        # sample at each left pixel's rectified position; nearest keeps holes and edges sharp
-        d = cv2.remap(disp, self._map[..., 0], self._map[..., 1], cv2.INTER_NEAREST,
-                      borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-        f, b = self.rect.focal_px, self.rect.baseline_mm
-        P1 = self.rect.P1
-        with np.errstate(invalid="ignore", divide="ignore"):
-            z_rect = f * b / d
-            x_rect = (self._map[..., 0] - P1[0, 2]) / f * z_rect
-            y_rect = (self._map[..., 1] - P1[1, 2]) / P1[1, 1] * z_rect
-        pts_rect = np.stack([x_rect, y_rect, z_rect], axis=-1)
-        z_left = pts_rect @ self.rect.R1[:, 2]  # left = R1^T rect, so z = R1[:, 2] . p_rect
-        ok = np.isfinite(z_left) & (z_left >= self.config.min_depth_mm) & (
-            z_left <= self.config.max_depth_mm)
-        depth = np.where(ok, z_left, 0.0).astype(np.float32)
+        depth = self.grid.left_depth(disp, self.config.min_depth_mm, self.config.max_depth_mm)
         return SurfaceEstimate(depth, cam, "stereo" if self.config.wls else "sgbm")

@@ -1,0 +1,201 @@
+"""``radioguide surface`` and ``radioguide sensing``: tissue depth, and the axis-surface point."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+import typer
+from numpy.typing import NDArray
+
+from radioguide.cli.common import handle_errors, progress_bar
+
+
+class SurfaceMethod(StrEnum):
+    """Where the surface comes from."""
+
+    stereo = "stereo"
+    sl = "sl"
+    sfm = "sfm"
+
+
+class SensingMethod(StrEnum):
+    """How the axis meets the surface."""
+
+    ray = "ray"
+    cloud = "cloud"
+
+
+def _read_rgb(path: Path, frame: int) -> NDArray[np.uint8]:
+    """One RGB image: an image file, or frame ``frame`` of a video or image folder."""
+    import cv2
+
+    from radioguide.errors import DataError
+    from radioguide.utils.frames import IMAGE_SUFFIXES, FrameSource
+
+    if path.is_file() and path.suffix.lower() in IMAGE_SUFFIXES:
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise DataError(f"{path}: unreadable image")
+        return img[..., ::-1].copy()
+    for i, _, rgb in FrameSource(path):
+        if i == frame:
+            return rgb
+    raise DataError(f"{path}: has no frame {frame}")
+
+
+def _read_pattern_folder(folder: Path) -> dict[str, NDArray[np.uint8]]:
+    """Structured-light captures named after their patterns (``gray_col_00.png``, ...)."""
+    import cv2
+
+    from radioguide.errors import DataError
+
+    if not folder.is_dir():
+        raise DataError(f"{folder}: not a folder of structured-light images")
+    images = {}
+    for p in sorted(folder.glob("*.png")):
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise DataError(f"{p}: unreadable image")
+        images[p.stem] = img
+    if "white" not in images or "black" not in images:
+        raise DataError(f"{folder}: needs white.png, black.png and the gray_*.png patterns")
+    return images
+
+
+@handle_errors
+def surface(
+    left: Path = typer.Option(..., help="Left image, video or folder (sl: pattern folder; "
+                                        "sfm: video or image folder of the sweep)."),
+    right: Path | None = typer.Option(None, help="Right image/video/pattern folder (stereo, "
+                                                 "sl; sfm: optional, fixes the metric scale)."),
+    calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
+    method: SurfaceMethod = typer.Option(SurfaceMethod.stereo, help="Surface source."),
+    out: Path = typer.Option(..., help="Output folder: depth.npy, cloud.ply, preview.png."),
+    frame: int = typer.Option(0, min=0, help="Frame of a video to use (stereo)."),
+    projector_width: int = typer.Option(1024, min=2, help="Projector columns (sl)."),
+    projector_height: int = typer.Option(768, min=2, help="Projector rows (sl)."),
+    phase_period: float = typer.Option(32.0, min=2.0, help="Fringe period, projector px (sl)."),
+    max_frames: int = typer.Option(20, min=3, help="Frames of the sweep used (sfm)."),
+) -> None:
+    """Reconstruct the tissue surface in the left camera and write it to a folder."""
+    from radioguide.errors import DataError
+    from radioguide.geometry.stereo import load_stereo_calibration
+
+    if method is SurfaceMethod.stereo:
+        if right is None:
+            raise DataError("--method stereo needs --right")
+        rgb_l, rgb_r = _read_rgb(left, frame), _read_rgb(right, frame)
+        if rgb_l.shape != rgb_r.shape:
+            raise DataError(f"left is {rgb_l.shape[1]}x{rgb_l.shape[0]} but right is "
+                            f"{rgb_r.shape[1]}x{rgb_r.shape[0]}")
+        from radioguide.surface import StereoDepth
+
+        rig = load_stereo_calibration(calib, image_size=(rgb_l.shape[1], rgb_l.shape[0]))
+        result = StereoDepth(rig).compute(rgb_l, rgb_r)
+        result.save(out, rgb_l)
+    elif method is SurfaceMethod.sl:
+        if right is None:
+            raise DataError("--method sl needs --right (camera-camera triangulation)")
+        from radioguide.surface.structured_light import (
+            StructuredLightConfig,
+            decode_projector,
+            depth_from_stereo_codes,
+        )
+
+        cfg = StructuredLightConfig(projector_width=projector_width,
+                                    projector_height=projector_height,
+                                    phase_period_px=phase_period)
+        imgs_l, imgs_r = _read_pattern_folder(left), _read_pattern_folder(right)
+        size = imgs_l["white"].shape[::-1]
+        if imgs_r["white"].shape[::-1] != size:
+            raise DataError("left and right pattern images differ in size")
+        rig = load_stereo_calibration(calib, image_size=size)
+        if rig.left.size != size:
+            raise DataError(f"pattern images are {size[0]}x{size[1]} but the calibration is for "
+                            f"{rig.left.width}x{rig.left.height}")
+        result = depth_from_stereo_codes(decode_projector(imgs_l, cfg),
+                                         decode_projector(imgs_r, cfg), rig)
+        result.save(out, np.repeat(imgs_l["white"][..., None], 3, axis=2))
+    else:
+        from radioguide.surface.sfm import SfmConfig, reconstruct_sweep
+        from radioguide.utils.frames import FrameSource
+
+        src = FrameSource(left)
+        rig = load_stereo_calibration(calib, image_size=src.size)
+        step = max(1, (src.count or max_frames) // max_frames)
+        lefts = [rgb for i, _, rgb in src if i % step == 0][:max_frames]
+        rights = None
+        if right is not None:
+            rights = [rgb for i, _, rgb in FrameSource(right) if i % step == 0][:max_frames]
+        with progress_bar("sfm", 1) as update:
+            res = reconstruct_sweep(lefts, rig, rights, SfmConfig())
+            update(1, 1)
+        res.surface.save(out, lefts[0])
+        typer.echo(f"registered {res.n_registered} of {res.n_images} images, "
+                   f"scale {res.scale_mm_per_unit:.4g} mm per unit ({res.scale_source})")
+    typer.echo(f"wrote {out} (coverage {result.coverage:.0%})" if method is not
+               SurfaceMethod.sfm else f"wrote {out}")
+
+
+@handle_errors
+def sensing(
+    poses: Path = typer.Option(..., help="poses.jsonl from `radioguide track`."),
+    surface_dir: Path = typer.Option(..., "--surface", help="Folder from `radioguide surface`."),
+    out: Path = typer.Option(..., help="Output JSON-lines file, one line per pose."),
+    calib: Path | None = typer.Option(None, help="Calibration YAML (adds the right pixel)."),
+    method: SensingMethod = typer.Option(SensingMethod.ray, help="Ray march or point cloud."),
+    fwhm_deg: float = typer.Option(40.0, min=1.0, max=170.0,
+                                   help="Collimator FWHM for the footprint, degrees."),
+    max_distance: float = typer.Option(150.0, min=1.0, help="Farthest tip distance, mm."),
+) -> None:
+    """Find where the probe axis meets the tissue for every tracked pose."""
+    import json
+
+    from radioguide.errors import DataError
+    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.sensing import collimator_footprint, intersect_point_cloud, intersect_surface
+    from radioguide.surface import load_surface
+    from radioguide.utils.atomic import atomic_path
+    from radioguide.utils.jsonio import dumps_clean
+
+    surf = load_surface(surface_dir)
+    rig = load_stereo_calibration(calib, image_size=surf.camera.size) if calib else None
+    cloud = surf.points() if method is SensingMethod.cloud else None
+    try:
+        lines = [ln for ln in poses.read_text(encoding="utf-8").splitlines() if ln.strip()]
+    except OSError as exc:
+        raise DataError(f"{poses}: {exc.strerror or exc}") from None
+    n_found = 0
+    with atomic_path(out) as tmp, open(tmp, "w", encoding="utf-8") as fh, \
+            progress_bar("sensing", len(lines)) as update:
+        for k, line in enumerate(lines):
+            try:
+                rec = json.loads(line)
+                frame = rec.get("frame", k)
+                detected = bool(rec["detected"])
+                T = np.array(rec["T_cam_probe"], dtype=np.float64)
+            except (ValueError, KeyError, TypeError) as exc:
+                raise DataError(f"{poses}: line {k + 1} is not a pose record ({exc})") from None
+            tip, axis = T[:3, 3], T[:3, 2]
+            if not detected or not np.all(np.isfinite(T)):
+                res = None
+            elif cloud is not None:
+                res = intersect_point_cloud(cloud, tip, axis, rig=rig, surface=surf)
+            else:
+                res = intersect_surface(surf, tip, axis, rig, max_distance_mm=max_distance)
+            row: dict[str, object] = {"frame": frame, "time_s": rec.get("time_s")}
+            if res is None:
+                row.update({"found": False, "reason": "probe not detected"})
+            else:
+                row.update(res.to_json())
+                n_found += res.found
+                fp = collimator_footprint(surf, tip, axis, fwhm_deg) if res.found else None
+                row["footprint"] = None if fp is None else {
+                    "ellipse_px": {"centre": fp.ellipse[0], "axes": fp.ellipse[1],
+                                   "angle_deg": fp.ellipse[2]},
+                    "area_mm2": fp.area_mm2, "fwhm_deg": fp.fwhm_deg}
+            fh.write(dumps_clean(row) + "\n")
+            update(k + 1, len(lines))
+    typer.echo(f"wrote {out}: sensing point found in {n_found} of {len(lines)} poses")

@@ -1,0 +1,53 @@
+import numpy as np
+import pytest
+
+from radioguide.errors import DataError
+from radioguide.surface import StereoConfig, StereoDepth, depth_accuracy
+from tests.conftest import DATA
+
+
+@pytest.mark.parametrize("wls, median_mm", [(True, 1.0), (False, 1.5)])
+def test_stereo_depth_against_the_phantom(vga_scene, vga_frame, wls, median_mm):
+    scene, _ = vga_scene
+    _, frame = vga_frame
+    surf = StereoDepth(scene.rig, StereoConfig(wls=wls)).compute(frame.left.rgb, frame.right.rgb)
+    acc = depth_accuracy(surf, frame.left.depth, frame.left.part == 1)
+    # ~100 mm away with a 5 mm baseline at 640 x 512: a tenth of a pixel is ~0.7 mm of depth
+    assert acc.median_mm < median_mm and acc.coverage > 0.7
+    assert acc.p90_mm < 5.0
+
+
+def test_left_depth_is_on_the_left_grid():
+    """A plane's rectified disparity lifts to its true depth at every left pixel, for a real
+    (rotated, distorted) laparoscope calibration."""
+    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.surface.stereo import RectifiedGrid
+
+    rig = load_stereo_calibration(DATA / "scared_endoscope_calibration.yaml",
+                                  image_size=(1280, 1024))
+    grid = RectifiedGrid(rig)
+    rect = grid.rect
+    assert not np.allclose(rect.R1, np.eye(3), atol=1e-3)
+    z = 80.0
+    h, w = rig.left.height, rig.left.width
+    # the plane z = 80 of the left frame, seen through the rectified left camera
+    pts = rig.left.pixel_rays() * z
+    p_rect = pts @ rect.R1.T
+    x = p_rect[..., 0] / p_rect[..., 2] * rect.focal_px + rect.P1[0, 2]
+    y = p_rect[..., 1] / p_rect[..., 2] * rect.P1[1, 1] + rect.P1[1, 2]
+    disp = np.full((h, w), np.nan, np.float32)
+    ok = (x >= 0) & (x < w - 0.5) & (y >= 0) & (y < h - 0.5)
+    xi, yi = np.round(x[ok]).astype(int), np.round(y[ok]).astype(int)
+    disp[yi, xi] = (rect.focal_px * rect.baseline_mm / p_rect[..., 2][ok]).astype(np.float32)
+    depth = grid.left_depth(disp)
+    known = depth > 0
+    assert known.mean() > 0.5
+    # the disparity is exact where written; nearest sampling picks a pixel of the same plane
+    assert np.abs(depth[known] - z).max() < 1e-3
+
+
+def test_size_mismatch_is_a_clear_error(vga_scene, vga_frame):
+    scene, _ = vga_scene
+    _, frame = vga_frame
+    with pytest.raises(DataError, match="calibration is 640 x 512"):
+        StereoDepth(scene.rig).compute(frame.left.rgb[:100], frame.right.rgb)
