@@ -181,6 +181,9 @@ def load_stereo_calibration(path: str | os.PathLike[str],
             size = (int(image_size[0]), int(image_size[1]))
         else:
             raise CalibrationError(f"{p}: no image_width/image_height; pass the image size")
+    except cv2.error as exc:  # a node of the wrong type (a scalar where a map is expected)
+        raise CalibrationError(f"{p}: malformed calibration (the SCARED keys M1 D1 M2 D2 R T "
+                               f"must be matrices)") from exc
     finally:
         fs.release()
     for key in ("M1", "M2", "R"):

@@ -84,7 +84,11 @@ class SensingResult:
 
 
 def _bilinear(depth: NDArray[np.float32], px: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Depth at sub-pixel positions; NaN unless all four neighbours are known."""
+    """Depth at sub-pixel positions; NaN unless all four neighbours are known and continuous.
+
+    Interpolating across a depth edge (a tool in front of the tissue) would invent a surface
+    between them: four neighbours that differ by more than 3 mm or 5 % are an edge.
+    """
     h, w = depth.shape
     out = np.full(len(px), np.nan)
     ok = np.all(np.isfinite(px), axis=1)
@@ -98,7 +102,9 @@ def _bilinear(depth: NDArray[np.float32], px: NDArray[np.float64]) -> NDArray[np
     d00, d01 = depth[y0, x0], depth[y0, x0 + 1]
     d10, d11 = depth[y0 + 1, x0], depth[y0 + 1, x0 + 1]
     val = (d00 * (1 - fx) * (1 - fy) + d01 * fx * (1 - fy) + d10 * (1 - fx) * fy + d11 * fx * fy)
-    known = (d00 > 0) & (d01 > 0) & (d10 > 0) & (d11 > 0)
+    lo = np.minimum(np.minimum(d00, d01), np.minimum(d10, d11))
+    hi = np.maximum(np.maximum(d00, d01), np.maximum(d10, d11))
+    known = (lo > 0) & (hi - lo <= np.maximum(3.0, 0.05 * hi))
     out[np.nonzero(ok)[0][known]] = val[known]
     return out
 
@@ -160,7 +166,7 @@ def march_ray(surface: SurfaceEstimate, origin: ArrayLike, direction: ArrayLike,
         if np.any(seen & (t < first_gap)) and f[seen & (t < first_gap)][-1] < 0:
             return math.nan, "a hole in the depth map under the axis"
     if not seen.any():
-        return math.nan, "no depth along the axis"
+        return math.nan, "a hole in the depth map under the axis (no depth along it)"
     return math.nan, f"no surface within {max_distance_mm:.0f} mm of the tip"
 
 

@@ -86,13 +86,15 @@ class SurfaceEstimate:
         rgb[~ok] = 0
         return rgb
 
-    def save(self, folder: str | os.PathLike[str], image: NDArray[np.uint8] | None = None
-             ) -> Path:
+    def save(self, folder: str | os.PathLike[str], image: NDArray[np.uint8] | None = None,
+             cloud: tuple[NDArray[np.float64], NDArray[np.uint8] | None] | None = None) -> Path:
         """Write ``depth.npy``, ``cloud.ply``, ``preview.png`` and ``surface.json``.
 
         Args:
             folder: Output folder (created).
             image: Optional (H, W, 3) RGB left image to colour the point cloud.
+            cloud: Optional ``(points, colours)`` written as the cloud instead of the depth
+                map's (e.g. an SfM reconstruction, which reaches beyond the view).
 
         Returns:
             The folder.
@@ -104,10 +106,11 @@ class SurfaceEstimate:
         if self.confidence is not None:
             with atomic_path(out / "confidence.npy") as tmp:
                 np.save(tmp, self.confidence.astype(np.float32))
-        colours = None
-        if image is not None:
-            colours = image[self.valid]
-        write_ply(out / "cloud.ply", self.points(), colours)
+        if cloud is not None:
+            write_ply(out / "cloud.ply", cloud[0], cloud[1])
+        else:
+            write_ply(out / "cloud.ply", self.points(),
+                      None if image is None else image[self.valid])
         with atomic_path(out / "preview.png") as tmp:
             cv2.imwrite(str(tmp), self.preview()[..., ::-1])
         cam = self.camera

@@ -1,0 +1,17 @@
+"""Phantom frames at 640 x 512 for the sensing-area tests."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from radioguide.sim import LaparoscopeConfig, PoseRanges, Renderer, Scene, SceneConfig, random_poses
+
+
+@pytest.fixture(scope="session")
+def vga_like():
+    scene = Scene(SceneConfig(seed=5, laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    poses = random_poses(scene, 4, np.random.default_rng(3),
+                         PoseRanges(camera_distance_mm=(60.0, 120.0)))
+    return scene, [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]
