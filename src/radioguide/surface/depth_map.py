@@ -21,7 +21,7 @@ from radioguide.errors import DataError
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.utils.atomic import atomic_path, write_text_atomic
 
-__all__ = ["DepthAccuracy", "SurfaceEstimate", "depth_accuracy", "load_surface"]
+__all__ = ["DepthAccuracy", "SurfaceEstimate", "depth_accuracy", "load_surface", "write_ply"]
 
 
 @dataclass
