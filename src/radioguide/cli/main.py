@@ -6,6 +6,7 @@ import typer
 
 import radioguide
 from radioguide.cli.marker import marker_app
+from radioguide.cli.run import demo, run
 from radioguide.cli.sim import sim_app
 from radioguide.cli.surface import sensing, surface
 from radioguide.cli.track import track
@@ -19,6 +20,8 @@ app.add_typer(marker_app, name="marker")
 app.command()(track)
 app.command()(surface)
 app.command()(sensing)
+app.command()(run)
+app.command()(demo)
 app.add_typer(validate_app, name="validate")
 
 
@@ -32,17 +35,6 @@ def _version(value: bool) -> None:
 def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
                                        help="Print the version and exit.")) -> None:
     """Radio-guided surgery toolkit."""
-
-
-@app.command()
-def demo(out: str = typer.Option("demo_out", help="Output folder."),
-         frames: int = typer.Option(40, min=1, help="Number of video frames."),
-         seed: int = typer.Option(0, help="Random seed.")) -> None:
-    """Render a short phantom scanning session (stereo video + ground truth)."""
-    from radioguide.cli.sim import video
-
-    video(out=out, frames=frames, seed=seed, fps=25.0, width=640, height=512,
-          camera_motion=5.0, overwrite=True)
 
 
 def main() -> None:

@@ -1,0 +1,165 @@
+"""``radioguide demo`` and ``radioguide run``: the main job, on the phantom or on recordings."""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from radioguide.cli.common import handle_errors, progress_bar
+
+
+def _print_summary(title: str, rows: list[tuple[str, str]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("")
+    table.add_column("value", justify="right")
+    for a, b in rows:
+        table.add_row(a, b)
+    Console().print(table)
+
+
+@handle_errors
+def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
+         frames: int = typer.Option(200, min=10, help="Video frames (25 per second)."),
+         seed: int = typer.Option(0, help="Random seed."),
+         width: int = typer.Option(640, min=160, help="Image width, px."),
+         height: int = typer.Option(512, min=128, help="Image height, px.")) -> None:
+    """Simulate a scanning session with hidden sources and run the whole pipeline on it.
+
+    Writes ar.mp4 (the AR view), frames.jsonl, report.html and summary.json.
+    """
+    import cv2
+    import numpy as np
+
+    from radioguide.pipeline.demo import DemoConfig, run_demo
+    from radioguide.pipeline.report import write_demo_report
+    from radioguide.utils.atomic import atomic_path, write_text_atomic
+    from radioguide.utils.jsonio import dumps_clean
+
+    cfg = DemoConfig(frames=frames, seed=seed, width=width, height=height)
+    with progress_bar("demo", frames) as update:
+        res = run_demo(cfg, progress=update)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "ar.mp4") as tmp:
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), cfg.fps,
+                                 (width, height))
+        for o in res.outputs:
+            assert o.image is not None
+            writer.write(np.ascontiguousarray(o.image[..., ::-1]))
+        writer.release()
+    write_text_atomic(out / "frames.jsonl",
+                      "".join(dumps_clean(o.to_json()) + "\n" for o in res.outputs))
+    summary = write_demo_report(res, out / "report.html")
+    write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
+    rows = [("frames", str(summary["frames"])),
+            ("probe detected", f"{summary['detection_rate']:.1%}"),
+            ("sensing error (median)", f"{summary['sensing_err_mm_median']:.2f} mm / "
+                                       f"{summary['sensing_err_px_median']:.1f} px"),
+            ("hot spots", str(summary["hot_spots"]))]
+    rows += [(f"source {s['source']} ({s['depth_mm']:.0f} mm deep) to nearest hot spot",
+              f"{s['nearest_hot_spot_mm']:.1f} mm") for s in summary["sources"]]
+    rows.append(("pipeline", f"{summary['pipeline_fps']:.1f} frames/s"))
+    _print_summary("radioguide demo", rows)
+    typer.echo(f"wrote {out}/ar.mp4, report.html, frames.jsonl, summary.json")
+
+
+@handle_errors
+def run(
+    left: Path = typer.Option(..., help="Left (or only) video or image folder."),
+    right: Path | None = typer.Option(None, help="Right video or folder (stereo surface)."),
+    calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
+    marker: Path = typer.Option(..., help="marker.json of the probe's marker."),
+    counts: Path | None = typer.Option(None, help="Counts CSV: time_s, counts[, dwell_s]."),
+    surface_dir: Path | None = typer.Option(None, "--surface",
+                                            help="A fixed surface (from `radioguide surface`);"
+                                                 " needed for mono recordings."),
+    out: Path = typer.Option(..., help="Output folder: ar.mp4, frames.jsonl, summary.json."),
+    fps: float = typer.Option(25.0, help="Frame rate of an image folder."),
+    tbr: float = typer.Option(2.0, min=1.0, help="Hot-spot target-to-background ratio."),
+) -> None:
+    """Run tracking, sensing area, gamma map and AR view on recordings."""
+    import cv2
+    import numpy as np
+
+    from radioguide.errors import DataError
+    from radioguide.gamma import align_to_frames, read_counts_csv
+    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.marker import load_marker
+    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.surface import load_surface
+    from radioguide.utils.atomic import atomic_path, write_text_atomic
+    from radioguide.utils.frames import FrameSource
+    from radioguide.utils.jsonio import dumps_clean
+
+    src_l = FrameSource(left, fps=fps)
+    rig = load_stereo_calibration(calib, image_size=src_l.size)
+    if rig.left.size != src_l.size:
+        raise DataError(f"{left}: frames are {src_l.size[0]}x{src_l.size[1]} but the "
+                        f"calibration is for {rig.left.width}x{rig.left.height}")
+    src_r = None
+    if right is not None:
+        src_r = FrameSource(right, fps=fps)
+        if src_r.size != src_l.size:
+            raise DataError(f"left frames are {src_l.size[0]}x{src_l.size[1]} but right frames "
+                            f"are {src_r.size[0]}x{src_r.size[1]}")
+        if src_l.count and src_r.count and src_l.count != src_r.count:
+            raise DataError(f"left has {src_l.count} frames, right has {src_r.count}")
+    design = load_marker(marker).design
+    readings = read_counts_csv(counts) if counts is not None else []
+    fixed = load_surface(surface_dir) if surface_dir is not None else None
+    if fixed is None and src_r is None:
+        raise DataError("a mono recording needs --surface (or give --right for stereo)")
+    n = src_l.count or 0
+    frame_times = np.arange(max(n, 1)) / src_l.fps
+    per_counts, per_dwell = align_to_frames(readings, frame_times)
+    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr), surface=fixed)
+    written, detected, n_done = [], 0, 0
+    right_frames = iter(src_r) if src_r is not None else None
+    summary: dict[str, Any] = {}
+    with ExitStack() as stack:
+        tmp_video = stack.enter_context(atomic_path(out / "ar.mp4"))
+        writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"mp4v"), src_l.fps,
+                                 src_l.size)
+        stack.callback(writer.release)
+        tmp_lines = stack.enter_context(atomic_path(out / "frames.jsonl"))
+        fh = stack.enter_context(open(tmp_lines, "w", encoding="utf-8"))  # noqa: SIM115
+        try:
+            with progress_bar("run", n or 1) as update:
+                for i, t, rgb in src_l:
+                    rgb_r = None
+                    if right_frames is not None:
+                        nxt = next(right_frames, None)
+                        if nxt is None:
+                            raise DataError(f"{right}: ends at frame {i}, before {left}")
+                        rgb_r = nxt[2]
+                    c, d = (int(per_counts[i]), float(per_dwell[i])) if i < len(per_counts) \
+                        else (0, 0.0)
+                    o = pipe.process(rgb, rgb_r, t, c, d)
+                    detected += o.track.detected
+                    fh.write(dumps_clean(o.to_json()) + "\n")
+                    assert o.image is not None
+                    writer.write(np.ascontiguousarray(o.image[..., ::-1]))
+                    n_done = i + 1
+                    update(n_done, max(n, n_done))
+        except KeyboardInterrupt:
+            summary["interrupted_at_frame"] = n_done
+        written = [out / "ar.mp4", out / "frames.jsonl"]
+    hot = pipe.finish()
+    summary.update({
+        "frames": n_done, "detected": detected, "readings": len(readings),
+        "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
+                       "p_value": h.p_value} for h in hot],
+        "notes": ([] if detected else ["the probe was never detected: no sensing point"])
+        + ([] if readings else ["no counts given: the gamma map is empty"])})
+    write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
+    for note in summary["notes"]:
+        typer.echo(f"note: {note}", err=True)
+    typer.echo(f"wrote {', '.join(str(p) for p in written)} and {out / 'summary.json'} "
+               f"({n_done} frames, probe detected in {detected}, {len(hot)} hot spots)")
+    if "interrupted_at_frame" in summary:
+        raise typer.Exit(130)

@@ -1,0 +1,25 @@
+"""Gamma counts: the probe's count model, readings, and the gamma map on the tissue."""
+
+from radioguide.gamma.counts import TC99M_HALF_LIFE_S, CountModel, SourceInCamera, decay_factor
+from radioguide.gamma.gamma_map import GammaMap, HotSpot
+from radioguide.gamma.readings import (
+    CountReading,
+    align_to_frames,
+    parse_count_line,
+    read_count_stream,
+    read_counts_csv,
+)
+
+__all__ = [
+    "TC99M_HALF_LIFE_S",
+    "CountModel",
+    "CountReading",
+    "GammaMap",
+    "HotSpot",
+    "SourceInCamera",
+    "align_to_frames",
+    "decay_factor",
+    "parse_count_line",
+    "read_count_stream",
+    "read_counts_csv",
+]

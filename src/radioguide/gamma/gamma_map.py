@@ -1,0 +1,238 @@
+"""A persistent gamma map on the tissue surface, with hot spots.
+
+The map's cells are points of the tissue surface seen in a reference view (every ``step``-th
+pixel of the reference depth map, reference camera frame), so what was measured stays where it
+was measured however the probe moves; when the camera moves, readings are brought into the
+reference frame with ``T_ref_cam`` (frame-to-frame registration).
+
+Each reading (counts over a dwell, probe tip and axis) is spread over the cells of its
+footprint (within half the FWHM of the axis) with weights ``w = R(theta)^k``, the collimator's
+angular response sharpened by ``k`` so that a reading lands near where the probe pointed. Its rate
+is normalised by the distance term at the tip-to-surface distance, ``d0^2 / (d + d0)^2``, so
+readings from 2 and 3 cm compare. A cell's value is the response-weighted mean of the
+normalised rates of the readings that covered it. The background is the median value over the
+covered cells (the scan is mostly over normal tissue); a hot spot is a connected region of
+cells at ``tbr`` times the background or more whose weighted counts are significant against the
+background's Poisson expectation (``p < alpha``); it is placed at the cell that best explains
+all readings as a point source under the count model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage, stats
+
+from radioguide.gamma.counts import CountModel
+from radioguide.surface.depth_map import SurfaceEstimate
+
+__all__ = ["GammaMap", "HotSpot"]
+
+_DEPTHS_MM = (0.0, 4.0, 8.0, 12.0)  # candidate source depths below the surface
+
+
+@dataclass(frozen=True)
+class HotSpot:
+    """A region of high activity on the tissue.
+
+    Attributes:
+        position_mm: (3,) the surface point that best explains the readings as a point source
+            (a fit of the count model over the region's cells), reference camera frame.
+        pixel: (2,) its reference-image pixel.
+        peak_cps: Highest normalised rate in the region (contact-equivalent cps).
+        tbr: Peak over background.
+        p_value: Poisson probability of the region's counts under the background alone.
+        n_cells: Cells in the region.
+    """
+
+    position_mm: NDArray[np.float64]
+    pixel: NDArray[np.float64]
+    peak_cps: float
+    tbr: float
+    p_value: float
+    n_cells: int
+
+
+class GammaMap:
+    """Counts accumulated on the surface of a reference view.
+
+    Args:
+        surface: The tissue surface in the reference camera.
+        model: The probe's count model (angular response, ``d0``).
+        step: Cell spacing in reference pixels.
+        tissue_mask: Optional (H, W) pixels that are tissue (tools excluded).
+        sharpness: A reading is spread with the angular response raised to this power, within
+            the footprint (half the FWHM): 1 spreads it as the probe sees, larger values keep
+            it nearer the axis (a sharper map; 4 halves the Gaussian's width).
+    """
+
+    def __init__(self, surface: SurfaceEstimate, model: CountModel | None = None, step: int = 4,
+                 tissue_mask: NDArray[np.bool_] | None = None, sharpness: float = 4.0) -> None:
+        self.model = model or CountModel()
+        self.sharpness = float(sharpness)
+        self.step = int(step)
+        self.camera = surface.camera
+        h, w = surface.depth.shape
+        vs, us = np.mgrid[step // 2:h:step, step // 2:w:step]
+        self.grid_shape = vs.shape
+        depth = surface.depth[vs, us]
+        known = depth > 0
+        if tissue_mask is not None:
+            known &= tissue_mask[vs, us]
+        self.known = known
+        self.pixels = np.stack([us, vs], axis=-1).astype(np.float64)
+        pts = np.full((*vs.shape, 3), np.nan)
+        pts[known] = self.camera.backproject(self.pixels[known], depth[known])
+        self.points = pts
+        n = vs.shape
+        self.weight = np.zeros(n)
+        self.weighted_rate = np.zeros(n)
+        self.weighted_counts = np.zeros(n)
+        self.exposure = np.zeros(n)
+        # (counts, dwell, tip, axis, sensing point), reference frame
+        self._readings: list[tuple[float, float, NDArray, NDArray, NDArray]] = []
+
+    def update_surface(self, surface: SurfaceEstimate) -> None:
+        """Move the cells onto a refined surface of the same view (accumulations are kept)."""
+        vs, us = self.pixels[..., 1].astype(np.intp), self.pixels[..., 0].astype(np.intp)
+        depth = surface.depth[vs, us]
+        ok = self.known & (depth > 0)
+        self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
+
+    def add_reading(self, counts: int, dwell_s: float, tip_mm: ArrayLike, axis_dir: ArrayLike,
+                    distance_mm: float, T_ref_cam: NDArray[np.float64] | None = None) -> bool:
+        """Deposit one reading.
+
+        Args:
+            counts: Counts over the dwell.
+            dwell_s: Dwell, s (> 0).
+            tip_mm: (3,) probe tip in the current camera frame.
+            axis_dir: (3,) probe axis in the current camera frame.
+            distance_mm: Tip-to-surface distance along the axis (from the sensing point).
+            T_ref_cam: (4, 4) current camera to reference camera (None: the camera is still).
+
+        Returns:
+            Whether the reading touched the map.
+        """
+        tip = np.asarray(tip_mm, dtype=np.float64)
+        a = np.asarray(axis_dir, dtype=np.float64)
+        if dwell_s <= 0 or not (np.all(np.isfinite(tip)) and np.all(np.isfinite(a))
+                                and math.isfinite(distance_mm)):
+            return False
+        if T_ref_cam is not None:
+            tip = T_ref_cam[:3, :3] @ tip + T_ref_cam[:3, 3]
+            a = T_ref_cam[:3, :3] @ a
+        a = a / np.linalg.norm(a)
+        v = self.points[self.known] - tip
+        d = np.linalg.norm(v, axis=1)
+        cos = np.clip((v @ a) / np.maximum(d, 1e-9), -1.0, 1.0)
+        theta = np.arccos(cos)
+        w = self.model.angular_response(theta) ** self.sharpness
+        w[theta > 0.5 * math.radians(self.model.fwhm_deg)] = 0.0  # the footprint only
+        if not np.any(w > 0):
+            return False
+        g = float(self.model.geometric(distance_mm))
+        rate = counts / dwell_s
+        idx = np.nonzero(self.known)
+        self.weight[idx] += w
+        self.weighted_rate[idx] += w * rate / g
+        self.weighted_counts[idx] += w * counts
+        self.exposure[idx] += w * dwell_s * g
+        self._readings.append((float(counts), float(dwell_s), tip, a, tip + distance_mm * a))
+        return True
+
+    @property
+    def n_readings(self) -> int:
+        """Readings deposited."""
+        return len(self._readings)
+
+    def _locate(self, cells: NDArray[np.bool_]) -> int:
+        """Flat index of the region's cell that best explains the readings as a point source.
+
+        For each candidate cell the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over
+        all readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are
+        fitted by least squares, and the candidate with the smallest residual wins.
+        Candidates lie on the surface and 4, 8 and 12 mm below it (the depth changes the
+        kernel's width); the cell above the best one is returned. Attenuation is left out: it
+        scales ``A``, not the place. Only readings that sensed the region (sensing point
+        within 5 mm of it) take part, so another source elsewhere does not pull the fit.
+        """
+        c = np.array([r[0] for r in self._readings])
+        t = np.array([r[1] for r in self._readings])
+        flat = np.nonzero(cells.ravel())[0]
+        cand = self.points.reshape(-1, 3)[flat]
+        hits = np.array([r[4] for r in self._readings])
+        near = np.array([float(np.min(np.linalg.norm(cand - h, axis=1))) <= 5.0 for h in hits])
+        if near.sum() < 3:
+            near[:] = True
+        c, t = c[near], t[near]
+        tips = np.array([r[2] for r in self._readings])[near]
+        axes = np.array([r[3] for r in self._readings])[near]
+        # the source lies at an unknown depth below the cell (along the mean viewing axis)
+        down = axes.mean(0) / np.linalg.norm(axes.mean(0))
+        n_cand = len(cand)
+        cand = np.concatenate([cand + z * down for z in _DEPTHS_MM])
+        v = cand[:, None, :] - tips[None]
+        d = np.linalg.norm(v, axis=2)
+        cos = np.clip(np.einsum("jik,ik->ji", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
+        k = self.model.geometric(d) * self.model.angular_response(np.arccos(cos))
+        tk = t[None] * k
+        # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
+        s_tt, s_ty = float(t @ t), float(t @ c)
+        s_tk = tk @ t
+        s_kk = np.einsum("ji,ji->j", tk, tk)
+        s_ky = tk @ c
+        det = np.maximum(s_tt * s_kk - s_tk ** 2, 1e-12)
+        amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
+        bgr = (s_ty - s_tk * amp) / s_tt
+        sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
+        return int(flat[int(np.argmin(sse)) % n_cand])
+
+    @property
+    def covered(self) -> NDArray[np.bool_]:
+        """Cells that readings have reached with a useful weight."""
+        return self.weight >= 0.25
+
+    def values(self) -> NDArray[np.float64]:
+        """(rows, cols) normalised rate of each cell (contact-equivalent cps), NaN if unread."""
+        out = np.full(self.grid_shape, np.nan)
+        c = self.covered
+        out[c] = self.weighted_rate[c] / self.weight[c]
+        return out
+
+    def background(self) -> float:
+        """Median value over the covered cells (NaN when nothing was read)."""
+        v = self.values()
+        ok = np.isfinite(v)
+        return float(np.median(v[ok])) if ok.any() else math.nan
+
+    def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3) -> list[HotSpot]:
+        """Regions at ``tbr`` times the background or more, significant at ``alpha``.
+
+        Returns:
+            The hot spots, hottest first.
+        """
+        v = self.values()
+        bg = self.background()
+        if not math.isfinite(bg) or bg <= 0:
+            return []
+        hot = np.isfinite(v) & (v >= tbr * bg)
+        labels, n = ndimage.label(hot)
+        spots: list[HotSpot] = []
+        for k in range(1, n + 1):
+            cells = labels == k
+            observed = float(self.weighted_counts[cells].sum())
+            expected = bg * float(self.exposure[cells].sum())
+            p = float(stats.poisson.sf(math.floor(observed) - 1, max(expected, 1e-12)))
+            if p >= alpha:
+                continue
+            peak = float(v[cells].max())
+            best = self._locate(cells)
+            pos = self.points.reshape(-1, 3)[best].copy()
+            pix = self.pixels.reshape(-1, 2)[best].copy()
+            spots.append(HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum())))
+        spots.sort(key=lambda s: -s.peak_cps)
+        return spots

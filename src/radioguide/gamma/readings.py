@@ -1,0 +1,150 @@
+"""Gamma-probe readings: a timestamped CSV, a line-based serial/TCP text stream, frame alignment.
+
+A reading is ``time_s, counts[, dwell_s]``: the counts integrated over the dwell that ends at
+``time_s`` (seconds on the video's clock). CSV files have a header naming the columns; stream
+lines are the same fields separated by commas or white space.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.errors import DataError
+
+__all__ = ["CountReading", "align_to_frames", "parse_count_line", "read_count_stream",
+           "read_counts_csv"]
+
+
+@dataclass(frozen=True)
+class CountReading:
+    """Counts integrated over ``dwell_s`` up to ``time_s``."""
+
+    time_s: float
+    counts: int
+    dwell_s: float
+
+
+def _reading(fields: list[str], where: str, default_dwell: float) -> CountReading:
+    try:
+        t = float(fields[0])
+        c = float(fields[1])
+        dwell = float(fields[2]) if len(fields) > 2 and fields[2].strip() else default_dwell
+    except (ValueError, IndexError):
+        raise DataError(f"{where}: expected 'time_s, counts[, dwell_s]', got "
+                        f"{','.join(fields)!r}") from None
+    if not (math.isfinite(t) and math.isfinite(c) and math.isfinite(dwell)):
+        raise DataError(f"{where}: non-finite value")
+    if c < 0 or c != int(c):
+        raise DataError(f"{where}: counts must be a non-negative integer, got {fields[1]!r}")
+    if dwell <= 0:
+        raise DataError(f"{where}: dwell_s must be positive")
+    return CountReading(t, int(c), dwell)
+
+
+def parse_count_line(line: str, line_no: int, default_dwell_s: float = 0.1) -> CountReading:
+    """One stream line (``time_s, counts[, dwell_s]``, commas or white space).
+
+    Raises:
+        DataError: Naming the line number, if the line does not parse.
+    """
+    fields = [f for f in line.replace(",", " ").split()]
+    return _reading(fields, f"line {line_no}", default_dwell_s)
+
+
+def read_counts_csv(path: str | os.PathLike[str], default_dwell_s: float = 0.1
+                    ) -> list[CountReading]:
+    """Read a counts CSV with a header containing ``time_s`` and ``counts`` (and ``dwell_s``).
+
+    Raises:
+        DataError: If the file is missing or empty, a column is missing, a row does not parse
+            or time goes backwards (each naming the line).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DataError(f"{p}: {exc.strerror or exc}") from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise DataError(f"{p}: empty counts file")
+    header = [h.strip().lower() for h in rows[0]]
+    if "time_s" not in header or "counts" not in header:
+        raise DataError(f"{p}: line 1: the header needs 'time_s' and 'counts' columns")
+    cols = [header.index("time_s"), header.index("counts")]
+    if "dwell_s" in header:
+        cols.append(header.index("dwell_s"))
+    out: list[CountReading] = []
+    for k, row in enumerate(rows[1:], start=2):
+        if not any(cell.strip() for cell in row):
+            continue
+        try:
+            fields = [row[c] for c in cols]
+        except IndexError:
+            raise DataError(f"{p}: line {k}: expected {len(header)} columns") from None
+        r = _reading(fields, f"{p}: line {k}", default_dwell_s)
+        if out and r.time_s < out[-1].time_s:
+            raise DataError(f"{p}: line {k}: time goes backwards ({r.time_s} after "
+                            f"{out[-1].time_s})")
+        out.append(r)
+    return out
+
+
+def read_count_stream(stream: TextIO | Iterable[str], default_dwell_s: float = 0.1,
+                      errors: list[str] | None = None) -> Iterator[CountReading]:
+    """Readings from a line-based text stream (a serial port or TCP socket's ``makefile()``).
+
+    A live stream must not stop on one bad line: bad lines and out-of-order times are skipped
+    and described in ``errors`` (by line number) when a list is given.
+    """
+    last = -math.inf
+    for k, line in enumerate(stream, start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        try:
+            r = parse_count_line(line, k, default_dwell_s)
+        except DataError as exc:
+            if errors is not None:
+                errors.append(str(exc))
+            continue
+        if r.time_s < last:
+            if errors is not None:
+                errors.append(f"line {k}: time goes backwards")
+            continue
+        last = r.time_s
+        yield r
+
+
+def align_to_frames(readings: list[CountReading], frame_times_s: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Counts and dwell per video frame: each reading goes to the frame nearest its time.
+
+    Args:
+        readings: Readings in time order.
+        frame_times_s: (F,) frame times, increasing.
+
+    Returns:
+        ``(counts, dwell_s)``: (F,) each (0 dwell: no reading in that frame).
+    """
+    times = np.asarray(frame_times_s, dtype=np.float64)
+    counts = np.zeros(len(times), np.int64)
+    dwell = np.zeros(len(times), np.float64)
+    if len(times) == 0 or not readings:
+        return counts, dwell
+    half = 0.5 * float(np.median(np.diff(times))) if len(times) > 1 else math.inf
+    for r in readings:
+        i = int(np.clip(np.searchsorted(times, r.time_s), 0, len(times) - 1))
+        if i > 0 and abs(times[i - 1] - r.time_s) < abs(times[i] - r.time_s):
+            i -= 1
+        if abs(times[i] - r.time_s) <= half:
+            counts[i] += r.counts
+            dwell[i] += r.dwell_s
+    return counts, dwell

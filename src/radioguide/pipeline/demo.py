@@ -1,0 +1,154 @@
+"""The built-in demo: a scanning session on the phantom with hidden sources, end to end.
+
+The phantom renders a stereo laparoscope (still camera) watching the marked probe sweep over
+the tissue; two 99mTc sources sit under the sweep, at different depths. Counts are simulated
+from the true probe pose with the count model (Poisson, one reading per frame). The pipeline
+only sees the images and the counts; the truth is used to score it afterwards.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.gamma.counts import CountModel, SourceInCamera
+from radioguide.geometry.se3 import invert_transform
+from radioguide.marker.design import MarkerDesign
+from radioguide.pipeline.session import ArPipeline, FrameOutput, PipelineConfig
+from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+from radioguide.sim.sources import GammaSource
+
+__all__ = ["DemoConfig", "DemoResult", "run_demo"]
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Demo settings.
+
+    Attributes:
+        frames: Video frames.
+        fps: Frame rate.
+        width: Image width, px.
+        height: Image height, px.
+        seed: Random seed (scene, sweep, counts).
+        source_depths_mm: Depths of the hidden sources.
+        source_activity_mbq: Their activity.
+    """
+
+    frames: int = 200
+    fps: float = 25.0
+    width: int = 640
+    height: int = 512
+    seed: int = 0
+    source_depths_mm: tuple[float, ...] = (5.0, 10.0)
+    source_activity_mbq: float = 2.0
+
+
+@dataclass
+class DemoResult:
+    """Per-frame outputs with the truth beside them.
+
+    Attributes:
+        outputs: The pipeline's outputs (images included).
+        first_image: The first left frame (for the report's map figure).
+        true_points_px: (F, 2) true sensing-point pixels (NaN when missed).
+        true_points_mm: (F, 3) true sensing points, camera frame.
+        sources_surface_mm: (S, 3) surface points straight above the sources, camera frame.
+        sources_depth_mm: (S,) their depths.
+        pipeline: The pipeline (its gamma map).
+        seconds: Wall time of the run (rendering excluded).
+        render_seconds: Wall time of the rendering.
+    """
+
+    outputs: list[FrameOutput]
+    first_image: NDArray[np.uint8]
+    true_points_px: NDArray[np.float64]
+    true_points_mm: NDArray[np.float64]
+    sources_surface_mm: NDArray[np.float64]
+    sources_depth_mm: NDArray[np.float64]
+    pipeline: ArPipeline
+    seconds: float
+    render_seconds: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _place_sources(scene: Scene, targets: NDArray[np.float64], cfg: DemoConfig
+                   ) -> list[GammaSource]:
+    """Sources under the sweep's path, as far apart as the path allows."""
+    n = len(cfg.source_depths_mm)
+    idx = [len(targets) // 5]
+    for _ in range(n - 1):
+        d = np.min(np.linalg.norm(targets[:, None, :2] - targets[idx][None, :, :2], axis=2), 1)
+        idx.append(int(np.argmax(d)))
+    out = []
+    for i, depth in zip(idx, cfg.source_depths_mm, strict=True):
+        x, y = float(targets[i, 0]), float(targets[i, 1])
+        z = float(scene.surface.height(x, y)) - depth
+        out.append(GammaSource((x, y, z), depth, 2.0, cfg.source_activity_mbq))
+    return out
+
+
+def run_demo(config: DemoConfig | None = None,
+             progress: Callable[[int, int], None] | None = None) -> DemoResult:
+    """Simulate the session and run the pipeline on it.
+
+    Args:
+        config: Demo settings.
+        progress: Called with ``(done, total)`` after each frame.
+
+    Returns:
+        The outputs and the truth.
+    """
+    cfg = config or DemoConfig()
+    scene = Scene(SceneConfig(seed=cfg.seed, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=cfg.width, height=cfg.height)))
+    renderer = Renderer(scene)
+    rng = np.random.default_rng([cfg.seed, 5])
+    poses = sweep_trajectory(scene, cfg.frames, rng, fps=cfg.fps)
+    hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
+    scene.sources = _place_sources(scene, hits, cfg)
+    T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
+    R, t = T_cam_tissue[:3, :3], T_cam_tissue[:3, 3]
+    model = CountModel()
+    sources_cam, above = [], []
+    for s in scene.sources:
+        x, y, _ = s.position_mm
+        n = np.asarray(scene.surface.normal(x, y), dtype=np.float64).reshape(3)
+        sources_cam.append(SourceInCamera(R @ np.array(s.position_mm) + t, s.depth_mm,
+                                          s.activity_mbq, R @ n))
+        above.append(R @ np.array([x, y, float(scene.surface.height(x, y))]) + t)
+    pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(), PipelineConfig(), model)
+    dwell = 1.0 / cfg.fps
+    outputs: list[FrameOutput] = []
+    true_px = np.full((cfg.frames, 2), np.nan)
+    true_mm = np.full((cfg.frames, 3), np.nan)
+    run_s = render_s = 0.0
+    first = None
+    for i, pose in enumerate(poses):
+        t0 = time.perf_counter()
+        frame = renderer.render_frame(pose, seed=i)
+        render_s += time.perf_counter() - t0
+        truth = frame.truth
+        if truth.intersection_visible["left"]:
+            true_px[i] = truth.intersection_px["left"]
+            true_mm[i] = truth.intersection_mm
+        rate = model.rate(truth.tip_mm, truth.axis_dir, sources_cam, elapsed_s=i * dwell)
+        counts = model.sample(rate, dwell, rng)
+        t0 = time.perf_counter()
+        outputs.append(pipeline.process(frame.left.rgb, frame.right.rgb, i * dwell, counts,
+                                        dwell))
+        run_s += time.perf_counter() - t0
+        if first is None:
+            first = frame.left.rgb
+        if progress is not None:
+            progress(i + 1, cfg.frames)
+    pipeline.finish()
+    assert first is not None
+    return DemoResult(outputs, first, true_px, true_mm, np.array(above),
+                      np.array(cfg.source_depths_mm, dtype=np.float64), pipeline, run_s,
+                      render_s)

@@ -1,0 +1,245 @@
+"""The main job, frame by frame: tracking, surface, sensing area, counts, gamma map, AR view.
+
+One :class:`ArPipeline` per recording. Each frame: track the probe (mono fast path; stereo
+refinement on request); update the surface (stereo SGBM + WLS on the first frame and then
+every ``surface_every`` frames, fused over time; or a fixed surface); find the sensing point
+and footprint; deposit the frame's counts on the gamma map (anchored to the first surface's
+view: the camera is taken as still); refresh the hot spots; draw the overlay. Every stage is
+timed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.ar.overlay import ArStyle, draw_ar
+from radioguide.errors import DataError
+from radioguide.gamma.counts import CountModel
+from radioguide.gamma.gamma_map import GammaMap, HotSpot
+from radioguide.geometry.stereo import StereoRig
+from radioguide.marker.design import MarkerDesign
+from radioguide.sensing.footprint import Footprint, collimator_footprint
+from radioguide.sensing.intersect import SensingResult, intersect_surface
+from radioguide.surface.depth_map import SurfaceEstimate
+from radioguide.surface.fusion import DepthFusion
+from radioguide.surface.stereo import StereoConfig, StereoDepth
+from radioguide.tracking import ProbeTracker, StereoProbeTracker, TrackResult
+
+__all__ = ["ArPipeline", "FrameOutput", "PipelineConfig"]
+
+STAGES = ("track", "surface", "sensing", "gamma", "overlay")
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Pipeline settings.
+
+    Attributes:
+        surface_every: Recompute the stereo surface every N frames and fuse it with the
+            earlier ones (0: only the first frame's).
+        map_step: Gamma-map cell spacing, px.
+        hot_every: Recompute the hot spots every N frames.
+        tbr: Target-to-background ratio of a hot spot.
+        alpha: Poisson significance of a hot spot.
+        stereo: Stereo matcher settings.
+        style: Overlay styling.
+        draw: Draw the overlay (False: numbers only, for speed measurements).
+        stereo_tracking: Refine the pose in both images (more accurate depth, slower).
+    """
+
+    surface_every: int = 5
+    map_step: int = 4
+    hot_every: int = 10
+    tbr: float = 2.0
+    alpha: float = 1e-3
+    stereo: StereoConfig = field(default_factory=StereoConfig)
+    style: ArStyle = field(default_factory=ArStyle)
+    draw: bool = True
+    stereo_tracking: bool = False
+
+
+@dataclass
+class FrameOutput:
+    """What the pipeline made of one frame.
+
+    Attributes:
+        frame: Index.
+        time_s: Time stamp.
+        track: The tracker's result.
+        sensing: The sensing point (None when the probe was not detected or no surface).
+        footprint: The footprint (None likewise).
+        counts: Counts of this frame's readings (0 with no reading).
+        dwell_s: Their dwell (0: no reading).
+        hot_spots: Current hot spots (reference frame).
+        latency_s: Seconds per stage.
+        image: The AR view (None when not drawn).
+    """
+
+    frame: int
+    time_s: float
+    track: TrackResult
+    sensing: SensingResult | None
+    footprint: Footprint | None
+    counts: int
+    dwell_s: float
+    hot_spots: list[HotSpot]
+    latency_s: dict[str, float]
+    image: NDArray[np.uint8] | None
+
+    @property
+    def rate_cps(self) -> float | None:
+        """Count rate of this frame's readings (None without a reading)."""
+        return self.counts / self.dwell_s if self.dwell_s > 0 else None
+
+    def to_json(self) -> dict[str, object]:
+        """The JSON line of ``radioguide run``."""
+        s = self.sensing
+        found = s is not None and s.found
+        return {
+            "frame": self.frame, "time_s": self.time_s, "detected": self.track.detected,
+            "tracked_by": self.track.tracked_by, "T_cam_probe": self.track.T_cam_probe,
+            "point_px": s.pixel_left if found else [math.nan, math.nan],
+            "point_cam_mm": s.point_mm if found else [math.nan] * 3,
+            "distance_mm": s.distance_mm if found else math.nan,
+            "uncertainty_mm": s.uncertainty_mm if found else math.nan,
+            "source": s.method if found else "none",
+            "reason": "" if found else ("probe not visible" if not self.track.detected
+                                        else (s.reason if s is not None else "no surface")),
+            "counts": self.counts, "dwell_s": self.dwell_s, "rate_cps": self.rate_cps,
+            "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
+                           "peak_cps": h.peak_cps, "p_value": h.p_value} for h in self.hot_spots],
+            "latency_ms": {k: 1000 * v for k, v in self.latency_s.items()},
+        }
+
+
+def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: StereoRig,
+                      radius_mm: float, length_mm: float = 60.0) -> NDArray[np.bool_]:
+    """Image region of the tracked probe (body and the grasper/cable behind it), dilated."""
+    mask = np.zeros(camera_shape, np.uint8)
+    if not res.detected:
+        return mask.astype(bool)
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    zs = np.linspace(-length_mm, 0, 12)
+    ring = np.array([[2 * radius_mm * np.cos(a), 2 * radius_mm * np.sin(a), z]
+                     for a in ang for z in zs])
+    pts = ring @ res.T_cam_probe[:3, :3].T + res.T_cam_probe[:3, 3]
+    px = rig.left.project(pts)
+    px = px[np.all(np.isfinite(px), axis=1)]
+    if len(px) >= 3:
+        cv2.fillConvexPoly(mask, cv2.convexHull(px.astype(np.int32)), 1)
+    return cv2.dilate(mask, np.ones((15, 15), np.uint8)) > 0
+
+
+class ArPipeline:
+    """Tracking to AR view for one recording.
+
+    Args:
+        rig: The stereo calibration (its left camera for mono recordings).
+        design: The marker on the probe.
+        config: Settings.
+        model: The probe's count model (angular response for the map).
+        surface: A fixed surface (e.g. from SfM or structured light) instead of stereo.
+    """
+
+    def __init__(self, rig: StereoRig, design: MarkerDesign, config: PipelineConfig | None = None,
+                 model: CountModel | None = None, surface: SurfaceEstimate | None = None) -> None:
+        self.rig = rig
+        self.design = design
+        self.config = config or PipelineConfig()
+        self.model = model or CountModel()
+        self.mono = ProbeTracker(rig.left, design)
+        self.stereo = StereoProbeTracker(rig, design)
+        self.stereo_depth: StereoDepth | None = None
+        self.fusion = DepthFusion()
+        self.surface = surface
+        self.gamma_map: GammaMap | None = None
+        self.hot_spots: list[HotSpot] = []
+        self._fixed_surface = surface is not None
+        self._n = 0
+
+    def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
+                        res: TrackResult) -> None:
+        cfg = self.config
+        due = self.surface is None or (cfg.surface_every > 0 and self._n % cfg.surface_every == 0)
+        if self._fixed_surface or right is None or not due:
+            return
+        if self.stereo_depth is None:
+            self.stereo_depth = StereoDepth(self.rig, cfg.stereo)
+        self.surface = self.fusion.add(self.stereo_depth.compute(left, right))
+        if self.gamma_map is None:
+            tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+            self.gamma_map = GammaMap(self.surface, self.model, cfg.map_step, tissue)
+        else:
+            self.gamma_map.update_surface(self.surface)
+
+    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
+                time_s: float = 0.0, counts: int = 0, dwell_s: float = 0.0) -> FrameOutput:
+        """Run every stage on one frame.
+
+        Args:
+            left: (H, W, 3) uint8 RGB left frame.
+            right: Right frame (stereo tracking and surface), or None.
+            time_s: Its time stamp.
+            counts: Gamma counts read during this frame.
+            dwell_s: Their dwell (0: no reading).
+
+        Returns:
+            The frame's output.
+
+        Raises:
+            DataError: If a frame's size differs from the calibration.
+        """
+        cam = self.rig.left
+        if left.shape[:2] != (cam.height, cam.width) or (
+                right is not None and right.shape[:2] != (cam.height, cam.width)):
+            raise DataError(f"frame {self._n}: size differs from the calibration "
+                            f"({cam.width}x{cam.height})")
+        lat: dict[str, float] = {}
+        t0 = time.perf_counter()
+        res = (self.stereo.process(left, right) if right is not None and self.config.stereo_tracking
+               else self.mono.process(left))
+        lat["track"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._update_surface(left, right, res)
+        if self._fixed_surface and self.gamma_map is None and self.surface is not None:
+            self.gamma_map = GammaMap(self.surface, self.model, self.config.map_step)
+        lat["surface"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        sensing = footprint = None
+        if res.detected and self.surface is not None:
+            sensing = intersect_surface(self.surface, res.tip_mm, res.axis_dir, self.rig)
+            if sensing.found:
+                footprint = collimator_footprint(self.surface, res.tip_mm, res.axis_dir,
+                                                 self.model.fwhm_deg, n_rays=24,
+                                                 max_distance_mm=2.0 * sensing.distance_mm + 10)
+        lat["sensing"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if (self.gamma_map is not None and sensing is not None and sensing.found
+                and dwell_s > 0):
+            self.gamma_map.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir,
+                                       sensing.distance_mm)
+        if self.gamma_map is not None and self._n % self.config.hot_every == 0:
+            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha)
+        lat["gamma"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        out = FrameOutput(self._n, time_s, res, sensing, footprint, counts, dwell_s,
+                          list(self.hot_spots), lat, None)
+        if self.config.draw:
+            out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,
+                                sensing, footprint, out.rate_cps, self.gamma_map,
+                                self.hot_spots, style=self.config.style)
+        lat["overlay"] = time.perf_counter() - t0
+        self._n += 1
+        return out
+
+    def finish(self) -> list[HotSpot]:
+        """Final hot spots over everything read."""
+        if self.gamma_map is not None:
+            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha)
+        return self.hot_spots
