@@ -86,10 +86,9 @@ def read_counts_csv(path: str | os.PathLike[str], default_dwell_s: float = 0.1
     for k, row in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in row):
             continue
-        try:
-            fields = [row[c] for c in cols]
-        except IndexError:
-            raise DataError(f"{p}: line {k}: expected {len(header)} columns") from None
+        if max(cols[:2]) >= len(row):
+            raise DataError(f"{p}: line {k}: expected {len(header)} columns")
+        fields = [row[c] if c < len(row) else "" for c in cols]  # dwell may be left empty
         r = _reading(fields, f"{p}: line {k}", default_dwell_s)
         if out and r.time_s < out[-1].time_s:
             raise DataError(f"{p}: line {k}: time goes backwards ({r.time_s} after "

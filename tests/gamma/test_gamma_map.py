@@ -1,0 +1,72 @@
+import numpy as np
+
+from radioguide.gamma import CountModel, GammaMap, SourceInCamera
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.surface import SurfaceEstimate
+
+CAM = PinholeCamera.from_fov(320, 256, 70.0)
+
+
+def _scan(sources, n=600, seed=0, noise=True):
+    """A raster-like random scan over a flat tissue 120 mm away, probe 25 mm above it."""
+    surf = SurfaceEstimate(np.full((256, 320), 120.0, np.float32), CAM, "plane")
+    model = CountModel()
+    gm = GammaMap(surf, model, step=2)
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        hit = np.array([rng.uniform(-40, 40), rng.uniform(-30, 30), 120.0])
+        axis = np.array([rng.normal(0, 0.1), rng.normal(0, 0.1), 1.0])
+        axis /= np.linalg.norm(axis)
+        tip = hit - 25.0 * axis
+        lam = model.rate(tip, axis, sources)
+        c = model.sample(lam, 0.1, rng) if noise else lam * 0.1
+        gm.add_reading(c, 0.1, tip, axis, 25.0)
+    return gm
+
+
+def _src(x, y, depth, mbq=2.0):
+    return SourceInCamera(np.array([x, y, 120.0 + depth]), depth, mbq, np.array([0, 0, -1.0]))
+
+
+def test_hot_spots_sit_over_the_sources():
+    sources = [_src(-20.0, 5.0, 5.0), _src(22.0, -8.0, 10.0)]
+    gm = _scan(sources)
+    spots = gm.hot_spots(tbr=2.0)
+    assert len(spots) == 2
+    for s in sources:
+        above = s.position_mm - [0, 0, s.depth_mm]
+        err = min(np.linalg.norm(h.position_mm - above) for h in spots)
+        assert err < 5.0  # the issue's target for sources up to 10 mm deep
+    assert all(h.tbr >= 2.0 and h.p_value < 1e-3 for h in spots)
+
+
+def test_no_source_no_hot_spot():
+    gm = _scan([], n=400)
+    assert gm.hot_spots(tbr=2.0) == []
+    assert abs(gm.background() - CountModel().background_cps / CountModel().geometric(25.0)) \
+        < 0.2 * gm.background()
+
+
+def test_the_map_stays_where_it_was_measured_when_the_camera_moves():
+    """Readings taken from a moved camera, brought back with T_ref_cam, land on the same cells."""
+    from radioguide.geometry.se3 import axis_angle_to_matrix, invert_transform, make_transform
+
+    sources = [_src(0.0, 0.0, 5.0)]
+    still = _scan(sources, n=300, seed=3, noise=False)
+    T_cam_ref = make_transform(axis_angle_to_matrix([0.05, -0.03, 0.02]), [4.0, -3.0, 2.0])
+    surf = SurfaceEstimate(np.full((256, 320), 120.0, np.float32), CAM, "plane")
+    moved = GammaMap(surf, CountModel(), step=2)
+    rng = np.random.default_rng(3)
+    model = CountModel()
+    for _ in range(300):
+        hit = np.array([rng.uniform(-40, 40), rng.uniform(-30, 30), 120.0])
+        axis = np.array([rng.normal(0, 0.1), rng.normal(0, 0.1), 1.0])
+        axis /= np.linalg.norm(axis)
+        tip = hit - 25.0 * axis
+        c = model.rate(tip, axis, sources) * 0.1
+        tip_c = T_cam_ref[:3, :3] @ tip + T_cam_ref[:3, 3]  # the same pose, seen from the moved camera
+        moved.add_reading(c, 0.1, tip_c, T_cam_ref[:3, :3] @ axis, 25.0,
+                          T_ref_cam=invert_transform(T_cam_ref))
+    a, b = still.values(), moved.values()
+    both = np.isfinite(a) & np.isfinite(b)
+    assert both.sum() > 1000 and np.allclose(a[both], b[both], rtol=1e-6)

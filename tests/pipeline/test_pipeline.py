@@ -1,0 +1,104 @@
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from radioguide.ar import draw_ar
+from radioguide.cli.main import app
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.pipeline.demo import DemoConfig, run_demo
+from radioguide.pipeline.report import write_demo_report
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def short_demo():
+    return run_demo(DemoConfig(frames=16, width=640, height=512, seed=1))
+
+
+def test_pipeline_end_to_end_against_the_phantom(short_demo, tmp_path):
+    res = short_demo
+    det = np.mean([o.track.detected for o in res.outputs])
+    errs = [np.linalg.norm(o.sensing.point_mm - res.true_points_mm[o.frame])
+            for o in res.outputs if o.sensing is not None and o.sensing.found
+            and np.all(np.isfinite(res.true_points_mm[o.frame]))]
+    assert det >= 0.9 and len(errs) >= 12
+    # 640 x 512 stereo from ~170 mm: a tenth of a pixel of disparity is ~2 mm of depth
+    assert np.median(errs) < 4.0
+    assert all(set(o.latency_s) == {"track", "surface", "sensing", "gamma", "overlay"}
+               for o in res.outputs)
+    summary = write_demo_report(res, tmp_path / "report.html")
+    page = (tmp_path / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 3 and summary["frames"] == 16
+    line = json.loads(json.dumps(res.outputs[5].to_json(), default=list))
+    assert {"point_px", "point_cam_mm", "distance_mm", "uncertainty_mm", "source",
+            "counts", "hot_spots"} <= set(line)
+
+
+def test_overlay_states():
+    cam = PinholeCamera.from_fov(320, 240, 70.0)
+    img = np.full((240, 320, 3), 90, np.uint8)
+    lost = draw_ar(img, cam, False, None, None, None, None)
+    assert lost[5:30, 100:200, 0].mean() > lost[5:30, 100:200, 2].mean() + 40  # red banner
+    assert np.array_equal(img, np.full((240, 320, 3), 90, np.uint8))  # input untouched
+    seen = draw_ar(img, cam, True, np.array([0.0, 0.0, 80.0]), None, None, 120.0)
+    assert not np.array_equal(seen[5:30, 100:200], lost[5:30, 100:200])
+
+
+def test_demo_cli(tmp_path):
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path / "d"), "--frames", "10",
+                              "--width", "320", "--height", "256"])
+    assert res.exit_code == 0, res.stderr
+    for name in ("ar.mp4", "report.html", "frames.jsonl", "summary.json"):
+        assert (tmp_path / "d" / name).stat().st_size > 0
+    assert len((tmp_path / "d" / "frames.jsonl").read_text().splitlines()) == 10
+
+
+def _recording(tmp_path):
+    """Four stereo frames of the phantom as image folders, with calibration and marker."""
+    import cv2
+
+    from radioguide.geometry.stereo import save_stereo_calibration
+    from radioguide.marker import MarkerDesign, write_marker
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+
+    for side in ("left", "right"):
+        (tmp_path / side).mkdir()
+
+    scene = Scene(SceneConfig(seed=1, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=320, height=256)))
+    r = Renderer(scene)
+    for i, p in enumerate(sweep_trajectory(scene, 4, np.random.default_rng(0))):
+        f = r.render_frame(p, seed=i)
+        cv2.imwrite(str(tmp_path / "left" / f"{i:03d}.png"), f.left.rgb[..., ::-1])
+        cv2.imwrite(str(tmp_path / "right" / f"{i:03d}.png"), f.right.rgb[..., ::-1])
+    save_stereo_calibration(scene.rig, tmp_path / "rig.yaml")
+    write_marker(MarkerDesign.for_working_range(), tmp_path / "marker")
+    return tmp_path
+
+
+def test_run_cli_and_bad_input(tmp_path):
+    root = _recording(tmp_path)
+    (root / "counts.csv").write_text("time_s,counts\n0.0,3\n0.04,4\n0.08,2\n0.12,5\n")
+    base = ["run", "--left", str(root / "left"), "--right", str(root / "right"), "--calib",
+            str(root / "rig.yaml"), "--marker", str(root / "marker" / "marker.json")]
+    res = runner.invoke(app, [*base, "--counts", str(root / "counts.csv"), "--out",
+                              str(root / "out")])
+    assert res.exit_code == 0, res.stderr
+    lines = (root / "out" / "frames.jsonl").read_text().splitlines()
+    assert len(lines) == 4 and json.loads(lines[1])["counts"] == 4
+    # no counts: runs, and says the map is empty
+    res = runner.invoke(app, [*base, "--out", str(root / "out2")])
+    assert res.exit_code == 0 and "no counts" in res.stderr
+    # counts out of time order
+    (root / "bad.csv").write_text("time_s,counts\n0.1,3\n0.0,4\n")
+    res = runner.invoke(app, [*base, "--counts", str(root / "bad.csv"), "--out",
+                              str(root / "out3")])
+    assert res.exit_code == 2 and "line 3: time goes backwards" in res.stderr
+    # left and right of different length
+    (root / "right" / "003.png").unlink()
+    res = runner.invoke(app, [*base, "--out", str(root / "out4")])
+    assert res.exit_code == 2 and "left has 4 frames, right has 3" in res.stderr
+    assert "Traceback" not in res.stderr
