@@ -64,7 +64,7 @@ def test_the_map_stays_where_it_was_measured_when_the_camera_moves():
         axis /= np.linalg.norm(axis)
         tip = hit - 25.0 * axis
         c = model.rate(tip, axis, sources) * 0.1
-        tip_c = T_cam_ref[:3, :3] @ tip + T_cam_ref[:3, 3]  # the same pose, seen from the moved camera
+        tip_c = T_cam_ref[:3, :3] @ tip + T_cam_ref[:3, 3]  # the same pose, moved camera
         moved.add_reading(c, 0.1, tip_c, T_cam_ref[:3, :3] @ axis, 25.0,
                           T_ref_cam=invert_transform(T_cam_ref))
     a, b = still.values(), moved.values()
