@@ -28,7 +28,10 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
          frames: int = typer.Option(200, min=10, help="Video frames (25 per second)."),
          seed: int = typer.Option(0, help="Random seed."),
          width: int = typer.Option(640, min=160, help="Image width, px."),
-         height: int = typer.Option(512, min=128, help="Image height, px.")) -> None:
+         height: int = typer.Option(512, min=128, help="Image height, px."),
+         camera_motion: float = typer.Option(0.0, min=0.0,
+                                             help="Camera drift amplitude, mm (0: still).")
+         ) -> None:
     """Simulate a scanning session with hidden sources and run the whole pipeline on it.
 
     Writes ar.mp4 (the AR view), frames.jsonl, report.html and summary.json.
@@ -41,7 +44,8 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
     from radioguide.utils.atomic import atomic_path, write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
 
-    cfg = DemoConfig(frames=frames, seed=seed, width=width, height=height)
+    cfg = DemoConfig(frames=frames, seed=seed, width=width, height=height,
+                     camera_motion_mm=camera_motion)
     with progress_bar("demo", frames) as update:
         res = run_demo(cfg, progress=update)
     out.mkdir(parents=True, exist_ok=True)
@@ -81,6 +85,8 @@ def run(
     out: Path = typer.Option(..., help="Output folder: ar.mp4, frames.jsonl, summary.json."),
     fps: float = typer.Option(25.0, help="Frame rate of an image folder."),
     tbr: float = typer.Option(2.0, min=1.0, help="Hot-spot target-to-background ratio."),
+    camera_moves: bool = typer.Option(False, help="Register every frame to the first (the "
+                                                  "camera moves; stereo only)."),
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings."""
     import cv2
@@ -117,7 +123,8 @@ def run(
     n = src_l.count or 0
     frame_times = np.arange(max(n, 1)) / src_l.fps
     per_counts, per_dwell = align_to_frames(readings, frame_times)
-    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr), surface=fixed)
+    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves),
+                      surface=fixed)
     written, detected, n_done = [], 0, 0
     right_frames = iter(src_r) if src_r is not None else None
     summary: dict[str, Any] = {}

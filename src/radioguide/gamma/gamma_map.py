@@ -56,6 +56,27 @@ class HotSpot:
     n_cells: int
 
 
+def _grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit normals of a grid of surface points (central differences), towards the camera.
+
+    Cells without neighbours get the viewing direction's reverse.
+    """
+    p = np.pad(points, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    du = p[1:-1, 2:] - p[1:-1, :-2]
+    dv = p[2:, 1:-1] - p[:-2, 1:-1]
+    n = np.cross(du, dv)
+    norm = np.linalg.norm(n, axis=2, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = n / norm
+    bad = ~np.all(np.isfinite(n), axis=2)
+    view = np.nan_to_num(points) / np.maximum(np.linalg.norm(np.nan_to_num(points), axis=2,
+                                                             keepdims=True), 1e-9)
+    n[bad] = -view[bad]
+    flip = np.einsum("ijk,ijk->ij", n, np.nan_to_num(points)) > 0
+    n[flip] *= -1
+    return n
+
+
 class GammaMap:
     """Counts accumulated on the surface of a reference view.
 
@@ -87,6 +108,7 @@ class GammaMap:
         pts = np.full((*vs.shape, 3), np.nan)
         pts[known] = self.camera.backproject(self.pixels[known], depth[known])
         self.points = pts
+        self.normals = _grid_normals(pts)
         n = vs.shape
         self.weight = np.zeros(n)
         self.weighted_rate = np.zeros(n)
@@ -101,6 +123,7 @@ class GammaMap:
         depth = surface.depth[vs, us]
         ok = self.known & (depth > 0)
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
+        self.normals = _grid_normals(self.points)
 
     def add_reading(self, counts: int, dwell_s: float, tip_mm: ArrayLike, axis_dir: ArrayLike,
                     distance_mm: float, T_ref_cam: NDArray[np.float64] | None = None) -> bool:
@@ -155,10 +178,11 @@ class GammaMap:
         For each candidate cell the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over
         all readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are
         fitted by least squares, and the candidate with the smallest residual wins.
-        Candidates lie on the surface and 4, 8 and 12 mm below it (the depth changes the
-        kernel's width); the cell above the best one is returned. Attenuation is left out: it
-        scales ``A``, not the place. Only readings that sensed the region (sensing point
-        within 5 mm of it) take part, so another source elsewhere does not pull the fit.
+        Candidates lie on the surface and 4, 8 and 12 mm below it along the tissue's normal
+        (the depth changes the kernel's width); the cell above the best one is returned.
+        Attenuation is left out: it scales ``A``, not the place. Only readings that sensed
+        the region (sensing point within 5 mm of it) take part, so another source elsewhere
+        does not pull the fit.
         """
         c = np.array([r[0] for r in self._readings])
         t = np.array([r[1] for r in self._readings])
@@ -171,10 +195,10 @@ class GammaMap:
         c, t = c[near], t[near]
         tips = np.array([r[2] for r in self._readings])[near]
         axes = np.array([r[3] for r in self._readings])[near]
-        # the source lies at an unknown depth below the cell (along the mean viewing axis)
-        down = axes.mean(0) / np.linalg.norm(axes.mean(0))
+        # the source lies at an unknown depth below the cell, along the tissue's normal
+        inward = -self.normals.reshape(-1, 3)[flat]
         n_cand = len(cand)
-        cand = np.concatenate([cand + z * down for z in _DEPTHS_MM])
+        cand = np.concatenate([cand + z * inward for z in _DEPTHS_MM])
         v = cand[:, None, :] - tips[None]
         d = np.linalg.norm(v, axis=2)
         cos = np.clip(np.einsum("jik,ik->ji", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)

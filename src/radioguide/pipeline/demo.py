@@ -1,6 +1,6 @@
 """The built-in demo: a scanning session on the phantom with hidden sources, end to end.
 
-The phantom renders a stereo laparoscope (still camera) watching the marked probe sweep over
+The phantom renders a stereo laparoscope (still, or drifting slowly) watching the marked probe sweep over
 the tissue; two 99mTc sources sit under the sweep, at different depths. Counts are simulated
 from the true probe pose with the count model (Poisson, one reading per frame). The pipeline
 only sees the images and the counts; the truth is used to score it afterwards.
@@ -38,6 +38,8 @@ class DemoConfig:
         seed: Random seed (scene, sweep, counts).
         source_depths_mm: Depths of the hidden sources.
         source_activity_mbq: Their activity.
+        camera_motion_mm: Amplitude of a slow camera drift (0: still); the pipeline then
+            registers every frame to the first.
     """
 
     frames: int = 200
@@ -47,6 +49,7 @@ class DemoConfig:
     seed: int = 0
     source_depths_mm: tuple[float, ...] = (5.0, 10.0)
     source_activity_mbq: float = 2.0
+    camera_motion_mm: float = 0.0
 
 
 @dataclass
@@ -109,7 +112,8 @@ def run_demo(config: DemoConfig | None = None,
                               laparoscope=LaparoscopeConfig(width=cfg.width, height=cfg.height)))
     renderer = Renderer(scene)
     rng = np.random.default_rng([cfg.seed, 5])
-    poses = sweep_trajectory(scene, cfg.frames, rng, fps=cfg.fps)
+    poses = sweep_trajectory(scene, cfg.frames, rng, fps=cfg.fps,
+                             camera_motion_mm=cfg.camera_motion_mm)
     hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
     scene.sources = _place_sources(scene, hits, cfg)
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
@@ -122,7 +126,8 @@ def run_demo(config: DemoConfig | None = None,
         sources_cam.append(SourceInCamera(R @ np.array(s.position_mm) + t, s.depth_mm,
                                           s.activity_mbq, R @ n))
         above.append(R @ np.array([x, y, float(scene.surface.height(x, y))]) + t)
-    pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(), PipelineConfig(), model)
+    pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
+                          PipelineConfig(camera_moves=cfg.camera_motion_mm > 0), model)
     dwell = 1.0 / cfg.fps
     outputs: list[FrameOutput] = []
     true_px = np.full((cfg.frames, 2), np.nan)

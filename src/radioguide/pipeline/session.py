@@ -4,7 +4,8 @@ One :class:`ArPipeline` per recording. Each frame: track the probe (mono fast pa
 refinement on request); update the surface (stereo SGBM + WLS on the first frame and then
 every ``surface_every`` frames, fused over time; or a fixed surface); find the sensing point
 and footprint; deposit the frame's counts on the gamma map (anchored to the first surface's
-view: the camera is taken as still); refresh the hot spots; draw the overlay. Every stage is
+view; with ``camera_moves`` each frame is registered to it); refresh the hot spots; draw the
+overlay. Every stage is
 timed.
 """
 
@@ -20,8 +21,10 @@ from numpy.typing import NDArray
 
 from radioguide.ar.overlay import ArStyle, draw_ar
 from radioguide.errors import DataError
+from radioguide.gamma.anchoring import FrameAnchor
 from radioguide.gamma.counts import CountModel
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
+from radioguide.geometry.se3 import invert_transform
 from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import MarkerDesign
 from radioguide.sensing.footprint import Footprint, collimator_footprint
@@ -51,6 +54,8 @@ class PipelineConfig:
         style: Overlay styling.
         draw: Draw the overlay (False: numbers only, for speed measurements).
         stereo_tracking: Refine the pose in both images (more accurate depth, slower).
+        camera_moves: Register every frame to the map's reference view (ORB + PnP) so the
+            map stays on the tissue; the surface is then recomputed, not fused.
     """
 
     surface_every: int = 5
@@ -62,6 +67,7 @@ class PipelineConfig:
     style: ArStyle = field(default_factory=ArStyle)
     draw: bool = True
     stereo_tracking: bool = False
+    camera_moves: bool = False
 
 
 @dataclass
@@ -157,6 +163,8 @@ class ArPipeline:
         self.stereo = StereoProbeTracker(rig, design)
         self.stereo_depth: StereoDepth | None = None
         self.fusion = DepthFusion()
+        self.anchor: FrameAnchor | None = None
+        self.T_ref_cam: NDArray[np.float64] | None = None
         self.surface = surface
         self.gamma_map: GammaMap | None = None
         self.hot_spots: list[HotSpot] = []
@@ -166,16 +174,20 @@ class ArPipeline:
     def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
                         res: TrackResult) -> None:
         cfg = self.config
-        due = self.surface is None or (cfg.surface_every > 0 and self._n % cfg.surface_every == 0)
+        due = self.surface is None or cfg.camera_moves or (
+            cfg.surface_every > 0 and self._n % cfg.surface_every == 0)
         if self._fixed_surface or right is None or not due:
             return
         if self.stereo_depth is None:
             self.stereo_depth = StereoDepth(self.rig, cfg.stereo)
-        self.surface = self.fusion.add(self.stereo_depth.compute(left, right))
+        depth = self.stereo_depth.compute(left, right)
+        self.surface = depth if cfg.camera_moves else self.fusion.add(depth)
         if self.gamma_map is None:
             tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
             self.gamma_map = GammaMap(self.surface, self.model, cfg.map_step, tissue)
-        else:
+            if cfg.camera_moves:
+                self.anchor = FrameAnchor(left, self.surface, tissue)
+        elif not cfg.camera_moves:
             self.gamma_map.update_surface(self.surface)
 
     def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
@@ -220,10 +232,15 @@ class ArPipeline:
                                                  max_distance_mm=2.0 * sensing.distance_mm + 10)
         lat["sensing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
+        anchored = True
+        if self.anchor is not None and self._n > 0:
+            T = self.anchor.register(left)
+            anchored = T is not None
+            self.T_ref_cam = T if T is not None else self.T_ref_cam
         if (self.gamma_map is not None and sensing is not None and sensing.found
-                and dwell_s > 0):
+                and dwell_s > 0 and anchored):
             self.gamma_map.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir,
-                                       sensing.distance_mm)
+                                       sensing.distance_mm, self.T_ref_cam)
         if self.gamma_map is not None and self._n % self.config.hot_every == 0:
             self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha)
         lat["gamma"] = time.perf_counter() - t0
@@ -231,9 +248,10 @@ class ArPipeline:
         out = FrameOutput(self._n, time_s, res, sensing, footprint, counts, dwell_s,
                           list(self.hot_spots), lat, None)
         if self.config.draw:
+            T_cam_ref = None if self.T_ref_cam is None else invert_transform(self.T_ref_cam)
             out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,
                                 sensing, footprint, out.rate_cps, self.gamma_map,
-                                self.hot_spots, style=self.config.style)
+                                self.hot_spots, T_cam_ref, self.config.style)
         lat["overlay"] = time.perf_counter() - t0
         self._n += 1
         return out

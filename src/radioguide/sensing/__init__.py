@@ -7,6 +7,7 @@ from radioguide.sensing.intersect import (
     intersect_point_cloud,
     intersect_surface,
     march_ray,
+    march_rays,
 )
 
 __all__ = [
@@ -17,4 +18,5 @@ __all__ = [
     "intersect_point_cloud",
     "intersect_surface",
     "march_ray",
+    "march_rays",
 ]

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from radioguide.sensing.intersect import march_ray
+from radioguide.sensing.intersect import march_rays
 from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["Footprint", "collimator_footprint"]
@@ -75,15 +75,14 @@ def collimator_footprint(surface: SurfaceEstimate, tip_mm: ArrayLike, axis_dir: 
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(a, e1)
     half = math.radians(fwhm_deg / 2.0)
-    hits = []
-    for phi in np.linspace(0.0, 2.0 * np.pi, n_rays, endpoint=False):
-        d = math.cos(half) * a + math.sin(half) * (math.cos(phi) * e1 + math.sin(phi) * e2)
-        t, _ = march_ray(surface, tip, d, max_distance_mm)
-        if math.isfinite(t):
-            hits.append(tip + t * d)
-    if len(hits) < 5:
+    phi = np.linspace(0.0, 2.0 * np.pi, n_rays, endpoint=False)
+    dirs = (math.cos(half) * a + math.sin(half) * (np.cos(phi)[:, None] * e1
+                                                   + np.sin(phi)[:, None] * e2))
+    t = march_rays(surface, tip, dirs, max_distance_mm)
+    hit = np.isfinite(t)
+    if hit.sum() < 5:
         return None
-    pts = np.array(hits)
+    pts = tip + t[hit, None] * dirs[hit]
     px = surface.camera.project(pts)
     ellipse = cv2.fitEllipse(px.astype(np.float32))
     (cx, cy), (w, h), ang = ellipse

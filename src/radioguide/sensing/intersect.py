@@ -31,6 +31,7 @@ __all__ = [
     "intersect_point_cloud",
     "intersect_surface",
     "march_ray",
+    "march_rays",
 ]
 
 _NAN3 = (math.nan, math.nan, math.nan)
@@ -109,6 +110,67 @@ def _bilinear(depth: NDArray[np.float32], px: NDArray[np.float64]) -> NDArray[np
     return out
 
 
+def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLike,
+               max_distance_mm: float = 150.0, step_mm: float = 0.25, start_mm: float = 0.5,
+               passes: int = 3) -> NDArray[np.float64]:
+    """Distances along rays from one origin to the surface (all rays at once).
+
+    Each ray is sampled every ``step_mm``; its first change of sign of ``z - depth`` between
+    two known samples is refined by bisection and kept if the residual there is small (a
+    surface); a large residual is a depth edge (a tool in front) and the next change is tried,
+    up to ``passes`` of them.
+
+    Args:
+        surface: The depth map.
+        origin: (3,) common origin, left camera frame, mm.
+        directions: (K, 3) unit directions.
+        max_distance_mm: Farthest distance searched.
+        step_mm: Sampling step.
+        start_mm: First sample.
+        passes: Crossings tried per ray.
+
+    Returns:
+        (K,) distances, NaN where a ray meets no surface.
+    """
+    o = np.asarray(origin, dtype=np.float64).reshape(3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    k = len(d)
+    t = np.arange(start_mm, max_distance_mm + step_mm, step_mm)
+    cam = surface.camera
+
+    def f_at(tt: NDArray[np.float64], rays: NDArray[np.intp]) -> NDArray[np.float64]:
+        p = o + tt[..., None] * d[rays].reshape(*([len(rays)] + [1] * (tt.ndim - 1)), 3)
+        return (p[..., 2] - _bilinear(surface.depth, cam.project(p.reshape(-1, 3)))
+                .reshape(p.shape[:-1]))
+
+    f = f_at(np.broadcast_to(t, (k, len(t))), np.arange(k))
+    crossing = np.isfinite(f[:, :-1]) & np.isfinite(f[:, 1:]) & (f[:, :-1] < 0) & (f[:, 1:] >= 0)
+    out = np.full(k, np.nan)
+    start = np.zeros(k, np.intp)
+    for _ in range(passes):
+        masked = crossing & (np.arange(len(t) - 1)[None] >= start[:, None])
+        has = masked.any(axis=1) & np.isnan(out)
+        if not has.any():
+            break
+        rays = np.nonzero(has)[0]
+        idx = np.argmax(masked[rays], axis=1)
+        lo, hi = t[idx].copy(), t[idx + 1].copy()
+        live = np.ones(len(rays), bool)
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            fm = f_at(mid, rays)
+            live &= np.isfinite(fm)
+            below = live & (fm < 0)
+            above = live & (fm >= 0)
+            lo[below], hi[above] = mid[below], mid[above]
+        root = 0.5 * (lo + hi)
+        z = o[2] + root * d[rays, 2]
+        ok = np.abs(f_at(root, rays)) <= np.maximum(1.0, 0.02 * z)  # a surface, not an edge
+        out[rays[ok]] = root[ok]
+        start[rays] = idx + 1
+    return out
+
+
 def march_ray(surface: SurfaceEstimate, origin: ArrayLike, direction: ArrayLike,
               max_distance_mm: float = 150.0, step_mm: float = 0.25, start_mm: float = 0.5
               ) -> tuple[float, str]:
@@ -135,25 +197,12 @@ def march_ray(surface: SurfaceEstimate, origin: ArrayLike, direction: ArrayLike,
     pts = o + t[:, None] * d
     px = surface.camera.project(pts)
 
-    def f_at(tt: NDArray[np.float64]) -> NDArray[np.float64]:
-        p = o + tt[:, None] * d
-        return p[:, 2] - _bilinear(surface.depth, surface.camera.project(p))
-
+    root = float(march_rays(surface, o, d[None], max_distance_mm, step_mm, start_mm)[0])
+    if math.isfinite(root):
+        return root, ""
     f = pts[:, 2] - _bilinear(surface.depth, px)
     inside = surface.camera.in_image(px)
     known = np.isfinite(f)
-    for i in np.nonzero(known[:-1] & known[1:] & (f[:-1] < 0) & (f[1:] >= 0))[0]:
-        lo, hi = t[i], t[i + 1]
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            fm = f_at(np.array([mid]))[0]
-            if not np.isfinite(fm):
-                break
-            lo, hi = (mid, hi) if fm < 0 else (lo, mid)
-        root = 0.5 * (lo + hi)
-        z = float(o[2] + root * d[2])
-        if abs(f_at(np.array([root]))[0]) <= max(1.0, 0.02 * z):  # a surface, not an edge
-            return float(root), ""
     if not inside.any():
         return math.nan, "the axis leaves the image before meeting the surface"
     # no crossing: tell a hole from an axis that misses the surface

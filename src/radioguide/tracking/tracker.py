@@ -127,6 +127,7 @@ class ProbeTracker:
         self.params = params or DetectorParams()
         self.use_optical_flow = use_optical_flow
         self._last: PoseEstimate | None = None
+        self._prev: PoseEstimate | None = None
         self._last_gray: NDArray[np.uint8] | None = None
 
     @property
@@ -137,6 +138,7 @@ class ProbeTracker:
     def reset(self) -> None:
         """Forget the previous frame (the next one is searched in full)."""
         self._last = None
+        self._prev = None
         self._last_gray = None
 
     def _roi(self) -> tuple[int, int, int, int] | None:
@@ -193,15 +195,33 @@ class ProbeTracker:
             posed.append(est)
         return _choose(posed)
 
-    def _from_last_pose(self, det: Detections) -> PoseEstimate | None:
-        """Match detections to the model projected with the last pose, then refine."""
-        last = self._last
-        assert last is not None
-        est = refine_pose(self.camera, self.design, last, det.dots, det.vertices)
-        if (est is last or len(est.image_points) < 8
-                or len(est.image_points) < 0.6 * self._expected_visible(est)):
+    def _predicted(self) -> PoseEstimate | None:
+        """The last pose moved on by the last frame's motion (constant velocity)."""
+        last, prev = self._last, self._prev
+        if last is None or prev is None:
             return None
-        return est
+        R_l, _ = cv2.Rodrigues(last.rvec)
+        R_p, _ = cv2.Rodrigues(prev.rvec)
+        rvec, _ = cv2.Rodrigues(R_l @ R_p.T @ R_l)
+        tvec = 2.0 * last.tvec - prev.tvec
+        return PoseEstimate(rvec.reshape(3), tvec, last.image_points, last.model_points,
+                            last.kinds, last.reproj_err_px, last.stripe)
+
+    def _from_last_pose(self, det: Detections) -> PoseEstimate | None:
+        """Match detections to the model projected with the predicted or the last pose, refine.
+
+        The prediction (constant velocity) keeps the matches right when the probe moves more
+        than a third of the feature pitch between frames.
+        """
+        for start in (self._predicted(), self._last):
+            if start is None:
+                continue
+            est = refine_pose(self.camera, self.design, start, det.dots, det.vertices)
+            if (est is start or len(est.image_points) < 8
+                    or len(est.image_points) < 0.6 * self._expected_visible(est)):
+                continue
+            return est
+        return None
 
     def _expected_visible(self, est: PoseEstimate) -> int:
         """Features the pose says face the camera well, in the image.
@@ -317,7 +337,7 @@ class ProbeTracker:
         if est is None:
             self.reset()
             return TrackResult(detected=False, tracked_by="none")
-        self._last, self._last_gray = est, gray
+        self._prev, self._last, self._last_gray = self._last, est, gray
         n = len(est.image_points)
         quality = float(np.clip(n / 20.0, 0, 1) * np.exp(-est.reproj_err_px / 1.5)
                         * (0.5 + 0.5 * np.clip(est.stripe, 0, 1)))

@@ -1,0 +1,64 @@
+"""End-to-end speed of the main job at 1280 x 720: frames/s and per-stage latency.
+
+Phantom stereo frames of the marked probe sweeping over the tissue (rendered first, not
+timed) go through the pipeline (tracking, surface, sensing point and footprint, gamma map,
+overlay) three ways: the surface recomputed every frame, every 10th frame (fused), and fixed
+after the first; the first row, every frame, is the baseline. The mean latency per stage is
+printed beside the total. Target: >= 30 frames/s end to end on this CPU.
+
+Run: ``.venv/bin/python bench/pipeline_speed.py``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from radioguide.gamma import CountModel
+from radioguide.marker import MarkerDesign
+from radioguide.pipeline import ArPipeline, PipelineConfig
+from radioguide.pipeline.session import STAGES
+from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+
+N_FRAMES = 60
+
+
+def main() -> None:
+    cv2.setNumThreads(2)
+    scene = Scene(SceneConfig(seed=0, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=1280, height=720)))
+    renderer = Renderer(scene)
+    # the first seconds of an 8 s sweep: the probe moves at a surgeon's ~30 mm/s
+    poses = sweep_trajectory(scene, 200, np.random.default_rng(0))[:N_FRAMES]
+    frames = [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]
+    rng = np.random.default_rng(1)
+    counts = rng.poisson(5, N_FRAMES)
+    design = MarkerDesign.for_working_range()
+    print(f"1280 x 720, {N_FRAMES} frames, 2 threads for OpenCV; mean ms per frame")
+    head = " | ".join(f"{s:>8}" for s in STAGES)
+    print(f"{'surface update':<26} | {head} | {'total':>7} | {'frames/s':>8} | detected")
+    print("-" * 110)
+    for name, every in (("every frame (baseline)", 1), ("every 10th frame", 10),
+                        ("first frame only", 0)):
+        for draw in (True, False):
+            pipe = ArPipeline(scene.rig, design, PipelineConfig(surface_every=every, draw=draw),
+                              CountModel())
+            lat = {s: 0.0 for s in STAGES}
+            det = 0
+            t0 = time.perf_counter()
+            for i, f in enumerate(frames):
+                o = pipe.process(f.left.rgb, f.right.rgb, i / 25.0, int(counts[i]), 0.04)
+                det += o.track.detected
+                for s in STAGES:
+                    lat[s] += o.latency_s[s]
+            total = time.perf_counter() - t0
+            cells = " | ".join(f"{1000 * lat[s] / N_FRAMES:>8.1f}" for s in STAGES)
+            label = name + ("" if draw else ", no overlay")
+            print(f"{label:<26} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
+                  f"{N_FRAMES / total:>8.1f} | {det}/{N_FRAMES}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,80 @@
+"""Keep the gamma map on the tissue when the camera moves: frame-to-reference registration.
+
+ORB features of the reference frame (E. Rublee et al., "ORB: an efficient alternative to SIFT
+or SURF", ICCV 2011) are lifted to 3D with the reference depth; each new frame's features are
+matched to them (Hamming distance, Lowe's ratio test) and the camera pose is found with
+``cv2.solvePnPRansac`` and refined with LM on the inliers. Tools move and are masked out of the
+reference; RANSAC rejects what is left of them.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.geometry.se3 import invert_transform, make_transform
+from radioguide.surface.depth_map import SurfaceEstimate
+
+__all__ = ["FrameAnchor"]
+
+
+class FrameAnchor:
+    """Registration of frames to a reference view of the (still) tissue.
+
+    Args:
+        reference_rgb: (H, W, 3) RGB reference frame.
+        surface: Its surface (depth in the reference camera).
+        tissue_mask: Optional (H, W) pixels that are tissue (tools excluded).
+        n_features: ORB features per frame.
+        min_inliers: Fewest RANSAC inliers for a pose.
+    """
+
+    def __init__(self, reference_rgb: NDArray[np.uint8], surface: SurfaceEstimate,
+                 tissue_mask: NDArray[np.bool_] | None = None, n_features: int = 2000,
+                 min_inliers: int = 30) -> None:
+        self.camera = surface.camera
+        self.min_inliers = min_inliers
+        self._orb = cv2.ORB.create(n_features)
+        self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+        mask = surface.valid if tissue_mask is None else surface.valid & tissue_mask
+        gray = cv2.cvtColor(reference_rgb, cv2.COLOR_RGB2GRAY)
+        kps, desc = self._orb.detectAndCompute(gray, mask.astype(np.uint8) * 255)
+        pts = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
+        iu = np.clip(np.round(pts).astype(int), 0, [surface.camera.width - 1,
+                                                    surface.camera.height - 1])
+        z = surface.depth[iu[:, 1], iu[:, 0]].astype(np.float64) if len(pts) else np.zeros(0)
+        ok = z > 0
+        self._desc = desc[ok] if desc is not None else None
+        self._xyz = self.camera.backproject(pts[ok], z[ok]) if ok.any() else np.zeros((0, 3))
+        self._rvec: NDArray[np.float64] | None = None
+        self._tvec: NDArray[np.float64] | None = None
+
+    def register(self, rgb: NDArray[np.uint8]) -> NDArray[np.float64] | None:
+        """``T_ref_cam`` of a frame (current camera to reference camera), or None when lost."""
+        if self._desc is None or len(self._desc) < self.min_inliers:
+            return None
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        kps, desc = self._orb.detectAndCompute(gray, None)
+        if desc is None or len(kps) < self.min_inliers:
+            return None
+        pairs = self._matcher.knnMatch(desc, self._desc, k=2)
+        good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
+        if len(good) < self.min_inliers:
+            return None
+        obj = self._xyz[[m.trainIdx for m in good]]
+        img = np.array([kps[m.queryIdx].pt for m in good], dtype=np.float64)
+        cam = self.camera
+        guess = self._rvec is not None
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            obj, img, cam.K, cam.dist,
+            None if not guess else self._rvec.copy(), None if not guess else self._tvec.copy(),
+            useExtrinsicGuess=guess, iterationsCount=200, reprojectionError=2.0,
+            flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok or inl is None or len(inl) < self.min_inliers:
+            return None
+        idx = inl.ravel()
+        rvec, tvec = cv2.solvePnPRefineLM(obj[idx], img[idx], cam.K, cam.dist, rvec, tvec)
+        self._rvec, self._tvec = rvec.reshape(3), tvec.reshape(3)
+        R, _ = cv2.Rodrigues(rvec)
+        return invert_transform(make_transform(R, tvec.reshape(3)))  # T_cam_ref -> T_ref_cam

@@ -1,0 +1,28 @@
+import numpy as np
+
+from radioguide.gamma.anchoring import FrameAnchor
+from radioguide.geometry.se3 import invert_transform, rotation_angle
+from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+from radioguide.surface import SurfaceEstimate
+
+
+def test_frames_register_to_the_reference_view():
+    scene = Scene(SceneConfig(seed=0, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    poses = sweep_trajectory(scene, 100, np.random.default_rng(0), camera_motion_mm=10.0)
+    ref = renderer.render_frame(poses[0], seed=0)
+    anchor = FrameAnchor(ref.left.rgb, SurfaceEstimate(ref.left.depth, scene.rig.left, "truth"),
+                         ref.left.part == 1)
+    moved = []
+    for i in (30, 99):
+        f = renderer.render_frame(poses[i], seed=i)
+        T = anchor.register(f.left.rgb)
+        T_true = invert_transform(poses[0].T_tissue_cam) @ poses[i].T_tissue_cam
+        moved.append(np.linalg.norm(T_true[:3, 3]))
+        assert T is not None
+        assert np.linalg.norm(T[:3, 3] - T_true[:3, 3]) < 1.0
+        assert np.degrees(rotation_angle(T[:3, :3].T @ T_true[:3, :3])) < 0.5
+    assert max(moved) > 8.0  # the camera really moved
+    blank = np.zeros_like(ref.left.rgb)
+    assert anchor.register(blank) is None  # nothing to match: lost, not a wrong pose
