@@ -1,9 +1,10 @@
 """The built-in demo: a scanning session on the phantom with hidden sources, end to end.
 
-The phantom renders a stereo laparoscope (still, or drifting slowly) watching the marked probe sweep over
-the tissue; two 99mTc sources sit under the sweep, at different depths. Counts are simulated
-from the true probe pose with the count model (Poisson, one reading per frame). The pipeline
-only sees the images and the counts; the truth is used to score it afterwards.
+The phantom renders a stereo laparoscope (still, or drifting slowly) watching the marked
+probe sweep over the tissue; two 99mTc sources sit under the sweep, at different depths.
+Counts are simulated from the true probe pose with the count model (Poisson, one reading per
+frame). The pipeline only sees the images and the counts; the truth is used to score it
+afterwards.
 """
 
 from __future__ import annotations
