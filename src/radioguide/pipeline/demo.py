@@ -81,16 +81,24 @@ class DemoResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _place_sources(scene: Scene, targets: NDArray[np.float64], cfg: DemoConfig
-                   ) -> list[GammaSource]:
-    """Sources under the sweep's path, as far apart as the path allows."""
-    n = len(cfg.source_depths_mm)
-    idx = [len(targets) // 5]
-    for _ in range(n - 1):
-        d = np.min(np.linalg.norm(targets[:, None, :2] - targets[idx][None, :, :2], axis=2), 1)
-        idx.append(int(np.argmax(d)))
+def _place_sources(scene: Scene, targets: NDArray[np.float64], cfg: DemoConfig,
+                   separation_mm: float = 35.0) -> list[GammaSource]:
+    """Sources under the sweep where it passes most often, at least ``separation_mm`` apart.
+
+    A surgeon scans around what counts high; a source the sweep only grazes would test the
+    sweep, not the map.
+    """
+    xy = targets[:, :2]
+    dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+    density = (dist < 10.0).sum(1).astype(float)
+    chosen: list[int] = []
+    for _ in cfg.source_depths_mm:
+        score = density.copy()
+        for i in chosen:
+            score[dist[i] < separation_mm] = -1.0
+        chosen.append(int(np.argmax(score)))
     out = []
-    for i, depth in zip(idx, cfg.source_depths_mm, strict=True):
+    for i, depth in zip(chosen, cfg.source_depths_mm, strict=True):
         x, y = float(targets[i, 0]), float(targets[i, 1])
         z = float(scene.surface.height(x, y)) - depth
         out.append(GammaSource((x, y, z), depth, 2.0, cfg.source_activity_mbq))
