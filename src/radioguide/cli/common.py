@@ -6,14 +6,19 @@ import functools
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any, TypeVar
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from radioguide.errors import RadioguideError
 
-__all__ = ["EXIT_BAD_INPUT", "fail", "handle_errors", "progress_bar"]
+if TYPE_CHECKING:
+    from radioguide.geometry.stereo import StereoRig
+    from radioguide.utils.frames import FrameSource
+
+__all__ = ["EXIT_BAD_INPUT", "fail", "handle_errors", "open_recording", "progress_bar"]
 
 EXIT_BAD_INPUT = 2
 F = TypeVar("F", bound=Callable[..., Any])
@@ -54,3 +59,32 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int, int], 
             progress.update(task, completed=done, total=total_)
 
         yield update
+
+
+def open_recording(left: Path, right: Path | None, calib: Path, fps: float
+                   ) -> tuple[FrameSource, FrameSource | None, StereoRig]:
+    """Open left (and right) videos or folders with their calibration, checking they agree.
+
+    Raises:
+        DataError: Frames of another size than the calibration, or left and right of
+            different length.
+        CalibrationError: A missing or malformed calibration.
+    """
+    from radioguide.errors import DataError
+    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.utils.frames import FrameSource
+
+    src_l = FrameSource(left, fps=fps)
+    rig = load_stereo_calibration(calib, image_size=src_l.size)
+    if rig.left.size != src_l.size:
+        raise DataError(f"{left}: frames are {src_l.size[0]}x{src_l.size[1]} but the "
+                        f"calibration is for {rig.left.width}x{rig.left.height}")
+    src_r = None
+    if right is not None:
+        src_r = FrameSource(right, fps=fps)
+        if src_r.size != rig.right.size:
+            raise DataError(f"{right}: frames are {src_r.size[0]}x{src_r.size[1]} but the "
+                            f"calibration is for {rig.right.width}x{rig.right.height}")
+        if src_l.count and src_r.count and src_l.count != src_r.count:
+            raise DataError(f"left has {src_l.count} frames, right has {src_r.count}")
+    return src_l, src_r, rig

@@ -8,7 +8,7 @@ from typing import Any
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar
+from radioguide.cli.common import handle_errors, open_recording, progress_bar
 
 
 def _print_summary(title: str, rows: list[tuple[str, str]]) -> None:
@@ -94,27 +94,13 @@ def run(
 
     from radioguide.errors import DataError
     from radioguide.gamma import align_to_frames, read_counts_csv
-    from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.marker import load_marker
     from radioguide.pipeline import ArPipeline, PipelineConfig
     from radioguide.surface import load_surface
     from radioguide.utils.atomic import atomic_path, write_text_atomic
-    from radioguide.utils.frames import FrameSource
     from radioguide.utils.jsonio import dumps_clean
 
-    src_l = FrameSource(left, fps=fps)
-    rig = load_stereo_calibration(calib, image_size=src_l.size)
-    if rig.left.size != src_l.size:
-        raise DataError(f"{left}: frames are {src_l.size[0]}x{src_l.size[1]} but the "
-                        f"calibration is for {rig.left.width}x{rig.left.height}")
-    src_r = None
-    if right is not None:
-        src_r = FrameSource(right, fps=fps)
-        if src_r.size != src_l.size:
-            raise DataError(f"left frames are {src_l.size[0]}x{src_l.size[1]} but right frames "
-                            f"are {src_r.size[0]}x{src_r.size[1]}")
-        if src_l.count and src_r.count and src_l.count != src_r.count:
-            raise DataError(f"left has {src_l.count} frames, right has {src_r.count}")
+    src_l, src_r, rig = open_recording(left, right, calib, fps)
     design = load_marker(marker).design
     readings = read_counts_csv(counts) if counts is not None else []
     fixed = load_surface(surface_dir) if surface_dir is not None else None

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar
+from radioguide.cli.common import handle_errors, open_recording, progress_bar
 
 
 @handle_errors
@@ -27,28 +27,15 @@ def track(
     import numpy as np
 
     from radioguide.errors import DataError
-    from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.marker import load_marker
     from radioguide.tracking import OneEuroPoseFilter, ProbeTracker, StereoProbeTracker
     from radioguide.tracking.overlay import draw_tracking
     from radioguide.utils.atomic import atomic_path
-    from radioguide.utils.frames import FrameSource
     from radioguide.utils.jsonio import dumps_clean
 
-    source = FrameSource(left, fps=fps)
-    rig = load_stereo_calibration(calib, image_size=source.size)
-    if rig.left.size != source.size:
-        raise DataError(f"{left}: frames are {source.size[0]}x{source.size[1]} but the "
-                        f"calibration is for {rig.left.width}x{rig.left.height}")
+    source, right_source, rig = open_recording(left, right, calib, fps)
     design = load_marker(marker).design
-    right_source = None
-    if right is not None:
-        right_source = FrameSource(right, fps=fps)
-        if right_source.size != rig.right.size:
-            raise DataError(f"{right}: frames are {right_source.size[0]}x{right_source.size[1]}"
-                            f" but the calibration is for {rig.right.width}x{rig.right.height}")
-        if source.count and right_source.count and source.count != right_source.count:
-            raise DataError(f"left has {source.count} frames, right has {right_source.count}")
+    if right_source is not None:
         stereo = StereoProbeTracker(rig, design, use_optical_flow=not no_flow)
     tracker = ProbeTracker(rig.left, design, use_optical_flow=not no_flow)
     smoother = OneEuroPoseFilter() if smooth else None
