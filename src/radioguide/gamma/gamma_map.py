@@ -13,8 +13,9 @@ readings from 2 and 3 cm compare. A cell's value is the response-weighted mean o
 normalised rates of the readings that covered it. The background is the median value over the
 covered cells (the scan is mostly over normal tissue); a hot spot is a connected region of
 cells at ``tbr`` times the background or more whose weighted counts are significant against the
-background's Poisson expectation (``p < alpha``); it is placed at the cell that best explains
-all readings as a point source under the count model.
+background's Poisson expectation (``p < alpha``). A region with two peaks is cut between them
+(watershed); each hot spot is placed at the cell that best explains the readings near its
+peak as a point source under the count model, and needs enough readings to be trusted.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from radioguide.surface.depth_map import SurfaceEstimate
 __all__ = ["GammaMap", "HotSpot"]
 
 _DEPTHS_MM = (0.0, 4.0, 8.0, 12.0)  # candidate source depths below the surface
+_PEAK_SEPARATION_MM = 12.0  # peaks closer than this are one hot spot
+_MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
 
 
 @dataclass(frozen=True)
@@ -172,8 +175,10 @@ class GammaMap:
         """Readings deposited."""
         return len(self._readings)
 
-    def _locate(self, cells: NDArray[np.bool_]) -> int:
+    def _locate(self, cells: NDArray[np.bool_]) -> int | None:
         """Flat index of the region's cell that best explains the readings as a point source.
+
+        None when fewer than ``_MIN_READINGS`` readings sensed the region.
 
         For each candidate cell the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over
         all readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are
@@ -181,17 +186,18 @@ class GammaMap:
         Candidates lie on the surface and 4, 8 and 12 mm below it along the tissue's normal
         (the depth changes the kernel's width); the cell above the best one is returned.
         Attenuation is left out: it scales ``A``, not the place. Only readings that sensed
-        the region (sensing point within 5 mm of it) take part, so another source elsewhere
-        does not pull the fit.
+        the candidates' neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their
+        centre) take part, so another source elsewhere does not pull the fit.
         """
         c = np.array([r[0] for r in self._readings])
         t = np.array([r[1] for r in self._readings])
         flat = np.nonzero(cells.ravel())[0]
         cand = self.points.reshape(-1, 3)[flat]
         hits = np.array([r[4] for r in self._readings])
-        near = np.array([float(np.min(np.linalg.norm(cand - h, axis=1))) <= 5.0 for h in hits])
-        if near.sum() < 3:
-            near[:] = True
+        centre = cand.mean(0)
+        near = np.linalg.norm(hits - centre, axis=1) <= _PEAK_SEPARATION_MM
+        if near.sum() < _MIN_READINGS:
+            return None  # too few readings sensed it: not a hot spot to trust
         c, t = c[near], t[near]
         tips = np.array([r[2] for r in self._readings])[near]
         axes = np.array([r[3] for r in self._readings])[near]
@@ -233,6 +239,38 @@ class GammaMap:
         ok = np.isfinite(v)
         return float(np.median(v[ok])) if ok.any() else math.nan
 
+    def _split(self, v: NDArray[np.float64], hot: NDArray[np.bool_]
+               ) -> tuple[NDArray[np.int32], int]:
+        """Label the hot cells, one label per peak.
+
+        A region holding two sources is cut between them (watershed from the peaks of the
+        smoothed map at least ``_PEAK_SEPARATION_MM`` apart).
+        """
+        labels, n = ndimage.label(hot)
+        if n == 0:
+            return labels, 0
+        pts = self.points
+        spacing = np.nanmedian(np.linalg.norm(pts[:, 1:] - pts[:, :-1], axis=2))
+        r = max(1, int(round(_PEAK_SEPARATION_MM / max(float(spacing), 1e-6))))
+        # peaks of the map smoothed over a third of the separation (Poisson noise makes many)
+        known = np.isfinite(v)
+        sigma = max(r / 3.0, 1.0)
+        num = ndimage.gaussian_filter(np.where(known, v, 0.0), sigma)
+        den = ndimage.gaussian_filter(known.astype(float), sigma)
+        smooth = np.where(hot, num / np.maximum(den, 1e-9), -np.inf)
+        peaks = hot & (smooth >= ndimage.maximum_filter(smooth, size=2 * r + 1))
+        markers, n_peaks = ndimage.label(peaks)
+        if n_peaks <= n:
+            return labels, n
+        # invert the values into a uint16 landscape: basins around the peaks
+        scaled = np.where(hot, smooth, smooth[hot].min())
+        land = (65535 * (1 - (scaled - scaled.min()) / max(np.ptp(scaled), 1e-12)))
+        markers = markers.astype(np.int32)
+        markers[~hot] = -1
+        split = ndimage.watershed_ift(land.astype(np.uint16), markers)
+        split[~hot] = 0
+        return split.astype(np.int32), int(n_peaks)
+
     def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3) -> list[HotSpot]:
         """Regions at ``tbr`` times the background or more, significant at ``alpha``.
 
@@ -244,7 +282,7 @@ class GammaMap:
         if not math.isfinite(bg) or bg <= 0:
             return []
         hot = np.isfinite(v) & (v >= tbr * bg)
-        labels, n = ndimage.label(hot)
+        labels, n = self._split(v, hot)
         spots: list[HotSpot] = []
         for k in range(1, n + 1):
             cells = labels == k
@@ -254,7 +292,12 @@ class GammaMap:
             if p >= alpha:
                 continue
             peak = float(v[cells].max())
-            best = self._locate(cells)
+            # fit near the region's peak: a wide region reaches towards other sources
+            peak_cell = int(np.nanargmax(np.where(cells, v, -np.inf)))
+            around = np.linalg.norm(self.points - self.points.reshape(-1, 3)[peak_cell], axis=2)
+            best = self._locate(cells & (around <= _PEAK_SEPARATION_MM))
+            if best is None:
+                continue
             pos = self.points.reshape(-1, 3)[best].copy()
             pix = self.pixels.reshape(-1, 2)[best].copy()
             spots.append(HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum())))
