@@ -70,3 +70,14 @@ def test_the_map_stays_where_it_was_measured_when_the_camera_moves():
     a, b = still.values(), moved.values()
     both = np.isfinite(a) & np.isfinite(b)
     assert both.sum() > 1000 and np.allclose(a[both], b[both], rtol=1e-6)
+
+
+def test_two_close_sources_are_two_hot_spots():
+    """Sources 30 mm apart: their hot regions touch at TBR 2 and are cut between the peaks."""
+    sources = [_src(-15.0, 0.0, 5.0), _src(15.0, 0.0, 5.0)]
+    gm = _scan(sources, n=800, seed=2)
+    spots = gm.hot_spots(tbr=2.0)
+    assert len(spots) == 2
+    for s in sources:
+        above = s.position_mm - [0, 0, s.depth_mm]
+        assert min(np.linalg.norm(h.position_mm - above) for h in spots) < 5.0
