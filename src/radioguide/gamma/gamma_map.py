@@ -299,7 +299,11 @@ class GammaMap:
             # fit near the region's peak: a wide region reaches towards other sources
             peak_cell = int(np.nanargmax(np.where(cells, v, -np.inf)))
             around = np.linalg.norm(self.points - self.points.reshape(-1, 3)[peak_cell], axis=2)
-            best = self._locate(cells & (around <= _PEAK_SEPARATION_MM))
+            # candidates where the probe really pointed: the fit must not extrapolate to the
+            # scan's edge, where a deep source beyond the readings fits about as well
+            local = cells & (around <= _PEAK_SEPARATION_MM)
+            local &= self.weight >= float(np.median(self.weight[local]))
+            best = self._locate(local)
             if best is None:
                 continue
             pos = self.points.reshape(-1, 3)[best].copy()

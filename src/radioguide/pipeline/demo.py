@@ -41,6 +41,7 @@ class DemoConfig:
         source_activity_mbq: Their activity.
         camera_motion_mm: Amplitude of a slow camera drift (0: still); the pipeline then
             registers every frame to the first.
+        camera_distance_mm: Camera to the scanned patch, mm.
     """
 
     frames: int = 200
@@ -51,6 +52,7 @@ class DemoConfig:
     source_depths_mm: tuple[float, ...] = (5.0, 10.0)
     source_activity_mbq: float = 2.0
     camera_motion_mm: float = 0.0
+    camera_distance_mm: float = 100.0
 
 
 @dataclass
@@ -122,7 +124,8 @@ def run_demo(config: DemoConfig | None = None,
     renderer = Renderer(scene)
     rng = np.random.default_rng([cfg.seed, 5])
     poses = sweep_trajectory(scene, cfg.frames, rng, fps=cfg.fps,
-                             camera_motion_mm=cfg.camera_motion_mm)
+                             camera_motion_mm=cfg.camera_motion_mm,
+                             camera_distance_mm=cfg.camera_distance_mm)
     hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
     scene.sources = _place_sources(scene, hits, cfg)
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)

@@ -205,8 +205,8 @@ def rotation_stage_poses(scene: Scene, n_setups: int, rng: np.random.Generator,
 
 
 def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: float = 25.0,
-                     camera_motion_mm: float = 0.0, probe_distance_mm: float = 25.0
-                     ) -> list[FramePose]:
+                     camera_motion_mm: float = 0.0, probe_distance_mm: float = 25.0,
+                     camera_distance_mm: float | None = None) -> list[FramePose]:
     """A smooth scan: the probe sweeps over the tissue, the camera still or drifting slowly.
 
     The probe's target point follows a Lissajous path over a 70 x 50 mm patch; the axis follows
@@ -219,6 +219,8 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
         fps: Frame rate, frames/s.
         camera_motion_mm: Amplitude of a slow camera drift, mm (0 = still).
         probe_distance_mm: Tip-to-surface distance, mm.
+        camera_distance_mm: Distance of the camera from the patch centre, mm (it looks down
+            at it obliquely, about 28 degrees from the vertical; default about 148).
 
     Returns:
         The poses, time-stamped.
@@ -228,7 +230,8 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
     cx = rng.uniform(x_min + 110, x_max - 110)
     cy = rng.uniform(y_min + 85, y_max - 85)
     centre = np.array([cx, cy, float(surf.height(cx, cy))])
-    eye0 = centre + np.array([rng.uniform(-30, 30), -70.0, 130.0])
+    scale = 1.0 if camera_distance_mm is None else camera_distance_mm / float(np.hypot(70, 130))
+    eye0 = centre + np.array([rng.uniform(-30, 30), -70.0 * scale, 130.0 * scale])
     # Lean the probe's back (cable, grasper) across the line of sight, so the camera sees the
     # probe from the side: "up" made perpendicular to the viewing direction, plus a sideways lean.
     view = (centre - eye0) / np.linalg.norm(centre - eye0)
