@@ -103,9 +103,9 @@ class GammaMap:
         vs, us = np.mgrid[step // 2:h:step, step // 2:w:step]
         self.grid_shape = vs.shape
         depth = surface.depth[vs, us]
-        self._tissue = (np.ones(vs.shape, bool) if tissue_mask is None
-                        else tissue_mask[vs, us].astype(bool))
-        known = (depth > 0) & self._tissue
+        known = depth > 0
+        if tissue_mask is not None:
+            known &= tissue_mask[vs, us]
         self.known = known
         self.pixels = np.stack([us, vs], axis=-1).astype(np.float64)
         pts = np.full((*vs.shape, 3), np.nan)
@@ -120,14 +120,18 @@ class GammaMap:
         # (counts, dwell, tip, axis, sensing point), reference frame
         self._readings: list[tuple[float, float, NDArray, NDArray, NDArray]] = []
 
-    def update_surface(self, surface: SurfaceEstimate) -> None:
+    def update_surface(self, surface: SurfaceEstimate,
+                       tissue_mask: NDArray[np.bool_] | None = None) -> None:
         """Move the cells onto a refined surface of the same view; accumulations are kept.
 
-        Cells the refined surface newly covers (holes of the first one) join the map.
+        Cells the refined surface newly covers (holes of the first one, tissue a tool hid)
+        join the map where ``tissue_mask`` (the tools' current image excluded) allows.
         """
         vs, us = self.pixels[..., 1].astype(np.intp), self.pixels[..., 0].astype(np.intp)
         depth = surface.depth[vs, us]
-        ok = self._tissue & (depth > 0)
+        ok = depth > 0
+        if tissue_mask is not None:
+            ok &= tissue_mask[vs, us]
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
         self.known |= ok
         self.normals = _grid_normals(self.points)

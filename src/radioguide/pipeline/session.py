@@ -188,7 +188,8 @@ class ArPipeline:
             if cfg.camera_moves:
                 self.anchor = FrameAnchor(left, self.surface, tissue)
         elif not cfg.camera_moves:
-            self.gamma_map.update_surface(self.surface)
+            tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+            self.gamma_map.update_surface(self.surface, tissue)
 
     def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
                 time_s: float = 0.0, counts: int = 0, dwell_s: float = 0.0) -> FrameOutput:
