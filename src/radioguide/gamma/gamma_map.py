@@ -314,4 +314,10 @@ class GammaMap:
             pix = self.pixels.reshape(-1, 2)[best].copy()
             spots.append(HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum())))
         spots.sort(key=lambda s: -s.peak_cps)
-        return spots
+        # two peaks of one broad region can fit to the same source: keep the stronger
+        kept: list[HotSpot] = []
+        for sp in spots:
+            if all(np.linalg.norm(sp.position_mm - k.position_mm) > _PEAK_SEPARATION_MM
+                   for k in kept):
+                kept.append(sp)
+        return kept
