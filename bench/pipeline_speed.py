@@ -3,7 +3,8 @@
 Phantom stereo frames of the marked probe sweeping over the tissue (rendered first, not
 timed) go through the pipeline (tracking, surface, sensing point and footprint, gamma map,
 overlay) three ways: the surface recomputed every frame, every 10th frame (fused), and fixed
-after the first; the first row, every frame, is the baseline. The mean latency per stage is
+after the first; the first row, every frame, is the baseline. "steady" leaves out the first
+frame (the tracker's full search and the first stereo surface). The mean latency per stage is
 printed beside the total. Target: >= 30 frames/s end to end on this CPU.
 
 Run: ``.venv/bin/python bench/pipeline_speed.py``.
@@ -38,7 +39,8 @@ def main() -> None:
     design = MarkerDesign.for_working_range()
     print(f"1280 x 720, {N_FRAMES} frames, 2 threads for OpenCV; mean ms per frame")
     head = " | ".join(f"{s:>8}" for s in STAGES)
-    print(f"{'surface update':<26} | {head} | {'total':>7} | {'frames/s':>8} | detected")
+    print(f"{'surface update':<34} | {head} | {'total':>7} | {'frames/s':>8} | "
+          f"{'steady':>6} | detected")
     print("-" * 110)
     for name, every in (("every frame (baseline)", 1), ("every 10th frame", 10),
                         ("first frame only", 0)):
@@ -48,16 +50,20 @@ def main() -> None:
             lat = {s: 0.0 for s in STAGES}
             det = 0
             t0 = time.perf_counter()
+            first = 0.0
             for i, f in enumerate(frames):
                 o = pipe.process(f.left.rgb, f.right.rgb, i / 25.0, int(counts[i]), 0.04)
+                if i == 0:
+                    first = time.perf_counter() - t0
                 det += o.track.detected
                 for s in STAGES:
                     lat[s] += o.latency_s[s]
             total = time.perf_counter() - t0
             cells = " | ".join(f"{1000 * lat[s] / N_FRAMES:>8.1f}" for s in STAGES)
             label = name + ("" if draw else ", no overlay")
-            print(f"{label:<26} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
-                  f"{N_FRAMES / total:>8.1f} | {det}/{N_FRAMES}")
+            steady = (N_FRAMES - 1) / (total - first)  # without the first frame's set-up
+            print(f"{label:<34} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
+                  f"{N_FRAMES / total:>8.1f} | {steady:>6.1f} | {det}/{N_FRAMES}")
 
 
 if __name__ == "__main__":

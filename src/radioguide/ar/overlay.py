@@ -9,6 +9,7 @@ so: nothing is drawn where the probe is not known.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -50,7 +51,9 @@ class ArStyle:
     line_px: int = 2
 
 
+@functools.lru_cache(maxsize=8)
 def _lut(name: str) -> NDArray[np.uint8]:
+    """(256, 3) uint8 RGB table of a matplotlib colour map."""
     from matplotlib import colormaps
 
     return (colormaps[name](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)

@@ -132,11 +132,11 @@ def surface(
         with progress_bar("sfm", 1) as update:
             res = reconstruct_sweep(lefts, rig, rights, SfmConfig())
             update(1, 1)
-        res.surface.save(out, cloud=(res.points_mm, res.colours))
+        result = res.surface
+        result.save(out, cloud=(res.points_mm, res.colours))
         typer.echo(f"registered {res.n_registered} of {res.n_images} images, "
                    f"scale {res.scale_mm_per_unit:.4g} mm per unit ({res.scale_source})")
-    typer.echo(f"wrote {out} (coverage {result.coverage:.0%})" if method is not
-               SurfaceMethod.sfm else f"wrote {out}")
+    typer.echo(f"wrote {out} (coverage {result.coverage:.0%})")
 
 
 @handle_errors
