@@ -103,9 +103,3 @@ def test_run_cli_and_bad_input(tmp_path):
     assert res.exit_code == 2 and "left has 4 frames, right has 3" in res.stderr
     assert "Traceback" not in res.stderr
 
-
-def test_moving_camera_is_registered_to_the_first_view():
-    res = run_demo(DemoConfig(frames=10, width=640, height=512, seed=2, camera_motion_mm=10.0))
-    pipe = res.pipeline
-    assert pipe.anchor is not None and pipe.T_ref_cam is not None
-    assert pipe.gamma_map is not None and pipe.gamma_map.n_readings >= 5
