@@ -149,6 +149,9 @@ def sensing(
     fwhm_deg: float = typer.Option(40.0, min=1.0, max=170.0,
                                    help="Collimator FWHM for the footprint, degrees."),
     max_distance: float = typer.Option(150.0, min=1.0, help="Farthest tip distance, mm."),
+    radius: float = typer.Option(1.0, min=0.05, help="Point-cloud method: points within this "
+                                                     "distance of the axis count, mm (2-3 for "
+                                                     "a sparse SfM cloud)."),
 ) -> None:
     """Find where the probe axis meets the tissue for every tracked pose."""
     import json
@@ -182,7 +185,8 @@ def sensing(
             if not detected or not np.all(np.isfinite(T)):
                 res = None
             elif cloud is not None:
-                res = intersect_point_cloud(cloud, tip, axis, rig=rig, surface=surf)
+                res = intersect_point_cloud(cloud, tip, axis, radius_mm=radius, rig=rig,
+                                            surface=surf)
             else:
                 res = intersect_surface(surf, tip, axis, rig, max_distance_mm=max_distance)
             row: dict[str, object] = {"frame": frame, "time_s": rec.get("time_s")}
