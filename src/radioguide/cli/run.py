@@ -111,7 +111,7 @@ def run(
     per_counts, per_dwell = align_to_frames(readings, frame_times)
     pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves),
                       surface=fixed)
-    written, detected, n_done = [], 0, 0
+    detected, n_done = 0, 0
     right_frames = iter(src_r) if src_r is not None else None
     summary: dict[str, Any] = {}
     with ExitStack() as stack:

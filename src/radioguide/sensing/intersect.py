@@ -193,13 +193,13 @@ def march_ray(surface: SurfaceEstimate, origin: ArrayLike, direction: ArrayLike,
     if not (np.all(np.isfinite(o)) and np.isfinite(norm) and norm > 0):
         return math.nan, "no pose"
     d = d / norm
-    t = np.arange(start_mm, max_distance_mm + step_mm, step_mm)
-    pts = o + t[:, None] * d
-    px = surface.camera.project(pts)
-
     root = float(march_rays(surface, o, d[None], max_distance_mm, step_mm, start_mm)[0])
     if math.isfinite(root):
         return root, ""
+    # no surface: sample the ray again to say why
+    t = np.arange(start_mm, max_distance_mm + step_mm, step_mm)
+    pts = o + t[:, None] * d
+    px = surface.camera.project(pts)
     f = pts[:, 2] - _bilinear(surface.depth, px)
     inside = surface.camera.in_image(px)
     known = np.isfinite(f)
