@@ -89,3 +89,16 @@ def test_metrics_against_hand_computed_values():
     assert capped.n_pixels == 2
     with pytest.raises(DataError, match="no valid"):
         depth_metrics(pred, np.zeros_like(truth))
+
+
+def test_disparity_depth_conversions():
+    from radioguide.depth import depth_to_disparity, disparity_to_depth, sigmoid_to_depth
+
+    s = torch.linspace(0, 1, 11)
+    d = sigmoid_to_depth(s, 10.0, 300.0)
+    assert d[0] == pytest.approx(300.0) and d[-1] == pytest.approx(10.0)
+    assert torch.all(d[1:] < d[:-1])  # more disparity, nearer
+    z = torch.tensor([50.0, 100.0, 150.0])
+    disp = depth_to_disparity(z, 640.0, 5.0)
+    assert torch.allclose(disp, torch.tensor([64.0, 32.0, 64.0 / 3]))
+    assert torch.allclose(disparity_to_depth(disp, 640.0, 5.0), z)
