@@ -10,6 +10,7 @@ __all__ = [
     "ConfigError",
     "DataError",
     "RadioguideError",
+    "TrainingError",
 ]
 
 
@@ -27,3 +28,7 @@ class CalibrationError(RadioguideError):
 
 class DataError(RadioguideError):
     """Input data that is missing, malformed or inconsistent (images, videos, datasets)."""
+
+
+class TrainingError(RadioguideError):
+    """Training that cannot go on (e.g. a non-finite loss); the last good checkpoint is kept."""

@@ -81,9 +81,18 @@ def appearance_loss(pred: torch.Tensor, target: torch.Tensor, alpha: float = 0.8
     return (alpha * s + (1.0 - alpha) * l1).mean(dim=1, keepdim=True)
 
 
-def smoothness_loss(disparity: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
-    """Edge-aware smoothness of the mean-normalised disparity (a scalar)."""
-    d = disparity / (disparity.mean(dim=(2, 3), keepdim=True) + 1e-7)
+def smoothness_loss(disparity: torch.Tensor, image: torch.Tensor, mean_normalise: bool = True
+                    ) -> torch.Tensor:
+    """Edge-aware disparity smoothness (a scalar).
+
+    Args:
+        disparity: (B, 1, H, W) disparity.
+        image: (B, C, H, W) the image whose edges allow disparity edges.
+        mean_normalise: Divide the disparity by its mean first (Monodepth2); off, the loss is
+            on the disparity as given (Monodepth1, disparity as a fraction of the width).
+    """
+    d = disparity / (disparity.mean(dim=(2, 3), keepdim=True) + 1e-7) if mean_normalise \
+        else disparity
     dx = (d[..., :, 1:] - d[..., :, :-1]).abs()
     dy = (d[..., 1:, :] - d[..., :-1, :]).abs()
     ix = (image[..., :, 1:] - image[..., :, :-1]).abs().mean(1, keepdim=True)

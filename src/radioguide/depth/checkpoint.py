@@ -1,0 +1,71 @@
+"""Depth checkpoints: written atomically, read with ``torch.load(weights_only=True)``.
+
+A checkpoint is a dict of tensors and plain values: ``format``, ``version``, ``method``,
+``model_config`` (the method's config fields), ``model`` (state dict), optimiser and scheduler
+states, ``step``, ``epoch``, ``batch_in_epoch`` and ``train_config``. Nothing in it is unpickled
+beyond what ``weights_only`` allows, so a checkpoint from elsewhere cannot run code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from radioguide.depth.methods import SelfSupervisedDepth, build_method
+from radioguide.errors import DataError
+from radioguide.utils.atomic import atomic_path
+
+__all__ = ["CHECKPOINT_FORMAT", "load_checkpoint", "load_model", "save_checkpoint"]
+
+CHECKPOINT_FORMAT = "radioguide-depth"
+_VERSION = 1
+
+
+def save_checkpoint(path: str | Path, model: SelfSupervisedDepth, **state: Any) -> None:
+    """Write ``model`` and the extra ``state`` entries atomically."""
+    payload = {"format": CHECKPOINT_FORMAT, "version": _VERSION, "method": model.name,
+               "model_config": asdict(model.config), "model": model.state_dict(), **state}
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read and check a checkpoint (on the CPU).
+
+    Raises:
+        DataError: If the file is missing, corrupt, or not a radioguide depth checkpoint.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"checkpoint not found: {p}")
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds on a corrupt or foreign file
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DataError(f"cannot read checkpoint {p}: {first}") from exc
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise DataError(f"{p} is not a radioguide depth checkpoint")
+    if ckpt.get("version") != _VERSION:
+        raise DataError(f"{p}: checkpoint version {ckpt.get('version')} is not supported")
+    return ckpt
+
+
+def load_model(path: str | Path, device: torch.device | str = "cpu") -> SelfSupervisedDepth:
+    """The trained method from a checkpoint, in eval mode.
+
+    Raises:
+        DataError: On an unreadable checkpoint or weights that do not fit the model.
+    """
+    ckpt = load_checkpoint(path)
+    config = dict(ckpt["model_config"])
+    config["weights_path"] = None  # the checkpoint holds every weight
+    model = build_method(ckpt["method"], **config)
+    try:
+        model.load_state_dict(ckpt["model"])
+    except RuntimeError as exc:
+        raise DataError(f"{path}: weights do not fit a {ckpt['method']} model: "
+                        f"{str(exc).splitlines()[0]}") from exc
+    return model.to(device).eval()

@@ -1,0 +1,201 @@
+"""Training configuration for the depth methods (YAML), with the thesis's defaults.
+
+Thesis defaults (used where the YAML is silent):
+
+=========  =========  =====  ======  =============  ===========  ==========
+method     size       batch  epochs  learning rate  drop at      drop to
+=========  =========  =====  ======  =============  ===========  ==========
+sadepth    192 x 384  16     20      1e-4           epoch 15     x 0.1
+m3depth    256 x 320  18     50      1e-5           epoch 30     x 0.5
+=========  =========  =====  ======  =============  ===========  ==========
+
+Example::
+
+    method: m3depth
+    model: {encoder: resnet18, use_3d_loss: true, use_blind_mask: true}
+    data: {kind: scared, path: /data/SCARED, split_file: splits/endovis/train_files.txt}
+    height: 256
+    width: 320
+    out: runs/m3depth
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from radioguide.depth.data import (
+    PhantomStereo,
+    RectifiedFolder,
+    StereoAugment,
+    dvpn,
+    phantom_folder,
+)
+from radioguide.depth.scared import ScaredStereo
+from radioguide.errors import ConfigError
+
+__all__ = ["DataConfig", "TrainConfig", "build_dataset", "load_train_config"]
+
+_THESIS = {
+    "sadepth": {"height": 192, "width": 384, "batch_size": 16, "epochs": 20, "lr": 1e-4,
+                "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
+    "m3depth": {"height": 256, "width": 320, "batch_size": 18, "epochs": 50, "lr": 1e-5,
+                "lr_drop_epoch": 30, "lr_drop_factor": 0.5},
+}
+_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Where the stereo pairs come from.
+
+    Attributes:
+        kind: ``phantom`` (rendered in memory), ``phantom_folder`` (``radioguide sim dataset``
+            output), ``folder`` (rectified stereo folders), ``dvpn`` or ``scared``.
+        path: Dataset root (not for ``phantom``).
+        split: dVPN split folder (``train`` / ``test``).
+        split_file: SCARED split file (AF-SfMLearner format).
+        keyframes_only: SCARED: keyframe images and their depth only.
+        left_dir: ``folder``: left images, relative to ``path``.
+        right_dir: ``folder``: right images.
+        depth_dir: ``folder``: optional left depth ``.npy``.
+        calibration: ``folder`` / ``dvpn``: optional rig YAML.
+        focal_px: Without a calibration: focal length, px.
+        baseline_mm: Without a calibration: baseline, mm.
+        frames: ``phantom``: number of pairs.
+        seed: ``phantom``: scene seed (use another seed for held-out data).
+        augment: Flip-with-swap and colour jitter (training only).
+    """
+
+    kind: str = "phantom"
+    path: str | None = None
+    split: str = "train"
+    split_file: str | None = None
+    keyframes_only: bool = False
+    left_dir: str = "left"
+    right_dir: str = "right"
+    depth_dir: str | None = None
+    calibration: str | None = None
+    focal_px: float | None = None
+    baseline_mm: float = 1.0
+    frames: int = 64
+    seed: int = 0
+    augment: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in _KINDS:
+            raise ConfigError(f"unknown data kind {self.kind!r}; choose from {list(_KINDS)}")
+        if self.kind != "phantom" and not self.path:
+            raise ConfigError(f"data kind {self.kind!r} needs a 'path'")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training run (see the module docstring for the defaults per method)."""
+
+    method: str = "m3depth"
+    model: dict[str, Any] = field(default_factory=dict)
+    data: DataConfig = field(default_factory=DataConfig)
+    height: int = 256
+    width: int = 320
+    batch_size: int = 18
+    epochs: int = 50
+    max_steps: int | None = None
+    lr: float = 1e-5
+    lr_drop_epoch: int = 30
+    lr_drop_factor: float = 0.5
+    seed: int = 0
+    num_workers: int = 0
+    amp: bool = True
+    checkpoint_every: int = 500
+    log_every: int = 10
+    out: str = "runs/depth"
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.method not in _THESIS:
+            raise ConfigError(f"unknown depth method {self.method!r}; choose from "
+                              f"{sorted(_THESIS)}")
+        if self.height % 32 or self.width % 32 or self.height <= 0 or self.width <= 0:
+            raise ConfigError(f"size {self.width} x {self.height} must be positive multiples "
+                              f"of 32")
+        for name in ("batch_size", "epochs", "checkpoint_every", "log_every"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.lr <= 0:
+            raise ConfigError(f"lr must be positive, got {self.lr}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values (for the checkpoint and the run folder)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any]) -> TrainConfig:
+        """Build from a parsed YAML mapping, the method's thesis defaults filling the gaps.
+
+        Raises:
+            ConfigError: On unknown keys or bad values.
+        """
+        if not isinstance(raw, dict):
+            raise ConfigError("the training config must be a YAML mapping")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ConfigError(f"unknown training config key(s): {', '.join(unknown)}")
+        method = raw.get("method", "m3depth")
+        values = {**_THESIS.get(method, {}), **raw}
+        data = values.get("data", {})
+        if isinstance(data, dict):
+            data_known = {f.name for f in fields(DataConfig)}
+            bad = sorted(set(data) - data_known)
+            if bad:
+                raise ConfigError(f"unknown data config key(s): {', '.join(bad)}")
+            values["data"] = DataConfig(**data)
+        try:
+            return cls(**values)
+        except TypeError as exc:
+            raise ConfigError(f"bad training config: {exc}") from exc
+
+
+def load_train_config(path: str | Path, **overrides: Any) -> TrainConfig:
+    """Read a YAML training config; ``overrides`` (non-None) replace top-level keys.
+
+    Raises:
+        ConfigError: On a missing or malformed file.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"training config not found: {p}")
+    try:
+        raw = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{p}: the training config must be a YAML mapping")
+    raw.update({k: v for k, v in overrides.items() if v is not None})
+    return TrainConfig.from_dict(raw)
+
+
+def build_dataset(data: DataConfig, size: tuple[int, int], train: bool = True, seed: int = 0
+                  ) -> Any:
+    """The torch dataset a :class:`DataConfig` describes, at ``size`` = (H, W)."""
+    augment = StereoAugment() if (train and data.augment) else None
+    common = {"augment": augment, "seed": seed}
+    if data.kind == "phantom":
+        return PhantomStereo(data.frames, size, seed=data.seed, augment=augment)
+    root = Path(data.path or "")
+    if data.kind == "phantom_folder":
+        return phantom_folder(root, size, **common)
+    if data.kind == "scared":
+        return ScaredStereo(root, size, split_file=data.split_file,
+                            keyframes_only=data.keyframes_only, **common)
+    calib = {"calibration": data.calibration, "focal_px": data.focal_px,
+             "baseline_mm": data.baseline_mm}
+    if data.kind == "dvpn":
+        return dvpn(root, data.split, size, **calib, **common)
+    return RectifiedFolder(root / data.left_dir, root / data.right_dir, size,
+                           depth_dir=root / data.depth_dir if data.depth_dir else None,
+                           **calib, **common)

@@ -1,0 +1,283 @@
+"""Training loop for SADepth and M3Depth: seeded, resumable, CSV + TensorBoard logs, DDP.
+
+- Checkpoints (``OUT/last.pt``) are written atomically every ``checkpoint_every`` steps and at
+  the end; ``resume=True`` continues from ``last.pt`` at the same step, batch order included
+  (the sampler is seeded per epoch, finished batches of the epoch are skipped).
+- A non-finite loss stops training with :class:`~radioguide.errors.TrainingError`; the last
+  good checkpoint is left as it was.
+- Several processes (``torchrun --nproc-per-node N``): PyTorch DDP with NCCL on CUDA, gloo on
+  the CPU; each rank reads its share of the data (``DistributedSampler``); rank 0 writes.
+- AMP (float16 autocast with a gradient scaler) on CUDA when ``amp`` is set.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import distributed, nn
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+
+from radioguide.depth.batch import StereoBatch, collate_stereo
+from radioguide.depth.checkpoint import load_checkpoint, save_checkpoint
+from radioguide.depth.config import TrainConfig, build_dataset
+from radioguide.depth.methods import SADepth, SelfSupervisedDepth, build_method
+from radioguide.errors import ConfigError, TrainingError
+from radioguide.utils.jsonio import write_json_atomic
+
+__all__ = ["TrainResult", "pick_device", "train"]
+
+_LOG_FIELDS = ("step", "epoch", "lr", "seconds", "total", "appearance", "smoothness", "lr_loss",
+               "geometric", "adversarial", "discriminator")
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a run did."""
+
+    steps: int
+    epochs: int
+    first_loss: float
+    last_loss: float
+    checkpoint: Path
+    seconds: float
+
+
+def pick_device(name: str) -> torch.device:
+    """``auto`` (CUDA when present), ``cpu``, ``cuda`` or ``cuda:N``."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device {name!r} asked for but CUDA is not available")
+    return torch.device(name)
+
+
+class _Step(nn.Module):
+    """Wraps a method so DDP sees each training phase as one forward."""
+
+    def __init__(self, method: SelfSupervisedDepth) -> None:
+        super().__init__()
+        self.method = method
+        self.parts: dict[str, float] = {}
+        self.reconstructions: list[torch.Tensor] = []
+
+    def forward(self, batch: StereoBatch, phase: str, generator: torch.Generator | None
+                ) -> torch.Tensor:
+        if phase == "discriminator":
+            assert isinstance(self.method, SADepth)
+            return self.method.discriminator_loss(batch, self.reconstructions)
+        terms = self.method.loss(batch, generator)
+        self.parts, self.reconstructions = terms.parts, terms.reconstructions
+        return terms.total
+
+
+def _distributed() -> tuple[int, int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not distributed.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        distributed.init_process_group(backend)
+    rank = distributed.get_rank() if world > 1 else 0
+    return world, rank, int(os.environ.get("LOCAL_RANK", "0"))
+
+
+def _seed_everything(seed: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+
+
+def train(config: TrainConfig, resume: bool = False,
+          progress: Callable[[int, int, dict[str, float]], None] | None = None) -> TrainResult:
+    """Train the configured method.
+
+    Args:
+        config: The run.
+        resume: Continue from ``OUT/last.pt`` (an error if there is none).
+        progress: Optional ``callback(step, total_steps, parts)`` after every step (rank 0).
+
+    Returns:
+        Steps done, first and last loss, the checkpoint written.
+
+    Raises:
+        TrainingError: On a non-finite loss (the last good checkpoint stays).
+        ConfigError, DataError: On a bad configuration or dataset.
+    """
+    world, rank, local_rank = _distributed()
+    device = pick_device(config.device)
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", local_rank)
+        torch.cuda.set_device(device)
+    _seed_everything(config.seed)
+    out = Path(config.out)
+    ckpt_path = out / "last.pt"
+    size = (config.height, config.width)
+    dataset = build_dataset(config.data, size, train=True, seed=config.seed)
+    method = build_method(config.method, **config.model).to(device)
+    net_params = list(method.net.parameters())
+    optimiser = torch.optim.Adam(net_params, lr=config.lr)
+    d_optimiser = (torch.optim.Adam(method.discriminator.parameters(), lr=config.lr)
+                   if isinstance(method, SADepth) else None)
+    schedulers = [torch.optim.lr_scheduler.MultiStepLR(o, [config.lr_drop_epoch],
+                                                       config.lr_drop_factor)
+                  for o in (optimiser, d_optimiser) if o is not None]
+    step, epoch, batch_in_epoch = 0, 0, 0
+    if resume:
+        if not ckpt_path.is_file():
+            raise ConfigError(f"--resume: no checkpoint at {ckpt_path}")
+        ckpt = load_checkpoint(ckpt_path)
+        if ckpt["method"] != method.name:
+            raise ConfigError(f"{ckpt_path} holds a {ckpt['method']} run, not {method.name}")
+        method.load_state_dict(ckpt["model"])
+        optimiser.load_state_dict(ckpt["optimiser"])
+        if d_optimiser is not None:
+            d_optimiser.load_state_dict(ckpt["d_optimiser"])
+        for sch, state in zip(schedulers, ckpt["schedulers"], strict=True):
+            sch.load_state_dict(state)
+        step, epoch, batch_in_epoch = ckpt["step"], ckpt["epoch"], ckpt["batch_in_epoch"]
+        generator_state = ckpt.get("generator")
+    else:
+        generator_state = None
+    wrapper: nn.Module = _Step(method)
+    if world > 1:
+        wrapper = DistributedDataParallel(
+            wrapper, device_ids=[device.index] if device.type == "cuda" else None,
+            find_unused_parameters=isinstance(method, SADepth))
+    step_module = wrapper.module if isinstance(wrapper, DistributedDataParallel) else wrapper
+    use_amp = config.amp and device.type == "cuda"
+    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
+    steps_per_epoch = math.ceil(len(dataset) / world / config.batch_size)
+    total = config.max_steps or steps_per_epoch * config.epochs
+    total = min(total, steps_per_epoch * config.epochs)
+    logger = _Logger(out, config, resume) if rank == 0 else None
+    generator = torch.Generator(device=device).manual_seed(config.seed + 7919 * rank)
+    if generator_state is not None and world == 1:
+        generator.set_state(generator_state)
+    first_loss = last_loss = float("nan")
+    t0 = time.perf_counter()
+    method.train()
+    while step < total and epoch < config.epochs:
+        if world > 1:
+            sampler: Any = DistributedSampler(dataset, world, rank, shuffle=True,
+                                              seed=config.seed, drop_last=False)
+            sampler.set_epoch(epoch)
+        else:
+            sampler = RandomSampler(dataset,
+                                    generator=torch.Generator().manual_seed(config.seed + epoch))
+        dataset.epoch = epoch
+        loader = DataLoader(dataset, config.batch_size, sampler=sampler,
+                            num_workers=config.num_workers, collate_fn=collate_stereo,
+                            pin_memory=device.type == "cuda")
+        for i, batch in enumerate(loader):
+            if i < batch_in_epoch:
+                continue
+            batch = batch.to(device)
+            with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
+                loss = wrapper(batch, "generator", generator)
+            if not torch.isfinite(loss.detach()).all():
+                raise TrainingError(f"the loss became {float(loss):.4g} at step {step + 1}; "
+                                    f"training stopped, the last good checkpoint is kept"
+                                    f"{f' ({ckpt_path})' if ckpt_path.is_file() else ''}")
+            optimiser.zero_grad(set_to_none=True)
+            scaler.scale(loss).backward()
+            scaler.step(optimiser)
+            parts = dict(step_module.parts)
+            if d_optimiser is not None:
+                d_optimiser.zero_grad(set_to_none=True)
+                with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
+                    d_loss = wrapper(batch, "discriminator", None)
+                scaler.scale(d_loss).backward()
+                scaler.step(d_optimiser)
+                parts["discriminator"] = float(d_loss.detach())
+            scaler.update()
+            step += 1
+            batch_in_epoch = i + 1
+            last_loss = parts["total"]
+            first_loss = last_loss if step == 1 or math.isnan(first_loss) else first_loss
+            if logger is not None:
+                if step % config.log_every == 0 or step == total:
+                    logger.log(step, epoch, optimiser.param_groups[0]["lr"],
+                               time.perf_counter() - t0, parts)
+                if progress is not None:
+                    progress(step, total, parts)
+            if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
+                _save(ckpt_path, method, optimiser, d_optimiser, schedulers, step, epoch,
+                      batch_in_epoch, config, generator)
+            if step >= total:
+                break
+        if batch_in_epoch >= len(loader):
+            epoch += 1
+            batch_in_epoch = 0
+            for sch in schedulers:
+                sch.step()
+    if rank == 0:
+        _save(ckpt_path, method, optimiser, d_optimiser, schedulers, step, epoch,
+              batch_in_epoch, config, generator)
+        if logger is not None:
+            logger.close()
+    if world > 1:
+        distributed.barrier()
+    return TrainResult(step, epoch, first_loss, last_loss, ckpt_path,
+                       time.perf_counter() - t0)
+
+
+def _save(path: Path, method: SelfSupervisedDepth, optimiser: torch.optim.Optimizer,
+          d_optimiser: torch.optim.Optimizer | None, schedulers: list, step: int, epoch: int,
+          batch_in_epoch: int, config: TrainConfig, generator: torch.Generator) -> None:
+    extra: dict[str, Any] = {
+        "generator": generator.get_state(),
+        "optimiser": optimiser.state_dict(),
+        "schedulers": [s.state_dict() for s in schedulers],
+        "step": step, "epoch": epoch, "batch_in_epoch": batch_in_epoch,
+        "train_config": _plain(config.to_dict())}
+    if d_optimiser is not None:
+        extra["d_optimiser"] = d_optimiser.state_dict()
+    save_checkpoint(path, method, **extra)
+
+
+def _plain(value: Any) -> Any:
+    """Only the types ``weights_only`` loading accepts."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value if isinstance(value, int | float | str | bool | type(None)) else str(value)
+
+
+class _Logger:
+    """``OUT/log.csv`` (appended on resume) and TensorBoard scalars under ``OUT/tensorboard``."""
+
+    def __init__(self, out: Path, config: TrainConfig, resume: bool) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out / "config.json", _plain(config.to_dict()))
+        path = out / "log.csv"
+        new = not (resume and path.is_file())
+        self.file = path.open("w" if new else "a", newline="")
+        self.csv = csv.DictWriter(self.file, fieldnames=_LOG_FIELDS)
+        if new:
+            self.csv.writeheader()
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.tb = SummaryWriter(str(out / "tensorboard"))
+
+    def log(self, step: int, epoch: int, lr: float, seconds: float, parts: dict[str, float]
+            ) -> None:
+        row = {"step": step, "epoch": epoch, "lr": lr, "seconds": round(seconds, 3)}
+        for key, value in parts.items():
+            name = "lr_loss" if key == "lr" else key
+            row[name] = value
+            self.tb.add_scalar(f"loss/{key}", value, step)
+        self.tb.add_scalar("lr", lr, step)
+        self.csv.writerow(row)
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+        self.tb.close()
