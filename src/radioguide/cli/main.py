@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 import radioguide
+from radioguide.cli.depth import depth_app
 from radioguide.cli.marker import marker_app
 from radioguide.cli.run import demo, run
 from radioguide.cli.sim import sim_app
@@ -23,6 +24,7 @@ app.command()(sensing)
 app.command()(run)
 app.command()(demo)
 app.add_typer(validate_app, name="validate")
+app.add_typer(depth_app, name="depth")
 
 
 def _version(value: bool) -> None:

@@ -95,12 +95,12 @@ def icp_loss(points_left: torch.Tensor, points_right: torch.Tensor,
 
     Args:
         points_left: (B, N, 3) left-camera points.
-        points_right: (B, M, 3) right-camera points.
+        points_right: (B, N, 3) right-camera points (the right map's pixels, same grid).
         valid_left: (B, N) bool, points to use (blind mask and valid depth).
-        valid_right: (B, M) bool.
+        valid_right: (B, N) bool.
         T_left_right: Optional (B, 4, 4) right-to-left camera transform (the rig's
             extrinsics, the initial alignment); identity if None.
-        n_points: Random points drawn from each cloud.
+        n_points: Random pixels drawn (the same pixels from both maps).
         iterations: Correspondence / fit rounds.
         generator: Random generator for the draw (seeded runs).
 
@@ -116,11 +116,12 @@ def icp_loss(points_left: torch.Tensor, points_right: torch.Tensor,
         weights = valid.to(torch.float32) + 1e-6
         return torch.multinomial(weights, n_points, replacement=True, generator=generator)
 
-    idx_l, idx_r = draw(valid_left), draw(valid_right)
-    src = torch.gather(points_left, 1, idx_l[..., None].expand(-1, -1, 3))
-    dst = torch.gather(points_right, 1, idx_r[..., None].expand(-1, -1, 3))
-    ok_src = torch.gather(valid_left, 1, idx_l)
-    ok_dst = torch.gather(valid_right, 1, idx_r)
+    # the same pixels of both maps: identical clouds give exactly zero
+    idx = draw(valid_left & valid_right)
+    src = torch.gather(points_left, 1, idx[..., None].expand(-1, -1, 3))
+    dst = torch.gather(points_right, 1, idx[..., None].expand(-1, -1, 3))
+    ok_src = torch.gather(valid_left, 1, idx)
+    ok_dst = torch.gather(valid_right, 1, idx)
     R = torch.eye(3, dtype=src.dtype, device=src.device).expand(b, 3, 3)
     t = torch.zeros(b, 3, dtype=src.dtype, device=src.device)
     with torch.no_grad():

@@ -1,0 +1,152 @@
+"""Training on the phantom: the loss falls, Abs Rel beats the untrained net, resume, NaN, DDP."""
+
+import os
+import socket
+
+import pytest
+import torch
+import torch.multiprocessing as mp
+
+from radioguide.depth.checkpoint import load_checkpoint, load_model
+from radioguide.depth.config import TrainConfig, load_train_config
+from radioguide.depth.data import PhantomStereo
+from radioguide.depth.evaluate import EvalProtocol, evaluate
+from radioguide.depth.methods import build_method
+from radioguide.depth.train import train
+from radioguide.errors import ConfigError, DataError, TrainingError
+
+
+def _config(tmp_path, method="m3depth", **kw):
+    raw = {"method": method, "data": {"kind": "phantom", "frames": 12, "seed": 1},
+           "height": 64, "width": 96, "batch_size": 4, "epochs": 100, "lr": 1e-3,
+           "out": str(tmp_path / method), "checkpoint_every": 1000, "log_every": 1, **kw}
+    return TrainConfig.from_dict(raw)
+
+
+@pytest.mark.parametrize("method", ["m3depth", "sadepth"])
+def test_short_training_lowers_the_loss_and_beats_the_untrained_net(tmp_path, method):
+    torch.manual_seed(0)
+    untrained = build_method(method)
+    result = train(_config(tmp_path, method, max_steps=36))
+    log = (tmp_path / method / "log.csv").read_text().splitlines()
+    assert len(log) == 37 and (tmp_path / method / "tensorboard").is_dir()
+    first = sum(float(r.split(",")[4]) for r in log[1:7]) / 6
+    last = sum(float(r.split(",")[4]) for r in log[-6:]) / 6
+    assert last < first
+    held_out = PhantomStereo(6, (64, 96), seed=50)
+    before = evaluate(untrained, held_out, EvalProtocol()).metrics["abs_rel"]
+    after = evaluate(load_model(result.checkpoint), held_out, EvalProtocol()).metrics["abs_rel"]
+    assert after < 0.8 * before
+
+
+def test_resume_continues_exactly(tmp_path):
+    straight = train(_config(tmp_path / "a", max_steps=6, checkpoint_every=3))
+    train(_config(tmp_path / "b", max_steps=3, checkpoint_every=3))  # "killed" after step 3
+    resumed = train(_config(tmp_path / "b", max_steps=6, checkpoint_every=3), resume=True)
+    assert resumed.steps == 6
+    a = load_checkpoint(straight.checkpoint)["model"]
+    b = load_checkpoint(resumed.checkpoint)["model"]
+    assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-5) for k in a)
+    rows = (tmp_path / "b" / "m3depth" / "log.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == [str(i) for i in range(1, 7)]
+    with pytest.raises(ConfigError, match="no checkpoint"):
+        train(_config(tmp_path / "c", max_steps=1), resume=True)
+
+
+def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    from radioguide.depth import methods
+
+    cfg = _config(tmp_path, max_steps=2, checkpoint_every=2)
+    train(cfg)
+    before = load_checkpoint(tmp_path / "m3depth" / "last.pt")
+    real = methods.M3Depth.loss
+
+    def poisoned(self, batch, generator=None):
+        terms = real(self, batch, generator)
+        terms.total = terms.total * float("nan")
+        return terms
+
+    monkeypatch.setattr(methods.M3Depth, "loss", poisoned)
+    with pytest.raises(TrainingError, match="last good checkpoint"):
+        train(_config(tmp_path, max_steps=4, checkpoint_every=1), resume=True)
+    after = load_checkpoint(tmp_path / "m3depth" / "last.pt")
+    assert after["step"] == before["step"] == 2
+
+
+def test_bad_checkpoints_and_configs(tmp_path):
+    (tmp_path / "junk.pt").write_bytes(b"\x00garbage")
+    with pytest.raises(DataError, match="cannot read"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "foreign.pt")
+    with pytest.raises(DataError, match="not a radioguide depth checkpoint"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    with pytest.raises(DataError, match="not found"):
+        load_model(tmp_path / "none.pt")
+    (tmp_path / "cfg.yaml").write_text("method: m3depth\nbatchsize: 4\n")
+    with pytest.raises(ConfigError, match="batchsize"):
+        load_train_config(tmp_path / "cfg.yaml")
+    (tmp_path / "cfg.yaml").write_text("method: m3depth\nheight: 100\n")
+    with pytest.raises(ConfigError, match="multiples of 32"):
+        load_train_config(tmp_path / "cfg.yaml")
+    (tmp_path / "cfg.yaml").write_text("data: {kind: scared}\n")
+    with pytest.raises(ConfigError, match="needs a 'path'"):
+        load_train_config(tmp_path / "cfg.yaml")
+    cfg = load_train_config(tmp_path / "cfg.yaml", **{"data": {"kind": "phantom"}})
+    assert (cfg.height, cfg.width, cfg.batch_size, cfg.lr) == (256, 320, 18, 1e-5)  # thesis
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ddp_check(rank, world, port, out, queue):
+    os.environ.update({"RANK": str(rank), "WORLD_SIZE": str(world), "LOCAL_RANK": str(rank),
+                       "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port)})
+    torch.set_num_threads(1)
+    import radioguide.depth.train as train_mod
+
+    cfg = TrainConfig.from_dict({"method": "m3depth", "data": {"kind": "phantom", "frames": 8},
+                                 "height": 64, "width": 96, "batch_size": 2, "epochs": 5,
+                                 "max_steps": 2, "lr": 1e-3, "out": out, "device": "cpu"})
+    seen = {}
+    original_build = train_mod.build_method
+
+    def build(*a, **k):
+        m = original_build(*a, **k)
+        seen["model"] = m
+        return m
+
+    train_mod.build_method = build
+    result = train(cfg)
+    # parameters (buffers such as batch-norm statistics sync at the next forward, as in DDP)
+    weights = {k: v.detach().clone().numpy() for k, v in seen["model"].named_parameters()}
+    queue.put((rank, result.steps, weights))
+    from torch import distributed
+
+    distributed.destroy_process_group()
+
+
+def test_ddp_two_cpu_processes_stay_in_sync(tmp_path):
+    ctx = mp.get_context("spawn")
+    queue = ctx.SimpleQueue()
+    port = _free_port()
+    procs = [ctx.Process(target=_ddp_check, args=(r, 2, port, str(tmp_path / "ddp"), queue))
+             for r in range(2)]
+    for p in procs:
+        p.start()
+    results = [queue.get() for _ in procs]
+    for p in procs:
+        p.join(timeout=120)
+        assert p.exitcode == 0
+    (r0, steps0, w0), (r1, steps1, w1) = sorted(results, key=lambda r: r[0])
+    assert steps0 == steps1 == 2
+    import numpy as np
+
+    assert all(np.allclose(w0[k], w1[k], atol=1e-6) for k in w0)
+    torch.manual_seed(0)  # the trainer's seed: the same initial weights
+    initial = dict(build_method("m3depth").named_parameters())
+    moved = [k for k in w0 if not np.allclose(w0[k], initial[k].detach().numpy())]
+    assert moved, "training changed no weight"
+    assert (tmp_path / "ddp" / "last.pt").is_file()
