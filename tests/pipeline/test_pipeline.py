@@ -103,3 +103,54 @@ def test_run_cli_and_bad_input(tmp_path):
     assert res.exit_code == 2 and "left has 4 frames, right has 3" in res.stderr
     assert "Traceback" not in res.stderr
 
+
+
+class _TrueDepth:
+    """A 'network' that returns the phantom's exact depth of the frame being processed."""
+
+    depth: np.ndarray
+
+    def predict(self, left, right=None):
+        return self.depth
+
+
+def test_pipeline_takes_a_depth_network_as_its_surface():
+    from radioguide.marker import MarkerDesign
+    from radioguide.pipeline import ArPipeline
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+
+    scene = Scene(SceneConfig(seed=1, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    net = _TrueDepth()
+    pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(), depth_network=net)
+    errors = []
+    for i, pose in enumerate(sweep_trajectory(scene, 4, np.random.default_rng(0))):
+        frame = renderer.render_frame(pose, seed=i)
+        net.depth = frame.left.depth
+        out = pipe.process(frame.left.rgb, None, i / 25)  # mono: the network is the surface
+        assert pipe.surface is not None and pipe.surface.method.startswith("learned")
+        if out.sensing is not None and out.sensing.found:
+            errors.append(np.linalg.norm(out.sensing.point_mm - frame.truth.intersection_mm))
+    assert errors and np.median(errors) < 1.5  # the pose is tracked; the depth is exact
+
+
+def test_run_cli_with_a_depth_model(tmp_path):
+    import torch
+
+    from radioguide.depth import M3Depth, SADepth, save_checkpoint
+
+    root = _recording(tmp_path)
+    torch.manual_seed(0)
+    save_checkpoint(root / "mono.pt", M3Depth(), train_config={"height": 256, "width": 320})
+    save_checkpoint(root / "stereo.pt", SADepth(), train_config={"height": 256, "width": 320})
+    base = ["run", "--left", str(root / "left"), "--calib", str(root / "rig.yaml"), "--marker",
+            str(root / "marker" / "marker.json")]
+    res = runner.invoke(app, [*base, "--depth-model", str(root / "mono.pt"), "--backend", "onnx",
+                              "--out", str(root / "out")])
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads((root / "out" / "summary.json").read_text())
+    assert "network" in summary["surface_source"] and "onnx" in summary["surface_source"]
+    res = runner.invoke(app, [*base, "--depth-model", str(root / "stereo.pt"), "--out",
+                              str(root / "out2")])
+    assert res.exit_code == 2 and "stereo network" in res.stderr

@@ -87,6 +87,9 @@ def run(
     tbr: float = typer.Option(2.0, min=1.0, help="Hot-spot target-to-background ratio."),
     camera_moves: bool = typer.Option(False, help="Register every frame to the first (the "
                                                   "camera moves; stereo only)."),
+    depth_model: Path | None = typer.Option(None, help="A trained depth checkpoint (`radioguide "
+                                                       "depth train`) as the surface source."),
+    backend: str = typer.Option("torch", help="Backend of the learned models: torch or onnx."),
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings."""
     import cv2
@@ -104,13 +107,23 @@ def run(
     design = load_marker(marker).design
     readings = read_counts_csv(counts) if counts is not None else []
     fixed = load_surface(surface_dir) if surface_dir is not None else None
-    if fixed is None and src_r is None:
-        raise DataError("a mono recording needs --surface (or give --right for stereo)")
+    if fixed is None and src_r is None and depth_model is None:
+        raise DataError("a mono recording needs --surface or --depth-model (or give --right "
+                        "for stereo)")
+    network = None
+    if depth_model is not None:
+        from radioguide.depth import NetworkDepth
+        from radioguide.depth.data import rectified_view
+
+        K_rect, baseline, _ = rectified_view(rig)
+        network = NetworkDepth(depth_model, float(K_rect[0, 0]), baseline, backend=backend)
+        if network.stereo and src_r is None:
+            raise DataError(f"{depth_model} is a stereo network: give --right")
     n = src_l.count or 0
     frame_times = np.arange(max(n, 1)) / src_l.fps
     per_counts, per_dwell = align_to_frames(readings, frame_times)
     pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves),
-                      surface=fixed)
+                      surface=fixed, depth_network=network)
     detected, n_done = 0, 0
     right_frames = iter(src_r) if src_r is not None else None
     summary: dict[str, Any] = {}
@@ -145,6 +158,9 @@ def run(
     hot = pipe.finish()
     summary.update({
         "frames": n_done, "detected": detected, "readings": len(readings),
+        "surface_source": ("fixed" if fixed is not None else
+                           f"network {depth_model} ({backend})" if network is not None
+                           else "stereo SGBM + WLS"),
         "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
                        "p_value": h.p_value} for h in hot],
         "notes": ([] if detected else ["the probe was never detected: no sensing point"])

@@ -2,7 +2,8 @@
 
 One :class:`ArPipeline` per recording. Each frame: track the probe (mono fast path; stereo
 refinement on request); update the surface (stereo SGBM + WLS on the first frame and then
-every ``surface_every`` frames, fused over time; or a fixed surface); find the sensing point
+every ``surface_every`` frames, fused over time; or a trained depth network, which also serves
+mono recordings; or a fixed surface); find the sensing point
 and footprint; deposit the frame's counts on the gamma map (anchored to the first surface's
 view; with ``camera_moves`` each frame is registered to it); refresh the hot spots; draw the
 overlay. Every stage is
@@ -31,7 +32,8 @@ from radioguide.sensing.footprint import Footprint, collimator_footprint
 from radioguide.sensing.intersect import SensingResult, intersect_surface
 from radioguide.surface.depth_map import SurfaceEstimate
 from radioguide.surface.fusion import DepthFusion
-from radioguide.surface.stereo import StereoConfig, StereoDepth
+from radioguide.surface.learned import DepthPredictor
+from radioguide.surface.stereo import RectifiedGrid, StereoConfig, StereoDepth
 from radioguide.tracking import ProbeTracker, StereoProbeTracker, TrackResult
 
 __all__ = ["ArPipeline", "FrameOutput", "PipelineConfig"]
@@ -151,10 +153,14 @@ class ArPipeline:
         config: Settings.
         model: The probe's count model (angular response for the map).
         surface: A fixed surface (e.g. from SfM or structured light) instead of stereo.
+        depth_network: A trained depth network (:class:`~radioguide.surface.learned.
+            DepthPredictor` giving mm on the rectified left grid, e.g.
+            :class:`radioguide.depth.NetworkDepth`) instead of stereo matching.
     """
 
     def __init__(self, rig: StereoRig, design: MarkerDesign, config: PipelineConfig | None = None,
-                 model: CountModel | None = None, surface: SurfaceEstimate | None = None) -> None:
+                 model: CountModel | None = None, surface: SurfaceEstimate | None = None,
+                 depth_network: DepthPredictor | None = None) -> None:
         self.rig = rig
         self.design = design
         self.config = config or PipelineConfig()
@@ -169,18 +175,41 @@ class ArPipeline:
         self.gamma_map: GammaMap | None = None
         self.hot_spots: list[HotSpot] = []
         self._fixed_surface = surface is not None
+        self.depth_network = depth_network
+        self._grid: RectifiedGrid | None = None
         self._n = 0
+
+    def _network_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None
+                         ) -> SurfaceEstimate:
+        """The network's depth, moved from the rectified grid to the left image's grid."""
+        assert self.depth_network is not None
+        if self._grid is None:
+            self._grid = RectifiedGrid(self.rig)
+        rect = self._grid.rect
+        if right is None:
+            rect_left = cv2.remap(left, *rect.map_left, cv2.INTER_LINEAR)
+            rect_right = None
+        else:
+            rect_left, rect_right = rect.remap(left, right)
+        z = np.asarray(self.depth_network.predict(rect_left, rect_right), dtype=np.float32)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            disparity = np.where(z > 0, rect.focal_px * rect.baseline_mm / z, np.nan)
+        depth = self._grid.left_depth(disparity.astype(np.float32))
+        return SurfaceEstimate(depth, self.rig.left, "learned")
 
     def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
                         res: TrackResult) -> None:
         cfg = self.config
         due = self.surface is None or cfg.camera_moves or (
             cfg.surface_every > 0 and self._n % cfg.surface_every == 0)
-        if self._fixed_surface or right is None or not due:
+        if self._fixed_surface or not due or (right is None and self.depth_network is None):
             return
-        if self.stereo_depth is None:
-            self.stereo_depth = StereoDepth(self.rig, cfg.stereo)
-        depth = self.stereo_depth.compute(left, right)
+        if self.depth_network is not None:
+            depth = self._network_surface(left, right)
+        else:
+            if self.stereo_depth is None:
+                self.stereo_depth = StereoDepth(self.rig, cfg.stereo)
+            depth = self.stereo_depth.compute(left, right)
         self.surface = depth if cfg.camera_moves else self.fusion.add(depth)
         if self.gamma_map is None:
             tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
