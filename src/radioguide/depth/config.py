@@ -104,6 +104,7 @@ class TrainConfig:
     batch_size: int = 18
     epochs: int = 50
     max_steps: int | None = None
+    max_seconds: float | None = None
     lr: float = 1e-5
     lr_drop_epoch: int = 30
     lr_drop_factor: float = 0.5

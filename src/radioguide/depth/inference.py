@@ -9,6 +9,8 @@ AR pipeline's :class:`~radioguide.surface.learned.DepthPredictor` protocol.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import tempfile
 import warnings
 from pathlib import Path
@@ -60,7 +62,8 @@ def export_onnx(method: SelfSupervisedDepth, path: str | Path, height: int, widt
     module = DepthInference(method.cpu(), focal_px, baseline_mm).eval()
     example = torch.rand(1, method.in_channels, height, width)
     out = Path(path)
-    with atomic_path(out) as tmp, warnings.catch_warnings():
+    with (atomic_path(out) as tmp, warnings.catch_warnings(),
+          contextlib.redirect_stdout(io.StringIO())):  # the exporter prints its progress
         warnings.simplefilter("ignore")
         torch.onnx.export(module, (example,), str(tmp), input_names=["images"],
                           output_names=["depth_mm"], dynamo=True, verbose=False,

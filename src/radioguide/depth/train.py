@@ -1,5 +1,6 @@
 """Training loop for SADepth and M3Depth: seeded, resumable, CSV + TensorBoard logs, DDP.
 
+- ``max_steps`` and ``max_seconds`` (a wall-clock budget) end a run early.
 - Checkpoints (``OUT/last.pt``) are written atomically every ``checkpoint_every`` steps and at
   the end; ``resume=True`` continues from ``last.pt`` at the same step, batch order included
   (the sampler is seeded per epoch, finished batches of the epoch are skipped).
@@ -210,7 +211,14 @@ def train(config: TrainConfig, resume: bool = False,
             if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
                 _save(ckpt_path, method, optimiser, d_optimiser, schedulers, step, epoch,
                       batch_in_epoch, config, generator)
-            if step >= total:
+            out_of_time = (config.max_seconds is not None
+                           and time.perf_counter() - t0 >= config.max_seconds)
+            if world > 1:  # every rank stops at the same step
+                flag = torch.tensor([float(out_of_time)], device=device)
+                distributed.all_reduce(flag)
+                out_of_time = bool(flag.item() > 0)
+            if step >= total or out_of_time:
+                total = step
                 break
         if batch_in_epoch >= len(loader):
             epoch += 1
