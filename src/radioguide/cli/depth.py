@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -26,6 +27,9 @@ def train_cmd(
     from radioguide.depth.train import train
 
     cfg = load_train_config(config, out=out, max_steps=max_steps, device=device)
+    if os.environ.get("RANK", "0") != "0":  # torchrun: rank 0 reports
+        train(cfg, resume=resume)
+        return
     with progress_bar(f"training {cfg.method}", 1) as update:
         result = train(cfg, resume=resume, progress=lambda s, t, _: update(s, t))
     typer.echo(f"{result.steps} steps, loss {result.first_loss:.4f} -> {result.last_loss:.4f}, "
