@@ -89,6 +89,13 @@ def test_metrics_against_hand_computed_values():
     assert capped.n_pixels == 2
     with pytest.raises(DataError, match="no valid"):
         depth_metrics(pred, np.zeros_like(truth))
+    with pytest.raises(DataError, match="no valid"):
+        depth_metrics(pred, np.full_like(truth, np.nan))
+    nan_truth = truth.copy()
+    nan_truth[0, 0] = np.nan  # NaN means unknown, like 0
+    assert depth_metrics(pred, nan_truth).n_pixels == 2
+    with pytest.raises(DataError, match="shape"):
+        depth_metrics(pred[:1], truth)
 
 
 def test_disparity_depth_conversions():

@@ -69,6 +69,10 @@ def eval_cmd(
         rows.append((f"{model.name} ({ck.parent.name})", gc, mask, result))
         ssim_lines.append(f"{ck}: reconstruction SSIM {100 * result.ssim_mean:.1f} "
                           f"(std {result.ssim_std:.3f}), {result.n_frames} frames with depth")
+    if not any(r[3].n_frames for r in rows):
+        typer.echo("\n".join(["no ground-truth depth in this set: the reconstruction SSIM only "
+                              "(the dVPN protocol)", *ssim_lines]))
+        return
     if sgbm:
         rows.append(("SGBM (OpenCV)", "-", "-", evaluate_sgbm(data, protocol)))
         ssim_lines.append(f"SGBM covers {100 * rows[-1][3].coverage:.0f} % of the ground truth")
