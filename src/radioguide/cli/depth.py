@@ -70,8 +70,11 @@ def eval_cmd(
         ssim_lines.append(f"{ck}: reconstruction SSIM {100 * result.ssim_mean:.1f} "
                           f"(std {result.ssim_std:.3f}), {result.n_frames} frames with depth")
     if not any(r[3].n_frames for r in rows):
-        typer.echo("\n".join(["no ground-truth depth in this set: the reconstruction SSIM only "
-                              "(the dVPN protocol)", *ssim_lines]))
+        text = "\n".join(["no ground-truth depth in this set: the reconstruction SSIM only "
+                          "(the dVPN protocol)", *ssim_lines]) + "\n"
+        typer.echo(text)
+        if out is not None:
+            write_text_atomic(out, text)
         return
     if sgbm:
         rows.append(("SGBM (OpenCV)", "-", "-", evaluate_sgbm(data, protocol)))
