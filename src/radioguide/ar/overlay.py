@@ -60,7 +60,8 @@ def _lut(name: str) -> NDArray[np.uint8]:
 
 
 def _draw_map(img: NDArray[np.uint8], camera: PinholeCamera, gmap: GammaMap,
-              T_cam_ref: NDArray[np.float64] | None, style: ArStyle) -> None:
+              T_cam_ref: NDArray[np.float64] | None, style: ArStyle,
+              tool_mask: NDArray[np.bool_] | None = None) -> None:
     values = gmap.values()
     bg = gmap.background()
     if not math.isfinite(bg) or bg <= 0:
@@ -92,6 +93,8 @@ def _draw_map(img: NDArray[np.uint8], camera: PinholeCamera, gmap: GammaMap,
     cover = cv2.resize(cover, (w, h), interpolation=cv2.INTER_LINEAR)[:h, :w]
     colours = _lut(style.colormap)[(level * 255).astype(np.uint8)]
     alpha = (style.map_alpha * cover * (0.35 + 0.65 * level))[..., None]
+    if tool_mask is not None:  # never paint the map over the instruments
+        alpha[tool_mask] = 0.0
     img[:] = (img * (1 - alpha) + colours * alpha).astype(np.uint8)
 
 
@@ -105,8 +108,8 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
             tip_mm: NDArray[np.float64] | None, sensing: SensingResult | None,
             footprint: Footprint | None, rate_cps: float | None,
             gamma_map: GammaMap | None = None, hot_spots: list[HotSpot] | None = None,
-            T_cam_ref: NDArray[np.float64] | None = None, style: ArStyle | None = None
-            ) -> NDArray[np.uint8]:
+            T_cam_ref: NDArray[np.float64] | None = None, style: ArStyle | None = None,
+            tool_mask: NDArray[np.bool_] | None = None) -> NDArray[np.uint8]:
     """Draw the AR view on a copy of the frame.
 
     Args:
@@ -121,6 +124,7 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
         hot_spots: Hot spots of the map (reference frame).
         T_cam_ref: (4, 4) reference to current camera (None: the camera has not moved).
         style: Styling.
+        tool_mask: (H, W) True on instruments: the gamma map is not drawn there.
 
     Returns:
         The annotated (H, W, 3) RGB image.
@@ -129,7 +133,7 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
     img = rgb.copy()
     h, w = img.shape[:2]
     if gamma_map is not None:
-        _draw_map(img, camera, gamma_map, T_cam_ref, st)
+        _draw_map(img, camera, gamma_map, T_cam_ref, st, tool_mask)
     for k, hs in enumerate(hot_spots or []):
         p = hs.position_mm if T_cam_ref is None else T_cam_ref[:3, :3] @ hs.position_mm + \
             T_cam_ref[:3, 3]

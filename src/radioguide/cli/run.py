@@ -89,6 +89,8 @@ def run(
                                                   "camera moves; stereo only)."),
     depth_model: Path | None = typer.Option(None, help="A trained depth checkpoint (`radioguide "
                                                        "depth train`) as the surface source."),
+    seg_model: Path | None = typer.Option(None, help="A trained tool segmenter (`radioguide seg "
+                                                     "train`): no gamma map over instruments."),
     backend: str = typer.Option("torch", help="Backend of the learned models: torch or onnx."),
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings."""
@@ -122,8 +124,13 @@ def run(
     n = src_l.count or 0
     frame_times = np.arange(max(n, 1)) / src_l.fps
     per_counts, per_dwell = align_to_frames(readings, frame_times)
+    segmenter = None
+    if seg_model is not None:
+        from radioguide.segmentation.inference import NetworkSegmenter
+
+        segmenter = NetworkSegmenter(seg_model, backend=backend)
     pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves),
-                      surface=fixed, depth_network=network)
+                      surface=fixed, depth_network=network, segmenter=segmenter)
     detected, n_done = 0, 0
     right_frames = iter(src_r) if src_r is not None else None
     summary: dict[str, Any] = {}
@@ -161,6 +168,8 @@ def run(
         "surface_source": ("fixed" if fixed is not None else
                            f"network {depth_model} ({backend})" if network is not None
                            else "stereo SGBM + WLS"),
+        "tool_mask": (f"network {seg_model} ({backend}) + tracked probe" if segmenter is not None
+                      else "tracked probe silhouette"),
         "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
                        "p_value": h.p_value} for h in hot],
         "notes": ([] if detected else ["the probe was never detected: no sensing point"])

@@ -20,6 +20,8 @@ class StereoBatch:
         baseline_mm: (B,) stereo baseline, mm (the right camera sits at +x).
         depth: (B, 1, H, W) left ground-truth z in mm, 0 where unknown (zeros if none).
         has_depth: (B,) bool, whether the sample carries ground truth.
+        mask: (B, 1, H, W) left tool mask, 1 on instruments (zeros if none).
+        has_mask: (B,) bool, whether the sample carries a tool mask.
     """
 
     left: torch.Tensor
@@ -28,6 +30,8 @@ class StereoBatch:
     baseline_mm: torch.Tensor
     depth: torch.Tensor
     has_depth: torch.Tensor
+    mask: torch.Tensor
+    has_mask: torch.Tensor
 
     @property
     def focal_px(self) -> torch.Tensor:

@@ -13,18 +13,19 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from torch import nn
 
-from radioguide.depth.methods import SelfSupervisedDepth, build_method
+from radioguide.depth.methods import build_method
 from radioguide.errors import DataError
 from radioguide.utils.atomic import atomic_path
 
 __all__ = ["CHECKPOINT_FORMAT", "load_checkpoint", "load_model", "save_checkpoint"]
 
-CHECKPOINT_FORMAT = "radioguide-depth"
+CHECKPOINT_FORMAT = "radioguide-depth"  # also the segmentation networks, which share it
 _VERSION = 1
 
 
-def save_checkpoint(path: str | Path, model: SelfSupervisedDepth, **state: Any) -> None:
+def save_checkpoint(path: str | Path, model: nn.Module, **state: Any) -> None:
     """Write ``model`` and the extra ``state`` entries atomically."""
     payload = {"format": CHECKPOINT_FORMAT, "version": _VERSION, "method": model.name,
                "model_config": asdict(model.config), "model": model.state_dict(), **state}
@@ -53,8 +54,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return ckpt
 
 
-def load_model(path: str | Path, device: torch.device | str = "cpu") -> SelfSupervisedDepth:
-    """The trained method from a checkpoint, in eval mode.
+def load_model(path: str | Path, device: torch.device | str = "cpu") -> nn.Module:
+    """The trained method (depth or segmentation) from a checkpoint, in eval mode.
 
     Raises:
         DataError: On an unreadable checkpoint or weights that do not fit the model.

@@ -7,6 +7,8 @@ method     size       batch  epochs  learning rate  drop at      drop to
 =========  =========  =====  ======  =============  ===========  ==========
 sadepth    192 x 384  16     20      1e-4           epoch 15     x 0.1
 m3depth    256 x 320  18     50      1e-5           epoch 30     x 0.5
+sdsnet     192 x 384  16     20      1e-4           epoch 15     x 0.1
+unet       192 x 384  16     20      1e-4           epoch 15     x 0.1   (SDSNet's schedule)
 =========  =========  =====  ======  =============  ===========  ==========
 
 Example::
@@ -44,8 +46,12 @@ _THESIS = {
                 "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
     "m3depth": {"height": 256, "width": 320, "batch_size": 18, "epochs": 50, "lr": 1e-5,
                 "lr_drop_epoch": 30, "lr_drop_factor": 0.5},
+    "sdsnet": {"height": 192, "width": 384, "batch_size": 16, "epochs": 20, "lr": 1e-4,
+               "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
+    "unet": {"height": 192, "width": 384, "batch_size": 16, "epochs": 20, "lr": 1e-4,
+             "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
 }
-_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared")
+_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared", "endovis")
 
 
 @dataclass(frozen=True)
@@ -54,7 +60,8 @@ class DataConfig:
 
     Attributes:
         kind: ``phantom`` (rendered in memory), ``phantom_folder`` (``radioguide sim dataset``
-            output), ``folder`` (rectified stereo folders), ``dvpn`` or ``scared``.
+            output), ``folder`` (rectified stereo folders), ``dvpn``, ``scared`` or
+            ``endovis`` (binary tool masks).
         path: Dataset root (not for ``phantom``).
         split: dVPN split folder (``train`` / ``test``).
         split_file: SCARED split file (AF-SfMLearner format).
@@ -68,6 +75,10 @@ class DataConfig:
         frames: ``phantom``: number of pairs.
         seed: ``phantom``: scene seed (use another seed for held-out data).
         augment: Flip-with-swap and colour jitter (training only).
+        teacher: A segmentation checkpoint whose masks replace the data's (semi-ground truth,
+            thesis ch. 6; training only).
+        require_right: ``endovis``: fail on frames without a right image.
+        mask_dir: ``folder``: optional left tool masks ``NAME.png``.
     """
 
     kind: str = "phantom"
@@ -84,6 +95,9 @@ class DataConfig:
     frames: int = 64
     seed: int = 0
     augment: bool = True
+    teacher: str | None = None
+    require_right: bool = True
+    mask_dir: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
@@ -182,7 +196,19 @@ def load_train_config(path: str | Path, **overrides: Any) -> TrainConfig:
 
 def build_dataset(data: DataConfig, size: tuple[int, int], train: bool = True, seed: int = 0
                   ) -> Any:
-    """The torch dataset a :class:`DataConfig` describes, at ``size`` = (H, W)."""
+    """The torch dataset a :class:`DataConfig` describes, at ``size`` = (H, W).
+
+    With a ``teacher`` and ``train``, the masks are the teacher's (semi-ground truth).
+    """
+    dataset = _base_dataset(data, size, train, seed)
+    if train and data.teacher:
+        from radioguide.segmentation.teacher import SemiGroundTruth
+
+        return SemiGroundTruth(dataset, data.teacher)
+    return dataset
+
+
+def _base_dataset(data: DataConfig, size: tuple[int, int], train: bool, seed: int) -> Any:
     augment = StereoAugment() if (train and data.augment) else None
     common = {"augment": augment, "seed": seed}
     if data.kind == "phantom":
@@ -197,6 +223,12 @@ def build_dataset(data: DataConfig, size: tuple[int, int], train: bool = True, s
              "baseline_mm": data.baseline_mm}
     if data.kind == "dvpn":
         return dvpn(root, data.split, size, **calib, **common)
+    if data.kind == "endovis":
+        from radioguide.segmentation.endovis import EndoVisTools
+
+        return EndoVisTools(root, size, data.require_right, data.focal_px, data.baseline_mm,
+                            **common)
     return RectifiedFolder(root / data.left_dir, root / data.right_dir, size,
                            depth_dir=root / data.depth_dir if data.depth_dir else None,
+                           mask_dir=root / data.mask_dir if data.mask_dir else None,
                            **calib, **common)

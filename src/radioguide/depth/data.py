@@ -39,7 +39,8 @@ _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
 def make_sample(left: NDArray[np.uint8], right: NDArray[np.uint8], K: NDArray[np.float64],
                 baseline_mm: float, depth: NDArray[np.floating] | None,
-                size: tuple[int, int]) -> dict[str, torch.Tensor]:
+                size: tuple[int, int], masks: tuple[NDArray | None, NDArray | None] = (None, None)
+                ) -> dict[str, torch.Tensor]:
     """A training sample at ``size`` = (H, W) from a rectified RGB pair.
 
     Args:
@@ -49,9 +50,11 @@ def make_sample(left: NDArray[np.uint8], right: NDArray[np.uint8], K: NDArray[np
         baseline_mm: Baseline, mm.
         depth: Optional (H0, W0) left z (mm, 0 or NaN unknown).
         size: Output (H, W).
+        masks: Optional (H0, W0) left and right tool masks (non-zero on instruments); the
+            right one lets a flipped pair keep its mask.
 
     Raises:
-        DataError: On images of different sizes or without three channels.
+        DataError: On images or masks of different sizes, or images without three channels.
     """
     for name, im in (("left", left), ("right", right)):
         if im.ndim != 3 or im.shape[2] != 3:
@@ -76,11 +79,24 @@ def make_sample(left: NDArray[np.uint8], right: NDArray[np.uint8], K: NDArray[np
         if d.shape != (h0, w0):
             raise DataError(f"depth {d.shape} and image {(h0, w0)} differ in size")
         d = cv2.resize(d, (w, h), interpolation=cv2.INTER_NEAREST)
-    return {"left": image(left), "right": image(right),
-            "K": torch.from_numpy(Ks).float(),
-            "baseline_mm": torch.tensor(float(baseline_mm)),
-            "depth": torch.from_numpy(d)[None] if depth is not None else torch.zeros(1, h, w),
-            "has_depth": torch.tensor(depth is not None)}
+    def mask(m: NDArray | None, name: str) -> torch.Tensor:
+        if m is None:
+            return torch.zeros(1, h, w)
+        if m.shape[:2] != (h0, w0):
+            raise DataError(f"{name} mask {m.shape[:2]} and image {(h0, w0)} differ in size")
+        r = cv2.resize((np.asarray(m) > 0).astype(np.uint8), (w, h),
+                       interpolation=cv2.INTER_NEAREST)
+        return torch.from_numpy(r).float()[None]
+
+    sample = {"left": image(left), "right": image(right),
+              "K": torch.from_numpy(Ks).float(),
+              "baseline_mm": torch.tensor(float(baseline_mm)),
+              "depth": torch.from_numpy(d)[None] if depth is not None else torch.zeros(1, h, w),
+              "has_depth": torch.tensor(depth is not None),
+              "mask": mask(masks[0], "left"), "has_mask": torch.tensor(masks[0] is not None)}
+    if masks[1] is not None:
+        sample["mask_right"] = mask(masks[1], "right")
+    return sample
 
 
 @dataclass(frozen=True)
@@ -96,7 +112,8 @@ class StereoAugment:
     """Thesis augmentation: 50 % horizontal flips with the stereo pair swapped, colour jitter.
 
     A flipped pair is again a rectified pair (the flipped right image becomes the left one);
-    its left ground truth is unknown, so ``has_depth`` becomes False.
+    its left ground truth is unknown, so ``has_depth`` becomes False, and so does ``has_mask``
+    unless the sample carries the right view's mask.
     """
 
     def __init__(self, flip_probability: float = 0.5, jitter: ColourJitter | None = None,
@@ -117,6 +134,12 @@ class StereoAugment:
             out["K"] = K
             out["depth"] = torch.zeros_like(out["depth"])
             out["has_depth"] = torch.tensor(False)
+            if "mask_right" in out:  # the new left view is the mirrored right one
+                out["mask"], out["mask_right"] = (out["mask_right"].flip(-1),
+                                                  out["mask"].flip(-1))
+            else:
+                out["mask"] = torch.zeros_like(out["mask"])
+                out["has_mask"] = torch.tensor(False)
         if rng.random() < self.jitter_probability:
             j = self.jitter
             g = rng.uniform(*j.gamma)
@@ -142,8 +165,12 @@ class _StereoDataset(Dataset):
         """Rectified left, right, K, baseline and optional depth of one frame."""
         raise NotImplementedError
 
+    def masks(self, index: int) -> tuple[NDArray | None, NDArray | None]:
+        """Left and right tool masks of one frame (None where the dataset has none)."""
+        return None, None
+
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
-        sample = make_sample(*self.raw(index), size=self.size)
+        sample = make_sample(*self.raw(index), size=self.size, masks=self.masks(index))
         if self.augment is not None:
             rng = np.random.default_rng([self.seed, self.epoch, index])
             sample = self.augment(sample, rng)
@@ -151,7 +178,7 @@ class _StereoDataset(Dataset):
 
 
 class PhantomStereo(_StereoDataset):
-    """Stereo pairs rendered by the phantom at the training resolution, kept in memory.
+    """Phantom stereo pairs at the training size, in memory, with exact depth and tool masks.
 
     Args:
         frames: Number of pairs.
@@ -184,9 +211,11 @@ class PhantomStereo(_StereoDataset):
         self.K = scene.rig.left.K
         self.baseline_mm = scene.rig.baseline_mm
         self.frames = []
+        self.tool_masks: list[tuple[NDArray, NDArray]] = []
         for i, pose in enumerate(poses):
             f = renderer.render_frame(pose, seed=seed * 100_003 + i)
             self.frames.append((f.left.rgb, f.right.rgb, f.left.depth))
+            self.tool_masks.append((f.left.tool_mask, f.right.tool_mask))
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -195,6 +224,10 @@ class PhantomStereo(_StereoDataset):
         """One rendered pair."""
         left, right, depth = self.frames[index]
         return left, right, self.K, self.baseline_mm, depth
+
+    def masks(self, index: int) -> tuple[NDArray | None, NDArray | None]:
+        """The phantom's exact tool masks (probe, cable, grasper) of both views."""
+        return self.tool_masks[index]
 
 
 def rectified_view(rig: StereoRig) -> tuple[NDArray[np.float64], float, bool]:
@@ -223,19 +256,24 @@ class RectifiedFolder(_StereoDataset):
         names: Optional subset (file stems) to use, in this order.
         augment: Optional augmentation.
         seed: Augmentation seed.
+        mask_dir: Optional folder of left tool masks ``NAME.png`` (non-zero on instruments).
+        mask_right_dir: Optional folder of right tool masks.
     """
 
     def __init__(self, left_dir: str | Path, right_dir: str | Path, size: tuple[int, int],
                  calibration: str | Path | None = None, depth_dir: str | Path | None = None,
                  focal_px: float | None = None, baseline_mm: float = 1.0,
                  names: list[str] | None = None, augment: StereoAugment | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, mask_dir: str | Path | None = None,
+                 mask_right_dir: str | Path | None = None) -> None:
         super().__init__(size, augment, seed)
         self.left_dir, self.right_dir = Path(left_dir), Path(right_dir)
         for d in (self.left_dir, self.right_dir):
             if not d.is_dir():
                 raise DataError(f"image folder not found: {d}")
         self.depth_dir = Path(depth_dir) if depth_dir is not None else None
+        self.mask_dirs = (Path(mask_dir) if mask_dir is not None else None,
+                          Path(mask_right_dir) if mask_right_dir is not None else None)
         lefts = {p.stem: p for p in sorted(self.left_dir.iterdir())
                  if p.suffix.lower() in _IMAGE_SUFFIXES}
         rights = {p.stem: p for p in sorted(self.right_dir.iterdir())
@@ -282,6 +320,24 @@ class RectifiedFolder(_StereoDataset):
                                   cv2.INTER_NEAREST)
         return left, right, self.K, self.baseline_mm, depth
 
+    def masks(self, index: int) -> tuple[NDArray | None, NDArray | None]:
+        """Tool masks from the mask folders (rectified like the images)."""
+        stem = self.pairs[index][0].stem
+        out: list[NDArray | None] = []
+        for k, folder in enumerate(self.mask_dirs):
+            path = folder / f"{stem}.png" if folder is not None else None
+            if path is None or not path.is_file():
+                out.append(None)
+                continue
+            m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            if m is None:
+                raise DataError(f"cannot read mask {path}")
+            if self.rectification is not None:
+                maps = self.rectification.map_left if k == 0 else self.rectification.map_right
+                m = cv2.remap(m, *maps, cv2.INTER_NEAREST)
+            out.append(m)
+        return out[0], out[1]
+
 
 def _read_rgb(path: Path) -> NDArray[np.uint8]:
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -295,6 +351,8 @@ def phantom_folder(root: str | Path, size: tuple[int, int], **kwargs: object) ->
     r = Path(root)
     return RectifiedFolder(r / "left" / "rgb", r / "right" / "rgb", size,
                            calibration=r / "calibration.yaml", depth_dir=r / "left" / "depth",
+                           mask_dir=r / "left" / "tool_mask",
+                           mask_right_dir=r / "right" / "tool_mask",
                            **kwargs)  # type: ignore[arg-type]
 
 

@@ -4,7 +4,8 @@ Protocol options follow the field: ``median_scaling`` (monocular protocol: per-f
 ``median(gt) / median(pred)``) or metric depth through the rig's baseline, a depth cap
 (``max_depth_mm``, e.g. 150 mm), and ground truth 0/NaN meaning unknown. The SSIM score is the
 dVPN protocol (M. Ye et al. 2017; thesis Table 4.1): the mean 3 x 3 SSIM between the right
-image and its reconstruction from the left one with the predicted right disparity.
+image and its reconstruction from the left one with the predicted right disparity (for a
+network that predicts only the left disparity, the left image rebuilt from the right one).
 """
 
 from __future__ import annotations
@@ -84,9 +85,13 @@ def evaluate(model: SelfSupervisedDepth, dataset: Sequence, protocol: EvalProtoc
         s = model(model.network_input(batch.left, batch.right))[0]
         f, b = batch.focal_px, batch.baseline_mm
         depth = model.depth_from_sigmoid(s[:, :1], f, b)
-        d_r = model.disparity_px(s[:, 1:2], f, b)
-        rec_r = warp_horizontal(batch.left, d_r, +1.0)
-        ssims += ssim(rec_r, batch.right).mean(dim=(1, 2, 3)).cpu().tolist()
+        if s.shape[1] > 1:  # the right view rebuilt from the left one (dVPN protocol)
+            rec = warp_horizontal(batch.left, model.disparity_px(s[:, 1:2], f, b), +1.0)
+            target = batch.right
+        else:  # a left-only network: the left view rebuilt from the right one
+            rec = warp_horizontal(batch.right, model.disparity_px(s[:, :1], f, b), -1.0)
+            target = batch.left
+        ssims += ssim(rec, target).mean(dim=(1, 2, 3)).cpu().tolist()
         for k in range(depth.shape[0]):
             if not bool(batch.has_depth[k]):
                 continue

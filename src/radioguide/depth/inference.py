@@ -26,7 +26,7 @@ from radioguide.depth.methods import SelfSupervisedDepth
 from radioguide.errors import ConfigError, DataError
 from radioguide.utils.atomic import atomic_path
 
-__all__ = ["BACKENDS", "DepthInference", "NetworkDepth", "export_onnx"]
+__all__ = ["BACKENDS", "DepthInference", "NetworkDepth", "export_module", "export_onnx"]
 
 BACKENDS = ("torch", "onnx")
 
@@ -52,23 +52,33 @@ class DepthInference(nn.Module):
         return self.method.depth_from_sigmoid(s, self.focal_px, self.baseline_mm)
 
 
-def export_onnx(method: SelfSupervisedDepth, path: str | Path, height: int, width: int,
-                focal_px: float, baseline_mm: float) -> Path:
-    """Write the deployable graph as ONNX (input ``images``, output ``depth_mm``), atomically.
+def export_module(module: nn.Module, example: torch.Tensor, path: str | Path,
+                  output_name: str) -> Path:
+    """Write ``module`` as ONNX (input ``images``, one output), atomically.
 
     Returns:
         The file written.
     """
-    module = DepthInference(method.cpu(), focal_px, baseline_mm).eval()
-    example = torch.rand(1, method.in_channels, height, width)
     out = Path(path)
     with (atomic_path(out) as tmp, warnings.catch_warnings(),
           contextlib.redirect_stdout(io.StringIO())):  # the exporter prints its progress
         warnings.simplefilter("ignore")
-        torch.onnx.export(module, (example,), str(tmp), input_names=["images"],
-                          output_names=["depth_mm"], dynamo=True, verbose=False,
+        torch.onnx.export(module.eval(), (example,), str(tmp), input_names=["images"],
+                          output_names=[output_name], dynamo=True, verbose=False,
                           optimize=True)
     return out
+
+
+def export_onnx(method: SelfSupervisedDepth, path: str | Path, height: int, width: int,
+                focal_px: float, baseline_mm: float) -> Path:
+    """Write the deployable depth graph as ONNX (input ``images``, output ``depth_mm``).
+
+    Returns:
+        The file written.
+    """
+    module = DepthInference(method.cpu(), focal_px, baseline_mm)
+    return export_module(module, torch.rand(1, method.in_channels, height, width), path,
+                         "depth_mm")
 
 
 class NetworkDepth:
@@ -96,6 +106,8 @@ class NetworkDepth:
             raise ConfigError(f"network size {self.size[1]} x {self.size[0]} must be multiples "
                               f"of 32")
         self.method = load_model(checkpoint, device)
+        if not isinstance(self.method, SelfSupervisedDepth):
+            raise DataError(f"{checkpoint} holds a {self.method.name} model, which gives no depth")
         self.focal_px, self.baseline_mm = float(focal_px), float(baseline_mm)
         self.backend = backend
         self.device = device

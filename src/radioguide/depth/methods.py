@@ -33,8 +33,8 @@ from radioguide.depth.networks import DepthNet
 from radioguide.depth.photometric import appearance_loss, smoothness_loss, warp_horizontal
 from radioguide.errors import ConfigError, DataError
 
-__all__ = ["Discriminator", "LossTerms", "M3Depth", "M3DepthConfig", "SADepth", "SADepthConfig",
-           "SelfSupervisedDepth", "build_method"]
+__all__ = ["METHODS", "Discriminator", "LossTerms", "M3Depth", "M3DepthConfig", "SADepth",
+           "SADepthConfig", "SelfSupervisedDepth", "build_method"]
 
 
 @dataclass
@@ -285,14 +285,22 @@ class SADepth(SelfSupervisedDepth):
                 + functional.binary_cross_entropy_with_logits(fake, torch.zeros_like(fake)))
 
 
-def build_method(name: str, **options: object) -> SelfSupervisedDepth:
-    """``m3depth`` or ``sadepth`` with the given config fields.
+METHODS = ("m3depth", "sadepth", "sdsnet", "unet")
+
+
+def build_method(name: str, **options: object) -> nn.Module:
+    """A trainable method (``m3depth``, ``sadepth``, ``sdsnet``, ``unet``) from config fields.
 
     Raises:
         ConfigError: On an unknown method or option.
     """
+    from radioguide.segmentation.sdsnet import SDSNet, SDSNetConfig  # segmentation builds on us
+    from radioguide.segmentation.unet import UNet, UNetConfig
+
     table: dict[str, tuple[type, type]] = {"m3depth": (M3Depth, M3DepthConfig),
-                                           "sadepth": (SADepth, SADepthConfig)}
+                                           "sadepth": (SADepth, SADepthConfig),
+                                           "sdsnet": (SDSNet, SDSNetConfig),
+                                           "unet": (UNet, UNetConfig)}
     if name not in table:
         raise ConfigError(f"unknown depth method {name!r}; choose from {sorted(table)}")
     cls, cfg_cls = table[name]

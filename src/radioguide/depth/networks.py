@@ -173,6 +173,7 @@ class DepthNet(nn.Module):
         in_channels: 3 (monocular input) or 6 (stacked stereo input).
         extra_head: M3Depth's ReLU + narrower convolution before the sigmoid.
         weights_path: Optional local encoder weights.
+        out_channels: 2 (left and right disparity) or 1 (left only).
 
     ``forward((B, C, H, W)) -> [(B, 2, H / 2^s, W / 2^s) for s in 0..3]``, sigmoid values;
     channel 0 is the left disparity and channel 1 the right one. H and W must be multiples
@@ -180,10 +181,10 @@ class DepthNet(nn.Module):
     """
 
     def __init__(self, encoder: str = "resnet18", in_channels: int = 3, extra_head: bool = False,
-                 weights_path: str | Path | None = None) -> None:
+                 weights_path: str | Path | None = None, out_channels: int = 2) -> None:
         super().__init__()
         self.encoder = ResNetEncoder(encoder, in_channels, weights_path)
-        self.decoder = DisparityDecoder(self.encoder.channels, 2, extra_head)
+        self.decoder = DisparityDecoder(self.encoder.channels, out_channels, extra_head)
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
         """Sigmoid disparities at four scales (finest first)."""

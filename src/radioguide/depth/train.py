@@ -1,4 +1,4 @@
-"""Training loop for SADepth and M3Depth: seeded, resumable, CSV + TensorBoard logs, DDP.
+"""Training loop for SADepth, M3Depth, SDSNet and the U-Net: seeded, resumable, logged, DDP.
 
 - ``max_steps`` and ``max_seconds`` (a wall-clock budget) end a run early.
 - Checkpoints (``OUT/last.pt``) are written atomically every ``checkpoint_every`` steps and at
@@ -31,7 +31,7 @@ from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 from radioguide.depth.batch import StereoBatch, collate_stereo
 from radioguide.depth.checkpoint import load_checkpoint, save_checkpoint
 from radioguide.depth.config import TrainConfig, build_dataset
-from radioguide.depth.methods import SADepth, SelfSupervisedDepth, build_method
+from radioguide.depth.methods import SADepth, build_method
 from radioguide.errors import ConfigError, TrainingError
 from radioguide.utils.jsonio import write_json_atomic
 
@@ -65,7 +65,7 @@ def pick_device(name: str) -> torch.device:
 class _Step(nn.Module):
     """Wraps a method so DDP sees each training phase as one forward."""
 
-    def __init__(self, method: SelfSupervisedDepth) -> None:
+    def __init__(self, method: nn.Module) -> None:
         super().__init__()
         self.method = method
         self.parts: dict[str, float] = {}
@@ -122,7 +122,7 @@ def train(config: TrainConfig, resume: bool = False,
     size = (config.height, config.width)
     dataset = build_dataset(config.data, size, train=True, seed=config.seed)
     method = build_method(config.method, **config.model).to(device)
-    net_params = list(method.net.parameters())
+    net_params = [p for n, p in method.named_parameters() if not n.startswith("discriminator.")]
     optimiser = torch.optim.Adam(net_params, lr=config.lr)
     d_optimiser = (torch.optim.Adam(method.discriminator.parameters(), lr=config.lr)
                    if isinstance(method, SADepth) else None)
@@ -236,7 +236,7 @@ def train(config: TrainConfig, resume: bool = False,
                        time.perf_counter() - t0)
 
 
-def _save(path: Path, method: SelfSupervisedDepth, optimiser: torch.optim.Optimizer,
+def _save(path: Path, method: nn.Module, optimiser: torch.optim.Optimizer,
           d_optimiser: torch.optim.Optimizer | None, schedulers: list, step: int, epoch: int,
           batch_in_epoch: int, config: TrainConfig, generator: torch.Generator) -> None:
     extra: dict[str, Any] = {

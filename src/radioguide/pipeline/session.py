@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -144,6 +145,15 @@ def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: Ster
     return cv2.dilate(mask, np.ones((15, 15), np.uint8)) > 0
 
 
+@runtime_checkable
+class ToolSegmenter(Protocol):
+    """Anything that masks the instruments in a frame."""
+
+    def predict_mask(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
+        """(H, W) True on instruments."""
+        ...
+
+
 class ArPipeline:
     """Tracking to AR view for one recording.
 
@@ -156,11 +166,15 @@ class ArPipeline:
         depth_network: A trained depth network (:class:`~radioguide.surface.learned.
             DepthPredictor` giving mm on the rectified left grid, e.g.
             :class:`radioguide.depth.NetworkDepth`) instead of stereo matching.
+        segmenter: A tool segmenter (``predict_mask(rgb) -> (H, W) bool``, e.g.
+            :class:`radioguide.segmentation.inference.NetworkSegmenter`); the gamma map is
+            never drawn over its instruments nor over the tracked probe's silhouette.
     """
 
     def __init__(self, rig: StereoRig, design: MarkerDesign, config: PipelineConfig | None = None,
                  model: CountModel | None = None, surface: SurfaceEstimate | None = None,
-                 depth_network: DepthPredictor | None = None) -> None:
+                 depth_network: DepthPredictor | None = None,
+                 segmenter: ToolSegmenter | None = None) -> None:
         self.rig = rig
         self.design = design
         self.config = config or PipelineConfig()
@@ -176,6 +190,7 @@ class ArPipeline:
         self.hot_spots: list[HotSpot] = []
         self._fixed_surface = surface is not None
         self.depth_network = depth_network
+        self.segmenter = segmenter
         self._grid: RectifiedGrid | None = None
         self._n = 0
 
@@ -279,9 +294,12 @@ class ArPipeline:
                           list(self.hot_spots), lat, None)
         if self.config.draw:
             T_cam_ref = None if self.T_ref_cam is None else invert_transform(self.T_ref_cam)
+            tools = _probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+            if self.segmenter is not None:
+                tools |= np.asarray(self.segmenter.predict_mask(left), dtype=bool)
             out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,
                                 sensing, footprint, out.rate_cps, self.gamma_map,
-                                self.hot_spots, T_cam_ref, self.config.style)
+                                self.hot_spots, T_cam_ref, self.config.style, tools)
         lat["overlay"] = time.perf_counter() - t0
         self._n += 1
         return out
