@@ -154,3 +154,27 @@ def test_run_cli_with_a_depth_model(tmp_path):
     res = runner.invoke(app, [*base, "--depth-model", str(root / "stereo.pt"), "--out",
                               str(root / "out2")])
     assert res.exit_code == 2 and "stereo network" in res.stderr
+
+
+def test_gamma_map_is_never_painted_over_instruments():
+    from radioguide.gamma import CountModel, GammaMap, SourceInCamera
+    from radioguide.surface import SurfaceEstimate
+
+    cam = PinholeCamera.from_fov(320, 256, 70.0)
+    gm = GammaMap(SurfaceEstimate(np.full((256, 320), 120.0, np.float32), cam, "plane"),
+                  CountModel(), step=2)
+    model, rng = CountModel(), np.random.default_rng(0)
+    source = [SourceInCamera(np.array([0.0, 0.0, 125.0]), 5.0, 2.0, np.array([0, 0, -1.0]))]
+    for _ in range(300):
+        hit = np.array([rng.uniform(-30, 30), rng.uniform(-25, 25), 120.0])
+        tip = hit - [0, 0, 25.0]
+        gm.add_reading(model.sample(model.rate(tip, np.array([0, 0, 1.0]), source), 0.1, rng),
+                       0.1, tip, np.array([0, 0, 1.0]), 25.0)
+    img = np.full((256, 320, 3), 90, np.uint8)
+    tools = np.zeros((256, 320), bool)
+    tools[100:160, 130:190] = True  # an instrument over the hot spot (image centre)
+    plain = draw_ar(img, cam, True, None, None, None, None, gm)
+    masked = draw_ar(img, cam, True, None, None, None, None, gm, tool_mask=tools)
+    assert not np.array_equal(plain[tools], img[tools])  # the map is there...
+    assert np.array_equal(masked[tools], img[tools])  # ...but not on the instrument
+    assert np.array_equal(masked[~tools], plain[~tools])

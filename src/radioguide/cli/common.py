@@ -18,7 +18,8 @@ if TYPE_CHECKING:
     from radioguide.geometry.stereo import StereoRig
     from radioguide.utils.frames import FrameSource
 
-__all__ = ["EXIT_BAD_INPUT", "fail", "handle_errors", "open_recording", "progress_bar"]
+__all__ = ["EXIT_BAD_INPUT", "fail", "handle_errors", "open_recording", "progress_bar",
+           "read_frames"]
 
 EXIT_BAD_INPUT = 2
 F = TypeVar("F", bound=Callable[..., Any])
@@ -88,3 +89,18 @@ def open_recording(left: Path, right: Path | None, calib: Path, fps: float
         if src_l.count and src_r.count and src_l.count != src_r.count:
             raise DataError(f"left has {src_l.count} frames, right has {src_r.count}")
     return src_l, src_r, rig
+
+
+def read_frames(path: Path) -> list:
+    """``[(name, rgb)]`` of an image file, an image folder or a video (all in memory)."""
+    import cv2
+
+    from radioguide.errors import DataError
+    from radioguide.utils.frames import IMAGE_SUFFIXES, FrameSource
+
+    if path.is_file() and path.suffix.lower() in IMAGE_SUFFIXES:
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise DataError(f"{path}: unreadable image")
+        return [(path.stem, img[..., ::-1].copy())]
+    return [(f"{i:05d}", rgb) for i, _, rgb in FrameSource(path)]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar
+from radioguide.cli.common import handle_errors, progress_bar, read_frames
 
 depth_app = typer.Typer(no_args_is_help=True, help="Self-supervised depth (SADepth, M3Depth): "
                         "train, evaluate, predict, export to ONNX.")
@@ -125,8 +125,8 @@ def predict_cmd(
     from radioguide.surface.depth_map import SurfaceEstimate
     from radioguide.utils.atomic import atomic_path
 
-    frames_l = _frames(left)
-    frames_r = _frames(right) if right is not None else None
+    frames_l = read_frames(left)
+    frames_r = read_frames(right) if right is not None else None
     f, b, rect, _ = _rig_numbers(calib, focal_px, baseline_mm, _size_of(frames_l))
     predictor = NetworkDepth(checkpoint, f, b, backend=backend)
     w, h = _size_of(frames_l)
@@ -146,21 +146,6 @@ def predict_cmd(
                 cv2.imwrite(str(tmp), cv2.cvtColor(preview, cv2.COLOR_RGB2BGR))
             update(k + 1, n)
     typer.echo(f"{n} depth maps in {out / 'depth'} ({backend})")
-
-
-def _frames(path: Path) -> list:
-    """``[(name, rgb)]`` of an image file, image folder or video."""
-    import cv2
-
-    from radioguide.errors import DataError
-    from radioguide.utils.frames import IMAGE_SUFFIXES, FrameSource
-
-    if path.is_file() and path.suffix.lower() in IMAGE_SUFFIXES:
-        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if img is None:
-            raise DataError(f"{path}: unreadable image")
-        return [(path.stem, img[..., ::-1].copy())]
-    return [(f"{i:05d}", rgb) for i, _, rgb in FrameSource(path)]
 
 
 def _size_of(frames: list) -> tuple[int, int]:

@@ -8,6 +8,7 @@ import radioguide
 from radioguide.cli.depth import depth_app
 from radioguide.cli.marker import marker_app
 from radioguide.cli.run import demo, run
+from radioguide.cli.seg import seg_app
 from radioguide.cli.sim import sim_app
 from radioguide.cli.surface import sensing, surface
 from radioguide.cli.track import track
@@ -25,6 +26,7 @@ app.command()(run)
 app.command()(demo)
 app.add_typer(validate_app, name="validate")
 app.add_typer(depth_app, name="depth")
+app.add_typer(seg_app, name="seg")
 
 
 def _version(value: bool) -> None:
