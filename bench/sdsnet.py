@@ -25,7 +25,7 @@ from radioguide.depth import PhantomStereo, TrainConfig, build_method, load_mode
 from radioguide.segmentation import evaluate_segmentation, format_segmentation_table
 from radioguide.segmentation.inference import ToolProbability, export_segmenter
 
-SIZE = (96, 192)
+SIZE = (128, 256)
 VARIANTS = [
     ("SDSNet (fusion)", "sdsnet", {"variant": "fusion"}),
     ("SDSNet w/o fusion", "sdsnet", {"variant": "no_fusion"}),
@@ -40,7 +40,7 @@ def _train(out: Path, method: str, model: dict, minutes: float, teacher: Path | 
         data["teacher"] = str(teacher)
     cfg = TrainConfig.from_dict({
         "method": method, "model": model, "data": data, "height": SIZE[0], "width": SIZE[1],
-        "batch_size": 6, "epochs": 10_000, "lr": 1e-3 if method == "unet" else 3e-4,
+        "batch_size": 6, "epochs": 10_000, "lr": 1e-3,
         "max_seconds": 60.0 * minutes, "out": str(out), "checkpoint_every": 10_000,
         "log_every": 20})
     run = train(cfg)

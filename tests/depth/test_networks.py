@@ -13,6 +13,7 @@ def _batch(b=2, h=64, w=96, seed=0):
     K = torch.tensor([[70.0, 0, 47.5], [0, 70.0, 31.5], [0, 0, 1]]).repeat(b, 1, 1)
     return StereoBatch(torch.rand(b, 3, h, w, generator=g), torch.rand(b, 3, h, w, generator=g),
                        K, torch.full((b,), 5.0), torch.zeros(b, 1, h, w),
+                       torch.zeros(b, dtype=torch.bool), torch.zeros(b, 1, h, w),
                        torch.zeros(b, dtype=torch.bool))
 
 

@@ -12,7 +12,7 @@ from radioguide.depth.config import TrainConfig, load_train_config
 from radioguide.depth.data import PhantomStereo
 from radioguide.depth.evaluate import EvalProtocol, evaluate
 from radioguide.depth.methods import build_method
-from radioguide.depth.train import train
+from radioguide.depth.training import train
 from radioguide.errors import ConfigError, DataError, TrainingError
 
 
@@ -102,10 +102,20 @@ def _free_port():
 
 
 def _ddp_check(rank, world, port, out, queue):
+    try:
+        _ddp_train(rank, world, port, out, queue)
+    except BaseException:  # report to the parent instead of dying silently
+        import traceback
+
+        queue.put((rank, "error", traceback.format_exc()))
+        raise
+
+
+def _ddp_train(rank, world, port, out, queue):
     os.environ.update({"RANK": str(rank), "WORLD_SIZE": str(world), "LOCAL_RANK": str(rank),
                        "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port)})
     torch.set_num_threads(1)
-    import radioguide.depth.train as train_mod
+    import radioguide.depth.training as train_mod
 
     cfg = TrainConfig.from_dict({"method": "m3depth", "data": {"kind": "phantom", "frames": 8},
                                  "height": 64, "width": 96, "batch_size": 2, "epochs": 5,
@@ -130,16 +140,18 @@ def _ddp_check(rank, world, port, out, queue):
 
 def test_ddp_two_cpu_processes_stay_in_sync(tmp_path):
     ctx = mp.get_context("spawn")
-    queue = ctx.SimpleQueue()
+    queue = ctx.Queue()
     port = _free_port()
     procs = [ctx.Process(target=_ddp_check, args=(r, 2, port, str(tmp_path / "ddp"), queue))
              for r in range(2)]
     for p in procs:
         p.start()
-    results = [queue.get() for _ in procs]
+    results = [queue.get(timeout=300) for _ in procs]
     for p in procs:
         p.join(timeout=120)
-        assert p.exitcode == 0
+    errors = [r[2] for r in results if r[1] == "error"]
+    assert not errors, errors[0]
+    assert all(p.exitcode == 0 for p in procs)
     (r0, steps0, w0), (r1, steps1, w1) = sorted(results, key=lambda r: r[0])
     assert steps0 == steps1 == 2
     import numpy as np

@@ -38,8 +38,11 @@ def _batch(b=2, h=64, w=96):
 
 def _conv4_input(model, x):
     seen = {}
-    hook = model.segmentation.conv4.register_forward_hook(
-        lambda m, inp, out: seen.setdefault("shape", tuple(inp[0].shape)))
+
+    def record(module, inputs, output):
+        seen["shape"] = tuple(inputs[0].shape)
+
+    hook = model.segmentation.conv4.register_forward_hook(record)
     logits = model.segment(x)
     hook.remove()
     return seen["shape"], logits

@@ -7,7 +7,7 @@ import torch
 from radioguide.depth.checkpoint import load_model, save_checkpoint
 from radioguide.depth.config import DataConfig, TrainConfig, build_dataset
 from radioguide.depth.data import PhantomStereo
-from radioguide.depth.train import train
+from radioguide.depth.training import train
 from radioguide.errors import DataError
 from radioguide.segmentation import SemiGroundTruth, UNet, evaluate_segmentation
 
@@ -45,13 +45,30 @@ def test_unet_teacher_learns_the_phantom_tools(teacher):
 
 def test_sdsnet_trains_on_semi_ground_truth(tmp_path, teacher):
     _, teacher_run = teacher
-    cfg = _cfg(tmp_path, "sdsnet", 16, model={"encoder": "resnet18"},
+    cfg = _cfg(tmp_path, "sdsnet", 30, model={"encoder": "resnet18"}, lr=3e-4,
                data={"teacher": str(teacher_run.checkpoint)})
-    train(cfg)
+    result = train(cfg)
     log = tmp_path / "sdsnet" / "log.csv"
     for name in ("segmentation", "depth"):
         values = _column(log, name)
-        assert np.mean(values[-4:]) < np.mean(values[:4]), name
+        assert np.mean(values[-5:]) < np.mean(values[:5]), name
+    assert result.steps == 30
+
+
+def test_sdsnet_short_training_beats_a_trivial_segmenter(tmp_path):
+    """At 128 x 192 (a 4 x 6 encoder map) on the phantom's masks: both losses fall, IoU far
+    above the best constant predictor, depth SSIM measured."""
+    cfg = _cfg(tmp_path, "sdsnet", 45, model={"encoder": "resnet18"}, height=128, width=192,
+               data={"frames": 16})
+    result = train(cfg)
+    log = tmp_path / "sdsnet" / "log.csv"
+    for name in ("segmentation", "depth"):
+        values = _column(log, name)
+        assert np.mean(values[-5:]) < np.mean(values[:5]), name
+    held_out = PhantomStereo(6, (128, 192), seed=60)
+    scores = evaluate_segmentation(load_model(result.checkpoint), held_out)
+    assert scores.scores.iou > scores.trivial_iou + 0.3
+    assert 0 < scores.depth_ssim < 1
 
 
 def test_semi_ground_truth_is_the_teachers_prediction(tmp_path):

@@ -24,7 +24,7 @@ def train_cmd(
 ) -> None:
     """Train SADepth or M3Depth; checkpoints OUT/last.pt, logs OUT/log.csv and TensorBoard."""
     from radioguide.depth.config import load_train_config
-    from radioguide.depth.train import train
+    from radioguide.depth.training import train
 
     cfg = load_train_config(config, out=out, max_steps=max_steps, device=device)
     if os.environ.get("RANK", "0") != "0":  # torchrun: rank 0 reports

@@ -3,7 +3,7 @@
 Networks (:mod:`~radioguide.depth.networks`), losses (:mod:`~radioguide.depth.photometric`,
 :mod:`~radioguide.depth.geometric`), the two methods (:mod:`~radioguide.depth.methods`),
 datasets (:mod:`~radioguide.depth.data`, :mod:`~radioguide.depth.scared`), training
-(:mod:`~radioguide.depth.train`), evaluation (:mod:`~radioguide.depth.evaluate`) and
+(:mod:`~radioguide.depth.training`), evaluation (:mod:`~radioguide.depth.evaluate`) and
 deployment (:mod:`~radioguide.depth.inference`). See ``docs/depth.md``.
 """
 
@@ -47,7 +47,7 @@ from radioguide.depth.photometric import (
     warp_horizontal,
 )
 from radioguide.depth.scared import ScaredStereo, read_split_file
-from radioguide.depth.train import TrainResult, train
+from radioguide.depth.training import TrainResult, train
 
 __all__ = [
     "DataConfig",

@@ -62,7 +62,8 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> nn.Modul
     """
     ckpt = load_checkpoint(path)
     config = dict(ckpt["model_config"])
-    config["weights_path"] = None  # the checkpoint holds every weight
+    if "weights_path" in config:
+        config["weights_path"] = None  # the checkpoint holds every weight
     model = build_method(ckpt["method"], **config)
     try:
         model.load_state_dict(ckpt["model"])

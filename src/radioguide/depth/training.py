@@ -38,7 +38,7 @@ from radioguide.utils.jsonio import write_json_atomic
 __all__ = ["TrainResult", "pick_device", "train"]
 
 _LOG_FIELDS = ("step", "epoch", "lr", "seconds", "total", "appearance", "smoothness", "lr_loss",
-               "geometric", "adversarial", "discriminator")
+               "geometric", "adversarial", "discriminator", "depth", "segmentation")
 
 
 @dataclass(frozen=True)
@@ -173,17 +173,19 @@ def train(config: TrainConfig, resume: bool = False,
             sampler = RandomSampler(dataset,
                                     generator=torch.Generator().manual_seed(config.seed + epoch))
         dataset.epoch = epoch
-        loader = DataLoader(dataset, config.batch_size, sampler=sampler,
+        order = list(sampler)  # this epoch's order; a resumed epoch skips its finished batches
+        n_batches = math.ceil(len(order) / config.batch_size)
+        loader = DataLoader(dataset, config.batch_size,
+                            sampler=order[batch_in_epoch * config.batch_size:],
                             num_workers=config.num_workers, collate_fn=collate_stereo,
                             pin_memory=device.type == "cuda")
-        for i, batch in enumerate(loader):
-            if i < batch_in_epoch:
-                continue
+        for i, batch in enumerate(loader, start=batch_in_epoch):
             batch = batch.to(device)
             with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
                 loss = wrapper(batch, "generator", generator)
             if not torch.isfinite(loss.detach()).all():
-                raise TrainingError(f"the loss became {float(loss):.4g} at step {step + 1}; "
+                raise TrainingError(f"the loss became {float(loss.detach()):.4g} at step "
+                                    f"{step + 1}; "
                                     f"training stopped, the last good checkpoint is kept"
                                     f"{f' ({ckpt_path})' if ckpt_path.is_file() else ''}")
             optimiser.zero_grad(set_to_none=True)
@@ -220,7 +222,7 @@ def train(config: TrainConfig, resume: bool = False,
             if step >= total or out_of_time:
                 total = step
                 break
-        if batch_in_epoch >= len(loader):
+        if batch_in_epoch >= n_batches:
             epoch += 1
             batch_in_epoch = 0
             for sch in schedulers:
