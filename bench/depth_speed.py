@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,16 +21,9 @@ from radioguide.depth import DepthInference, M3Depth, PhantomStereo, SADepth, ex
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.stereo import StereoRig
 from radioguide.surface.stereo import StereoConfig, StereoDepth
+from timing import calls_per_second
 
 H, W = 256, 320
-
-
-def _rate(fn, repeats: int) -> float:
-    fn()  # warm-up
-    t = time.perf_counter()
-    for _ in range(repeats):
-        fn()
-    return repeats / (time.perf_counter() - t)
 
 
 def main() -> None:
@@ -44,11 +36,11 @@ def main() -> None:
     cam = PinholeCamera(K=K, width=W, height=H)
     rig = StereoRig(left=cam, right=cam, R=np.eye(3), T=np.array([-baseline, 0.0, 0.0]))
     sgbm = StereoDepth(rig, StereoConfig(wls=False))
-    rows.append(("SGBM (OpenCV, baseline)", "cv2", _rate(lambda: sgbm.compute(left, right),
-                                                          args.repeats)))
+    rows.append(("SGBM (OpenCV, baseline)", "cv2",
+                 calls_per_second(lambda: sgbm.compute(left, right), args.repeats)))
     wls = StereoDepth(rig, StereoConfig(wls=True))
     rows.append(("SGBM + WLS (radioguide stereo)", "cv2",
-                 _rate(lambda: wls.compute(left, right), args.repeats)))
+                 calls_per_second(lambda: wls.compute(left, right), args.repeats)))
     torch.manual_seed(0)
     with tempfile.TemporaryDirectory() as tmp:
         for name, method in (("M3Depth", M3Depth()), ("SADepth", SADepth())):
@@ -56,12 +48,12 @@ def main() -> None:
             x = torch.rand(1, method.in_channels, H, W)
             with torch.no_grad():
                 rows.append((name, f"torch CPU ({torch.get_num_threads()} threads)",
-                             _rate(lambda m=module, x=x: m(x), args.repeats)))
+                             calls_per_second(lambda m=module, x=x: m(x), args.repeats)))
             path = export_onnx(method, Path(tmp) / f"{name}.onnx", H, W, K[0, 0], baseline)
             sess = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
             xn = x.numpy()
             rows.append((name, "ONNX Runtime CPU",
-                         _rate(lambda s=sess, xn=xn: s.run(["depth_mm"], {"images": xn}),
+                         calls_per_second(lambda s=sess, xn=xn: s.run(["depth_mm"], {"images": xn}),
                                args.repeats)))
             if torch.cuda.is_available():
                 gpu, xg = module.cuda(), x.cuda()
@@ -71,7 +63,7 @@ def main() -> None:
                         m(xg)
                     torch.cuda.synchronize()
 
-                rows.append((name, "torch CUDA", _rate(step, args.repeats)))
+                rows.append((name, "torch CUDA", calls_per_second(step, args.repeats)))
     print(f"depth inference at {W} x {H}, batch 1 (thesis: M3Depth 105 frames/s on a GPU)")
     print(f"{'model':32s} {'backend':26s} {'frames/s':>9s}")
     for name, backend, rate in rows:

@@ -24,6 +24,7 @@ import torch
 from radioguide.depth import PhantomStereo, TrainConfig, build_method, load_model, train
 from radioguide.segmentation import evaluate_segmentation, format_segmentation_table
 from radioguide.segmentation.inference import ToolProbability, export_segmenter
+from timing import calls_per_second
 
 SIZE = (128, 256)
 VARIANTS = [
@@ -47,14 +48,6 @@ def _train(out: Path, method: str, model: dict, minutes: float, teacher: Path | 
     print(f"  {out.name}: {run.steps} steps in {run.seconds:.0f} s, loss {run.first_loss:.3f} -> "
           f"{run.last_loss:.3f}")
     return run.checkpoint
-
-
-def _rate(fn, repeats: int = 10) -> float:
-    fn()
-    t = time.perf_counter()
-    for _ in range(repeats):
-        fn()
-    return repeats / (time.perf_counter() - t)
 
 
 def main() -> None:
@@ -86,10 +79,11 @@ def main() -> None:
         for name, method, options in VARIANTS:
             module = ToolProbability(build_method(method, **options)).eval()
             with torch.no_grad():
-                rate_t = _rate(lambda m=module: m(x))
+                rate_t = calls_per_second(lambda m=module: m(x))
             path = export_segmenter(module.model, Path(tmp) / "m.onnx", 192, 384)
             sess = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-            rate_o = _rate(lambda s=sess: s.run(["tool_probability"], {"images": x.numpy()}))
+            rate_o = calls_per_second(
+                lambda s=sess: s.run(["tool_probability"], {"images": x.numpy()}))
             print(f"  {name:24s} torch {rate_t:6.1f} frames/s   ONNX Runtime {rate_o:6.1f} "
                   f"frames/s")
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")

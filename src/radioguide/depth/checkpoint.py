@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from radioguide.depth.methods import build_method
+from radioguide.depth.networks import safe_torch_load
 from radioguide.errors import DataError
 from radioguide.utils.atomic import atomic_path
 
@@ -40,13 +41,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         DataError: If the file is missing, corrupt, or not a radioguide depth checkpoint.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"checkpoint not found: {p}")
-    try:
-        ckpt = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many kinds on a corrupt or foreign file
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise DataError(f"cannot read checkpoint {p}: {first}") from exc
+    ckpt = safe_torch_load(p, "checkpoint")
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise DataError(f"{p} is not a radioguide depth checkpoint")
     if ckpt.get("version") != _VERSION:

@@ -33,8 +33,8 @@ from radioguide.depth.networks import DepthNet
 from radioguide.depth.photometric import appearance_loss, smoothness_loss, warp_horizontal
 from radioguide.errors import ConfigError, DataError
 
-__all__ = ["METHODS", "Discriminator", "LossTerms", "M3Depth", "M3DepthConfig", "SADepth",
-           "SADepthConfig", "SelfSupervisedDepth", "build_method"]
+__all__ = ["METHODS", "BoundedDepth", "Discriminator", "LossTerms", "M3Depth", "M3DepthConfig",
+           "SADepth", "SADepthConfig", "SelfSupervisedDepth", "build_method"]
 
 
 @dataclass
@@ -221,7 +221,25 @@ class Discriminator(nn.Module):
         return self.body(image * 2.0 - 1.0).mean(dim=(1, 2, 3))
 
 
-class SADepth(SelfSupervisedDepth):
+class BoundedDepth(SelfSupervisedDepth):
+    """A method whose sigmoid is a bounded depth ``1 / (a s + b)`` (SADepth, SDSNet).
+
+    Its config carries ``min_depth_mm`` and ``max_depth_mm``.
+    """
+
+    def depth_from_sigmoid(self, s: torch.Tensor, focal_px: torch.Tensor,
+                           baseline_mm: torch.Tensor) -> torch.Tensor:
+        """``1 / (a s + b)``, bounded to [min_depth_mm, max_depth_mm]."""
+        return sigmoid_to_depth(s, self.config.min_depth_mm, self.config.max_depth_mm)
+
+    def disparity_px(self, s: torch.Tensor, focal_px: torch.Tensor, baseline_mm: torch.Tensor
+                     ) -> torch.Tensor:
+        """``f b / D`` of the bounded depth."""
+        depth = self.depth_from_sigmoid(s, focal_px, baseline_mm)
+        return focal_px.view(-1, 1, 1, 1) * baseline_mm.view(-1, 1, 1, 1) / depth
+
+
+class SADepth(BoundedDepth):
     """Stereo input, left and right disparities, reprojection sampler and adversarial loss."""
 
     name = "sadepth"
@@ -238,17 +256,6 @@ class SADepth(SelfSupervisedDepth):
         if right is None:
             raise DataError("SADepth needs the right image too (a stereo pair)")
         return torch.cat([left, right], dim=1)
-
-    def depth_from_sigmoid(self, s: torch.Tensor, focal_px: torch.Tensor,
-                           baseline_mm: torch.Tensor) -> torch.Tensor:
-        """``1 / (a s + b)``, bounded to [min_depth_mm, max_depth_mm]."""
-        return sigmoid_to_depth(s, self.config.min_depth_mm, self.config.max_depth_mm)
-
-    def disparity_px(self, s: torch.Tensor, focal_px: torch.Tensor, baseline_mm: torch.Tensor
-                     ) -> torch.Tensor:
-        """``f b / D`` of the bounded depth."""
-        depth = self.depth_from_sigmoid(s, focal_px, baseline_mm)
-        return focal_px.view(-1, 1, 1, 1) * baseline_mm.view(-1, 1, 1, 1) / depth
 
     def loss(self, batch: StereoBatch, generator: torch.Generator | None = None) -> LossTerms:
         """The generator's joint loss (the discriminator is held fixed)."""

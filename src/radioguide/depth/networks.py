@@ -21,10 +21,31 @@ from torch.nn import functional
 
 from radioguide.errors import ConfigError, DataError
 
-__all__ = ["DepthNet", "DisparityDecoder", "ResNetEncoder", "load_state_dict_file"]
+__all__ = ["DepthNet", "DisparityDecoder", "ResNetEncoder", "load_state_dict_file",
+           "safe_torch_load"]
 
 _ENCODERS = {"resnet18": torchvision.models.resnet18, "resnet50": torchvision.models.resnet50}
 _IMAGE_MEAN, _IMAGE_STD = 0.45, 0.225
+
+
+def safe_torch_load(path: str | Path, what: str) -> object:
+    """``torch.load(weights_only=True)`` on the CPU, with one-line errors.
+
+    Args:
+        path: The file.
+        what: What the file is, for the message (``checkpoint``, ``weights file``).
+
+    Raises:
+        DataError: If the file is missing or cannot be read safely (corrupt or foreign).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"{what} not found: {p}")
+    try:
+        return torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds on a corrupt or foreign file
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DataError(f"cannot read {what} {p}: {first}") from exc
 
 
 def load_state_dict_file(path: str | Path) -> dict[str, torch.Tensor]:
@@ -36,12 +57,7 @@ def load_state_dict_file(path: str | Path) -> dict[str, torch.Tensor]:
         DataError: If the file is missing, corrupt or holds no tensors.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"weights file not found: {p}")
-    try:
-        obj = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many kinds on a corrupt or foreign file
-        raise DataError(f"cannot read weights file {p}: {str(exc).splitlines()[0]}") from exc
+    obj = safe_torch_load(p, "weights file")
     if isinstance(obj, dict) and isinstance(obj.get("model"), dict):
         obj = obj["model"]
     if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):

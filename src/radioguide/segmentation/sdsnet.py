@@ -25,8 +25,7 @@ from torch import nn
 from torch.nn import functional
 
 from radioguide.depth.batch import StereoBatch
-from radioguide.depth.convert import sigmoid_to_depth
-from radioguide.depth.methods import LossTerms, SelfSupervisedDepth
+from radioguide.depth.methods import BoundedDepth, LossTerms
 from radioguide.depth.networks import DepthNet
 from radioguide.depth.photometric import appearance_loss, smoothness_loss, warp_horizontal
 from radioguide.errors import ConfigError, DataError
@@ -103,7 +102,7 @@ class SegmentationBranch(nn.Module):
         return self.conv5(y)
 
 
-class SDSNet(SelfSupervisedDepth):
+class SDSNet(BoundedDepth):
     """Shared encoder, depth branch, segmentation branch with feature fusion."""
 
     name = "sdsnet"
@@ -142,17 +141,6 @@ class SDSNet(SelfSupervisedDepth):
     def segment(self, left: torch.Tensor) -> torch.Tensor:
         """(B, k, H, W) class logits of the left images."""
         return self.forward_all(left)[1]
-
-    def depth_from_sigmoid(self, s: torch.Tensor, focal_px: torch.Tensor,
-                           baseline_mm: torch.Tensor) -> torch.Tensor:
-        """``1 / (p s + q)``, bounded to [min_depth_mm, max_depth_mm]."""
-        return sigmoid_to_depth(s, self.config.min_depth_mm, self.config.max_depth_mm)
-
-    def disparity_px(self, s: torch.Tensor, focal_px: torch.Tensor, baseline_mm: torch.Tensor
-                     ) -> torch.Tensor:
-        """``f b / D`` of the bounded depth."""
-        depth = self.depth_from_sigmoid(s, focal_px, baseline_mm)
-        return focal_px.view(-1, 1, 1, 1) * baseline_mm.view(-1, 1, 1, 1) / depth
 
     def loss(self, batch: StereoBatch, generator: torch.Generator | None = None) -> LossTerms:
         """``alpha_dp C_dp + alpha_sg C_sg``."""
