@@ -53,8 +53,9 @@ def main() -> None:
             sess = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
             xn = x.numpy()
             rows.append((name, "ONNX Runtime CPU",
-                         calls_per_second(lambda s=sess, xn=xn: s.run(["depth_mm"], {"images": xn}),
-                               args.repeats)))
+                         calls_per_second(lambda s=sess, xn=xn: s.run(["depth_mm"],
+                                                                      {"images": xn}),
+                                          args.repeats)))
             if torch.cuda.is_available():
                 gpu, xg = module.cuda(), x.cuda()
 
