@@ -1,0 +1,153 @@
+"""The probe's axis in the image (thesis ch. 7): segment the probe, fit its axis, sample it.
+
+- :func:`dark_probe_mask`: the classical segmenter for the plain black probe of the Jerry /
+  Coffbee rig: dark, unsaturated pixels (HSV value below a threshold), cleaned by morphology; the
+  largest connected blob is the probe. A learned segmenter (a U-Net, ``radioguide seg``) can
+  replace it by passing its mask to :func:`axis_points`.
+- :func:`axis_points`: PCA of the mask's pixels gives the axis; ``n`` points (50 in the thesis)
+  are sampled evenly between the two ends of the blob along it, ordered from the back of the
+  probe (the end nearer the image border, where the probe enters the view) to the tip, in
+  (x, y) pixels.
+- :func:`read_axis_file` / :func:`write_axis_file`: the public release's format, one
+  ``row col`` pair per line, unordered; the reader returns (x, y) and orders the points.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.errors import DataError
+from radioguide.utils.atomic import write_text_atomic
+
+__all__ = ["axis_points", "dark_probe_mask", "order_axis_points", "read_axis_file",
+           "write_axis_file"]
+
+
+def dark_probe_mask(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: float = 0.2,
+                    min_area_px: int = 200) -> NDArray[np.bool_]:
+    """The dark probe's pixels, or an empty mask when there is none.
+
+    On the image smoothed over a few pixels (sensor noise averages out): dark (HSV value at most
+    ``max_value``) and grey (``(R - G) / V`` at most ``max_redness``: tissue, even in a vignetted
+    corner, stays red) pixels; the largest blob; then an opening
+    whose size follows the blob's own thickness (the distance-transform maximum, the probe's
+    radius in pixels) removes what is much thinner than the probe: its cable and the grasper.
+
+    Args:
+        rgb: (H, W, 3) uint8 image under the laparoscope light (laser off).
+        max_value: Largest HSV value of a probe pixel.
+        max_redness: Largest (R - G) / V of a probe pixel.
+        min_area_px: Smallest blob accepted as the probe.
+    """
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise DataError(f"expected an H x W x 3 RGB image, got shape {rgb.shape}")
+    img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (7, 7), 2.0).astype(np.float32)
+    value = img.max(axis=2)
+    redness = (img[..., 0] - img[..., 1]) / np.maximum(value, 1.0)
+    dark = ((value <= max_value) & (redness <= max_redness)).astype(np.uint8)
+    dark = cv2.morphologyEx(dark, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    blob = _largest(dark, min_area_px)
+    if blob is None:
+        return np.zeros(value.shape, bool)
+    radius = float(cv2.distanceTransform(blob, cv2.DIST_L2, 5).max())
+    size = max(3, int(round(1.2 * radius)) | 1)
+    core = cv2.morphologyEx(blob, cv2.MORPH_OPEN,
+                            cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+    probe = _largest(core, min_area_px)
+    return probe.astype(bool) if probe is not None else np.zeros(value.shape, bool)
+
+
+def _largest(mask: NDArray[np.uint8], min_area_px: int) -> NDArray[np.uint8] | None:
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return None
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[best, cv2.CC_STAT_AREA] < min_area_px:
+        return None
+    return (labels == best).astype(np.uint8)
+
+
+def order_axis_points(points_xy: NDArray[np.floating], width: int, height: int
+                      ) -> NDArray[np.float64]:
+    """Order points along their principal direction, from the end nearer the image border.
+
+    Args:
+        points_xy: (N, 2) pixels (x, y), in any order.
+        width: Image width.
+        height: Image height.
+
+    Returns:
+        (N, 2) the same points, back of the probe first.
+    """
+    p = np.asarray(points_xy, dtype=np.float64)
+    centre = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - centre, full_matrices=False)
+    t = (p - centre) @ vt[0]
+    p = p[np.argsort(t)]
+
+    def border_distance(q: NDArray[np.float64]) -> float:
+        return float(min(q[0], q[1], width - 1 - q[0], height - 1 - q[1]))
+
+    return p if border_distance(p[0]) <= border_distance(p[-1]) else p[::-1].copy()
+
+
+def axis_points(mask: NDArray[np.bool_], n: int = 50) -> NDArray[np.float64]:
+    """``n`` points on the probe's axis, back to tip, (x, y); NaN rows if the mask is empty.
+
+    Args:
+        mask: (H, W) probe pixels.
+        n: Number of points.
+    """
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 10:
+        return np.full((n, 2), np.nan)
+    p = np.column_stack([xs, ys]).astype(np.float64)
+    centre = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - centre, full_matrices=False)
+    direction = vt[0]
+    t = (p - centre) @ direction
+    ends = np.array([centre + t.min() * direction, centre + t.max() * direction])
+    ordered = order_axis_points(ends, mask.shape[1], mask.shape[0])
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return ordered[0] + s * (ordered[1] - ordered[0])
+
+
+def read_axis_file(path: str | Path, width: int, height: int, n: int = 50
+                   ) -> NDArray[np.float64]:
+    """Read a public-format axis file (``row col`` per line) as ordered (x, y) points.
+
+    Raises:
+        DataError: On a missing file, a malformed or NaN line, a count other than ``n``, or a
+            point outside the image (each with the file and line).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"axis file not found: {p}")
+    rows: list[tuple[float, float]] = []
+    for k, line in enumerate(p.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        parts = line.replace(",", " ").split()
+        try:
+            r, c = float(parts[0]), float(parts[1])
+        except (ValueError, IndexError):
+            raise DataError(f"{p}:{k}: expected 'row col', got {line!r}") from None
+        if len(parts) != 2 or not (np.isfinite(r) and np.isfinite(c)):
+            raise DataError(f"{p}:{k}: expected two finite numbers 'row col', got {line!r}")
+        if not (0 <= c <= width - 1 and 0 <= r <= height - 1):
+            raise DataError(f"{p}:{k}: point (row {r:g}, col {c:g}) is outside the "
+                            f"{width} x {height} image")
+        rows.append((c, r))
+    if len(rows) != n:
+        raise DataError(f"{p}: {len(rows)} axis points, expected {n}")
+    return order_axis_points(np.array(rows), width, height)
+
+
+def write_axis_file(path: str | Path, points_xy: NDArray[np.floating]) -> None:
+    """Write (x, y) points in the public format (``row col`` per line), atomically."""
+    p = np.asarray(points_xy, dtype=np.float64)
+    write_text_atomic(path, "".join(f"{y:.3f} {x:.3f}\n" for x, y in p))
