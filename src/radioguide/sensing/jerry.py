@@ -1,0 +1,202 @@
+"""The Jerry / Coffbee sensing-area datasets (thesis ch. 7) and the phantom's export of them.
+
+Layout (``docs/datasets.md``): ``camera{0,1}/rgb/ID.jpg`` (light on, laser off: the network's
+input), ``laserptGT/CenterPt.txt`` and split files ``train.txt`` / ``val.txt`` / ``test.txt``
+(``ID.jpg, x, y``: the laser centre in camera0), ``line_annotation_sample/ID.txt`` (50 axis
+pixels ``row col``, unordered; also under ``camera0/``) and, for Coffbee, ``depthGT/ID.npy``.
+
+A frame with a problem (no laser-off image or stereo partner, an axis file with the wrong
+number of points, a label outside the image or NaN) is left out and reported in
+:attr:`JerryDataset.problems` with its file; the rest of the dataset stays usable.
+:func:`grouped_split` splits by groups of neighbouring frames (a set-up of the rotation stage,
+or a stretch of video), so near-duplicates never straddle train and test.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch.utils.data import Dataset
+
+from radioguide.errors import ConfigError, DataError
+from radioguide.sensing.axis import read_axis_file
+
+__all__ = ["JerryDataset", "JerryFrame", "grouped_split", "read_label_file"]
+
+
+def read_label_file(path: str | Path) -> tuple[dict[str, tuple[float, float]], list[str]]:
+    """``ID.jpg, x, y`` lines: labels by frame id, and the problems found (file:line)."""
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"label file not found: {p}")
+    labels: dict[str, tuple[float, float]] = {}
+    problems: list[str] = []
+    for k, line in enumerate(p.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        parts = [s.strip() for s in line.split(",")]
+        try:
+            x, y = float(parts[1]), float(parts[2])
+        except (IndexError, ValueError):
+            problems.append(f"{p}:{k}: expected 'ID.jpg, x, y', got {line!r}")
+            continue
+        if len(parts) != 3 or not (math.isfinite(x) and math.isfinite(y)):
+            problems.append(f"{p}:{k}: label is not two finite numbers: {line!r}")
+            continue
+        labels[Path(parts[0]).stem] = (x, y)
+    return labels, problems
+
+
+def grouped_split(ids: list[str], fractions: tuple[float, float, float] = (0.7, 0.15, 0.15),
+                  group_size: int = 10, seed: int = 0) -> dict[str, list[str]]:
+    """Split frame ids into train / val / test by groups of ``group_size`` neighbouring frames.
+
+    Frame ids are numbers (``00123``); frame ``n`` is in group ``n // group_size``.
+    """
+    if group_size < 1 or not math.isclose(sum(fractions), 1.0):
+        raise ConfigError("group_size must be positive and the fractions must sum to 1")
+    groups = sorted({int(i) // group_size for i in ids})
+    order = [groups[k] for k in np.random.default_rng(seed).permutation(len(groups))]
+    n_train = max(1, round(fractions[0] * len(order)))
+    n_val = round(fractions[1] * len(order))
+    members = {"train": set(order[:n_train]), "val": set(order[n_train:n_train + n_val]),
+               "test": set(order[n_train + n_val:])}
+    return {name: [i for i in ids if int(i) // group_size in keep]
+            for name, keep in members.items()}
+
+
+@dataclass(frozen=True)
+class JerryFrame:
+    """One usable labelled frame."""
+
+    frame_id: str
+    image: Path
+    partner: Path | None
+    target_px: tuple[float, float]
+    axis_px: NDArray[np.float64]
+    depth: Path | None
+
+
+class JerryDataset(Dataset):
+    """Labelled frames of a Jerry / Coffbee folder.
+
+    Args:
+        root: The dataset folder.
+        split: ``train``, ``val`` or ``test`` (its split file), or ``all`` (CenterPt.txt).
+        size: (H, W) network input size.
+        stereo: Stack camera1's image (6 channels).
+        fit: ``resize`` (stretch to ``size``) or ``pad`` (keep the aspect, pad the border);
+            never a crop, which could cut the probe out.
+        n_points: Axis points per frame.
+        ids: Optional subset of frame ids (e.g. from :func:`grouped_split`).
+
+    Samples: ``image`` (C, H, W) in [0, 1]; ``points`` (n, 2) and ``target`` (2,) as (x, y)
+    normalised to [0, 1] of the network input; ``target_px`` (2,) in the original image;
+    ``scale`` (2,) and ``offset`` (2,) with ``px = (normalised * (W, H) - offset) / scale``.
+    """
+
+    def __init__(self, root: str | Path, split: str = "train", size: tuple[int, int] = (224, 224),
+                 stereo: bool = False, fit: str = "resize", n_points: int = 50,
+                 ids: list[str] | None = None) -> None:
+        if fit not in ("resize", "pad"):
+            raise ConfigError(f"fit must be 'resize' or 'pad', got {fit!r}")
+        self.root = Path(root)
+        self.size, self.stereo, self.fit, self.n_points = size, stereo, fit, n_points
+        label_file = (self.root / "laserptGT" / "CenterPt.txt" if split == "all"
+                      else self.root / f"{split}.txt")
+        labels, self.problems = read_label_file(label_file)
+        wanted = ids if ids is not None else sorted(labels)
+        self.frames: list[JerryFrame] = []
+        for fid in wanted:
+            if fid not in labels:
+                self.problems.append(f"{label_file}: no label for frame {fid}")
+                continue
+            frame = self._frame(fid, labels[fid])
+            if frame is not None:
+                self.frames.append(frame)
+        if not self.frames:
+            raise DataError(f"{self.root}: no usable labelled frame ({len(self.problems)} "
+                            f"problem(s), e.g. {self.problems[0] if self.problems else '-'})")
+
+    def _frame(self, fid: str, target: tuple[float, float]) -> JerryFrame | None:
+        image = self.root / "camera0" / "rgb" / f"{fid}.jpg"
+        if not image.is_file():
+            self.problems.append(f"{image}: missing (the laser-off image of a labelled frame)")
+            return None
+        partner = self.root / "camera1" / "rgb" / f"{fid}.jpg"
+        if self.stereo and not partner.is_file():
+            self.problems.append(f"{partner}: missing stereo partner")
+            return None
+        try:
+            h, w = _image_size(image)
+        except DataError as exc:
+            self.problems.append(str(exc))
+            return None
+        if not (0 <= target[0] <= w - 1 and 0 <= target[1] <= h - 1):
+            self.problems.append(f"{fid}: label ({target[0]:g}, {target[1]:g}) is outside the "
+                                 f"{w} x {h} image")
+            return None
+        axis_file = next((p for p in (self.root / "line_annotation_sample" / f"{fid}.txt",
+                                      self.root / "camera0" / "line_annotation_sample" /
+                                      f"{fid}.txt") if p.is_file()), None)
+        if axis_file is None:
+            self.problems.append(f"{fid}: no line_annotation_sample/{fid}.txt")
+            return None
+        try:
+            axis = read_axis_file(axis_file, w, h, self.n_points)
+        except DataError as exc:
+            self.problems.append(str(exc))
+            return None
+        depth = self.root / "depthGT" / f"{fid}.npy"
+        return JerryFrame(fid, image, partner if self.stereo else None, target, axis,
+                          depth if depth.is_file() else None)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def _geometry(self, w0: int, h0: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        h, w = self.size
+        if self.fit == "resize":
+            return np.array([w / w0, h / h0]), np.zeros(2)
+        s = min(w / w0, h / h0)
+        return np.array([s, s]), np.array([(w - s * w0) / 2, (h - s * h0) / 2])
+
+    def _load(self, path: Path, scale: NDArray, offset: NDArray) -> NDArray[np.float32]:
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise DataError(f"cannot read image {path}")
+        h, w = self.size
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        M = np.array([[scale[0], 0, offset[0]], [0, scale[1], offset[1]]])
+        out = cv2.warpAffine(rgb, M, (w, h), flags=cv2.INTER_AREA, borderValue=(0, 0, 0))
+        return out.astype(np.float32).transpose(2, 0, 1) / 255.0
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        f = self.frames[index]
+        h0, w0 = _image_size(f.image)
+        scale, offset = self._geometry(w0, h0)
+        imgs = [self._load(f.image, scale, offset)]
+        if f.partner is not None:
+            imgs.append(self._load(f.partner, scale, offset))
+        wh = np.array([self.size[1], self.size[0]], dtype=np.float64)
+
+        def norm(px: NDArray) -> torch.Tensor:
+            return torch.tensor((np.asarray(px) * scale + offset) / wh, dtype=torch.float32)
+
+        return {"image": torch.from_numpy(np.concatenate(imgs)),
+                "points": norm(f.axis_px), "target": norm(np.array(f.target_px)),
+                "target_px": torch.tensor(f.target_px, dtype=torch.float64),
+                "scale": torch.tensor(scale), "offset": torch.tensor(offset)}
+
+
+def _image_size(path: Path) -> tuple[int, int]:
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError(f"cannot read image {path}")
+    return img.shape[0], img.shape[1]
