@@ -8,8 +8,12 @@ method     size       batch  epochs  learning rate  drop at      drop to
 sadepth    192 x 384  16     20      1e-4           epoch 15     x 0.1
 m3depth    256 x 320  18     50      1e-5           epoch 30     x 0.5
 sdsnet     192 x 384  16     20      1e-4           epoch 15     x 0.1
-unet       192 x 384  16     20      1e-4           epoch 15     x 0.1   (SDSNet's schedule)
+unet       192 x 384  16     20      1e-4           epoch 15     x 0.1
+sensing    896 x 896  12     700     1e-5           epoch 300    x 0.5
 =========  =========  =====  ======  =============  ===========  ==========
+
+(``unet`` takes SDSNet's schedule; ``sensing`` is thesis ch. 7, whose later quartering of the
+learning rate is not modelled.)
 
 Example::
 
@@ -50,8 +54,10 @@ _THESIS = {
                "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
     "unet": {"height": 192, "width": 384, "batch_size": 16, "epochs": 20, "lr": 1e-4,
              "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
+    "sensing": {"height": 896, "width": 896, "batch_size": 12, "epochs": 700, "lr": 1e-5,
+                "lr_drop_epoch": 300, "lr_drop_factor": 0.5},
 }
-_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared", "endovis")
+_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared", "endovis", "jerry")
 
 
 @dataclass(frozen=True)
@@ -60,10 +66,11 @@ class DataConfig:
 
     Attributes:
         kind: ``phantom`` (rendered in memory), ``phantom_folder`` (``radioguide sim dataset``
-            output), ``folder`` (rectified stereo folders), ``dvpn``, ``scared`` or
-            ``endovis`` (binary tool masks).
+            output), ``folder`` (rectified stereo folders), ``dvpn``, ``scared``,
+            ``endovis`` (binary tool masks) or ``jerry`` (Jerry / Coffbee sensing-area data).
         path: Dataset root (not for ``phantom``).
-        split: dVPN split folder (``train`` / ``test``).
+        split: dVPN split folder (``train`` / ``test``); ``jerry``: split file (``train``,
+            ``val``, ``test``, or ``all``).
         split_file: SCARED split file (AF-SfMLearner format).
         keyframes_only: SCARED: keyframe images and their depth only.
         left_dir: ``folder``: left images, relative to ``path``.
@@ -79,6 +86,8 @@ class DataConfig:
             thesis ch. 6; training only).
         require_right: ``endovis``: fail on frames without a right image.
         mask_dir: ``folder``: optional left tool masks ``NAME.png``.
+        stereo: ``jerry``: stack camera1's image (must match the model's ``stereo``).
+        fit: ``jerry``: ``resize`` or ``pad`` to the network size (never a crop).
     """
 
     kind: str = "phantom"
@@ -98,6 +107,8 @@ class DataConfig:
     teacher: str | None = None
     require_right: bool = True
     mask_dir: str | None = None
+    stereo: bool = False
+    fit: str = "resize"
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
@@ -223,6 +234,10 @@ def _base_dataset(data: DataConfig, size: tuple[int, int], train: bool, seed: in
              "baseline_mm": data.baseline_mm}
     if data.kind == "dvpn":
         return dvpn(root, data.split, size, **calib, **common)
+    if data.kind == "jerry":
+        from radioguide.sensing.jerry import JerryDataset
+
+        return JerryDataset(root, data.split, size, stereo=data.stereo, fit=data.fit)
     if data.kind == "endovis":
         from radioguide.segmentation.endovis import EndoVisTools
 

@@ -292,22 +292,24 @@ class SADepth(BoundedDepth):
                 + functional.binary_cross_entropy_with_logits(fake, torch.zeros_like(fake)))
 
 
-METHODS = ("m3depth", "sadepth", "sdsnet", "unet")
+METHODS = ("m3depth", "sadepth", "sdsnet", "unet", "sensing")
 
 
 def build_method(name: str, **options: object) -> nn.Module:
-    """A trainable method (``m3depth``, ``sadepth``, ``sdsnet``, ``unet``) from config fields.
+    """A trainable method (one of :data:`METHODS`) from its config fields.
 
     Raises:
         ConfigError: On an unknown method or option.
     """
-    from radioguide.segmentation.sdsnet import SDSNet, SDSNetConfig  # segmentation builds on us
+    from radioguide.segmentation.sdsnet import SDSNet, SDSNetConfig  # these build on us
     from radioguide.segmentation.unet import UNet, UNetConfig
+    from radioguide.sensing.learned import SensingAreaNet, SensingNetConfig
 
     table: dict[str, tuple[type, type]] = {"m3depth": (M3Depth, M3DepthConfig),
                                            "sadepth": (SADepth, SADepthConfig),
                                            "sdsnet": (SDSNet, SDSNetConfig),
-                                           "unet": (UNet, UNetConfig)}
+                                           "unet": (UNet, UNetConfig),
+                                           "sensing": (SensingAreaNet, SensingNetConfig)}
     if name not in table:
         raise ConfigError(f"unknown depth method {name!r}; choose from {sorted(table)}")
     cls, cfg_cls = table[name]

@@ -121,7 +121,11 @@ def train(config: TrainConfig, resume: bool = False,
     ckpt_path = out / "last.pt"
     size = (config.height, config.width)
     dataset = build_dataset(config.data, size, train=True, seed=config.seed)
-    method = build_method(config.method, **config.model).to(device)
+    options = dict(config.model)
+    if config.method == "sensing":  # the network's input size and views are the data's
+        options.update(height=config.height, width=config.width, stereo=config.data.stereo)
+    method = build_method(config.method, **options).to(device)
+    collate = getattr(method, "collate", collate_stereo)
     net_params = [p for n, p in method.named_parameters() if not n.startswith("discriminator.")]
     optimiser = torch.optim.Adam(net_params, lr=config.lr)
     d_optimiser = (torch.optim.Adam(method.discriminator.parameters(), lr=config.lr)
@@ -177,7 +181,7 @@ def train(config: TrainConfig, resume: bool = False,
         n_batches = math.ceil(len(order) / config.batch_size)
         loader = DataLoader(dataset, config.batch_size,
                             sampler=order[batch_in_epoch * config.batch_size:],
-                            num_workers=config.num_workers, collate_fn=collate_stereo,
+                            num_workers=config.num_workers, collate_fn=collate,
                             pin_memory=device.type == "cuda")
         for i, batch in enumerate(loader, start=batch_in_epoch):
             batch = batch.to(device)
