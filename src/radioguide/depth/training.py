@@ -38,7 +38,7 @@ from radioguide.utils.jsonio import write_json_atomic
 __all__ = ["TrainResult", "pick_device", "train"]
 
 _LOG_FIELDS = ("step", "epoch", "lr", "seconds", "total", "appearance", "smoothness", "lr_loss",
-               "geometric", "adversarial", "discriminator", "depth", "segmentation")
+               "geometric", "adversarial", "discriminator", "depth", "segmentation", "mse")
 
 
 @dataclass(frozen=True)
