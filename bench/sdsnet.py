@@ -65,7 +65,8 @@ def main() -> None:
         teacher = _train(Path(tmp) / "teacher", "unet", {}, minutes, None)
         teacher_result = evaluate_segmentation(load_model(teacher), test)
         for name, method, options in VARIANTS:
-            ck = _train(Path(tmp) / name.replace(" ", "_"), method, options, minutes, teacher)
+            ck = _train(Path(tmp) / f"{method}_{options.get('variant', 'plain')}", method, options,
+                        minutes, teacher)
             rows.append((name, evaluate_segmentation(load_model(ck), test)))
     rows.append(("teacher U-Net (exact masks)", teacher_result))
     print()
