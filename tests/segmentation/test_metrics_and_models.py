@@ -82,4 +82,4 @@ def test_variants_and_bad_config():
     # no sample with a mask: no segmentation signal, and no crash
     b = _batch()
     b.has_mask[:] = False
-    assert float(unet.loss(b).total) == 0.0
+    assert float(unet.loss(b).total.detach()) == 0.0
