@@ -4,6 +4,7 @@ Geometry (thesis ch. 3): the axis meets the surface; the collimator's footprint.
 detection inputs (thesis ch. 7): the laser spot as ground truth, the probe axis in the image.
 """
 
+from radioguide.sensing.area_metrics import SensingAreaScores, sensing_area_scores
 from radioguide.sensing.axis import (
     axis_points,
     dark_probe_mask,
@@ -26,6 +27,7 @@ __all__ = [
     "Footprint",
     "LaserSpot",
     "PoseUncertainty",
+    "SensingAreaScores",
     "SensingResult",
     "axis_points",
     "collimator_footprint",
@@ -37,5 +39,6 @@ __all__ = [
     "march_rays",
     "order_axis_points",
     "read_axis_file",
+    "sensing_area_scores",
     "write_axis_file",
 ]
