@@ -81,6 +81,7 @@ class JerryFrame:
     target_px: tuple[float, float]
     axis_px: NDArray[np.float64]
     depth: Path | None
+    size: tuple[int, int]  # (H, W) of the original image
 
 
 class JerryDataset(Dataset):
@@ -155,31 +156,37 @@ class JerryDataset(Dataset):
             return None
         depth = self.root / "depthGT" / f"{fid}.npy"
         return JerryFrame(fid, image, partner if self.stereo else None, target, axis,
-                          depth if depth.is_file() else None)
+                          depth if depth.is_file() else None, (h, w))
 
     def __len__(self) -> int:
         return len(self.frames)
 
     def _geometry(self, w0: int, h0: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per-axis scale and the offset of the resized image in the network input."""
         h, w = self.size
         if self.fit == "resize":
             return np.array([w / w0, h / h0]), np.zeros(2)
         s = min(w / w0, h / h0)
-        return np.array([s, s]), np.array([(w - s * w0) / 2, (h - s * h0) / 2])
+        nw, nh = round(s * w0), round(s * h0)
+        return np.array([nw / w0, nh / h0]), np.array([(w - nw) // 2, (h - nh) // 2], float)
 
     def _load(self, path: Path, scale: NDArray, offset: NDArray) -> NDArray[np.float32]:
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise DataError(f"cannot read image {path}")
         h, w = self.size
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        M = np.array([[scale[0], 0, offset[0]], [0, scale[1], offset[1]]])
-        out = cv2.warpAffine(rgb, M, (w, h), flags=cv2.INTER_AREA, borderValue=(0, 0, 0))
+        h0, w0 = bgr.shape[:2]
+        nw, nh = round(scale[0] * w0), round(scale[1] * h0)
+        small = cv2.resize(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), (nw, nh),
+                           interpolation=cv2.INTER_AREA)
+        out = np.zeros((h, w, 3), np.uint8)  # the padding is black
+        x0, y0 = int(offset[0]), int(offset[1])
+        out[y0:y0 + nh, x0:x0 + nw] = small
         return out.astype(np.float32).transpose(2, 0, 1) / 255.0
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         f = self.frames[index]
-        h0, w0 = _image_size(f.image)
+        h0, w0 = f.size
         scale, offset = self._geometry(w0, h0)
         imgs = [self._load(f.image, scale, offset)]
         if f.partner is not None:
