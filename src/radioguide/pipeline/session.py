@@ -294,9 +294,11 @@ class ArPipeline:
                           list(self.hot_spots), lat, None)
         if self.config.draw:
             T_cam_ref = None if self.T_ref_cam is None else invert_transform(self.T_ref_cam)
-            tools = _probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
-            if self.segmenter is not None:
-                tools |= np.asarray(self.segmenter.predict_mask(left), dtype=bool)
+            tools = None  # only the gamma map is kept off the instruments
+            if self.gamma_map is not None:
+                tools = _probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+                if self.segmenter is not None:
+                    tools |= np.asarray(self.segmenter.predict_mask(left), dtype=bool)
             out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,
                                 sensing, footprint, out.rate_cps, self.gamma_map,
                                 self.hot_spots, T_cam_ref, self.config.style, tools)
