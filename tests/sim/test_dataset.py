@@ -112,3 +112,28 @@ def test_marker_probe_in_tracking_preset(tmp_path):
     assert probe.sum() > 50
     # the marker's white background makes the probe brighter than a plain dark probe
     assert rgb[probe].mean() > 60
+
+
+def test_stage_steps_and_marker_probe_for_the_laser_presets(tmp_path):
+    req = replace(_request(frames=6, seed=3), stage_steps=2, probe="marker")
+    write_dataset(req, tmp_path)
+    gt = [json.loads(ln) for ln in (tmp_path / "gt.jsonl").read_text().splitlines()]
+    T = [np.array(g["T_cam_probe"]) for g in gt]
+    # camera and probe stay fixed in the lab within a set-up; set-ups differ
+    np.testing.assert_allclose(T[0], T[1], atol=1e-9)
+    np.testing.assert_allclose(T[4], T[5], atol=1e-9)
+    assert np.abs(T[0] - T[2]).max() > 1.0
+    # 2 stage positions 180 deg apart: the phantom turned under the fixed camera
+    assert np.abs(np.array(gt[0]["T_tissue_cam"]) - gt[1]["T_tissue_cam"]).max() > 1.0
+    rgb = cv2.imread(str(tmp_path / "left" / "rgb" / "00000.png"))
+    probe = cv2.imread(str(tmp_path / "left" / "probe_mask" / "00000.png"), 0) > 0
+    assert rgb[probe].mean() > 60  # the marker, not the plain dark probe
+    groups = {}
+    for name in ("train.txt", "val.txt", "test.txt"):
+        for ln in (tmp_path / name).read_text().splitlines():
+            groups.setdefault(int(ln[:5]) // 2, set()).add(name)
+    assert all(len(v) == 1 for v in groups.values())
+    with pytest.raises(ConfigError, match="stage-steps"):
+        DatasetRequest(preset="coffbee", frames=3, stage_steps=0)
+    with pytest.raises(ConfigError, match="probe"):
+        DatasetRequest(preset="coffbee", frames=3, probe="laser")

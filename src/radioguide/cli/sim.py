@@ -50,6 +50,10 @@ def dataset(
         (40.0, 220.0), help="Camera-to-probe distance range, mm (tracking preset)."),
     probe_distance: tuple[float, float] = typer.Option(
         (20.0, 40.0), help="Probe-tip-to-tissue distance range, mm (tracking preset)."),
+    stage_steps: int = typer.Option(
+        10, min=1, help="Rotation-stage positions per set-up (jerry, coffbee presets)."),
+    probe: str | None = typer.Option(
+        None, help="Probe variant plain | marker (default: the preset's; jerry/coffbee: plain)."),
     overwrite: bool = typer.Option(False, help="Replace what is in a non-empty output folder."),
 ) -> None:
     """Write a phantom dataset with exact ground truth (native layout; Jerry/Coffbee export)."""
@@ -61,7 +65,8 @@ def dataset(
     ranges = PoseRanges(probe_distance_mm=probe_distance, camera_distance_mm=camera_distance)
     request = DatasetRequest(preset=preset, frames=frames, seed=seed, scene=cfg,
                              structured_light=structured_light,
-                             ranges=ranges if ranges != PoseRanges() else None)
+                             ranges=ranges if ranges != PoseRanges() else None,
+                             stage_steps=stage_steps, probe=probe)
     with progress_bar(f"sim {preset}", frames) as update:
         path = write_dataset(request, out, overwrite=overwrite, progress=update)
     typer.echo(f"wrote {frames} frames to {path}")

@@ -67,6 +67,11 @@ class DatasetRequest:
         scene: Scene configuration; the preset fixes the probe variant.
         structured_light: Also render the structured-light pattern stack per frame.
         ranges: Working ranges of the random poses (``tracking``; None = defaults).
+        stage_steps: ``jerry`` / ``coffbee``: rotation-stage positions per camera-probe
+            set-up (thesis: 10 x 36 deg); fewer gives more distinct set-ups per frame count.
+        probe: Probe variant, ``plain`` or ``marker``; None = the preset's (``plain`` for
+            ``jerry`` / ``coffbee``: the thesis's laser probe; ``marker`` lets the geometric
+            method run on the same poses).
     """
 
     preset: str
@@ -75,12 +80,18 @@ class DatasetRequest:
     scene: SceneConfig | None = None
     structured_light: bool = False
     ranges: PoseRanges | None = None
+    stage_steps: int = 10
+    probe: str | None = None
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
             raise ConfigError(f"unknown preset {self.preset!r}; choose from {', '.join(PRESETS)}")
         if self.frames <= 0:
             raise ConfigError(f"--frames must be positive, got {self.frames}")
+        if self.stage_steps < 1:
+            raise ConfigError(f"--stage-steps must be positive, got {self.stage_steps}")
+        if self.probe not in (None, "plain", "marker"):
+            raise ConfigError(f"probe must be 'plain' or 'marker', got {self.probe!r}")
 
     @property
     def laser(self) -> bool:
@@ -90,15 +101,18 @@ class DatasetRequest:
     def scene_config(self) -> SceneConfig:
         """The scene configuration with the preset's probe variant and the request's seed."""
         base = self.scene or SceneConfig()
-        variant = "marker" if self.preset in ("tracking", "session") else "plain"
+        variant = self.probe or ("marker" if self.preset in ("tracking", "session") else "plain")
         return replace(base, seed=self.seed, probe_variant=variant)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form, compared on resume."""
-        return {"preset": self.preset, "frames": self.frames, "seed": self.seed,
-                "structured_light": self.structured_light,
-                "ranges": asdict(self.ranges) if self.ranges is not None else None,
-                "scene": self.scene_config().to_dict()}
+        out = {"preset": self.preset, "frames": self.frames, "seed": self.seed,
+               "structured_light": self.structured_light,
+               "ranges": asdict(self.ranges) if self.ranges is not None else None,
+               "scene": self.scene_config().to_dict()}
+        if self.laser:
+            out["stage_steps"] = self.stage_steps
+        return out
 
 
 def prepare_output(out: Path, request: DatasetRequest, overwrite: bool) -> bool:
@@ -138,8 +152,9 @@ def make_poses(scene: Scene, request: DatasetRequest) -> list[FramePose]:
     if request.preset == "tracking":
         return random_poses(scene, request.frames, rng, request.ranges)
     if request.preset in ("jerry", "coffbee"):
-        setups = -(-request.frames // 10)
-        return rotation_stage_poses(scene, setups, rng)[: request.frames]
+        setups = -(-request.frames // request.stage_steps)
+        return rotation_stage_poses(scene, setups, rng, steps=request.stage_steps,
+                                    step_deg=360.0 / request.stage_steps)[: request.frames]
     return sweep_trajectory(scene, request.frames, rng)
 
 
@@ -221,7 +236,7 @@ def write_dataset(request: DatasetRequest, out: str | Path, overwrite: bool = Fa
     if request.preset in ("jerry", "coffbee"):
         from radioguide.sim.export import export_jerry
 
-        export_jerry(out, with_depth=request.preset == "coffbee", setup_size=10)
+        export_jerry(out, with_depth=request.preset == "coffbee", setup_size=request.stage_steps)
     return out
 
 
