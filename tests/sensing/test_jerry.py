@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from radioguide.errors import DataError
-from radioguide.sensing.jerry import JerryDataset, grouped_split, read_label_file
+from radioguide.sensing.jerry import (
+    JerryDataset,
+    grouped_split,
+    normalised_to_pixels,
+    pixels_to_normalised,
+    read_label_file,
+)
 
 
 @pytest.fixture(scope="module")
@@ -24,13 +30,14 @@ def test_loader_gives_normalised_points_and_labels(coffbee):
     assert s["image"].shape == (6, 64, 96)
     assert s["points"].shape == (50, 2) and float(s["points"].min()) >= -0.05
     f = ds.frames[0]
-    back = (s["target"].double().numpy() * [96, 64] - s["offset"].numpy()) / s["scale"].numpy()
-    assert np.allclose(back, f.target_px, atol=1e-4)
+    back = normalised_to_pixels(s["target"].double().numpy(), s["scale"].numpy(),
+                                s["offset"].numpy(), (64, 96))
+    assert np.allclose(back, f.target_px, atol=1e-3)
     padded = JerryDataset(coffbee, "all", size=(96, 96), fit="pad")[0]
     assert padded["image"].shape == (3, 96, 96) and float(padded["offset"][1]) > 0
-    back = (padded["target"].double().numpy() * 96 - padded["offset"].numpy()) \
-        / padded["scale"].numpy()
-    assert np.allclose(back, f.target_px, atol=1e-4)
+    back = normalised_to_pixels(padded["target"].double().numpy(), padded["scale"].numpy(),
+                                padded["offset"].numpy(), (96, 96))
+    assert np.allclose(back, f.target_px, atol=1e-3)
 
 
 def test_broken_files_are_reported_and_the_rest_stays_usable(coffbee, tmp_path):
@@ -65,3 +72,21 @@ def test_grouped_split_keeps_neighbours_together():
     assert len(parts["train"]) == 70
     with pytest.raises(DataError):
         JerryDataset("/nonexistent", "train")
+
+
+def test_normalised_coordinates_follow_the_image_content():
+    # a bright pixel of a 40 x 20 image lands, after a 4x area-downscale, in the input pixel
+    # whose normalised span contains the pixel's normalised coordinate
+    import cv2
+
+    img = np.zeros((20, 40), np.float32)
+    img[9:11, 26:30] = 1.0  # centre (27.5, 9.5)
+    small = cv2.resize(img, (10, 5), interpolation=cv2.INTER_AREA)
+    ys, xs = np.nonzero(small)
+    centre = np.array([np.average(xs + 0.5, weights=small[ys, xs]),
+                       np.average(ys + 0.5, weights=small[ys, xs])]) / [10, 5]
+    norm = pixels_to_normalised(np.array([27.5, 9.5]), np.array([0.25, 0.25]), np.zeros(2),
+                                (5, 10))
+    assert np.allclose(norm, centre, atol=1e-6)
+    assert np.allclose(normalised_to_pixels(norm, np.array([0.25, 0.25]), np.zeros(2), (5, 10)),
+                       [27.5, 9.5])

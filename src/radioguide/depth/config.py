@@ -57,7 +57,8 @@ _THESIS = {
     "sensing": {"height": 896, "width": 896, "batch_size": 12, "epochs": 700, "lr": 1e-5,
                 "lr_drop_epoch": 300, "lr_drop_factor": 0.5},
 }
-_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared", "endovis", "jerry")
+_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared", "endovis", "jerry",
+          "jerry_spot")
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,8 @@ class DataConfig:
     Attributes:
         kind: ``phantom`` (rendered in memory), ``phantom_folder`` (``radioguide sim dataset``
             output), ``folder`` (rectified stereo folders), ``dvpn``, ``scared``,
-            ``endovis`` (binary tool masks) or ``jerry`` (Jerry / Coffbee sensing-area data).
+            ``endovis`` (binary tool masks), ``jerry`` (Jerry / Coffbee sensing-area data) or
+            ``jerry_spot`` (the same as spot masks, for the U-Net baseline of Table 7.1).
         path: Dataset root (not for ``phantom``).
         split: dVPN split folder (``train`` / ``test``); ``jerry``: split file (``train``,
             ``val``, ``test``, or ``all``).
@@ -85,9 +87,11 @@ class DataConfig:
         teacher: A segmentation checkpoint whose masks replace the data's (semi-ground truth,
             thesis ch. 6; training only).
         require_right: ``endovis``: fail on frames without a right image.
-        mask_dir: ``folder``: optional left tool masks ``NAME.png``.
+        mask_dir: ``folder``: optional left tool masks ``NAME.png``; ``phantom_folder``: the
+            mask folder of each view (``tool_mask``, or ``probe_mask`` for a probe segmenter).
         stereo: ``jerry``: stack camera1's image (must match the model's ``stereo``).
         fit: ``jerry``: ``resize`` or ``pad`` to the network size (never a crop).
+        spot_radius_px: ``jerry_spot``: radius of the target disc, network-input px.
     """
 
     kind: str = "phantom"
@@ -109,6 +113,7 @@ class DataConfig:
     mask_dir: str | None = None
     stereo: bool = False
     fit: str = "resize"
+    spot_radius_px: float = 4.0
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
@@ -226,7 +231,7 @@ def _base_dataset(data: DataConfig, size: tuple[int, int], train: bool, seed: in
         return PhantomStereo(data.frames, size, seed=data.seed, augment=augment)
     root = Path(data.path or "")
     if data.kind == "phantom_folder":
-        return phantom_folder(root, size, **common)
+        return phantom_folder(root, size, mask_name=data.mask_dir or "tool_mask", **common)
     if data.kind == "scared":
         return ScaredStereo(root, size, split_file=data.split_file,
                             keyframes_only=data.keyframes_only, **common)
@@ -238,6 +243,11 @@ def _base_dataset(data: DataConfig, size: tuple[int, int], train: bool, seed: in
         from radioguide.sensing.jerry import JerryDataset
 
         return JerryDataset(root, data.split, size, stereo=data.stereo, fit=data.fit)
+    if data.kind == "jerry_spot":
+        from radioguide.sensing.spot import JerrySpotMasks
+
+        return JerrySpotMasks(root, data.split, size, fit=data.fit,
+                              spot_radius_px=data.spot_radius_px)
     if data.kind == "endovis":
         from radioguide.segmentation.endovis import EndoVisTools
 

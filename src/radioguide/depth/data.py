@@ -346,13 +346,17 @@ def _read_rgb(path: Path) -> NDArray[np.uint8]:
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def phantom_folder(root: str | Path, size: tuple[int, int], **kwargs: object) -> RectifiedFolder:
-    """A dataset written by ``radioguide sim dataset`` (native layout)."""
+def phantom_folder(root: str | Path, size: tuple[int, int], mask_name: str = "tool_mask",
+                   **kwargs: object) -> RectifiedFolder:
+    """A dataset written by ``radioguide sim dataset`` (native layout).
+
+    ``mask_name``: the masks to carry, ``tool_mask`` (all instruments) or ``probe_mask``.
+    """
     r = Path(root)
     return RectifiedFolder(r / "left" / "rgb", r / "right" / "rgb", size,
                            calibration=r / "calibration.yaml", depth_dir=r / "left" / "depth",
-                           mask_dir=r / "left" / "tool_mask",
-                           mask_right_dir=r / "right" / "tool_mask",
+                           mask_dir=r / "left" / mask_name,
+                           mask_right_dir=r / "right" / mask_name,
                            **kwargs)  # type: ignore[arg-type]
 
 

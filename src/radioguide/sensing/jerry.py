@@ -27,7 +27,35 @@ from torch.utils.data import Dataset
 from radioguide.errors import ConfigError, DataError
 from radioguide.sensing.axis import read_axis_file
 
-__all__ = ["JerryDataset", "JerryFrame", "grouped_split", "read_label_file"]
+__all__ = ["JerryDataset", "JerryFrame", "grouped_split", "normalised_to_pixels",
+           "pixels_to_normalised", "read_label_file"]
+
+
+def pixels_to_normalised(px: NDArray[np.floating], scale: NDArray[np.floating],
+                         offset: NDArray[np.floating], size: tuple[int, int]
+                         ) -> NDArray[np.float64]:
+    """Original-image (x, y) pixels to [0, 1] coordinates of the resized / padded network input.
+
+    Pixel centres are at integer (x, y) (OpenCV); the normalised coordinates are continuous
+    (pixel ``j`` of the input spans ``[j, j + 1) / W``), so an image pixel's content and its
+    coordinate move together through the resize.
+
+    Args:
+        px: (..., 2) pixels of the original image.
+        scale: (2,) per-axis resize factor.
+        offset: (2,) padding offset of the resized image in the input, px.
+        size: (H, W) network input.
+    """
+    wh = np.array([size[1], size[0]], dtype=np.float64)
+    return ((np.asarray(px, np.float64) + 0.5) * scale + offset) / wh
+
+
+def normalised_to_pixels(norm: NDArray[np.floating], scale: NDArray[np.floating],
+                         offset: NDArray[np.floating], size: tuple[int, int]
+                         ) -> NDArray[np.float64]:
+    """The inverse of :func:`pixels_to_normalised`."""
+    wh = np.array([size[1], size[0]], dtype=np.float64)
+    return (np.asarray(norm, np.float64) * wh - offset) / scale - 0.5
 
 
 def read_label_file(path: str | Path) -> tuple[dict[str, tuple[float, float]], list[str]]:
@@ -99,7 +127,7 @@ class JerryDataset(Dataset):
 
     Samples: ``image`` (C, H, W) in [0, 1]; ``points`` (n, 2) and ``target`` (2,) as (x, y)
     normalised to [0, 1] of the network input; ``target_px`` (2,) in the original image;
-    ``scale`` (2,) and ``offset`` (2,) with ``px = (normalised * (W, H) - offset) / scale``.
+    ``scale`` (2,) and ``offset`` (2,) for :func:`normalised_to_pixels`.
     """
 
     def __init__(self, root: str | Path, split: str = "train", size: tuple[int, int] = (224, 224),
@@ -191,10 +219,10 @@ class JerryDataset(Dataset):
         imgs = [self._load(f.image, scale, offset)]
         if f.partner is not None:
             imgs.append(self._load(f.partner, scale, offset))
-        wh = np.array([self.size[1], self.size[0]], dtype=np.float64)
 
         def norm(px: NDArray) -> torch.Tensor:
-            return torch.tensor((np.asarray(px) * scale + offset) / wh, dtype=torch.float32)
+            return torch.tensor(pixels_to_normalised(px, scale, offset, self.size),
+                                dtype=torch.float32)
 
         return {"image": torch.from_numpy(np.concatenate(imgs)),
                 "points": norm(f.axis_px), "target": norm(np.array(f.target_px)),
