@@ -30,7 +30,7 @@ def stereo_files(tmp_path_factory):
     return root, frame
 
 
-@pytest.mark.parametrize("args", [["surface", "--help"], ["sensing", "--help"]])
+@pytest.mark.parametrize("args", [["surface", "--help"], ["sensing", "intersect", "--help"]])
 def test_help(args):
     res = runner.invoke(app, args)
     assert res.exit_code == 0 and "Usage" in res.stdout
@@ -47,8 +47,8 @@ def test_surface_then_sensing(stereo_files):
     assert np.median(np.abs(depth[tissue] - frame.left.depth[tissue])) < 1.0
     assert (root / "surf" / "cloud.ply").stat().st_size > 1000
     assert (root / "surf" / "preview.png").exists()
-    res = runner.invoke(app, ["sensing", "--poses", str(root / "poses.jsonl"), "--surface",
-                              str(root / "surf"), "--calib", str(root / "rig.yaml"),
+    res = runner.invoke(app, ["sensing", "intersect", "--poses", str(root / "poses.jsonl"),
+                              "--surface", str(root / "surf"), "--calib", str(root / "rig.yaml"),
                               "--out", str(root / "sensing.jsonl")])
     assert res.exit_code == 0, res.stderr
     rows = [json.loads(x) for x in (root / "sensing.jsonl").read_text().splitlines()]
@@ -80,7 +80,8 @@ def test_bad_input_is_one_line_and_exit_2(stereo_files, tmp_path, case, message)
         args = ["surface", "--left", str(root / "left.png"), "--right", str(root / "right.png"),
                 "--calib", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "o")]
     else:
-        args = ["sensing", "--poses", str(root / "poses.jsonl"), "--surface", str(tmp_path),
+        args = ["sensing", "intersect", "--poses", str(root / "poses.jsonl"), "--surface",
+                str(tmp_path),
                 "--out", str(tmp_path / "s.jsonl")]
     res = runner.invoke(app, args)
     assert res.exit_code == 2

@@ -9,8 +9,9 @@ from radioguide.cli.depth import depth_app
 from radioguide.cli.marker import marker_app
 from radioguide.cli.run import demo, run
 from radioguide.cli.seg import seg_app
+from radioguide.cli.sensing import sensing_app
 from radioguide.cli.sim import sim_app
-from radioguide.cli.surface import sensing, surface
+from radioguide.cli.surface import surface
 from radioguide.cli.track import track
 from radioguide.cli.validate import validate_app
 
@@ -21,7 +22,7 @@ app.add_typer(sim_app, name="sim")
 app.add_typer(marker_app, name="marker")
 app.command()(track)
 app.command()(surface)
-app.command()(sensing)
+app.add_typer(sensing_app, name="sensing")
 app.command()(run)
 app.command()(demo)
 app.add_typer(validate_app, name="validate")

@@ -1,4 +1,4 @@
-"""``radioguide surface`` and ``radioguide sensing``: tissue depth, and the axis-surface point."""
+"""``radioguide surface`` and ``radioguide sensing intersect``: depth, the axis-surface point."""
 
 from __future__ import annotations
 
@@ -140,7 +140,7 @@ def surface(
 
 
 @handle_errors
-def sensing(
+def intersect(
     poses: Path = typer.Option(..., help="poses.jsonl from `radioguide track`."),
     surface_dir: Path = typer.Option(..., "--surface", help="Folder from `radioguide surface`."),
     out: Path = typer.Option(..., help="Output JSON-lines file, one line per pose."),

@@ -27,7 +27,8 @@ from torch.utils.data import Dataset
 from radioguide.errors import ConfigError, DataError
 from radioguide.sensing.axis import read_axis_file
 
-__all__ = ["JerryDataset", "JerryFrame", "grouped_split", "normalised_to_pixels",
+__all__ = ["JerryDataset", "JerryFrame", "fit_geometry", "fit_image", "grouped_split",
+           "normalised_to_pixels",
            "pixels_to_normalised", "read_label_file"]
 
 
@@ -189,36 +190,12 @@ class JerryDataset(Dataset):
     def __len__(self) -> int:
         return len(self.frames)
 
-    def _geometry(self, w0: int, h0: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Per-axis scale and the offset of the resized image in the network input."""
-        h, w = self.size
-        if self.fit == "resize":
-            return np.array([w / w0, h / h0]), np.zeros(2)
-        s = min(w / w0, h / h0)
-        nw, nh = round(s * w0), round(s * h0)
-        return np.array([nw / w0, nh / h0]), np.array([(w - nw) // 2, (h - nh) // 2], float)
-
-    def _load(self, path: Path, scale: NDArray, offset: NDArray) -> NDArray[np.float32]:
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise DataError(f"cannot read image {path}")
-        h, w = self.size
-        h0, w0 = bgr.shape[:2]
-        nw, nh = round(scale[0] * w0), round(scale[1] * h0)
-        small = cv2.resize(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), (nw, nh),
-                           interpolation=cv2.INTER_AREA)
-        out = np.zeros((h, w, 3), np.uint8)  # the padding is black
-        x0, y0 = int(offset[0]), int(offset[1])
-        out[y0:y0 + nh, x0:x0 + nw] = small
-        return out.astype(np.float32).transpose(2, 0, 1) / 255.0
-
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         f = self.frames[index]
         h0, w0 = f.size
-        scale, offset = self._geometry(w0, h0)
-        imgs = [self._load(f.image, scale, offset)]
-        if f.partner is not None:
-            imgs.append(self._load(f.partner, scale, offset))
+        scale, offset = fit_geometry((h0, w0), self.size, self.fit)
+        imgs = [fit_image(_read_rgb(p), self.size, self.fit)[0]
+                for p in (f.image, f.partner) if p is not None]
 
         def norm(px: NDArray) -> torch.Tensor:
             return torch.tensor(pixels_to_normalised(px, scale, offset, self.size),
@@ -228,6 +205,47 @@ class JerryDataset(Dataset):
                 "points": norm(f.axis_px), "target": norm(np.array(f.target_px)),
                 "target_px": torch.tensor(f.target_px, dtype=torch.float64),
                 "scale": torch.tensor(scale), "offset": torch.tensor(offset)}
+
+
+def fit_geometry(image_size: tuple[int, int], size: tuple[int, int], fit: str
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-axis scale and the padding offset (px) of an (H0, W0) image fitted to (H, W).
+
+    ``resize`` stretches to the size; ``pad`` keeps the aspect and centres the image on black.
+    """
+    (h0, w0), (h, w) = image_size, size
+    if fit == "resize":
+        return np.array([w / w0, h / h0]), np.zeros(2)
+    if fit != "pad":
+        raise ConfigError(f"fit must be 'resize' or 'pad', got {fit!r}")
+    s = min(w / w0, h / h0)
+    nw, nh = round(s * w0), round(s * h0)
+    return np.array([nw / w0, nh / h0]), np.array([(w - nw) // 2, (h - nh) // 2], float)
+
+
+def fit_image(rgb: NDArray[np.uint8], size: tuple[int, int], fit: str = "resize"
+              ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]]:
+    """An RGB image as a (3, H, W) network input in [0, 1], resized or padded, never cropped.
+
+    Returns:
+        The input, and the scale and offset of :func:`fit_geometry`.
+    """
+    h0, w0 = rgb.shape[:2]
+    scale, offset = fit_geometry((h0, w0), size, fit)
+    h, w = size
+    nw, nh = round(scale[0] * w0), round(scale[1] * h0)
+    small = cv2.resize(np.ascontiguousarray(rgb), (nw, nh), interpolation=cv2.INTER_AREA)
+    out = np.zeros((h, w, 3), np.uint8)  # the padding is black
+    x0, y0 = int(offset[0]), int(offset[1])
+    out[y0:y0 + nh, x0:x0 + nw] = small
+    return out.astype(np.float32).transpose(2, 0, 1) / 255.0, scale, offset
+
+
+def _read_rgb(path: Path) -> NDArray[np.uint8]:
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DataError(f"cannot read image {path}")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 def _image_size(path: Path) -> tuple[int, int]:
