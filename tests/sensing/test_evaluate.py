@@ -89,6 +89,9 @@ def test_a_segmenter_that_finds_nothing_fails_every_frame(coffbee):
 
     pred = predict_spots(Background(), ds)
     assert np.isnan(pred).all()
+    row = SensingEvalRow("none", score_predictions(pred, ds.frames_dataset))
+    assert row.failure_rate == 1.0 and np.isnan(row.scores.mean_px)
+    assert "100%" in format_sensing_table([row])
     assert np.isnan(spot_centre(np.zeros((8, 8))))[0]
     two = np.zeros((20, 20))
     two[2:4, 2:4] = 0.9

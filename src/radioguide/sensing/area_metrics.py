@@ -82,8 +82,12 @@ def sensing_area_scores(pred_px: ArrayLike, true_px: ArrayLike,
         depths: Optional per-frame (H, W) depth maps (mm; None for frames without), for 3D.
         K: (3, 3) intrinsics of the depth maps' camera (needed with ``depths``).
 
+    Returns:
+        The scores; all NaN (with ``n_scored_2d == 0``) when no frame has a prediction, e.g.
+        a segmenter that found nothing anywhere: a 100 % failure rate is a result.
+
     Raises:
-        DataError: On shape mismatches or no frame that can be scored.
+        DataError: On shape mismatches.
     """
     p = np.asarray(pred_px, dtype=np.float64)
     t = np.asarray(true_px, dtype=np.float64)
@@ -91,7 +95,8 @@ def sensing_area_scores(pred_px: ArrayLike, true_px: ArrayLike,
         raise DataError(f"predictions {p.shape} and truth {t.shape} must both be N x 2")
     ok = np.all(np.isfinite(p), axis=1) & np.all(np.isfinite(t), axis=1)
     if not ok.any():
-        raise DataError("no frame with both a prediction and a ground truth to score")
+        nan = float("nan")
+        return SensingAreaScores(nan, nan, nan, nan, nan, nan, nan, len(p), 0, 0)
     err = np.linalg.norm(p[ok] - t[ok], axis=1)
     try:
         r2 = r2_score(t[ok], p[ok]) if ok.sum() >= 2 else float("nan")
