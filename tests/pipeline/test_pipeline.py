@@ -104,6 +104,25 @@ def test_run_cli_and_bad_input(tmp_path):
     assert "Traceback" not in res.stderr
 
 
+def test_run_streams_over_openigtlink_and_reports_a_busy_port(tmp_path):
+    import socket
+
+    root = _recording(tmp_path)
+    base = ["run", "--left", str(root / "left"), "--right", str(root / "right"), "--calib",
+            str(root / "rig.yaml"), "--marker", str(root / "marker" / "marker.json")]
+    res = runner.invoke(app, [*base, "--out", str(root / "o"), "--igtl", "--igtl-port", "0"])
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads((root / "o" / "summary.json").read_text())
+    assert summary["igtl"]["frames_sent"] == 4 and summary["igtl"]["host"] == "127.0.0.1"
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen(1)
+    res = runner.invoke(app, [*base, "--out", str(root / "o2"), "--igtl", "--igtl-port",
+                              str(busy.getsockname()[1])])
+    busy.close()
+    assert res.exit_code == 2 and "is in use" in res.stderr and "Traceback" not in res.stderr
+
+
 
 class _TrueDepth:
     """A 'network' that returns the phantom's exact depth of the frame being processed."""

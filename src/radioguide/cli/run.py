@@ -92,6 +92,14 @@ def run(
     seg_model: Path | None = typer.Option(None, help="A trained tool segmenter (`radioguide seg "
                                                      "train`): no gamma map over instruments."),
     backend: str = typer.Option("torch", help="Backend of the learned models: torch or onnx."),
+    igtl: bool = typer.Option(False, "--igtl", help="Stream to 3D Slicer over OpenIGTLink "
+                                                    "(docs/slicer.md)."),
+    igtl_port: int = typer.Option(18944, "--igtl-port", min=0, max=65535,
+                                  help="OpenIGTLink port."),
+    igtl_host: str = typer.Option("127.0.0.1", "--igtl-host",
+                                  help="Address to bind (0.0.0.0: every interface)."),
+    igtl_image_every: int = typer.Option(5, "--igtl-image-every", min=0,
+                                         help="Send the AR view every N frames (0: never)."),
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings."""
     import cv2
@@ -135,6 +143,16 @@ def run(
     right_frames = iter(src_r) if src_r is not None else None
     summary: dict[str, Any] = {}
     with ExitStack() as stack:
+        streamer = None
+        if igtl:
+            import time
+
+            from radioguide.igtl import IgtlServer, PipelineStreamer
+
+            server = stack.enter_context(IgtlServer(igtl_port, igtl_host))
+            streamer = PipelineStreamer(server, image_every=igtl_image_every)
+            start_time = time.time()
+            typer.echo(f"OpenIGTLink server on {server.host}:{server.port}", err=True)
         tmp_video = stack.enter_context(atomic_path(out / "ar.mp4"))
         writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"mp4v"), src_l.fps,
                                  src_l.size)
@@ -153,6 +171,8 @@ def run(
                     c, d = (int(per_counts[i]), float(per_dwell[i])) if i < len(per_counts) \
                         else (0, 0.0)
                     o = pipe.process(rgb, rgb_r, t, c, d)
+                    if streamer is not None:
+                        streamer.send(o, start_time + t)
                     detected += o.track.detected
                     fh.write(dumps_clean(o.to_json()) + "\n")
                     assert o.image is not None
@@ -162,6 +182,10 @@ def run(
         except KeyboardInterrupt:
             summary["interrupted_at_frame"] = n_done
         written = [out / "ar.mp4", out / "frames.jsonl"]
+        if streamer is not None:
+            summary["igtl"] = {"host": igtl_host, "port": streamer.server.port,
+                               "frames_sent": streamer.sent,
+                               "messages_dropped": streamer.server.dropped}
     hot = pipe.finish()
     summary.update({
         "frames": n_done, "detected": detected, "readings": len(readings),
