@@ -74,7 +74,7 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
 
 @handle_errors
 def run(
-    left: Path = typer.Option(..., help="Left (or only) video or image folder."),
+    left: Path | None = typer.Option(None, help="Left (or only) video or image folder."),
     right: Path | None = typer.Option(None, help="Right video or folder (stereo surface)."),
     calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
     marker: Path = typer.Option(..., help="marker.json of the probe's marker."),
@@ -100,8 +100,20 @@ def run(
                                   help="Address to bind (0.0.0.0: every interface)."),
     igtl_image_every: int = typer.Option(5, "--igtl-image-every", min=0,
                                          help="Send the AR view every N frames (0: never)."),
+    camera: str | None = typer.Option(None, "--camera", help="Live: a camera index (0), a "
+                                      "stream URL, or a video file as a virtual camera."),
+    camera_right: str | None = typer.Option(None, "--camera-right",
+                                            help="Live: the right camera of a stereo pair."),
+    side_by_side: bool = typer.Option(False, "--side-by-side",
+                                      help="Live: one stream with left | right halves."),
+    max_frames: int | None = typer.Option(None, "--max-frames", min=1,
+                                          help="Live: stop after this many frames."),
+    duration: float | None = typer.Option(None, "--duration", min=0.1,
+                                          help="Live: stop after this many seconds."),
+    display: bool | None = typer.Option(None, "--display/--no-display",
+                                        help="Live: show a window (default: when possible)."),
 ) -> None:
-    """Run tracking, sensing area, gamma map and AR view on recordings."""
+    """Run tracking, sensing area, gamma map and AR view on recordings or a live camera."""
     import cv2
     import numpy as np
 
@@ -113,6 +125,16 @@ def run(
     from radioguide.utils.atomic import atomic_path, write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
 
+    if (left is None) == (camera is None):
+        raise DataError("give either --left (a recording) or --camera (live)")
+    if camera is not None:
+        from radioguide.cli.live import run_live_camera
+
+        run_live_camera(camera, camera_right, side_by_side, calib, marker, out, tbr,
+                        max_frames, duration, display, igtl, igtl_port, igtl_host,
+                        igtl_image_every)
+        return
+    assert left is not None
     src_l, src_r, rig = open_recording(left, right, calib, fps)
     design = load_marker(marker).design
     readings = read_counts_csv(counts) if counts is not None else []

@@ -1,0 +1,7 @@
+"""Live input: capture threads with time stamps, newest-frame policy, the live AR session."""
+
+from radioguide.live.capture import CameraSource, CapturedFrame, StereoCamera
+from radioguide.live.session import LiveStats, display_available, run_live
+
+__all__ = ["CameraSource", "CapturedFrame", "LiveStats", "StereoCamera", "display_available",
+           "run_live"]

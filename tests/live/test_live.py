@@ -1,0 +1,122 @@
+"""Live input through a virtual camera (a video file behind the camera interface)."""
+
+import json
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from radioguide.errors import DataError
+from radioguide.live import CameraSource, StereoCamera, run_live
+
+
+@pytest.fixture(scope="module")
+def side_by_side(tmp_path_factory):
+    """A side-by-side stereo video of the phantom (12 frames, 25 f/s) and its rig."""
+    from radioguide.geometry.stereo import save_stereo_calibration
+    from radioguide.marker import MarkerDesign, write_marker
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+
+    root = tmp_path_factory.mktemp("live")
+    scene = Scene(SceneConfig(seed=1, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    writer = cv2.VideoWriter(str(root / "sbs.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 25.0,
+                             (1280, 512))
+    for i, pose in enumerate(sweep_trajectory(scene, 12, np.random.default_rng(0))):
+        f = renderer.render_frame(pose, seed=i)
+        writer.write(np.ascontiguousarray(np.hstack([f.left.rgb, f.right.rgb])[..., ::-1]))
+    writer.release()
+    save_stereo_calibration(scene.rig, root / "rig.yaml")
+    write_marker(MarkerDesign.for_working_range(), root / "marker")
+    return root, scene
+
+
+def test_virtual_camera_is_paced_and_keeps_only_the_newest_frame(side_by_side):
+    root, _ = side_by_side
+    cam = CameraSource(str(root / "sbs.avi")).start()
+    assert cam.fps == pytest.approx(25.0) and cam.size == (1280, 512)
+    start = time.perf_counter()
+    seen = []
+    last = -1
+    while (got := cam.newest(last, timeout=2.0)) is not None:
+        seen.append(got.index)
+        last = got.index
+        time.sleep(0.1)  # a slow consumer: 10 f/s against 25 f/s
+    elapsed = time.perf_counter() - start
+    assert elapsed > 11 / 25 * 0.8  # paced at the file's rate, not read flat out
+    assert cam.end_reason == "end of the video" and cam.captured == 12
+    assert seen == sorted(seen) and len(seen) < 12 and seen[-1] == 11  # drops, newest kept
+    with pytest.raises(DataError, match="did not open"):
+        CameraSource(str(root / "missing.avi"))
+
+
+def test_live_session_runs_records_and_measures_latency(side_by_side, tmp_path):
+    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.marker import load_marker
+    from radioguide.pipeline import ArPipeline
+
+    root, scene = side_by_side
+    camera = StereoCamera(CameraSource(str(root / "sbs.avi")), side_by_side=True).start()
+    assert camera.size == (640, 512) and camera.stereo
+    pipe = ArPipeline(load_stereo_calibration(root / "rig.yaml"),
+                      load_marker(root / "marker" / "marker.json").design)
+    sent = []
+    stats = run_live(camera, pipe, tmp_path / "out", on_frame=lambda o, t: sent.append(t))
+    assert stats.end_reason == "end of the video"
+    assert stats.processed + stats.dropped == 12 and stats.processed == len(sent)
+    assert stats.detected >= stats.processed // 2
+    lines = [json.loads(x) for x in (tmp_path / "out" / "frames.jsonl").read_text().splitlines()]
+    assert len(lines) == stats.processed
+    lat = [ln["latency_ms"]["capture_to_overlay"] for ln in lines]
+    stages = [sum(v for k, v in ln["latency_ms"].items() if k != "capture_to_overlay")
+              for ln in lines]
+    assert all(a >= b for a, b in zip(lat, stages, strict=True))  # capture-to-overlay >= work
+    assert sum(ln["dropped_before"] for ln in lines) == stats.dropped
+    for name in ("input_left.mp4", "input_right.mp4", "ar.mp4"):
+        cap = cv2.VideoCapture(str(tmp_path / "out" / name))
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == stats.processed, name
+        cap.release()
+    s = stats.summary()
+    assert s["frames_processed"] == stats.processed and s["latency_ms"]["median"] > 0
+
+
+def test_max_frames_and_bad_pairs(side_by_side, tmp_path):
+    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.marker import load_marker
+    from radioguide.pipeline import ArPipeline
+
+    root, _ = side_by_side
+    cam = CameraSource(str(root / "sbs.avi"))
+    with pytest.raises(DataError, match="one camera"):
+        StereoCamera(cam, cam, side_by_side=True)
+    camera = StereoCamera(cam, side_by_side=True).start()
+    pipe = ArPipeline(load_stereo_calibration(root / "rig.yaml"),
+                      load_marker(root / "marker" / "marker.json").design)
+    stats = run_live(camera, pipe, tmp_path / "o", max_frames=2)
+    assert stats.processed == 2 and stats.end_reason == "2 frames processed"
+
+
+def test_run_cli_live_with_a_virtual_camera(side_by_side, tmp_path):
+    from typer.testing import CliRunner
+
+    from radioguide.cli.main import app
+
+    root, _ = side_by_side
+    runner = CliRunner()
+    base = ["run", "--calib", str(root / "rig.yaml"), "--marker",
+            str(root / "marker" / "marker.json"), "--no-display"]
+    res = runner.invoke(app, [*base, "--camera", str(root / "sbs.avi"), "--side-by-side",
+                              "--max-frames", "3", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["mode"] == "live" and summary["frames_processed"] == 3
+    res = runner.invoke(app, [*base, "--camera", str(root / "nothing.avi"), "--out",
+                              str(tmp_path / "x")])
+    assert res.exit_code == 2 and "did not open" in res.stderr
+    res = runner.invoke(app, [*base, "--camera", str(root / "sbs.avi"), "--out",
+                              str(tmp_path / "y")])  # 1280 x 512 is not the rig's size
+    assert res.exit_code == 2 and "calibration" in res.stderr
+    res = runner.invoke(app, [*base, "--out", str(tmp_path / "z")])
+    assert res.exit_code == 2 and "--left" in res.stderr
