@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 import radioguide
+from radioguide.cli.acquire import acquire
 from radioguide.cli.depth import depth_app
 from radioguide.cli.marker import marker_app
 from radioguide.cli.run import demo, run
@@ -28,6 +29,7 @@ app.command()(demo)
 app.add_typer(validate_app, name="validate")
 app.add_typer(depth_app, name="depth")
 app.add_typer(seg_app, name="seg")
+app.command()(acquire)
 
 
 def _version(value: bool) -> None:

@@ -20,7 +20,6 @@ are left out of the split files.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import cv2
@@ -30,7 +29,7 @@ from radioguide.errors import DataError
 from radioguide.geometry.se3 import apply_transform
 from radioguide.geometry.stereo import load_stereo_calibration
 from radioguide.sim.probe import ProbeModel
-from radioguide.utils.atomic import atomic_path, write_text_atomic
+from radioguide.utils.atomic import link_or_copy, write_jpeg_atomic, write_text_atomic
 
 __all__ = ["AXIS_POINTS", "axis_annotation", "export_jerry"]
 
@@ -56,25 +55,6 @@ def axis_annotation(T_cam_probe: np.ndarray, K: np.ndarray, dist: np.ndarray,
     pts = apply_transform(T_cam_probe, np.column_stack([np.zeros(n), np.zeros(n), z]))
     img, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), K, dist)
     return img.reshape(-1, 2)
-
-
-def _jpeg(src: Path, dst: Path, quality: int = 95) -> None:
-    img = cv2.imread(str(src), cv2.IMREAD_COLOR)
-    if img is None:
-        raise DataError(f"{src}: missing or unreadable image")
-    with atomic_path(dst) as tmp:
-        cv2.imwrite(str(tmp), img, [cv2.IMWRITE_JPEG_QUALITY, quality])
-
-
-def _link(src: Path, dst: Path) -> None:
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    if dst.exists():
-        dst.unlink()
-    try:
-        os.link(src, dst)
-    except OSError:  # a file system without hard links: copy
-        with atomic_path(dst) as tmp:
-            tmp.write_bytes(src.read_bytes())
 
 
 def export_jerry(native: str | Path, out: str | Path | None = None, with_depth: bool = True,
@@ -106,11 +86,11 @@ def export_jerry(native: str | Path, out: str | Path | None = None, with_depth: 
         fid = fr["id"]
         for cam_idx, view in ((0, "left"), (1, "right")):
             cam_dir = out / f"camera{cam_idx}"
-            _jpeg(native / view / "rgb" / f"{fid}.png", cam_dir / "rgb" / f"{fid}.jpg")
+            write_jpeg_atomic(native / view / "rgb" / f"{fid}.png", cam_dir / "rgb" / f"{fid}.jpg")
             for kind in ("laser_on", "laser_off"):
                 src = native / view / kind / f"{fid}.png"
                 if src.is_file():
-                    _jpeg(src, cam_dir / kind / f"{fid}.jpg")
+                    write_jpeg_atomic(src, cam_dir / kind / f"{fid}.jpg")
             px = fr["intersection_px"][view]
             if px is not None and px[0] is not None:
                 line = f"{fid}.jpg, {px[0]:.3f}, {px[1]:.3f}"
@@ -123,11 +103,11 @@ def export_jerry(native: str | Path, out: str | Path | None = None, with_depth: 
         rows = [f"{round(axis_px[k, 1])} {round(axis_px[k, 0])}" for k in order]
         ann = out / "camera0" / "line_annotation_sample" / f"{fid}.txt"
         write_text_atomic(ann, "\n".join(rows) + "\n")
-        _link(ann, out / "line_annotation_sample" / f"{fid}.txt")
+        link_or_copy(ann, out / "line_annotation_sample" / f"{fid}.txt")
         if with_depth:
             src = native / "left" / "depth" / f"{fid}.npy"
-            _link(src, out / "camera0" / "depthGT" / f"{fid}.npy")
-            _link(src, out / "depthGT" / f"{fid}.npy")
+            link_or_copy(src, out / "camera0" / "depthGT" / f"{fid}.npy")
+            link_or_copy(src, out / "depthGT" / f"{fid}.npy")
     write_text_atomic(out / "laserptGT" / "CenterPt.txt", "\n".join(centre["left"]) + "\n")
     write_text_atomic(out / "laserptGT" / "CenterPt_camera1.txt",
                       "\n".join(centre["right"]) + "\n")

@@ -11,7 +11,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_bytes_atomic", "write_text_atomic"]
+__all__ = ["atomic_path", "link_or_copy", "write_bytes_atomic", "write_jpeg_atomic",
+           "write_text_atomic"]
 
 
 @contextlib.contextmanager
@@ -68,3 +69,34 @@ def write_text_atomic(final_path: str | os.PathLike[str], text: str) -> None:
         text: Text to write.
     """
     write_bytes_atomic(final_path, text.encode("utf-8"))
+
+
+def write_jpeg_atomic(src: str | os.PathLike[str], dst: str | os.PathLike[str],
+                      quality: int = 95) -> None:
+    """Re-encode the image file ``src`` as a JPEG at ``dst``, atomically.
+
+    Raises:
+        DataError: If ``src`` is missing or unreadable.
+    """
+    import cv2
+
+    from radioguide.errors import DataError
+
+    img = cv2.imread(str(src), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DataError(f"{src}: missing or unreadable image")
+    with atomic_path(dst) as tmp:
+        cv2.imwrite(str(tmp), img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+
+
+def link_or_copy(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+    """Hard-link ``src`` to ``dst`` (replacing it); copy where the file system has no links."""
+    s, d = Path(src), Path(dst)
+    d.parent.mkdir(parents=True, exist_ok=True)
+    if d.exists():
+        d.unlink()
+    try:
+        os.link(s, d)
+    except OSError:
+        with atomic_path(d) as tmp:
+            tmp.write_bytes(s.read_bytes())
