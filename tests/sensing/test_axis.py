@@ -31,8 +31,8 @@ def _true_axis(scene, frame):
 
 
 def test_classical_axis_on_the_phantom(plain_frames):
-    """Measured: the dark-probe segmenter finds the axis within 2 px on most frames; where the
-    cable or grasper joins the blob it does not (the learned segmenter is for those)."""
+    """Measured: with the edge bisector the dark-probe segmenter's axis is within 2 px on 7 of
+    these 10 frames (6 with PCA alone); where the cable or grasper joins the blob it is not."""
     scene, frames = plain_frames
     good = 0
     for f in frames:
@@ -44,7 +44,7 @@ def test_classical_axis_on_the_phantom(plain_frames):
         if np.nanmax(off_axis) < 2.0:
             good += 1
             assert np.linalg.norm(pts[-1] - true[-1]) < np.linalg.norm(pts[0] - true[-1])
-    assert good >= 5
+    assert good >= 7
 
 
 def test_public_format_round_trips_and_orders(tmp_path, plain_frames):

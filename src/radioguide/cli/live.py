@@ -15,12 +15,14 @@ def _device(spec: str) -> int | str:
 def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, calib: Path,
                     marker: Path, out: Path, tbr: float, max_frames: int | None,
                     duration: float | None, display: bool | None, igtl: bool, igtl_port: int,
-                    igtl_host: str, igtl_image_every: int) -> None:
+                    igtl_host: str, igtl_image_every: int, depth_model: Path | None = None,
+                    seg_model: Path | None = None, backend: str = "torch") -> None:
     """Open the camera(s), run the live session, write ``summary.json``.
 
     Raises:
         DataError: On a camera that does not open, frames that do not fit the calibration.
     """
+    from radioguide.cli.run import learned_models
     from radioguide.errors import DataError
     from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.live import CameraSource, StereoCamera, display_available, run_live
@@ -37,13 +39,15 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
     if (rig.left.width, rig.left.height) != cams.size:
         raise DataError(f"the camera gives {cams.size[0]}x{cams.size[1]} frames but the "
                         f"calibration is for {rig.left.width}x{rig.left.height}")
-    if not cams.stereo:
-        raise DataError("live mode needs a stereo pair for the surface: give --camera-right "
-                        "or --side-by-side")
+    if not cams.stereo and depth_model is None:
+        raise DataError("a mono camera needs --depth-model for the surface (or give "
+                        "--camera-right or --side-by-side)")
+    network, segmenter = learned_models(rig, depth_model, seg_model, backend, cams.stereo)
     show = display_available() if display is None else display
     if show and not display_available():
         raise DataError("no display (or OpenCV without GUI support): use --no-display")
-    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr))
+    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr), depth_network=network,
+                      segmenter=segmenter)
     with ExitStack() as stack:
         on_frame = None
         if igtl:
@@ -57,7 +61,11 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
                    err=True)
         stats = run_live(cams.start(), pipe, out, max_frames, duration, on_frame, show)
     summary = {"mode": "live", "camera": camera, "camera_right": camera_right,
-               "side_by_side": side_by_side, **stats.summary()}
+               "side_by_side": side_by_side,
+               "backend": backend if (network or segmenter) else "none",
+               "surface_source": (f"network {depth_model} ({backend})" if network
+                                  else "stereo SGBM + WLS"),
+               **stats.summary()}
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     lat = summary["latency_ms"]
     typer.echo(f"wrote {', '.join(str(p) for p in stats.written)} and {out / 'summary.json'}: "

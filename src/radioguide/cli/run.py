@@ -11,6 +11,31 @@ import typer
 from radioguide.cli.common import handle_errors, open_recording, progress_bar
 
 
+def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, backend: str,
+                   stereo: bool) -> tuple[Any, Any]:
+    """The depth network and tool segmenter of a run (None where not asked for).
+
+    Raises:
+        DataError: On an unreadable checkpoint, or a stereo depth network without a right view.
+    """
+    from radioguide.errors import DataError
+
+    network = segmenter = None
+    if depth_model is not None:
+        from radioguide.depth import NetworkDepth
+        from radioguide.depth.data import rectified_view
+
+        K_rect, baseline, _ = rectified_view(rig)
+        network = NetworkDepth(depth_model, float(K_rect[0, 0]), baseline, backend=backend)
+        if network.stereo and not stereo:
+            raise DataError(f"{depth_model} is a stereo network: give the right view too")
+    if seg_model is not None:
+        from radioguide.segmentation.inference import NetworkSegmenter
+
+        segmenter = NetworkSegmenter(seg_model, backend=backend)
+    return network, segmenter
+
+
 def _print_summary(title: str, rows: list[tuple[str, str]]) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -132,7 +157,7 @@ def run(
 
         run_live_camera(camera, camera_right, side_by_side, calib, marker, out, tbr,
                         max_frames, duration, display, igtl, igtl_port, igtl_host,
-                        igtl_image_every)
+                        igtl_image_every, depth_model, seg_model, backend)
         return
     assert left is not None
     src_l, src_r, rig = open_recording(left, right, calib, fps)
@@ -142,23 +167,10 @@ def run(
     if fixed is None and src_r is None and depth_model is None:
         raise DataError("a mono recording needs --surface or --depth-model (or give --right "
                         "for stereo)")
-    network = None
-    if depth_model is not None:
-        from radioguide.depth import NetworkDepth
-        from radioguide.depth.data import rectified_view
-
-        K_rect, baseline, _ = rectified_view(rig)
-        network = NetworkDepth(depth_model, float(K_rect[0, 0]), baseline, backend=backend)
-        if network.stereo and src_r is None:
-            raise DataError(f"{depth_model} is a stereo network: give --right")
+    network, segmenter = learned_models(rig, depth_model, seg_model, backend, src_r is not None)
     n = src_l.count or 0
     frame_times = np.arange(max(n, 1)) / src_l.fps
     per_counts, per_dwell = align_to_frames(readings, frame_times)
-    segmenter = None
-    if seg_model is not None:
-        from radioguide.segmentation.inference import NetworkSegmenter
-
-        segmenter = NetworkSegmenter(seg_model, backend=backend)
     pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves),
                       surface=fixed, depth_network=network, segmenter=segmenter)
     detected, n_done = 0, 0
@@ -211,6 +223,7 @@ def run(
     hot = pipe.finish()
     summary.update({
         "frames": n_done, "detected": detected, "readings": len(readings),
+        "backend": backend if (network is not None or segmenter is not None) else "none",
         "surface_source": ("fixed" if fixed is not None else
                            f"network {depth_model} ({backend})" if network is not None
                            else "stereo SGBM + WLS"),
