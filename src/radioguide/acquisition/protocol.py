@@ -28,6 +28,7 @@ import numpy as np
 from radioguide.errors import ConfigError, DataError
 from radioguide.utils.atomic import atomic_path, link_or_copy, write_jpeg_atomic, write_text_atomic
 from radioguide.utils.jsonio import dumps_clean, write_json_atomic
+from radioguide.utils.yamlio import read_yaml_mapping
 
 __all__ = ["CAPTURES", "AcquisitionProtocol", "AcquisitionResult", "RigDevices",
            "build_jerry_layout", "load_protocol", "run_protocol"]
@@ -102,17 +103,8 @@ def load_protocol(path: str | Path) -> AcquisitionProtocol:
     Raises:
         ConfigError: On a missing file, malformed YAML, unknown keys or bad values.
     """
-    import yaml
-
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: protocol file not found")
-    try:
-        raw = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({exc})") from None
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{p}: the protocol must be a mapping")
+    raw = read_yaml_mapping(p, "protocol")
     unknown = sorted(set(raw) - {f.name for f in fields(AcquisitionProtocol)})
     if unknown:
         raise ConfigError(f"{p}: unknown protocol key(s): {', '.join(unknown)}")

@@ -31,8 +31,6 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from radioguide.depth.data import (
     PhantomStereo,
     RectifiedFolder,
@@ -42,6 +40,7 @@ from radioguide.depth.data import (
 )
 from radioguide.depth.scared import ScaredStereo
 from radioguide.errors import ConfigError
+from radioguide.utils.yamlio import read_yaml_mapping
 
 __all__ = ["DataConfig", "TrainConfig", "build_dataset", "load_train_config"]
 
@@ -197,15 +196,7 @@ def load_train_config(path: str | Path, **overrides: Any) -> TrainConfig:
     Raises:
         ConfigError: On a missing or malformed file.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"training config not found: {p}")
-    try:
-        raw = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({exc})") from exc
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{p}: the training config must be a YAML mapping")
+    raw = read_yaml_mapping(path, "training config")
     raw.update({k: v for k, v in overrides.items() if v is not None})
     return TrainConfig.from_dict(raw)
 
