@@ -81,3 +81,34 @@ def test_two_close_sources_are_two_hot_spots():
     for s in sources:
         above = s.position_mm - [0, 0, s.depth_mm]
         assert min(np.linalg.norm(h.position_mm - above) for h in spots) < 5.0
+
+
+def test_fitted_source_depth_and_position():
+    sources = [_src(-20.0, 5.0, 5.0), _src(22.0, -8.0, 10.0)]
+    spots = _scan(sources).hot_spots(tbr=2.0)
+    for s in sources:
+        best = min(spots, key=lambda h: np.linalg.norm(h.source_mm - s.position_mm))
+        assert np.linalg.norm(best.source_mm - s.position_mm) < 5.0
+        assert abs(best.depth_mm - s.depth_mm) <= 4.0  # candidates every 4 mm
+        # the source lies below its surface marker along the inward normal (+z here)
+        np.testing.assert_allclose(best.source_mm - best.position_mm, [0, 0, best.depth_mm],
+                                   atol=1e-6)
+
+
+def test_rebuild_on_a_refined_surface_equals_a_map_built_on_it():
+    """Readings deposited on a first, wrong surface, rebuilt after update_surface, give the
+    map that depositing them on the final surface from the start gives."""
+    sources = [_src(0.0, 0.0, 5.0)]
+    final = _scan(sources, n=200, seed=5, noise=False)
+    first = SurfaceEstimate(np.full((256, 320), 110.0, np.float32), CAM, "plane")
+    early = GammaMap(first, CountModel(), step=2)
+    for r in final._readings:
+        c, t, tip, a, hit = r
+        early.add_reading(c, t, tip, a, float(np.linalg.norm(hit - tip)))
+    early.update_surface(SurfaceEstimate(np.full((256, 320), 120.0, np.float32), CAM, "plane"))
+    before = early.values()
+    early.rebuild()
+    ok = np.isfinite(final.values())
+    assert not np.allclose(np.nan_to_num(before[ok]), final.values()[ok], rtol=1e-6)
+    np.testing.assert_allclose(early.values()[ok], final.values()[ok], rtol=1e-9)
+    np.testing.assert_allclose(early.weighted_counts, final.weighted_counts, rtol=1e-9)

@@ -230,7 +230,8 @@ def run(
         "tool_mask": (f"network {seg_model} ({backend}) + tracked probe" if segmenter is not None
                       else "tracked probe silhouette"),
         "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
-                       "p_value": h.p_value} for h in hot],
+                       "p_value": h.p_value, "source_mm": h.source_mm, "depth_mm": h.depth_mm}
+                      for h in hot],
         "notes": ([] if detected else ["the probe was never detected: no sensing point"])
         + ([] if readings else ["no counts given: the gamma map is empty"])})
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")

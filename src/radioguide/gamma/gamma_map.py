@@ -49,6 +49,9 @@ class HotSpot:
         tbr: Peak over background.
         p_value: Poisson probability of the region's counts under the background alone.
         n_cells: Cells in the region.
+        source_mm: (3,) the fitted point source below ``position_mm`` (along the tissue's
+            inward normal), reference camera frame.
+        depth_mm: Its fitted depth below the surface, mm (0, 4, 8 or 12).
     """
 
     position_mm: NDArray[np.float64]
@@ -57,6 +60,8 @@ class HotSpot:
     tbr: float
     p_value: float
     n_cells: int
+    source_mm: NDArray[np.float64]
+    depth_mm: float
 
 
 def _grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -160,6 +165,16 @@ class GammaMap:
             tip = T_ref_cam[:3, :3] @ tip + T_ref_cam[:3, 3]
             a = T_ref_cam[:3, :3] @ a
         a = a / np.linalg.norm(a)
+        reading = (float(counts), float(dwell_s), tip, a, tip + distance_mm * a)
+        if not self._deposit(reading, float(counts)):
+            return False
+        self._readings.append(reading)
+        return True
+
+    def _deposit(self, reading: tuple[float, float, NDArray, NDArray, NDArray],
+                 counts: float) -> bool:
+        """Spread one reading (with ``counts`` in place of its own) over its footprint."""
+        _, dwell_s, tip, a, hit = reading
         v = self.points[self.known] - tip
         d = np.linalg.norm(v, axis=1)
         cos = np.clip((v @ a) / np.maximum(d, 1e-9), -1.0, 1.0)
@@ -168,23 +183,37 @@ class GammaMap:
         w[theta > 0.5 * math.radians(self.model.fwhm_deg)] = 0.0  # the footprint only
         if not np.any(w > 0):
             return False
-        g = float(self.model.geometric(distance_mm))
-        rate = counts / dwell_s
+        g = float(self.model.geometric(float(np.linalg.norm(hit - tip))))
         idx = np.nonzero(self.known)
         self.weight[idx] += w
-        self.weighted_rate[idx] += w * rate / g
+        self.weighted_rate[idx] += w * (counts / dwell_s) / g
         self.weighted_counts[idx] += w * counts
         self.exposure[idx] += w * dwell_s * g
-        self._readings.append((float(counts), float(dwell_s), tip, a, tip + distance_mm * a))
         return True
+
+    def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
+        """Deposit every reading again on the current cells.
+
+        The surface is refined while a session runs (:meth:`update_surface`); a reading
+        deposited early weighted the cells where they were then. Rebuilding spreads all
+        readings over the final surface, as if it had been known from the start.
+
+        Args:
+            counts: Optional counts per reading replacing the measured ones (e.g. what is
+                left once known sources are subtracted).
+        """
+        for arr in (self.weight, self.weighted_rate, self.weighted_counts, self.exposure):
+            arr[:] = 0.0
+        for k, r in enumerate(self._readings):
+            self._deposit(r, r[0] if counts is None else float(counts[k]))
 
     @property
     def n_readings(self) -> int:
         """Readings deposited."""
         return len(self._readings)
 
-    def _locate(self, cells: NDArray[np.bool_]) -> int | None:
-        """Flat index of the region's cell that best explains the readings as a point source.
+    def _locate(self, cells: NDArray[np.bool_]) -> tuple[int, float] | None:
+        """The region's cell (flat index) above the best point source, and its depth (mm).
 
         None when fewer than ``_MIN_READINGS`` readings sensed the region.
 
@@ -227,7 +256,8 @@ class GammaMap:
         amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
         bgr = (s_ty - s_tk * amp) / s_tt
         sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
-        return int(flat[int(np.argmin(sse)) % n_cand])
+        best = int(np.argmin(sse))
+        return int(flat[best % n_cand]), float(_DEPTHS_MM[best // n_cand])
 
     @property
     def covered(self) -> NDArray[np.bool_]:
@@ -307,12 +337,15 @@ class GammaMap:
             # scan's edge, where a deep source beyond the readings fits about as well
             local = cells & (around <= _PEAK_SEPARATION_MM)
             local &= self.weight >= float(np.median(self.weight[local]))
-            best = self._locate(local)
-            if best is None:
+            found = self._locate(local)
+            if found is None:
                 continue
+            best, depth = found
             pos = self.points.reshape(-1, 3)[best].copy()
             pix = self.pixels.reshape(-1, 2)[best].copy()
-            spots.append(HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum())))
+            source = pos - depth * self.normals.reshape(-1, 3)[best]
+            spots.append(HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum()), source,
+                                 depth))
         spots.sort(key=lambda s: -s.peak_cps)
         # two peaks of one broad region can fit to the same source: keep the stronger
         kept: list[HotSpot] = []

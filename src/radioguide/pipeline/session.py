@@ -122,7 +122,9 @@ class FrameOutput:
                                         else (s.reason if s is not None else "no surface")),
             "counts": self.counts, "dwell_s": self.dwell_s, "rate_cps": self.rate_cps,
             "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
-                           "peak_cps": h.peak_cps, "p_value": h.p_value} for h in self.hot_spots],
+                           "peak_cps": h.peak_cps, "p_value": h.p_value,
+                           "source_mm": h.source_mm, "depth_mm": h.depth_mm}
+                          for h in self.hot_spots],
             "latency_ms": {k: 1000 * v for k, v in self.latency_s.items()},
         }
 
@@ -307,7 +309,9 @@ class ArPipeline:
         return out
 
     def finish(self) -> list[HotSpot]:
-        """Final hot spots over everything read."""
+        """Final hot spots over everything read (all readings spread on the final surface)."""
         if self.gamma_map is not None:
+            if not self._fixed_surface:
+                self.gamma_map.rebuild()
             self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha)
         return self.hot_spots
