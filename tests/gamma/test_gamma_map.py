@@ -112,3 +112,19 @@ def test_rebuild_on_a_refined_surface_equals_a_map_built_on_it():
     assert not np.allclose(np.nan_to_num(before[ok]), final.values()[ok], rtol=1e-6)
     np.testing.assert_allclose(early.values()[ok], final.values()[ok], rtol=1e-9)
     np.testing.assert_allclose(early.weighted_counts, final.weighted_counts, rtol=1e-9)
+
+
+def test_a_deep_source_on_a_bright_ones_shoulder_is_found_by_subtraction():
+    """A 4 MBq source 5 mm deep and a 1 MBq one 10 mm deep, 18 mm apart: one region with one
+    peak; subtracting the bright source's fitted counts uncovers the weak one."""
+    sources = [_src(-9.0, 0.0, 5.0, 4.0), _src(9.0, 0.0, 10.0, 1.0)]
+    gm = _scan(sources, n=800, seed=1)
+    assert len(gm.hot_spots(second_pass=False)) == 1
+    spots = gm.hot_spots()
+    assert len(spots) == 2
+    for s in sources:
+        above = s.position_mm - [0, 0, s.depth_mm]
+        assert min(np.linalg.norm(h.position_mm - above) for h in spots) < 5.0
+    before = gm.values()
+    gm.hot_spots()
+    np.testing.assert_array_equal(np.nan_to_num(gm.values()), np.nan_to_num(before))  # restored

@@ -212,40 +212,47 @@ class GammaMap:
         """Readings deposited."""
         return len(self._readings)
 
-    def _locate(self, cells: NDArray[np.bool_]) -> tuple[int, float] | None:
-        """The region's cell (flat index) above the best point source, and its depth (mm).
+    def _kernel(self, sources: NDArray[np.float64], near: NDArray[np.bool_]
+                ) -> NDArray[np.float64]:
+        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta)`` of sources for the readings."""
+        tips = np.array([r[2] for r in self._readings])[near]
+        axes = np.array([r[3] for r in self._readings])[near]
+        v = sources[:, None, :] - tips[None]
+        d = np.linalg.norm(v, axis=2)
+        cos = np.clip(np.einsum("jik,ik->ji", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
+        return self.model.geometric(d) * self.model.angular_response(np.arccos(cos))
 
-        None when fewer than ``_MIN_READINGS`` readings sensed the region.
+    def _locate(self, cells: NDArray[np.bool_], counts: NDArray[np.float64]
+                ) -> tuple[int, float, float] | None:
+        """The point source that best explains the readings near a region.
 
-        For each candidate cell the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over
-        all readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are
-        fitted by least squares, and the candidate with the smallest residual wins.
-        Candidates lie on the surface and 4, 8 and 12 mm below it along the tissue's normal
-        (the depth changes the kernel's width); the cell above the best one is returned.
-        Attenuation is left out: it scales ``A``, not the place. Only readings that sensed
-        the candidates' neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their
-        centre) take part, so another source elsewhere does not pull the fit.
+        Returns:
+            The region's cell (flat index) above the source, the source's depth (mm) and its
+            fitted amplitude (cps at unit kernel); None when fewer than ``_MIN_READINGS``
+            readings sensed the region.
+
+        For each candidate the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over the
+        readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are fitted
+        by least squares. Candidates lie on the surface and 4, 8 and 12 mm below it along the
+        tissue's normal; each cell keeps its best depth. The cell returned is the one nearest
+        the likelihood-weighted mean of the cells (weights ``exp(-(SSE - SSE_min) / 2 s^2)``,
+        ``s^2`` the residual variance of the best fit): the posterior mean is steadier than the
+        best cell alone, which a deep source's flat likelihood lets wander. Attenuation is left
+        out: it scales ``A``, not the place. Only readings that sensed the candidates'
+        neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take part,
+        so another source elsewhere does not pull the fit.
         """
-        c = np.array([r[0] for r in self._readings])
-        t = np.array([r[1] for r in self._readings])
+        t_all = np.array([r[1] for r in self._readings])
         flat = np.nonzero(cells.ravel())[0]
         cand = self.points.reshape(-1, 3)[flat]
         hits = np.array([r[4] for r in self._readings])
-        centre = cand.mean(0)
-        near = np.linalg.norm(hits - centre, axis=1) <= _PEAK_SEPARATION_MM
+        near = np.linalg.norm(hits - cand.mean(0), axis=1) <= _PEAK_SEPARATION_MM
         if near.sum() < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
-        c, t = c[near], t[near]
-        tips = np.array([r[2] for r in self._readings])[near]
-        axes = np.array([r[3] for r in self._readings])[near]
-        # the source lies at an unknown depth below the cell, along the tissue's normal
+        c, t = counts[near], t_all[near]
         inward = -self.normals.reshape(-1, 3)[flat]
         n_cand = len(cand)
-        cand = np.concatenate([cand + z * inward for z in _DEPTHS_MM])
-        v = cand[:, None, :] - tips[None]
-        d = np.linalg.norm(v, axis=2)
-        cos = np.clip(np.einsum("jik,ik->ji", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
-        k = self.model.geometric(d) * self.model.angular_response(np.arccos(cos))
+        k = self._kernel(np.concatenate([cand + z * inward for z in _DEPTHS_MM]), near)
         tk = t[None] * k
         # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
         s_tt, s_ty = float(t @ t), float(t @ c)
@@ -256,8 +263,15 @@ class GammaMap:
         amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
         bgr = (s_ty - s_tk * amp) / s_tt
         sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
-        best = int(np.argmin(sse))
-        return int(flat[best % n_cand]), float(_DEPTHS_MM[best // n_cand])
+        sse = sse.reshape(len(_DEPTHS_MM), n_cand)
+        depth_of = sse.argmin(axis=0)
+        cell_sse = sse.min(axis=0)
+        var = max(float(cell_sse.min()) / max(len(c) - 3, 1), 1e-12)
+        w = np.exp(-(cell_sse - cell_sse.min()) / (2.0 * var))
+        mean = (w[:, None] * cand).sum(axis=0) / w.sum()
+        j = int(np.argmin(np.linalg.norm(cand - mean, axis=1)))
+        return (int(flat[j]), float(_DEPTHS_MM[depth_of[j]]),
+                float(amp.reshape(len(_DEPTHS_MM), n_cand)[depth_of[j], j]))
 
     @property
     def covered(self) -> NDArray[np.bool_]:
@@ -309,19 +323,13 @@ class GammaMap:
         split[~hot] = 0
         return split.astype(np.int32), int(n_peaks)
 
-    def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3) -> list[HotSpot]:
-        """Regions at ``tbr`` times the background or more, significant at ``alpha``.
-
-        Returns:
-            The hot spots, hottest first.
-        """
+    def _find(self, bg: float, tbr: float, alpha: float, counts: NDArray[np.float64]
+              ) -> list[tuple[HotSpot, float]]:
+        """Hot spots of the current accumulation, each with its fitted amplitude."""
         v = self.values()
-        bg = self.background()
-        if not math.isfinite(bg) or bg <= 0:
-            return []
         hot = np.isfinite(v) & (v >= tbr * bg)
         labels, n = self._split(v, hot)
-        spots: list[HotSpot] = []
+        spots: list[tuple[HotSpot, float]] = []
         for k in range(1, n + 1):
             cells = labels == k
             observed = float(self.weighted_counts[cells].sum())
@@ -337,17 +345,49 @@ class GammaMap:
             # scan's edge, where a deep source beyond the readings fits about as well
             local = cells & (around <= _PEAK_SEPARATION_MM)
             local &= self.weight >= float(np.median(self.weight[local]))
-            found = self._locate(local)
+            found = self._locate(local, counts)
             if found is None:
                 continue
-            best, depth = found
+            best, depth, amp = found
             pos = self.points.reshape(-1, 3)[best].copy()
             pix = self.pixels.reshape(-1, 2)[best].copy()
             source = pos - depth * self.normals.reshape(-1, 3)[best]
-            spots.append(HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum()), source,
-                                 depth))
-        spots.sort(key=lambda s: -s.peak_cps)
-        # two peaks of one broad region can fit to the same source: keep the stronger
+            spots.append((HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum()), source,
+                                  depth), amp))
+        return spots
+
+    def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3, second_pass: bool = True
+                  ) -> list[HotSpot]:
+        """Regions at ``tbr`` times the background or more, significant at ``alpha``.
+
+        With ``second_pass`` the search looks for sources the first pass hid: the fitted
+        sources' expected counts are subtracted from every reading, the residual is spread
+        again, and hot spots of the residual (against the same background) join the list,
+        e.g. a deep source on the shoulder of a bright one that had no peak of its own. It
+        spreads every reading once more (about 0.3 s for 200 readings on a 160 x 128 grid).
+
+        Returns:
+            The hot spots, hottest first.
+        """
+        bg = self.background()
+        if not math.isfinite(bg) or bg <= 0:
+            return []
+        counts = np.array([r[0] for r in self._readings])
+        first = self._find(bg, tbr, alpha, counts)
+        found = list(first)
+        if first and second_pass:
+            t = np.array([r[1] for r in self._readings])
+            everyone = np.ones(len(counts), bool)
+            expected = sum(amp * t * self._kernel(sp.source_mm[None], everyone)[0]
+                           for sp, amp in first)
+            saved = [a.copy() for a in (self.weight, self.weighted_rate, self.weighted_counts,
+                                        self.exposure)]
+            residual = np.maximum(counts - expected, 0.0)
+            self.rebuild(residual)
+            found += self._find(bg, tbr, alpha, residual)
+            self.weight, self.weighted_rate, self.weighted_counts, self.exposure = saved
+        spots = sorted((sp for sp, _ in found), key=lambda s: -s.peak_cps)
+        # two peaks of one broad region, or a source found in both passes: keep the stronger
         kept: list[HotSpot] = []
         for sp in spots:
             if all(np.linalg.norm(sp.position_mm - k.position_mm) > _PEAK_SEPARATION_MM

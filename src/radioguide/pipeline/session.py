@@ -289,7 +289,9 @@ class ArPipeline:
             self.gamma_map.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir,
                                        sensing.distance_mm, self.T_ref_cam)
         if self.gamma_map is not None and self._n % self.config.hot_every == 0:
-            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha)
+            # the subtraction pass is kept for the end of the session: it costs ~0.3 s
+            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha,
+                                                      second_pass=False)
         lat["gamma"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         out = FrameOutput(self._n, time_s, res, sensing, footprint, counts, dwell_s,
