@@ -301,9 +301,7 @@ class GammaMap:
         labels, n = ndimage.label(hot)
         if n == 0:
             return labels, 0
-        pts = self.points
-        spacing = np.nanmedian(np.linalg.norm(pts[:, 1:] - pts[:, :-1], axis=2))
-        r = max(1, int(round(_PEAK_SEPARATION_MM / max(float(spacing), 1e-6))))
+        r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
         # peaks of the map smoothed over a third of the separation (Poisson noise makes many)
         known = np.isfinite(v)
         sigma = max(r / 3.0, 1.0)
@@ -323,15 +321,26 @@ class GammaMap:
         split[~hot] = 0
         return split.astype(np.int32), int(n_peaks)
 
-    def _find(self, bg: float, tbr: float, alpha: float, counts: NDArray[np.float64]
-              ) -> list[tuple[HotSpot, float]]:
-        """Hot spots of the current accumulation, each with its fitted amplitude."""
+    def _spacing_mm(self) -> float:
+        """Median distance between neighbouring cells, mm."""
+        pts = self.points
+        return float(np.nanmedian(np.linalg.norm(pts[:, 1:] - pts[:, :-1], axis=2)))
+
+    def _find(self, bg: float, tbr: float, alpha: float, counts: NDArray[np.float64],
+              min_area_mm2: float = 0.0) -> list[tuple[HotSpot, float]]:
+        """Hot spots of the current accumulation with their fitted amplitudes.
+
+        Regions smaller than ``min_area_mm2`` are left out.
+        """
         v = self.values()
+        min_cells = min_area_mm2 / max(self._spacing_mm() ** 2, 1e-9)
         hot = np.isfinite(v) & (v >= tbr * bg)
         labels, n = self._split(v, hot)
         spots: list[tuple[HotSpot, float]] = []
         for k in range(1, n + 1):
             cells = labels == k
+            if cells.sum() < min_cells:
+                continue
             observed = float(self.weighted_counts[cells].sum())
             expected = bg * float(self.exposure[cells].sum())
             p = float(stats.poisson.sf(math.floor(observed) - 1, max(expected, 1e-12)))
@@ -363,7 +372,9 @@ class GammaMap:
         With ``second_pass`` the search looks for sources the first pass hid: the fitted
         sources' expected counts are subtracted from every reading, the residual is spread
         again, and hot spots of the residual (against the same background) join the list,
-        e.g. a deep source on the shoulder of a bright one that had no peak of its own. It
+        e.g. a deep source on the shoulder of a bright one that had no peak of its own (a
+        residual region must cover at least a disc of half ``_PEAK_SEPARATION_MM`` radius,
+        about 113 mm^2: smaller ones are what an imperfect subtraction leaves). It
         spreads every reading once more (about 0.3 s for 200 readings on a 160 x 128 grid).
 
         Returns:
@@ -384,7 +395,10 @@ class GammaMap:
                                         self.exposure)]
             residual = np.maximum(counts - expected, 0.0)
             self.rebuild(residual)
-            found += self._find(bg, tbr, alpha, residual)
+            # what a subtraction leaves is noisy at the edges of the sources it removed: a
+            # residual hot spot must be as wide as two sources may be close
+            found += self._find(bg, tbr, alpha, residual,
+                                math.pi * (_PEAK_SEPARATION_MM / 2) ** 2)
             self.weight, self.weighted_rate, self.weighted_counts, self.exposure = saved
         spots = sorted((sp for sp, _ in found), key=lambda s: -s.peak_cps)
         # two peaks of one broad region, or a source found in both passes: keep the stronger
