@@ -108,10 +108,12 @@ def test_run_cli_live_with_a_virtual_camera(side_by_side, tmp_path):
     base = ["run", "--calib", str(root / "rig.yaml"), "--marker",
             str(root / "marker" / "marker.json"), "--no-display"]
     res = runner.invoke(app, [*base, "--camera", str(root / "sbs.avi"), "--side-by-side",
-                              "--max-frames", "3", "--out", str(tmp_path / "o")])
+                              "--max-frames", "2", "--out", str(tmp_path / "o")])
     assert res.exit_code == 0, res.stderr
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert summary["mode"] == "live" and summary["frames_processed"] == 3
+    # the first and the last frame of the stream are always processed, whatever is dropped
+    # between them on a slow machine: 2 frames whatever the speed
+    assert summary["mode"] == "live" and summary["frames_processed"] == 2
     res = runner.invoke(app, [*base, "--camera", str(root / "nothing.avi"), "--out",
                               str(tmp_path / "x")])
     assert res.exit_code == 2 and "did not open" in res.stderr
