@@ -19,7 +19,7 @@ from radioguide.depth.checkpoint import load_checkpoint, load_model
 from radioguide.errors import DataError
 from radioguide.sensing.axis import axis_points, dark_probe_mask
 from radioguide.sensing.jerry import fit_image, normalised_to_pixels, pixels_to_normalised
-from radioguide.sensing.spot import spot_centre
+from radioguide.sensing.spot import spot_pixel
 
 __all__ = ["SensingPrediction", "SensingPredictor"]
 
@@ -98,12 +98,9 @@ class SensingPredictor:
         if not self.needs_axis:
             prob = torch.softmax(self.model.segment(torch.from_numpy(image)[None].to(
                 self.device)), dim=1)[0, 1].cpu().numpy()
-            centre = spot_centre(prob)
-            if not np.all(np.isfinite(centre)):
-                return SensingPrediction(False, np.full(2, np.nan), None, "none",
-                                         "no spot segmented")
-            px = normalised_to_pixels((centre + 0.5) / [self.size[1], self.size[0]], scale,
-                                      offset, self.size)
+            px = spot_pixel(prob, scale, offset)
+            if not np.all(np.isfinite(px)):
+                return SensingPrediction(False, px, None, "none", "no spot segmented")
             return SensingPrediction(True, px, None, "none")
         if self.stereo:
             if right is None:

@@ -20,9 +20,9 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from radioguide.depth.batch import collate_stereo
-from radioguide.sensing.jerry import JerryDataset, normalised_to_pixels
+from radioguide.sensing.jerry import JerryDataset, fit_geometry, normalised_to_pixels
 
-__all__ = ["JerrySpotMasks", "predict_spots", "spot_centre"]
+__all__ = ["JerrySpotMasks", "predict_spots", "spot_centre", "spot_pixel"]
 
 
 class JerrySpotMasks(Dataset):
@@ -86,6 +86,26 @@ def spot_centre(probability: NDArray[np.floating], threshold: float = 0.5
     return np.array([np.sum(xs * wts), np.sum(ys * wts)]) / wts.sum()
 
 
+def spot_pixel(probability: NDArray[np.floating], scale: NDArray[np.floating],
+               offset: NDArray[np.floating], threshold: float = 0.5) -> NDArray[np.float64]:
+    """The spot of a network-input probability map in the original image's pixels.
+
+    Args:
+        probability: (H, W) spot probability on the network input.
+        scale: (2,) resize factor of the input (see :func:`~radioguide.sensing.jerry.fit_image`).
+        offset: (2,) its padding offset, px.
+        threshold: Foreground threshold.
+
+    Returns:
+        (2,) (x, y); NaN when nothing is foreground.
+    """
+    centre = spot_centre(probability, threshold)
+    if not np.all(np.isfinite(centre)):
+        return centre
+    h, w = probability.shape
+    return normalised_to_pixels((centre + 0.5) / np.array([w, h]), scale, offset, (h, w))
+
+
 @torch.no_grad()
 def predict_spots(model: nn.Module, dataset: JerrySpotMasks, batch_size: int = 8,
                   device: torch.device | str = "cpu", threshold: float = 0.5,
@@ -112,12 +132,8 @@ def predict_spots(model: nn.Module, dataset: JerrySpotMasks, batch_size: int = 8
         batch = collate_stereo([dataset[i] for i in idx])
         prob = torch.softmax(model.segment(batch.left.to(device)), dim=1)[:, 1].cpu().numpy()
         for k, i in enumerate(idx):
-            centre = spot_centre(prob[k], threshold)
-            if np.all(np.isfinite(centre)):
-                s = frames[i]
-                out[i] = normalised_to_pixels(
-                    (centre + 0.5) / np.array([dataset.size[1], dataset.size[0]]),
-                    s["scale"].numpy(), s["offset"].numpy(), dataset.size)
+            scale, offset = fit_geometry(frames.frames[i].size, dataset.size, frames.fit)
+            out[i] = spot_pixel(prob[k], scale, offset, threshold)
         if progress is not None:
             progress(idx[-1] + 1, n)
     return out
