@@ -118,8 +118,7 @@ class IgtlServer:
         self.host, self.port = host, int(self._listener.getsockname()[1])
         self.max_queue = max_queue
         self._clients: list[_Client] = []
-        self._greeting: list[bytes] = []
-        self._greeting_names: list[str] = []
+        self._greeting: dict[str, bytes] = {}  # device name -> packet, for late clients
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._acceptor = threading.Thread(target=self._accept, daemon=True)
@@ -135,7 +134,8 @@ class IgtlServer:
                 break
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             with self._lock:
-                self._clients.append(_Client(conn, self.max_queue, list(self._greeting)))
+                self._clients.append(_Client(conn, self.max_queue,
+                                             list(self._greeting.values())))
 
     @property
     def n_clients(self) -> int:
@@ -164,11 +164,9 @@ class IgtlServer:
             packets.append(m.pack())
         with self._lock:
             if on_connect:
-                names = {m.device_name for m in messages}
-                keep = [(n, p) for n, p in zip(self._greeting_names, self._greeting,
-                                               strict=True) if n not in names]
-                self._greeting = [p for _, p in keep] + packets
-                self._greeting_names = [n for n, _ in keep] + [m.device_name for m in messages]
+                for m, packet in zip(messages, packets, strict=True):
+                    self._greeting.pop(m.device_name, None)
+                    self._greeting[m.device_name] = packet
             clients = [c for c in self._clients if c.alive]
         for c in clients:
             c.put(packets)
