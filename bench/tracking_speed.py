@@ -2,7 +2,8 @@
 
 Frames are phantom renders of the marked probe about 100 mm from the camera. For each
 resolution: full-frame detection (a fresh tracker every frame, as when the probe is lost), the
-fast path (tracking from the previous frame's pose: the search is limited to around it), and
+fast path (tracking from the previous frame's pose: the search is limited to around it; the
+sequence is played forwards and backwards so no frame jumps), and
 ``cv2.findChessboardCornersSB`` on the same grey frames as a reference cost. OpenCV runs on
 one thread (``cv2.setNumThreads(1)``). Run: ``.venv/bin/python bench/tracking_speed.py``.
 """
@@ -57,7 +58,8 @@ def main() -> None:
         full = _rate(lambda f, cam=cam: ProbeTracker(cam, design).process(f), frames)
         tracker = ProbeTracker(cam, design)
         tracker.process(frames[0])
-        fast = _rate(tracker.process, frames)
+        # forwards then backwards: every frame follows a neighbour, also across repeats
+        fast = _rate(tracker.process, frames + frames[::-1])
         grays = [cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in frames]
         ref = _rate(lambda g: cv2.findChessboardCornersSB(g, (4, 4)), grays)
         hits = sum(ProbeTracker(cam, design).process(f).detected for f in frames)

@@ -5,7 +5,12 @@ from radioguide.geometry import axis_angle_to_matrix, invert_transform, look_at
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.marker import MarkerDesign
 from radioguide.tracking.lines import FeatureLine
-from radioguide.tracking.pose import estimate_unit_pose, stripe_score
+from radioguide.tracking.pose import (
+    dot_centroid_offsets,
+    estimate_unit_pose,
+    facing_cosines,
+    stripe_score,
+)
 
 
 def _setup(seed=0):
@@ -86,3 +91,34 @@ def test_noisy_points_give_small_pose_error():
     R_est, _ = cv2.Rodrigues(est.rvec)
     assert np.linalg.norm(est.tvec - T[:3, 3]) < 1.0
     assert np.degrees(np.arccos(np.clip(R_est[:, 2] @ T[:3, 2], -1, 1))) < 1.0
+
+
+def test_dot_centroid_offset_matches_the_centroid_of_the_rendered_dot():
+    """The predicted blob centroid against the moments of a supersampled, filled dot image."""
+    cam = PinholeCamera.from_fov(1280, 1024, 70.0)
+    design = MarkerDesign.for_working_range()
+    # near range and close to the limb, where the offset is largest
+    R = axis_angle_to_matrix([0, np.pi / 2, 0]) @ axis_angle_to_matrix([0, 0, 0.3])
+    rvec = cv2.Rodrigues(R)[0].ravel()
+    tvec = np.array([4.0, -3.0, 45.0])
+    dots = design.points("dot")
+    facing = facing_cosines(dots, rvec, tvec)
+    dots = dots[(facing > 0.2) & (facing < 0.6)]
+    assert len(dots) >= 3
+    offsets = dot_centroid_offsets(cam, design, rvec, tvec, dots)
+    t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+    rho, r = design.dot_diameter_mm / 2, design.radius_mm
+    scale = 16  # supersampling of the reference rasterisation
+    for centre, offset in zip(dots, offsets, strict=True):
+        theta = np.arctan2(centre[1], centre[0]) + rho * np.cos(t) / r
+        ring = np.column_stack([r * np.cos(theta), r * np.sin(theta), centre[2] + rho * np.sin(t)])
+        poly = cv2.projectPoints(ring, rvec, tvec, cam.K, cam.dist)[0].reshape(-1, 2)
+        c_px = cv2.projectPoints(centre[None], rvec, tvec, cam.K, cam.dist)[0].reshape(2)
+        origin = np.floor(poly.min(0)) - 2
+        img = np.zeros((int(np.ptp(poly[:, 1]) + 5) * scale, int(np.ptp(poly[:, 0]) + 5) * scale),
+                       np.uint8)
+        cv2.fillPoly(img, [np.round((poly - origin) * scale).astype(np.int32)], 255)
+        m = cv2.moments(img, binaryImage=True)
+        centroid = origin + np.array([m["m10"], m["m01"]]) / m["m00"] / scale
+        assert np.linalg.norm(offset) > 0.05  # the bias is real at this range
+        np.testing.assert_allclose(offset, centroid - c_px, atol=0.02)

@@ -4,7 +4,7 @@ import numpy as np
 
 from radioguide.geometry import axis_angle_to_matrix, make_transform, rotation_z
 from radioguide.validation import TrackingStudy, TrackingStudyConfig
-from radioguide.validation.scenarios import camera_frame_pose
+from radioguide.validation.scenarios import camera_frame_pose, wobble_poses
 from radioguide.validation.tracking_report import write_tracking_report
 from radioguide.validation.tracking_study import align_roll, pose_errors
 
@@ -17,6 +17,17 @@ def test_camera_frame_pose_puts_the_marker_on_the_optical_axis():
     np.testing.assert_allclose(side[:3, 2], [1.0, 0, 0], atol=1e-12)  # axis across the image
     end_on = camera_frame_pose(100.0, yaw=np.pi / 2)
     assert abs(abs(end_on[2, 2]) - 1.0) < 1e-12  # yaw 90 deg: along the optical axis
+
+
+def test_projection_protocol_pivots_about_the_tip():
+    poses = wobble_poses(8, 45.0, np.random.default_rng(0), fixed_tip=True)
+    tips = np.array([T[:3, 3] for T in poses])
+    np.testing.assert_allclose(tips, np.repeat(tips[:1], len(tips), axis=0), atol=1e-12)
+    axes = np.array([T[:3, 2] for T in poses])
+    assert np.degrees(np.arccos(np.clip(axes @ axes[0], -1, 1))).max() > 20  # it does rotate
+    free = wobble_poses(8, 45.0, np.random.default_rng(0))
+    moved = [np.linalg.norm(T[:3, 3] - free[0][:3, 3]) for T in free]
+    assert max(moved) > 5  # about the marker centre the tip moves
 
 
 def test_align_roll_and_errors():

@@ -88,38 +88,57 @@ def _blob_detector(p: DetectorParams) -> cv2.SimpleBlobDetector:
 
 
 def _isolated_dark(gray: NDArray[np.uint8], white: NDArray[np.bool_], pts: NDArray[np.float64],
-                   sizes: NDArray[np.float64], min_white: float = 0.72) -> NDArray[np.bool_]:
-    """Which blobs are dark spots enclosed by marker background (the printed dots).
+                   sizes: NDArray[np.float64], min_white: float = 0.72
+                   ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Which blobs are dark spots enclosed by marker background (the printed dots), and where.
 
     The blob is segmented around its centre (half way between its darkest pixel and the local
     background); a ring one to three pixels outside it must be mostly marker white, and the blob
     must end within its window. Blobs along an edge (a grasper's silhouette, the marker's rim)
     run out of the window or have tissue and shadow around them; checker squares touch their
     diagonal neighbours.
+
+    The centre returned is the darkness-weighted centroid of the segmented dot and its one-pixel
+    rim (the area centroid to a fraction of a pixel): the blob detector's own centre, an average
+    over binarisations, strays by pixels on large dots.
+
+    Returns:
+        (N,) which blobs are kept and (N, 2) their centres (input centres where not kept).
     """
     h, w = gray.shape
     keep = np.zeros(len(pts), bool)
+    centres = pts.copy()
     inner, outer = np.ones((3, 3), np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
     for i, ((x, y), d) in enumerate(zip(pts, sizes, strict=True)):
         m = int(np.ceil(1.5 * d)) + 4
         xi, yi = int(round(x)), int(round(y))
         xa, xb, ya, yb = max(0, xi - m), min(w, xi + m + 1), max(0, yi - m), min(h, yi + m + 1)
-        patch = gray[ya:yb, xa:xb].astype(np.float32)
+        patch = gray[ya:yb, xa:xb]
         cy, cx = yi - ya, xi - xa
         if not (0 <= cy < patch.shape[0] and 0 <= cx < patch.shape[1]):
             continue
-        core = patch[max(0, cy - 1):cy + 2, max(0, cx - 1):cx + 2]
-        dark = (patch < 0.5 * (float(core.min()) + float(np.percentile(patch, 90)))).astype(
-            np.uint8)
+        lo = float(patch[max(0, cy - 1):cy + 2, max(0, cx - 1):cx + 2].min())
+        flat = patch.ravel()
+        k90 = (9 * (flat.size - 1)) // 10
+        hi = float(np.partition(flat, k90)[k90])
+        dark = (patch < 0.5 * (lo + hi)).astype(np.uint8)
+        if not dark[cy, cx]:
+            continue
         _, labels = cv2.connectedComponents(dark, connectivity=8)
-        ys, xs = np.nonzero(labels == labels[cy, cx]) if dark[cy, cx] else ([], [])
-        if len(ys) == 0 or min(ys.min(), xs.min()) == 0 or ys.max() == patch.shape[0] - 1 \
+        blob = (labels == labels[cy, cx]).astype(np.uint8)
+        ys, xs = np.nonzero(blob)
+        if min(ys.min(), xs.min()) == 0 or ys.max() == patch.shape[0] - 1 \
                 or xs.max() == patch.shape[1] - 1:
             continue
-        blob = (labels == labels[cy, cx]).astype(np.uint8)
-        ring = (cv2.dilate(blob, outer) > 0) & (cv2.dilate(blob, inner) == 0)
+        rim = cv2.dilate(blob, inner) > 0
+        ring = (cv2.dilate(blob, outer) > 0) & ~rim
         keep[i] = bool(white[ya:yb, xa:xb][ring].mean() >= min_white)
-    return keep
+        if keep[i]:
+            ry, rx = np.nonzero(rim)
+            weight = np.clip((hi - patch[ry, rx]) / max(hi - lo, 1.0), 0.0, 1.0)
+            if weight.sum() > 0:
+                centres[i] = [xa + weight @ rx / weight.sum(), ya + weight @ ry / weight.sum()]
+    return keep, centres
 
 
 def _between_dots(vertices: NDArray[np.float64], dots: NDArray[np.float64],
@@ -222,7 +241,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     dots = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
     sizes = np.array([k.size for k in keypoints], dtype=np.float64)
     if len(dots):
-        ok = _isolated_dark(gray, white[cy0:cy1, cx0:cx1], dots, sizes)
+        ok, dots = _isolated_dark(gray, white[cy0:cy1, cx0:cx1], dots, sizes)
         dots, sizes = dots[ok], sizes[ok]
     if len(dots):
         # checker squares look like blobs: find the vertices for this test even when they are

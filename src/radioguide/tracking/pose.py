@@ -27,6 +27,7 @@ from radioguide.tracking.lines import FeatureLine
 
 __all__ = [
     "PoseEstimate",
+    "dot_centroid_offsets",
     "estimate_unit_pose",
     "facing_cosines",
     "refine_pose",
@@ -115,6 +116,51 @@ def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: 
         ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
         frac[name] = float(green_mask[uv[ok, 1], uv[ok, 0]].mean()) if ok.any() else 0.0
     return frac["on"] - max(frac["before"], frac["after"])
+
+
+def dot_centroid_offsets(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray,
+                         tvec: NDArray, centres: NDArray[np.float64], n_boundary: int = 16
+                         ) -> NDArray[np.float64]:
+    """Where a dot's image centroid lies relative to the image of its centre, px.
+
+    A blob detector returns the area centroid of the dot's image, which is not the image of the
+    dot's centre: perspective and the cylinder's curvature stretch one side of the dot more than
+    the other (most near the limb and at short range, where it reaches pixels while a vertex,
+    a point, has no such bias). The dot (a circle of the texture, wrapped on the cylinder) is
+    projected as a polygon and its area centroid taken (shoelace formula).
+
+    Args:
+        cam: The camera.
+        design: The marker.
+        rvec: (3,) Rodrigues vector of ``T_cam_probe``.
+        tvec: (3,) its translation, mm.
+        centres: (N, 3) dot centres in frame P, mm (on the cylinder).
+        n_boundary: Polygon vertices per dot.
+
+    Returns:
+        (N, 2) centroid minus projected centre, px (zero for a dot seen edge-on).
+    """
+    if len(centres) == 0:
+        return np.zeros((0, 2))
+    t = np.linspace(0.0, 2.0 * np.pi, n_boundary, endpoint=False)
+    rho, r = 0.5 * design.dot_diameter_mm, design.radius_mm
+    theta = np.arctan2(centres[:, 1], centres[:, 0])[:, None] + rho * np.cos(t)[None] / r
+    z = centres[:, 2:3] + rho * np.sin(t)[None]
+    ring = np.stack([r * np.cos(theta), r * np.sin(theta), z], axis=-1).reshape(-1, 3)
+    pts = np.vstack([centres, ring])
+    proj, _ = cv2.projectPoints(pts, np.asarray(rvec, np.float64), np.asarray(tvec, np.float64),
+                                cam.K, cam.dist)
+    proj = proj.reshape(-1, 2)
+    centre_px, poly = proj[:len(centres)], proj[len(centres):].reshape(len(centres), -1, 2)
+    x, y = poly[..., 0], poly[..., 1]
+    xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    cross = x * yn - xn * y
+    area = 0.5 * cross.sum(1)
+    ok = np.abs(area) > 1e-6
+    safe = np.where(ok, area, 1.0)[:, None]
+    centroid = np.column_stack([((x + xn) * cross).sum(1), ((y + yn) * cross).sum(1)]) / (
+        6.0 * safe)
+    return np.where(ok[:, None], centroid - centre_px, 0.0)
 
 
 def _common_rows(line_a: FeatureLine, line_b: FeatureLine) -> tuple[NDArray, NDArray]:
@@ -271,6 +317,9 @@ def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,
         if len(obj) < 4:
             break
         obj_a, img_a, kinds_a = np.array(obj), np.array(img), np.array(kinds)
+        # a dot's detection is its image centroid: move it to the image of its centre
+        dot = kinds_a == "dot"
+        img_a[dot] -= dot_centroid_offsets(cam, design, rvec, tvec, obj_a[dot])
         rv, tv = cv2.solvePnPRefineLM(obj_a, img_a, cam.K, cam.dist, rvec.copy(), tvec.copy())
         # drop matches that do not fit (biased blobs at the limb, wrong neighbours), refit once
         proj, _ = cv2.projectPoints(obj_a, rv, tv, cam.K, cam.dist)

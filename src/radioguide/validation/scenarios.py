@@ -13,7 +13,7 @@ from radioguide.geometry.se3 import look_at, make_transform, rotation_y, rotatio
 from radioguide.sim.render import FramePose
 from radioguide.sim.scene import Scene
 
-__all__ = ["camera_frame_pose", "pose_in_view"]
+__all__ = ["camera_frame_pose", "pose_in_view", "wobble_poses"]
 
 # Probe orientation at roll = pitch = yaw = 0: axis along the image's +x, seam towards the lens.
 _R0 = np.column_stack([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -54,3 +54,30 @@ def pose_in_view(scene: Scene, T_cam_probe: NDArray[np.float64], background_mm: 
     depth = float(T_cam_probe[2, 3]) + background_mm
     T_tissue_cam = look_at([cx, cy, hc + depth], [cx, cy, hc], [0.0, 1.0, 0.0])
     return FramePose(T_tissue_cam=T_tissue_cam, T_tissue_probe=T_tissue_cam @ T_cam_probe)
+
+
+def wobble_poses(n: int, wobble_deg: float, rng: np.random.Generator, distance_mm: float = 100.0,
+                 fixed_tip: bool = False) -> list[NDArray[np.float64]]:
+    """A probe rolling by ``wobble_deg`` and yawing by half that, over one period of n frames.
+
+    Args:
+        n: Number of poses.
+        wobble_deg: Roll amplitude, degrees (the yaw amplitude is half of it).
+        rng: Draws the starting roll and the pitch.
+        distance_mm: Depth of the marker's centre in the first pose, mm.
+        fixed_tip: Pivot about the first pose's tip (the thesis's projection-error protocol)
+            instead of about the marker's centre.
+
+    Returns:
+        n (4, 4) ``T_cam_probe``.
+    """
+    roll0, pitch0 = rng.uniform(0, 2 * np.pi), rng.uniform(-0.5, 0.5)
+    poses: list[NDArray[np.float64]] = []
+    for k in range(n):
+        phase = 2 * np.pi * k / max(n - 1, 1)
+        T = camera_frame_pose(distance_mm, roll=roll0 + np.deg2rad(wobble_deg) * np.sin(phase),
+                              pitch=pitch0, yaw=np.deg2rad(wobble_deg / 2) * np.cos(phase))
+        if fixed_tip and poses:
+            T[:3, 3] = poses[0][:3, 3]
+        poses.append(T)
+    return poses

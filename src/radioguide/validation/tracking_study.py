@@ -40,7 +40,7 @@ from radioguide.sim.render import Renderer
 from radioguide.sim.scene import LaparoscopeConfig, Scene, SceneConfig
 from radioguide.tracking.detect import DetectorParams
 from radioguide.tracking.tracker import ProbeTracker, TrackResult
-from radioguide.validation.scenarios import camera_frame_pose, pose_in_view
+from radioguide.validation.scenarios import camera_frame_pose, pose_in_view, wobble_poses
 
 __all__ = ["TrackingStudy", "TrackingStudyConfig", "align_roll", "pose_errors"]
 
@@ -224,20 +224,9 @@ class TrackingStudy:
             rates[name] = {"range_mm": [lo, hi], "detected": int(sum(hits)), "of": len(hits)}
         self.results["detection_rates"] = rates
 
-    def _sequence(self, n: int, wobble_deg: float, seed: int) -> list[Any]:
-        rng = np.random.default_rng([self.config.seed, seed])
-        roll0, pitch0 = rng.uniform(0, 2 * np.pi), rng.uniform(-0.5, 0.5)
-        poses = []
-        for k in range(n):
-            t = k / max(n - 1, 1)
-            phase = 2 * np.pi * t
-            T = camera_frame_pose(100.0, roll=roll0 + np.deg2rad(wobble_deg) * np.sin(phase),
-                                  pitch=pitch0, yaw=np.deg2rad(wobble_deg / 2) * np.cos(phase))
-            poses.append(T)
-        return poses
-
     def _occlusion(self) -> None:
-        seq = self._sequence(self.config.n_sequence, 20.0, 3)
+        seq = wobble_poses(self.config.n_sequence, 20.0,
+                           np.random.default_rng([self.config.seed, 3]))
         frames = [self._render(pose_in_view(self.scene, T)) for T in seq]
         out = {}
         for flow in (False, True):
@@ -260,7 +249,8 @@ class TrackingStudy:
         self.results["occlusion"] = out
 
     def _projection(self) -> None:
-        seq = self._sequence(self.config.n_sequence, 45.0, 4)
+        seq = wobble_poses(self.config.n_sequence, 45.0,
+                           np.random.default_rng([self.config.seed, 4]), fixed_tip=True)
         tips = []
         for T in seq:
             rgb, _ = self._render(pose_in_view(self.scene, T))
