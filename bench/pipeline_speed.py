@@ -2,10 +2,12 @@
 
 Phantom stereo frames of the marked probe sweeping over the tissue (rendered first, not
 timed) go through the pipeline (tracking, surface, sensing point and footprint, gamma map,
-overlay) three ways: the surface recomputed every frame, every 10th frame (fused), and fixed
-after the first; the first row, every frame, is the baseline. "steady" leaves out the first
-frame (the tracker's full search and the first stereo surface). The mean latency per stage is
-printed beside the total. Target: >= 30 frames/s end to end on this CPU.
+overlay) five ways: the surface recomputed every frame, every 10th frame (fused), fixed after
+the first, and in a background thread (``surface_async``: continuously, or at most every 10th
+frame) while the frames go on with the last surface; the first row, every frame, is the
+baseline. "surfaces" counts the frames on which a new surface came into use. "steady" leaves
+out the first frame (the tracker's full search and the first stereo surface). The mean latency
+per stage is printed beside the total. Target: >= 30 frames/s end to end on this CPU.
 
 Run: ``.venv/bin/python bench/pipeline_speed.py``.
 """
@@ -22,6 +24,7 @@ from radioguide.marker import MarkerDesign
 from radioguide.pipeline import ArPipeline, PipelineConfig
 from radioguide.pipeline.session import STAGES
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+from radioguide.surface.stereo import StereoConfig
 
 N_FRAMES = 60
 
@@ -39,31 +42,44 @@ def main() -> None:
     design = MarkerDesign.for_working_range()
     print(f"1280 x 720, {N_FRAMES} frames, 2 threads for OpenCV; mean ms per frame")
     head = " | ".join(f"{s:>8}" for s in STAGES)
-    print(f"{'surface update':<34} | {head} | {'total':>7} | {'frames/s':>8} | "
-          f"{'steady':>6} | detected")
-    print("-" * 110)
-    for name, every in (("every frame (baseline)", 1), ("every 10th frame", 10),
-                        ("first frame only", 0)):
-        for draw in (True, False):
-            pipe = ArPipeline(scene.rig, design, PipelineConfig(surface_every=every, draw=draw),
-                              CountModel())
-            lat = {s: 0.0 for s in STAGES}
-            det = 0
-            t0 = time.perf_counter()
-            first = 0.0
-            for i, f in enumerate(frames):
-                o = pipe.process(f.left.rgb, f.right.rgb, i / 25.0, int(counts[i]), 0.04)
-                if i == 0:
-                    first = time.perf_counter() - t0
-                det += o.track.detected
-                for s in STAGES:
-                    lat[s] += o.latency_s[s]
-            total = time.perf_counter() - t0
-            cells = " | ".join(f"{1000 * lat[s] / N_FRAMES:>8.1f}" for s in STAGES)
-            label = name + ("" if draw else ", no overlay")
-            steady = (N_FRAMES - 1) / (total - first)  # without the first frame's set-up
-            print(f"{label:<34} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
-                  f"{N_FRAMES / total:>8.1f} | {steady:>6.1f} | {det}/{N_FRAMES}")
+    print(f"{'surface update':<38} | {head} | {'total':>7} | {'frames/s':>8} | "
+          f"{'steady':>6} | surfaces | point err | detected")
+    print("-" * 125)
+    half = StereoConfig(downscale=2)
+    rows = (("every frame (baseline)", {"surface_every": 1}),
+            ("every 10th frame", {"surface_every": 10}),
+            ("first frame only", {"surface_every": 0}),
+            ("first frame only, no overlay", {"surface_every": 0, "draw": False}),
+            ("background, continuous", {"surface_every": 1, "surface_async": True}),
+            ("background, continuous, half-res stereo",
+             {"surface_every": 1, "surface_async": True, "stereo": half}),
+            ("background, every 10th frame", {"surface_every": 10, "surface_async": True}))
+    for label, kwargs in rows:
+        pipe = ArPipeline(scene.rig, design, PipelineConfig(**kwargs), CountModel())
+        updates, errors = 0, []
+        lat = {s: 0.0 for s in STAGES}
+        det = 0
+        t0 = time.perf_counter()
+        first = 0.0
+        for i, f in enumerate(frames):
+            before = pipe.surface
+            o = pipe.process(f.left.rgb, f.right.rgb, i / 25.0, int(counts[i]), 0.04)
+            updates += pipe.surface is not before
+            if i == 0:
+                first = time.perf_counter() - t0
+            det += o.track.detected
+            if o.sensing is not None and o.sensing.found:
+                errors.append(float(np.linalg.norm(o.sensing.point_mm
+                                                   - f.truth.intersection_mm)))
+            for s in STAGES:
+                lat[s] += o.latency_s[s]
+        total = time.perf_counter() - t0
+        pipe.finish()
+        cells = " | ".join(f"{1000 * lat[s] / N_FRAMES:>8.1f}" for s in STAGES)
+        steady = (N_FRAMES - 1) / (total - first)  # without the first frame's set-up
+        print(f"{label:<38} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
+              f"{N_FRAMES / total:>8.1f} | {steady:>6.1f} | {updates:>8} | "
+              f"{np.nanmedian(errors) if errors else np.nan:>6.2f} mm | {det}/{N_FRAMES}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -152,6 +153,45 @@ def test_pipeline_takes_a_depth_network_as_its_surface():
         if out.sensing is not None and out.sensing.found:
             errors.append(np.linalg.norm(out.sensing.point_mm - frame.truth.intersection_mm))
     assert errors and np.median(errors) < 1.5  # the pose is tracked; the depth is exact
+
+
+class _GatedDepth(_TrueDepth):
+    """Returns at once the first time, then only when the test opens the gate."""
+
+    def __init__(self, depth):
+        self.depth, self.calls, self.gate = depth, 0, threading.Event()
+
+    def predict(self, left, right=None):
+        self.calls += 1
+        if self.calls > 1:
+            assert self.gate.wait(30)
+        return self.depth
+
+
+def test_background_surface_updates_do_not_hold_up_the_frames():
+    from radioguide.marker import MarkerDesign
+    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+
+    scene = Scene(SceneConfig(seed=1, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=320, height=256)))
+    renderer = Renderer(scene)
+    frames = [renderer.render_frame(p, seed=i)
+              for i, p in enumerate(sweep_trajectory(scene, 3, np.random.default_rng(0)))]
+    net = _GatedDepth(frames[0].left.depth)
+    pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
+                      PipelineConfig(surface_every=1, surface_async=True, draw=False),
+                      depth_network=net)
+    pipe.process(frames[0].left.rgb, None, 0.0)  # the first surface is computed in the frame
+    first = pipe.surface
+    assert first is not None and net.calls == 1
+    for i, f in enumerate(frames[1:], start=1):  # the update runs behind, blocked at the gate
+        pipe.process(f.left.rgb, None, i / 25)
+        assert pipe.surface is first
+    net.gate.set()
+    pipe.finish()  # waits for the running update and puts it in use
+    assert pipe.surface is not first and pipe.fusion.frames == 2
+    assert net.calls == 2  # an update that fell due while one was running was skipped
 
 
 def test_run_cli_with_a_depth_model(tmp_path):

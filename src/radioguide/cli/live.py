@@ -46,8 +46,9 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
     show = display_available() if display is None else display
     if show and not display_available():
         raise DataError("no display (or OpenCV without GUI support): use --no-display")
-    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr), depth_network=network,
-                      segmenter=segmenter)
+    # live: surface updates run behind the frames instead of holding them up
+    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, surface_async=True),
+                      depth_network=network, segmenter=segmenter)
     with ExitStack() as stack:
         on_frame = None
         if igtl:
@@ -60,6 +61,7 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
         typer.echo(f"live: {cams.size[0]}x{cams.size[1]} at {left.fps:g} f/s; Ctrl-C stops",
                    err=True)
         stats = run_live(cams.start(), pipe, out, max_frames, duration, on_frame, show)
+    pipe.finish()  # waits for a running background surface update and stops its thread
     summary = {"mode": "live", "camera": camera, "camera_right": camera_right,
                "side_by_side": side_by_side,
                "backend": backend if (network or segmenter) else "none",

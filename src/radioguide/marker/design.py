@@ -10,6 +10,7 @@ texture follows the mapping of ``docs/conventions.md``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 
@@ -47,6 +48,14 @@ def _fill_box(img: NDArray[np.uint8], u0: float, u1: float, v0: float, v1: float
     a = cov[r0:r1, c0:c1, None]
     patch = img[r0:r1, c0:c1].astype(np.float64)
     img[r0:r1, c0:c1] = np.round(patch * (1 - a) + np.asarray(color) * a).astype(np.uint8)
+
+
+@functools.lru_cache(maxsize=64)
+def _feature_points(design: MarkerDesign, kind: str | None) -> NDArray[np.float64]:
+    """The tracker asks for these every frame: build them once per design (designs are frozen)."""
+    pts = np.array([f.xyz for f in design.features() if kind in (None, f.kind)])
+    pts.setflags(write=False)
+    return pts
 
 
 @dataclass(frozen=True)
@@ -171,8 +180,8 @@ class MarkerDesign:
         return out
 
     def points(self, kind: str | None = None) -> NDArray[np.float64]:
-        """(N, 3) feature positions in frame P, optionally of one kind."""
-        return np.array([f.xyz for f in self.features() if kind in (None, f.kind)])
+        """(N, 3) feature positions in frame P, optionally of one kind (read-only, cached)."""
+        return _feature_points(self, kind)
 
     def texture_size(self, px_per_mm: float) -> tuple[int, int]:
         """``(width, height)`` in texels of the texture at ``px_per_mm``."""

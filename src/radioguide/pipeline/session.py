@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -59,6 +60,10 @@ class PipelineConfig:
         stereo_tracking: Refine the pose in both images (more accurate depth, slower).
         camera_moves: Register every frame to the map's reference view (ORB + PnP) so the
             map stays on the tissue; the surface is then recomputed, not fused.
+        surface_async: Compute the surface updates after the first in a background thread:
+            frames go on with the last surface until the new one is ready (an update that
+            falls due while one is running is skipped). For live use; what a frame sees then
+            depends on timing, so offline runs keep it off to be reproducible.
     """
 
     surface_every: int = 5
@@ -71,6 +76,7 @@ class PipelineConfig:
     draw: bool = True
     stereo_tracking: bool = False
     camera_moves: bool = False
+    surface_async: bool = False
 
 
 @dataclass
@@ -195,6 +201,10 @@ class ArPipeline:
         self.segmenter = segmenter
         self._grid: RectifiedGrid | None = None
         self._n = 0
+        self._worker: ThreadPoolExecutor | None = None
+        # a background surface update: (its future, its left frame, its tissue mask)
+        self._pending: tuple[Future[SurfaceEstimate], NDArray[np.uint8],
+                             NDArray[np.bool_]] | None = None
 
     def _network_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None
                          ) -> SurfaceEstimate:
@@ -214,28 +224,63 @@ class ArPipeline:
         depth = self._grid.left_depth(disparity.astype(np.float32))
         return SurfaceEstimate(depth, self.rig.left, "learned")
 
-    def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
-                        res: TrackResult) -> None:
-        cfg = self.config
-        due = self.surface is None or cfg.camera_moves or (
-            cfg.surface_every > 0 and self._n % cfg.surface_every == 0)
-        if self._fixed_surface or not due or (right is None and self.depth_network is None):
-            return
+    def _depth(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None
+               ) -> SurfaceEstimate:
+        """This frame's depth (network or stereo), fused with the earlier ones.
+
+        Not fused when the camera moves (each surface is then on its own view).
+        """
         if self.depth_network is not None:
             depth = self._network_surface(left, right)
         else:
+            assert right is not None
             if self.stereo_depth is None:
-                self.stereo_depth = StereoDepth(self.rig, cfg.stereo)
+                self.stereo_depth = StereoDepth(self.rig, self.config.stereo)
             depth = self.stereo_depth.compute(left, right)
-        self.surface = depth if cfg.camera_moves else self.fusion.add(depth)
+        return depth if self.config.camera_moves else self.fusion.add(depth)
+
+    def _install(self, surface: SurfaceEstimate, left: NDArray[np.uint8],
+                 tissue: NDArray[np.bool_]) -> None:
+        cfg = self.config
+        self.surface = surface
         if self.gamma_map is None:
-            tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
             self.gamma_map = GammaMap(self.surface, self.model, cfg.map_step, tissue)
             if cfg.camera_moves:
                 self.anchor = FrameAnchor(left, self.surface, tissue)
         elif not cfg.camera_moves:
-            tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
             self.gamma_map.update_surface(self.surface, tissue)
+
+    def _collect(self, wait: bool) -> None:
+        """Install the background surface when it is ready (or once it is, with ``wait``)."""
+        if self._pending is None:
+            return
+        future, left, tissue = self._pending
+        if wait or future.done():
+            self._pending = None
+            self._install(future.result(), left, tissue)
+
+    def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
+                        res: TrackResult) -> None:
+        cfg = self.config
+        if self._fixed_surface or (right is None and self.depth_network is None):
+            return
+        self._collect(wait=False)
+        due = self.surface is None or cfg.camera_moves or (
+            cfg.surface_every > 0 and self._n % cfg.surface_every == 0)
+        if not due:
+            return
+        background = cfg.surface_async and self.surface is not None and not cfg.camera_moves
+        if background and self._pending is not None:
+            return  # the last update is still running
+        tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+        if background:
+            if self._worker is None:
+                self._worker = ThreadPoolExecutor(1, thread_name_prefix="surface")
+            left_copy, right_copy = left.copy(), None if right is None else right.copy()
+            self._pending = (self._worker.submit(self._depth, left_copy, right_copy),
+                             left_copy, tissue)
+            return
+        self._install(self._depth(left, right), left, tissue)
 
     def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
                 time_s: float = 0.0, counts: int = 0, dwell_s: float = 0.0) -> FrameOutput:
@@ -312,6 +357,10 @@ class ArPipeline:
 
     def finish(self) -> list[HotSpot]:
         """Final hot spots over everything read (all readings spread on the final surface)."""
+        self._collect(wait=True)
+        if self._worker is not None:
+            self._worker.shutdown()
+            self._worker = None
         if self.gamma_map is not None:
             if not self._fixed_surface:
                 self.gamma_map.rebuild()
