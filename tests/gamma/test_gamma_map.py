@@ -1,4 +1,5 @@
 import numpy as np
+from scipy import ndimage
 
 from radioguide.gamma import CountModel, GammaMap, SourceInCamera
 from radioguide.geometry.camera import PinholeCamera
@@ -128,3 +129,31 @@ def test_a_deep_source_on_a_bright_ones_shoulder_is_found_by_subtraction():
     before = gm.values()
     gm.hot_spots()
     np.testing.assert_array_equal(np.nan_to_num(gm.values()), np.nan_to_num(before))  # restored
+
+
+def test_a_two_peak_region_is_cut_even_beside_small_regions():
+    """The cut is decided per region: hot specks at a region's edge (noise) must not stop it.
+
+    The specks lie within a peak window of the big region, so they hold no peak of their own:
+    counting peaks against regions over the whole map would see no region with two.
+    """
+    gm = _scan([], n=10, noise=False)
+    rows, cols = gm.grid_shape
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    v = np.full(gm.grid_shape, 1.0)
+    r = gm._spacing_mm()
+    centres = [(rows // 2, cols // 2 - int(16 / r)), (rows // 2, cols // 2 + int(16 / r))]
+    for cy, cx in centres:  # two bumps 32 mm apart whose 2x-background regions merge
+        v += 4.0 * np.exp(-((yy - cy) ** 2 + (xx - cx) ** 2) / (2 * (11.0 / r) ** 2))
+    region = v >= 2.0
+    ring = np.argwhere(ndimage.distance_transform_edt(~region) == 3.0)
+    specks = ring[np.linspace(0, len(ring) - 1, 8).astype(int)]
+    v[specks[:, 0], specks[:, 1]] = 2.05  # hot, unconnected, more of them than peaks
+    hot = v >= 2.0
+    _, n_regions = ndimage.label(hot)
+    assert n_regions == 1 + len(specks)
+    labels, peaks = gm._split(v, hot)
+    n = len(peaks)
+    assert labels[centres[0]] > 0 and labels[centres[1]] > 0
+    assert labels[centres[0]] != labels[centres[1]]
+    assert np.all(labels[specks[:, 0], specks[:, 1]] > 0)  # the specks are kept

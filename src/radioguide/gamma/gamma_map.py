@@ -35,6 +35,10 @@ __all__ = ["GammaMap", "HotSpot"]
 _DEPTHS_MM = (0.0, 4.0, 8.0, 12.0)  # candidate source depths below the surface
 _PEAK_SEPARATION_MM = 12.0  # peaks closer than this are one hot spot
 _MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
+# a residual hot spot this close to a first-pass one is what subtracting a misfit source leaves
+# (the demo, seed 1: 12.4 mm from a deep source fitted too shallow); sources really found by
+# the subtraction pass sat 15.5-18.9 mm from the bright one (tests: 18 mm apart)
+_RESIDUAL_EXCLUSION_MM = 14.0
 
 
 @dataclass(frozen=True)
@@ -292,34 +296,40 @@ class GammaMap:
         return float(np.median(v[ok])) if ok.any() else math.nan
 
     def _split(self, v: NDArray[np.float64], hot: NDArray[np.bool_]
-               ) -> tuple[NDArray[np.int32], int]:
+               ) -> tuple[NDArray[np.int32], list[int]]:
         """Label the hot cells, one label per peak.
 
-        A region holding two sources is cut between them (watershed from the peaks of the
-        smoothed map at least ``_PEAK_SEPARATION_MM`` apart).
+        Peaks are the maxima of the map smoothed over a third of ``_PEAK_SEPARATION_MM``
+        (Poisson noise makes many raw ones) at least that far apart; a region holding two is
+        cut between them, each cell going to its nearest peak on the surface. A region without
+        a peak of its own (beside a brighter one) keeps its highest smoothed cell.
+
+        Returns:
+            Labels 1..n (0: not hot) and the peak cell (flat index) of each label.
         """
         labels, n = ndimage.label(hot)
         if n == 0:
-            return labels, 0
+            return labels.astype(np.int32), []
         r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
-        # peaks of the map smoothed over a third of the separation (Poisson noise makes many)
         known = np.isfinite(v)
         sigma = max(r / 3.0, 1.0)
         num = ndimage.gaussian_filter(np.where(known, v, 0.0), sigma)
         den = ndimage.gaussian_filter(known.astype(float), sigma)
         smooth = np.where(hot, num / np.maximum(den, 1e-9), -np.inf)
-        peaks = hot & (smooth >= ndimage.maximum_filter(smooth, size=2 * r + 1))
-        markers, n_peaks = ndimage.label(peaks)
-        if n_peaks <= n:
-            return labels, n
-        # invert the values into a uint16 landscape: basins around the peaks
-        scaled = np.where(hot, smooth, smooth[hot].min())
-        land = (65535 * (1 - (scaled - scaled.min()) / max(np.ptp(scaled), 1e-12)))
-        markers = markers.astype(np.int32)
-        markers[~hot] = -1
-        split = ndimage.watershed_ift(land.astype(np.uint16), markers)
-        split[~hot] = 0
-        return split.astype(np.int32), int(n_peaks)
+        is_peak = hot & (smooth >= ndimage.maximum_filter(smooth, size=2 * r + 1))
+        out = np.zeros(labels.shape, np.int32)
+        peaks: list[int] = []
+        flat_points = self.points.reshape(-1, 3)
+        for k in range(1, n + 1):
+            region = labels == k
+            own = np.nonzero((is_peak & region).ravel())[0]
+            if len(own) == 0:
+                own = np.array([int(np.argmax(np.where(region, smooth, -np.inf)))])
+            cells = np.nonzero(region.ravel())[0]
+            d = np.linalg.norm(flat_points[cells][:, None] - flat_points[own][None], axis=2)
+            out.ravel()[cells] = len(peaks) + 1 + np.argmin(d, axis=1)
+            peaks.extend(int(j) for j in own)
+        return out, peaks
 
     def _spacing_mm(self) -> float:
         """Median distance between neighbouring cells, mm."""
@@ -335,9 +345,9 @@ class GammaMap:
         v = self.values()
         min_cells = min_area_mm2 / max(self._spacing_mm() ** 2, 1e-9)
         hot = np.isfinite(v) & (v >= tbr * bg)
-        labels, n = self._split(v, hot)
+        labels, peaks = self._split(v, hot)
         spots: list[tuple[HotSpot, float]] = []
-        for k in range(1, n + 1):
+        for k, peak_cell in enumerate(peaks, start=1):
             cells = labels == k
             if cells.sum() < min_cells:
                 continue
@@ -347,8 +357,7 @@ class GammaMap:
             if p >= alpha:
                 continue
             peak = float(v[cells].max())
-            # fit near the region's peak: a wide region reaches towards other sources
-            peak_cell = int(np.nanargmax(np.where(cells, v, -np.inf)))
+            # fit near the region's (smoothed) peak: a wide region reaches towards other sources
             around = np.linalg.norm(self.points - self.points.reshape(-1, 3)[peak_cell], axis=2)
             # candidates where the probe really pointed: the fit must not extrapolate to the
             # scan's edge, where a deep source beyond the readings fits about as well
@@ -397,8 +406,12 @@ class GammaMap:
             self.rebuild(residual)
             # what a subtraction leaves is noisy at the edges of the sources it removed: a
             # residual hot spot must be as wide as two sources may be close
-            found += self._find(bg, tbr, alpha, residual,
+            second = self._find(bg, tbr, alpha, residual,
                                 math.pi * (_PEAK_SEPARATION_MM / 2) ** 2)
+            # nor may it sit on the ring that a misfit source leaves around itself
+            found += [(sp, amp) for sp, amp in second
+                      if all(np.linalg.norm(sp.position_mm - f.position_mm)
+                             > _RESIDUAL_EXCLUSION_MM for f, _ in first)]
             self.weight, self.weighted_rate, self.weighted_counts, self.exposure = saved
         spots = sorted((sp for sp, _ in found), key=lambda s: -s.peak_cps)
         # two peaks of one broad region, or a source found in both passes: keep the stronger
