@@ -153,7 +153,7 @@ def test_a_two_peak_region_is_cut_even_beside_small_regions():
     _, n_regions = ndimage.label(hot)
     assert n_regions == 1 + len(specks)
     labels, peaks = gm._split(v, hot)
-    n = len(peaks)
+    assert len(peaks) >= 2 + len(specks)  # each speck keeps a peak of its own
     assert labels[centres[0]] > 0 and labels[centres[1]] > 0
     assert labels[centres[0]] != labels[centres[1]]
     assert np.all(labels[specks[:, 0], specks[:, 1]] > 0)  # the specks are kept
