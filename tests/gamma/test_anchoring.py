@@ -26,3 +26,32 @@ def test_frames_register_to_the_reference_view():
     assert max(moved) > 8.0  # the camera really moved
     blank = np.zeros_like(ref.left.rgb)
     assert anchor.register(blank) is None  # nothing to match: lost, not a wrong pose
+
+
+def test_a_keyframe_keeps_the_registration_as_the_camera_drifts_away():
+    """30 mm of drift: frame 75 matches the reference weakly; with frame 50 as a keyframe
+    (registered itself, so it carries its own error) it matches well and registers closer."""
+    scene = Scene(SceneConfig(seed=0, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    poses = sweep_trajectory(scene, 100, np.random.default_rng(0), camera_motion_mm=30.0)
+    frames = {i: renderer.render_frame(poses[i], seed=i) for i in (0, 50, 75)}
+
+    def truth(f):
+        return SurfaceEstimate(f.left.depth, scene.rig.left, "truth")
+
+    def error(T, i):
+        T_true = invert_transform(poses[0].T_tissue_cam) @ poses[i].T_tissue_cam
+        return np.linalg.norm(T[:3, 3] - T_true[:3, 3])
+
+    anchor = FrameAnchor(frames[0].left.rgb, truth(frames[0]), frames[0].left.part == 1)
+    T_far = anchor.register(frames[75].left.rgb)
+    alone = anchor.last_inliers
+    T_mid = anchor.register(frames[50].left.rgb)
+    assert T_mid is not None and error(T_mid, 50) < 1.0
+    assert anchor.add_view(frames[50].left.rgb, truth(frames[50]), T_mid,
+                           frames[50].left.part == 1) > 200
+    T_kf = anchor.register(frames[75].left.rgb)
+    assert T_kf is not None and anchor.last_inliers > 2 * alone
+    assert error(T_kf, 75) < 1.0
+    assert T_far is None or error(T_kf, 75) < error(T_far, 75)

@@ -237,3 +237,20 @@ def test_gamma_map_is_never_painted_over_instruments():
     assert not np.array_equal(plain[tools], img[tools])  # the map is there...
     assert np.array_equal(masked[tools], img[tools])  # ...but not on the instrument
     assert np.array_equal(masked[~tools], plain[~tools])
+
+
+def test_a_moving_camera_stays_registered_through_keyframes():
+    from radioguide.geometry.se3 import invert_transform
+    from radioguide.sim import LaparoscopeConfig, Scene, SceneConfig, sweep_trajectory
+
+    cfg = DemoConfig(frames=48, camera_motion_mm=10.0, seed=1, width=480, height=384)
+    res = run_demo(cfg)
+    scene = Scene(SceneConfig(seed=cfg.seed, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=cfg.width, height=cfg.height)))
+    poses = sweep_trajectory(scene, cfg.frames, np.random.default_rng([cfg.seed, 5]), fps=cfg.fps,
+                             camera_motion_mm=cfg.camera_motion_mm,
+                             camera_distance_mm=cfg.camera_distance_mm)
+    T_true = invert_transform(poses[0].T_tissue_cam) @ poses[-1].T_tissue_cam
+    assert np.linalg.norm(T_true[:3, 3]) > 5.0  # the camera moved
+    assert res.pipeline.anchor is not None and res.pipeline.anchor.n_keyframes >= 1
+    assert np.linalg.norm(res.pipeline.T_ref_cam[:3, 3] - T_true[:3, 3]) < 2.0

@@ -4,7 +4,10 @@ ORB features of the reference frame (E. Rublee et al., "ORB: an efficient altern
 or SURF", ICCV 2011) are lifted to 3D with the reference depth; each new frame's features are
 matched to them (Hamming distance, Lowe's ratio test) and the camera pose is found with
 ``cv2.solvePnPRansac`` and refined with LM on the inliers. Tools move and are masked out of the
-reference; RANSAC rejects what is left of them.
+reference; RANSAC rejects what is left of them. As the camera drifts away from the reference,
+fewer of its features match: a registered frame can then join as a keyframe (:meth:`add_view`),
+its features lifted with its own depth and brought into the reference frame, so the tissue
+it shows newly is matched too.
 """
 
 from __future__ import annotations
@@ -38,20 +41,67 @@ class FrameAnchor:
         self._orb = cv2.ORB.create(n_features)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         mask = surface.valid if tissue_mask is None else surface.valid & tissue_mask
-        gray = cv2.cvtColor(reference_rgb, cv2.COLOR_RGB2GRAY)
+        self._desc, self._xyz = self._lift(reference_rgb, surface, mask)
+        self._n_reference = len(self._xyz)
+        self._views: list[int] = []  # features added per keyframe, oldest first
+        self._rvec: NDArray[np.float64] | None = None
+        self._tvec: NDArray[np.float64] | None = None
+        self.last_inliers = 0
+
+    @property
+    def n_keyframes(self) -> int:
+        """Keyframes added (besides the reference) and still kept."""
+        return len(self._views)
+
+    def _lift(self, rgb: NDArray[np.uint8], surface: SurfaceEstimate,
+              mask: NDArray[np.bool_]) -> tuple[NDArray[np.uint8] | None, NDArray[np.float64]]:
+        """ORB descriptors and camera-frame 3D points of a frame's features with depth."""
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
         kps, desc = self._orb.detectAndCompute(gray, mask.astype(np.uint8) * 255)
         pts = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
         iu = np.clip(np.round(pts).astype(int), 0, [surface.camera.width - 1,
                                                     surface.camera.height - 1])
         z = surface.depth[iu[:, 1], iu[:, 0]].astype(np.float64) if len(pts) else np.zeros(0)
         ok = z > 0
-        self._desc = desc[ok] if desc is not None else None
-        self._xyz = self.camera.backproject(pts[ok], z[ok]) if ok.any() else np.zeros((0, 3))
-        self._rvec: NDArray[np.float64] | None = None
-        self._tvec: NDArray[np.float64] | None = None
+        if desc is None or not ok.any():
+            return None, np.zeros((0, 3))
+        return desc[ok], self.camera.backproject(pts[ok], z[ok])
+
+    def add_view(self, rgb: NDArray[np.uint8], surface: SurfaceEstimate,
+                 T_ref_cam: NDArray[np.float64], tissue_mask: NDArray[np.bool_] | None = None,
+                 max_views: int = 4) -> int:
+        """Add a registered frame's features as a keyframe.
+
+        Args:
+            rgb: (H, W, 3) RGB frame.
+            surface: Its depth (in its own camera).
+            T_ref_cam: (4, 4) its registration (current camera to reference camera).
+            tissue_mask: Optional (H, W) tissue pixels (tools excluded).
+            max_views: Keyframes kept besides the reference (the oldest goes first).
+
+        Returns:
+            Features added.
+        """
+        mask = surface.valid if tissue_mask is None else surface.valid & tissue_mask
+        desc, xyz = self._lift(rgb, surface, mask)
+        if desc is None or self._desc is None:
+            return 0
+        xyz_ref = xyz @ T_ref_cam[:3, :3].T + T_ref_cam[:3, 3]
+        if len(self._views) >= max_views:
+            start, n = self._n_reference, self._views.pop(0)
+            keep = np.r_[0:start, start + n:len(self._xyz)]
+            self._desc, self._xyz = self._desc[keep], self._xyz[keep]
+        self._desc = np.vstack([self._desc, desc])
+        self._xyz = np.vstack([self._xyz, xyz_ref])
+        self._views.append(len(xyz_ref))
+        return len(xyz_ref)
 
     def register(self, rgb: NDArray[np.uint8]) -> NDArray[np.float64] | None:
-        """``T_ref_cam`` of a frame (current camera to reference camera), or None when lost."""
+        """``T_ref_cam`` of a frame (current camera to reference camera), or None when lost.
+
+        :attr:`last_inliers` then holds the RANSAC inliers (0 when lost early).
+        """
+        self.last_inliers = 0
         if self._desc is None or len(self._desc) < self.min_inliers:
             return None
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
@@ -71,6 +121,7 @@ class FrameAnchor:
             None if not guess else self._rvec.copy(), None if not guess else self._tvec.copy(),
             useExtrinsicGuess=guess, iterationsCount=200, reprojectionError=2.0,
             flags=cv2.SOLVEPNP_ITERATIVE)
+        self.last_inliers = 0 if inl is None else len(inl)
         if not ok or inl is None or len(inl) < self.min_inliers:
             return None
         idx = inl.ravel()

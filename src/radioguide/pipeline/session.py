@@ -5,7 +5,8 @@ refinement on request); update the surface (stereo SGBM + WLS on the first frame
 every ``surface_every`` frames, fused over time; or a trained depth network, which also serves
 mono recordings; or a fixed surface); find the sensing point
 and footprint; deposit the frame's counts on the gamma map (anchored to the first surface's
-view; with ``camera_moves`` each frame is registered to it); refresh the hot spots; draw the
+view; with ``camera_moves`` each frame is registered to it, and to keyframes once the view has
+drifted from it); refresh the hot spots; draw the
 overlay. Every stage is
 timed.
 """
@@ -202,6 +203,7 @@ class ArPipeline:
         self._grid: RectifiedGrid | None = None
         self._n = 0
         self._worker: ThreadPoolExecutor | None = None
+        self._keyframe_inliers = 0  # RANSAC inliers just after the last keyframe
         # a background surface update: (its future, its left frame, its tissue mask)
         self._pending: tuple[Future[SurfaceEstimate], NDArray[np.uint8],
                              NDArray[np.bool_]] | None = None
@@ -258,6 +260,19 @@ class ArPipeline:
         if wait or future.done():
             self._pending = None
             self._install(future.result(), left, tissue)
+
+    def _keyframe(self, left: NDArray[np.uint8], res: TrackResult,
+                  T_ref_cam: NDArray[np.float64] | None) -> None:
+        """Make a registered frame a keyframe once half the matches of the last one are gone."""
+        anchor = self.anchor
+        if anchor is None or T_ref_cam is None or self.surface is None:
+            return
+        if self._keyframe_inliers == 0:
+            self._keyframe_inliers = anchor.last_inliers
+        elif anchor.last_inliers < 0.5 * self._keyframe_inliers:
+            tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+            if anchor.add_view(left, self.surface, T_ref_cam, tissue):
+                self._keyframe_inliers = 0  # the next registration sets the new level
 
     def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
                         res: TrackResult) -> None:
@@ -329,6 +344,7 @@ class ArPipeline:
             T = self.anchor.register(left)
             anchored = T is not None
             self.T_ref_cam = T if T is not None else self.T_ref_cam
+            self._keyframe(left, res, T)
         if (self.gamma_map is not None and sensing is not None and sensing.found
                 and dwell_s > 0 and anchored):
             self.gamma_map.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir,
