@@ -254,3 +254,32 @@ def test_a_moving_camera_stays_registered_through_keyframes():
     assert np.linalg.norm(T_true[:3, 3]) > 5.0  # the camera moved
     assert res.pipeline.anchor is not None and res.pipeline.anchor.n_keyframes >= 1
     assert np.linalg.norm(res.pipeline.T_ref_cam[:3, 3] - T_true[:3, 3]) < 2.0
+
+
+def test_the_map_is_painted_where_its_cells_project():
+    from radioguide.ar.overlay import ArStyle, _draw_map
+    from radioguide.gamma import CountModel, GammaMap, SourceInCamera
+    from radioguide.surface import SurfaceEstimate
+
+    cam = PinholeCamera.from_fov(320, 256, 70.0)
+    gm = GammaMap(SurfaceEstimate(np.full((256, 320), 120.0, np.float32), cam, "plane"),
+                  CountModel(), step=4)
+    model, rng = CountModel(), np.random.default_rng(1)
+    source = [SourceInCamera(np.array([25.0, 10.0, 125.0]), 5.0, 2.0, np.array([0, 0, -1.0]))]
+    for _ in range(400):
+        hit = np.array([rng.uniform(-15, 65), rng.uniform(-25, 45), 120.0])
+        tip = hit - [0, 0, 25.0]
+        gm.add_reading(model.sample(model.rate(tip, np.array([0, 0, 1.0]), source), 0.1, rng),
+                       0.1, tip, np.array([0, 0, 1.0]), 25.0)
+    img = np.full((256, 320, 3), 90, np.uint8)
+    out = img.copy()
+    _draw_map(out, cam, gm, None, ArStyle())  # the map alone (no labels, no banner)
+    painted = np.any(out != img, axis=2)
+    v, bg = gm.values(), gm.background()
+    shown = np.isfinite(v) & (v >= ArStyle().show_above_tbr * bg)
+    cells_px = cam.project(gm.points[shown])
+    ys, xs = np.nonzero(painted)
+    assert len(xs) > 500
+    # the painted area's centre lies on the shown cells' projections (the cells are 4 px
+    # apart; an overlay that stretched its grid to the image size was 3.7 px off here)
+    np.testing.assert_allclose([xs.mean(), ys.mean()], cells_px.mean(0), atol=2.5)

@@ -89,13 +89,22 @@ def _draw_map(img: NDArray[np.uint8], camera: PinholeCamera, gmap: GammaMap,
     kernel = np.ones((3, 3), np.uint8)
     level = cv2.dilate(level, kernel)
     cover = cv2.dilate(cover, kernel)
-    level = cv2.resize(level, (w, h), interpolation=cv2.INTER_LINEAR)[:h, :w]
-    cover = cv2.resize(cover, (w, h), interpolation=cv2.INTER_LINEAR)[:h, :w]
-    colours = _lut(style.colormap)[(level * 255).astype(np.uint8)]
-    alpha = (style.map_alpha * cover * (0.35 + 0.65 * level))[..., None]
+    # colour and opacity on the map's grid, then up to the image (cheap: the grid is step^2
+    # times smaller); blend only the box the map covers
+    colours = np.ascontiguousarray(_lut(style.colormap)[(level * 255).astype(np.uint8)])
+    alpha = (style.map_alpha * cover * (0.35 + 0.65 * level)).astype(np.float32)
+    size = (level.shape[1] * s, level.shape[0] * s)
+    colours = cv2.resize(colours, size, interpolation=cv2.INTER_LINEAR)[:h, :w]
+    alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_LINEAR)[:h, :w]
     if tool_mask is not None:  # never paint the map over the instruments
         alpha[tool_mask] = 0.0
-    img[:] = (img * (1 - alpha) + colours * alpha).astype(np.uint8)
+    rows, cols = np.nonzero(alpha.max(axis=1) > 0)[0], np.nonzero(alpha.max(axis=0) > 0)[0]
+    if len(rows) == 0:
+        return
+    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    a = np.ascontiguousarray(alpha[y0:y1, x0:x1])
+    img[y0:y1, x0:x1] = cv2.blendLinear(np.ascontiguousarray(colours[y0:y1, x0:x1]),
+                                        np.ascontiguousarray(img[y0:y1, x0:x1]), a, 1.0 - a)
 
 
 def _label(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float = 0.55,
