@@ -215,20 +215,26 @@ def test_run_cli_with_a_depth_model(tmp_path):
     assert res.exit_code == 2 and "stereo network" in res.stderr
 
 
-def test_gamma_map_is_never_painted_over_instruments():
+def _flat_map(source_xy, x_range, y_range, n, step, seed):
+    """A gamma map on a plane 120 mm away, read from 25 mm above by n random readings."""
     from radioguide.gamma import CountModel, GammaMap, SourceInCamera
     from radioguide.surface import SurfaceEstimate
 
     cam = PinholeCamera.from_fov(320, 256, 70.0)
     gm = GammaMap(SurfaceEstimate(np.full((256, 320), 120.0, np.float32), cam, "plane"),
-                  CountModel(), step=2)
-    model, rng = CountModel(), np.random.default_rng(0)
-    source = [SourceInCamera(np.array([0.0, 0.0, 125.0]), 5.0, 2.0, np.array([0, 0, -1.0]))]
-    for _ in range(300):
-        hit = np.array([rng.uniform(-30, 30), rng.uniform(-25, 25), 120.0])
-        tip = hit - [0, 0, 25.0]
-        gm.add_reading(model.sample(model.rate(tip, np.array([0, 0, 1.0]), source), 0.1, rng),
-                       0.1, tip, np.array([0, 0, 1.0]), 25.0)
+                  CountModel(), step=step)
+    model, rng = CountModel(), np.random.default_rng(seed)
+    source = [SourceInCamera(np.array([*source_xy, 125.0]), 5.0, 2.0, np.array([0, 0, -1.0]))]
+    down = np.array([0, 0, 1.0])
+    for _ in range(n):
+        tip = np.array([rng.uniform(*x_range), rng.uniform(*y_range), 95.0])
+        gm.add_reading(model.sample(model.rate(tip, down, source), 0.1, rng), 0.1, tip, down,
+                       25.0)
+    return cam, gm
+
+
+def test_gamma_map_is_never_painted_over_instruments():
+    cam, gm = _flat_map((0.0, 0.0), (-30, 30), (-25, 25), 300, 2, 0)
     img = np.full((256, 320, 3), 90, np.uint8)
     tools = np.zeros((256, 320), bool)
     tools[100:160, 130:190] = True  # an instrument over the hot spot (image centre)
@@ -258,19 +264,8 @@ def test_a_moving_camera_stays_registered_through_keyframes():
 
 def test_the_map_is_painted_where_its_cells_project():
     from radioguide.ar.overlay import ArStyle, _draw_map
-    from radioguide.gamma import CountModel, GammaMap, SourceInCamera
-    from radioguide.surface import SurfaceEstimate
 
-    cam = PinholeCamera.from_fov(320, 256, 70.0)
-    gm = GammaMap(SurfaceEstimate(np.full((256, 320), 120.0, np.float32), cam, "plane"),
-                  CountModel(), step=4)
-    model, rng = CountModel(), np.random.default_rng(1)
-    source = [SourceInCamera(np.array([25.0, 10.0, 125.0]), 5.0, 2.0, np.array([0, 0, -1.0]))]
-    for _ in range(400):
-        hit = np.array([rng.uniform(-15, 65), rng.uniform(-25, 45), 120.0])
-        tip = hit - [0, 0, 25.0]
-        gm.add_reading(model.sample(model.rate(tip, np.array([0, 0, 1.0]), source), 0.1, rng),
-                       0.1, tip, np.array([0, 0, 1.0]), 25.0)
+    cam, gm = _flat_map((25.0, 10.0), (-15, 65), (-25, 45), 400, 4, 1)
     img = np.full((256, 320, 3), 90, np.uint8)
     out = img.copy()
     _draw_map(out, cam, gm, None, ArStyle())  # the map alone (no labels, no banner)
