@@ -188,8 +188,9 @@ class ProbeTracker:
             est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec, green_mask)
             # a pose that predicts many features that are not there is a wrong labelling; a
             # clearly confirmed stripe is independent evidence (features hidden by a grasper or
-            # at the image border are predicted but missing)
-            support = 0.5 if est.stripe >= 0.6 else 0.7
+            # at the image border are predicted but missing; 0.4 rather than 0.5 keeps a far
+            # probe behind the jaws, and changed no pose in 480 test poses)
+            support = 0.4 if est.stripe >= 0.6 else 0.7
             if len(est.image_points) < support * self._expected_visible(est):
                 continue
             posed.append(est)
