@@ -58,7 +58,10 @@ class PipelineConfig:
         stereo: Stereo matcher settings.
         style: Overlay styling.
         draw: Draw the overlay (False: numbers only, for speed measurements).
-        stereo_tracking: Refine the pose in both images (more accurate depth, slower).
+        stereo_tracking: Refine the pose in both images when a right image is given. A mono
+            pose from the two marker lines a small probe image shows is nearly planar and
+            tilted by 5-15 degrees in some frames of the demo (640 x 512), which moves the
+            sensing point by up to 10 mm; the right view costs about 13 ms more per frame.
         camera_moves: Register every frame to the map's reference view (ORB + PnP) so the
             map stays on the tissue; the surface is then recomputed, not fused.
         surface_async: Compute the surface updates after the first in a background thread:
@@ -75,7 +78,7 @@ class PipelineConfig:
     stereo: StereoConfig = field(default_factory=StereoConfig)
     style: ArStyle = field(default_factory=ArStyle)
     draw: bool = True
-    stereo_tracking: bool = False
+    stereo_tracking: bool = True
     camera_moves: bool = False
     surface_async: bool = False
 

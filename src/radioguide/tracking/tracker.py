@@ -34,6 +34,10 @@ __all__ = ["ProbeTracker", "TrackResult"]
 
 _NAN_T = np.full((4, 4), np.nan)
 _MIN_STRIPE = 0.2  # stripe score a detected pose needs (see pose.stripe_score)
+# a pose followed from the last frame that fits worse than this is checked against a fresh
+# identification (good fits are 0.2-0.4 px; a followed pose that slid into the wrong one of two
+# near-planar solutions fitted at 0.7-2 px and stayed there for tens of frames in the demo)
+_SUSPECT_ERR_PX = 0.45
 
 
 @dataclass
@@ -309,8 +313,10 @@ class ProbeTracker:
         roi = self._roi()
         det = detect_features(rgb, roi, self.params)
         est = self._from_last_pose(det) if self._last is not None else None
-        if est is None:
-            est = self._from_detections(det, gray.shape)
+        if est is None or est.reproj_err_px > _SUSPECT_ERR_PX:
+            fresh = self._from_detections(det, gray.shape)
+            if fresh is not None and (est is None or fresh.reproj_err_px < est.reproj_err_px):
+                est = fresh
         if est is None and roi is not None:  # fast path missed: search the whole frame
             est = self._from_detections(detect_features(rgb, None, self.params), gray.shape)
         if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
