@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from scipy import ndimage
 
 from radioguide.gamma import CountModel, GammaMap, SourceInCamera
@@ -91,9 +92,10 @@ def test_fitted_source_depth_and_position():
         best = min(spots, key=lambda h: np.linalg.norm(h.source_mm - s.position_mm))
         assert np.linalg.norm(best.source_mm - s.position_mm) < 5.0
         assert abs(best.depth_mm - s.depth_mm) <= 4.0  # candidates every 4 mm
-        # the source lies below its surface marker along the inward normal (+z here)
-        np.testing.assert_allclose(best.source_mm - best.position_mm, [0, 0, best.depth_mm],
-                                   atol=1e-6)
+        # the source lies its depth below the surface (the plane z = 120) along the inward
+        # normal (+z), under a cell near the marker
+        assert best.source_mm[2] == pytest.approx(120.0 + best.depth_mm, abs=1e-6)
+        assert np.linalg.norm(best.source_mm[:2] - best.position_mm[:2]) < 5.0
 
 
 def test_rebuild_on_a_refined_surface_equals_a_map_built_on_it():

@@ -40,3 +40,36 @@ def test_impossible_ranges_raise(scene):
     with pytest.raises(ConfigError, match="outside the view"):
         random_poses(scene, 1, np.random.default_rng(0),
                      PoseRanges(camera_distance_mm=(1.0, 2.0)), max_tries=20)
+
+
+def _nearest_point_to_lines(points, directions):
+    """Least-squares point nearest to the lines ``p + s d``, and its largest distance to them."""
+    projectors = [np.eye(3) - np.outer(d, d) for d in directions]
+    A = sum(projectors)
+    b = sum(P @ p for P, p in zip(projectors, points, strict=True))
+    x = np.linalg.solve(A, b)
+    return x, max(np.linalg.norm(P @ (x - p)) for P, p in zip(projectors, points, strict=True))
+
+
+def test_sweep_about_a_fulcrum_turns_the_axis_about_one_point(scene):
+    poses = sweep_trajectory(scene, 60, np.random.default_rng(0), fulcrum_mm=150.0)
+    tips = np.array([p.T_tissue_probe[:3, 3] for p in poses])
+    axes = np.array([p.T_tissue_probe[:3, 2] for p in poses])
+    pivot, worst = _nearest_point_to_lines(tips, axes)
+    assert worst < 1e-6  # every axis passes through the fulcrum
+    behind = np.einsum("ij,ij->i", pivot - tips, axes)
+    assert np.all(behind < -80.0)  # behind the tips (~125 mm back at the patch centre)
+    spread = np.degrees(np.arccos(np.clip(axes @ axes.mean(0) / np.linalg.norm(axes.mean(0)),
+                                          -1, 1)))
+    assert 5.0 < spread.max() < 20.0
+    # without a fulcrum the axis keeps nearly one direction: the lines meet nowhere near
+    still = sweep_trajectory(scene, 60, np.random.default_rng(0))
+    _, worst_still = _nearest_point_to_lines(
+        np.array([p.T_tissue_probe[:3, 3] for p in still]),
+        np.array([p.T_tissue_probe[:3, 2] for p in still]))
+    assert worst_still > 5.0
+
+
+def test_fulcrum_in_front_of_the_tip_raises(scene):
+    with pytest.raises(ConfigError, match="fulcrum"):
+        sweep_trajectory(scene, 5, np.random.default_rng(0), fulcrum_mm=10.0)

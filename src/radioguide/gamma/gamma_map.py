@@ -10,12 +10,17 @@ footprint (within half the FWHM of the axis) with weights ``w = R(theta)^k``, th
 angular response sharpened by ``k`` so that a reading lands near where the probe pointed. Its rate
 is normalised by the distance term at the tip-to-surface distance, ``d0^2 / (d + d0)^2``, so
 readings from 2 and 3 cm compare. A cell's value is the response-weighted mean of the
-normalised rates of the readings that covered it. The background is the median value over the
-covered cells (the scan is mostly over normal tissue); a hot spot is a connected region of
-cells at ``tbr`` times the background or more whose weighted counts are significant against the
-background's Poisson expectation (``p < alpha``). A region with two peaks is cut between them
-(watershed); each hot spot is placed at the cell that best explains the readings near its
-peak as a point source under the count model, and needs enough readings to be trusted.
+normalised rates of the readings that covered it, shrunk towards the background by a prior of
+``prior_weight`` (in readings aimed straight at the cell): a plain mean gives a cell that only
+the rims of a few footprints reached the full rate of those readings, so the map's peak drifted
+to the border of the scan, 10-25 mm from the sources (``bench/hot_spots.py``). The background is
+the median value over the covered cells (the scan is mostly over normal tissue); a hot spot is a
+connected region of cells at ``tbr`` times the background or more whose weighted counts are
+significant against the background's Poisson expectation (``p < alpha``). A region with two
+peaks is cut between them (watershed). A hot spot is marked at the region's peak of the map
+smoothed over ``_MARKER_SMOOTH_MM``; below it, the point source that best explains the readings
+near the peak under the count model gives the depth and activity (and the subtraction that finds
+sources hidden on a brighter one's shoulder). It needs enough readings to be trusted.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage, stats
 
+from radioguide.errors import ConfigError
 from radioguide.gamma.counts import CountModel
 from radioguide.surface.depth_map import SurfaceEstimate
 
@@ -39,6 +45,11 @@ _MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
 # (the demo, seed 1: 12.4 mm from a deep source fitted too shallow); sources really found by
 # the subtraction pass sat 15.5-18.9 mm from the bright one (tests: 18 mm apart)
 _RESIDUAL_EXCLUSION_MM = 14.0
+# the hot-spot marker is the peak of the map smoothed this much; the point-source fit placed it
+# worse on oblique scans, where depth and lateral position trade off along the probe's axis
+# (bench/hot_spots.py: 13/16 against 15/16 sources within 5 mm on the demo's and a 40-degree
+# scan's 8 seeds each)
+_MARKER_SMOOTH_MM = 2.5
 
 
 @dataclass(frozen=True)
@@ -46,15 +57,16 @@ class HotSpot:
     """A region of high activity on the tissue.
 
     Attributes:
-        position_mm: (3,) the surface point that best explains the readings as a point source
-            (a fit of the count model over the region's cells), reference camera frame.
+        position_mm: (3,) the marker: the region's peak of the smoothed map, a surface point in
+            the reference camera frame.
         pixel: (2,) its reference-image pixel.
         peak_cps: Highest normalised rate in the region (contact-equivalent cps).
         tbr: Peak over background.
         p_value: Poisson probability of the region's counts under the background alone.
         n_cells: Cells in the region.
-        source_mm: (3,) the fitted point source below ``position_mm`` (along the tissue's
-            inward normal), reference camera frame.
+        source_mm: (3,) the point source fitted to the readings near the peak (below a
+            surface cell near ``position_mm``, along the tissue's inward normal), reference
+            camera frame.
         depth_mm: Its fitted depth below the surface, mm (0, 4, 8 or 12).
     """
 
@@ -89,6 +101,14 @@ def _grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
     return n
 
 
+def _smoothed(v: NDArray[np.float64], sigma_cells: float) -> NDArray[np.float64]:
+    """A map with unread (NaN) cells smoothed by a Gaussian of the known cells only."""
+    known = np.isfinite(v)
+    num = ndimage.gaussian_filter(np.where(known, v, 0.0), sigma_cells)
+    den = ndimage.gaussian_filter(known.astype(float), sigma_cells)
+    return num / np.maximum(den, 1e-9)
+
+
 class GammaMap:
     """Counts accumulated on the surface of a reference view.
 
@@ -100,12 +120,20 @@ class GammaMap:
         sharpness: A reading is spread with the angular response raised to this power, within
             the footprint (half the FWHM): 1 spreads it as the probe sees, larger values keep
             it nearer the axis (a sharper map; 4 halves the Gaussian's width).
+        prior_weight: Weight of a prior at the background rate in each cell's mean, in
+            readings aimed straight at the cell (each weighs 1 there, less towards its
+            footprint's rim): cells that few readings reached stay near the background instead
+            of taking their rate in full.
     """
 
     def __init__(self, surface: SurfaceEstimate, model: CountModel | None = None, step: int = 4,
-                 tissue_mask: NDArray[np.bool_] | None = None, sharpness: float = 4.0) -> None:
+                 tissue_mask: NDArray[np.bool_] | None = None, sharpness: float = 4.0,
+                 prior_weight: float = 4.0) -> None:
+        if prior_weight < 0:
+            raise ConfigError("prior_weight must be >= 0")
         self.model = model or CountModel()
         self.sharpness = float(sharpness)
+        self.prior_weight = float(prior_weight)
         self.step = int(step)
         self.camera = surface.camera
         h, w = surface.depth.shape
@@ -282,16 +310,33 @@ class GammaMap:
         """Cells that readings have reached with a useful weight."""
         return self.weight >= 0.25
 
-    def values(self) -> NDArray[np.float64]:
-        """(rows, cols) normalised rate of each cell (contact-equivalent cps), NaN if unread."""
+    def _mean_rates(self) -> NDArray[np.float64]:
+        """(rows, cols) response-weighted mean of the readings' normalised rates, NaN if unread."""
         out = np.full(self.grid_shape, np.nan)
         c = self.covered
         out[c] = self.weighted_rate[c] / self.weight[c]
         return out
 
+    def values(self) -> NDArray[np.float64]:
+        """(rows, cols) normalised rate of each cell (contact-equivalent cps), NaN if unread.
+
+        The response-weighted mean of the readings' normalised rates, with ``prior_weight``
+        of the background in it.
+        """
+        return self._shrunk(self.background())
+
+    def _shrunk(self, bg: float) -> NDArray[np.float64]:
+        """The cells' mean rates with ``prior_weight`` of ``bg`` in them."""
+        out = self._mean_rates()
+        if self.prior_weight > 0 and math.isfinite(bg):
+            c = self.covered
+            out[c] = ((self.weighted_rate[c] + self.prior_weight * bg)
+                      / (self.weight[c] + self.prior_weight))
+        return out
+
     def background(self) -> float:
-        """Median value over the covered cells (NaN when nothing was read)."""
-        v = self.values()
+        """Median of the cells' mean rates over the covered cells (NaN when nothing was read)."""
+        v = self._mean_rates()
         ok = np.isfinite(v)
         return float(np.median(v[ok])) if ok.any() else math.nan
 
@@ -311,11 +356,7 @@ class GammaMap:
         if n == 0:
             return labels.astype(np.int32), []
         r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
-        known = np.isfinite(v)
-        sigma = max(r / 3.0, 1.0)
-        num = ndimage.gaussian_filter(np.where(known, v, 0.0), sigma)
-        den = ndimage.gaussian_filter(known.astype(float), sigma)
-        smooth = np.where(hot, num / np.maximum(den, 1e-9), -np.inf)
+        smooth = np.where(hot, _smoothed(v, max(r / 3.0, 1.0)), -np.inf)
         is_peak = hot & (smooth >= ndimage.maximum_filter(smooth, size=2 * r + 1))
         out = np.zeros(labels.shape, np.int32)
         peaks: list[int] = []
@@ -342,10 +383,12 @@ class GammaMap:
 
         Regions smaller than ``min_area_mm2`` are left out.
         """
-        v = self.values()
-        min_cells = min_area_mm2 / max(self._spacing_mm() ** 2, 1e-9)
+        v = self._shrunk(bg)
+        spacing = max(self._spacing_mm(), 1e-6)
+        min_cells = min_area_mm2 / spacing ** 2
         hot = np.isfinite(v) & (v >= tbr * bg)
         labels, peaks = self._split(v, hot)
+        marker_map = _smoothed(v, _MARKER_SMOOTH_MM / spacing)
         spots: list[tuple[HotSpot, float]] = []
         for k, peak_cell in enumerate(peaks, start=1):
             cells = labels == k
@@ -367,9 +410,10 @@ class GammaMap:
             if found is None:
                 continue
             best, depth, amp = found
-            pos = self.points.reshape(-1, 3)[best].copy()
-            pix = self.pixels.reshape(-1, 2)[best].copy()
-            source = pos - depth * self.normals.reshape(-1, 3)[best]
+            source = self.points.reshape(-1, 3)[best] - depth * self.normals.reshape(-1, 3)[best]
+            marker = int(np.argmax(np.where(local, marker_map, -np.inf)))
+            pos = self.points.reshape(-1, 3)[marker].copy()
+            pix = self.pixels.reshape(-1, 2)[marker].copy()
             spots.append((HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum()), source,
                                   depth), amp))
         return spots

@@ -24,7 +24,7 @@ from radioguide.pipeline.session import ArPipeline, FrameOutput, PipelineConfig
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 from radioguide.sim.sources import GammaSource
 
-__all__ = ["DemoConfig", "DemoResult", "run_demo"]
+__all__ = ["DemoConfig", "DemoResult", "place_sources", "run_demo"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,8 @@ class DemoConfig:
         camera_motion_mm: Amplitude of a slow camera drift (0: still); the pipeline then
             registers every frame to the first.
         camera_distance_mm: Camera to the scanned patch, mm.
+        fulcrum_mm: The probe's axis pivots about a point this far behind the patch (the
+            trocar's fulcrum effect), so it looks at the tissue from changing directions.
     """
 
     frames: int = 200
@@ -53,6 +55,8 @@ class DemoConfig:
     source_activity_mbq: float = 2.0
     camera_motion_mm: float = 0.0
     camera_distance_mm: float = 100.0
+    fulcrum_mm: float | None = None
+    probe_tilt_deg: float | None = None
 
 
 @dataclass
@@ -83,27 +87,37 @@ class DemoResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _place_sources(scene: Scene, targets: NDArray[np.float64], cfg: DemoConfig,
-                   separation_mm: float = 35.0) -> list[GammaSource]:
+def place_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[float, ...],
+                  activity_mbq: float, separation_mm: float = 35.0) -> list[GammaSource]:
     """Sources under the sweep where it passes most often, at least ``separation_mm`` apart.
 
     A surgeon scans around what counts high; a source the sweep only grazes would test the
     sweep, not the map.
+
+    Args:
+        scene: The phantom (its surface).
+        targets: (N, 3) points the probe aimed at, tissue frame, mm.
+        depths_mm: One source per depth below the surface, mm.
+        activity_mbq: Activity of each source, MBq.
+        separation_mm: Least distance between sources, mm.
+
+    Returns:
+        The sources (2 mm radius), tissue frame.
     """
     xy = targets[:, :2]
     dist = np.linalg.norm(xy[:, None] - xy[None], axis=2)
     density = (dist < 10.0).sum(1).astype(float)
     chosen: list[int] = []
-    for _ in cfg.source_depths_mm:
+    for _ in depths_mm:
         score = density.copy()
         for i in chosen:
             score[dist[i] < separation_mm] = -1.0
         chosen.append(int(np.argmax(score)))
     out = []
-    for i, depth in zip(chosen, cfg.source_depths_mm, strict=True):
+    for i, depth in zip(chosen, depths_mm, strict=True):
         x, y = float(targets[i, 0]), float(targets[i, 1])
         z = float(scene.surface.height(x, y)) - depth
-        out.append(GammaSource((x, y, z), depth, 2.0, cfg.source_activity_mbq))
+        out.append(GammaSource((x, y, z), depth, 2.0, activity_mbq))
     return out
 
 
@@ -125,9 +139,10 @@ def run_demo(config: DemoConfig | None = None,
     rng = np.random.default_rng([cfg.seed, 5])
     poses = sweep_trajectory(scene, cfg.frames, rng, fps=cfg.fps,
                              camera_motion_mm=cfg.camera_motion_mm,
-                             camera_distance_mm=cfg.camera_distance_mm)
+                             camera_distance_mm=cfg.camera_distance_mm,
+                             fulcrum_mm=cfg.fulcrum_mm, probe_tilt_deg=cfg.probe_tilt_deg)
     hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
-    scene.sources = _place_sources(scene, hits, cfg)
+    scene.sources = place_sources(scene, hits, cfg.source_depths_mm, cfg.source_activity_mbq)
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
     R, t = T_cam_tissue[:3, :3], T_cam_tissue[:3, 3]
     model = CountModel()

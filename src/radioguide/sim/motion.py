@@ -206,11 +206,17 @@ def rotation_stage_poses(scene: Scene, n_setups: int, rng: np.random.Generator,
 
 def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: float = 25.0,
                      camera_motion_mm: float = 0.0, probe_distance_mm: float = 25.0,
-                     camera_distance_mm: float | None = None) -> list[FramePose]:
+                     camera_distance_mm: float | None = None,
+                     fulcrum_mm: float | None = None,
+                     probe_tilt_deg: float | None = None) -> list[FramePose]:
     """A smooth scan: the probe sweeps over the tissue, the camera still or drifting slowly.
 
-    The probe's target point follows a Lissajous path over a 70 x 50 mm patch; the axis follows
-    the smoothed surface normal at ``probe_distance_mm`` from the surface.
+    The probe's target point follows a Lissajous path over a 70 x 50 mm patch, the tip
+    ``probe_distance_mm`` from the surface. The axis leans across the line of sight (the camera
+    sees the probe from the side) and either follows the smoothed surface normal, which keeps
+    its direction nearly constant, or, with ``fulcrum_mm``, turns about a fixed point that far
+    behind the patch centre along the axis: a grasper through a trocar pivots about the
+    abdominal wall (the fulcrum effect), so the probe looks at a point from several directions.
 
     Args:
         scene: The scene.
@@ -221,6 +227,10 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
         probe_distance_mm: Tip-to-surface distance, mm.
         camera_distance_mm: Distance of the camera from the patch centre, mm (it looks down
             at it obliquely, about 28 degrees from the vertical; default about 148).
+        fulcrum_mm: Distance from the patch centre back to the pivot of the probe's axis, mm
+            (None: no pivot). At 150 mm the axis turns by about +-13 degrees over the sweep.
+        probe_tilt_deg: Angle between the axis and the smoothed surface normal, degrees (None:
+            the axis mixes the normal with the lean as 0.25 : 0.78, about 60-70 degrees).
 
     Returns:
         The poses, time-stamped.
@@ -238,6 +248,24 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
     up_perp = np.array([0.0, 0.0, 1.0]) - view[2] * view
     up_perp /= np.linalg.norm(up_perp)
     side = np.cross(view, up_perp)
+    if fulcrum_mm is not None and fulcrum_mm <= probe_distance_mm:
+        raise ConfigError("the fulcrum must lie behind the probe's tip (fulcrum_mm > "
+                          "probe_distance_mm)")
+
+    def leaning_axis(x: float, y: float) -> NDArray[np.float64]:
+        n = np.mean([surf.normal(x + dx, y + dy) for dx, dy in
+                     ((-8, 0), (8, 0), (0, -8), (0, 8), (0, 0))], axis=0)
+        n /= np.linalg.norm(n)
+        lean = 0.6 * up_perp + 0.5 * side
+        if probe_tilt_deg is None:
+            n = 0.25 * n + lean
+        else:
+            lean -= (lean @ n) * n
+            tilt = np.deg2rad(probe_tilt_deg)
+            n = np.cos(tilt) * n + np.sin(tilt) * lean / np.linalg.norm(lean)
+        return -n / np.linalg.norm(n)
+
+    fulcrum = None if fulcrum_mm is None else centre - fulcrum_mm * leaning_axis(cx, cy)
     duration = count / fps
     w1, w2 = 2 * np.pi / max(duration, 1e-3) * np.array([1.0, 1.5])
     ph = rng.uniform(0, 2 * np.pi)
@@ -246,11 +274,11 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
         t = i / fps
         x = cx + 35.0 * np.sin(w1 * t)
         y = cy + 25.0 * np.sin(w2 * t + ph)
-        n = np.mean([surf.normal(x + dx, y + dy) for dx, dy in
-                     ((-8, 0), (8, 0), (0, -8), (0, 8), (0, 0))], axis=0)
-        n = 0.25 * n / np.linalg.norm(n) + 0.6 * up_perp + 0.5 * side
-        axis = -n / np.linalg.norm(n)
         target = np.array([x, y, float(surf.height(x, y))])
+        if fulcrum is None:
+            axis = leaning_axis(x, y)
+        else:
+            axis = (target - fulcrum) / np.linalg.norm(target - fulcrum)
         tip = target - probe_distance_mm * axis
         s = surf.intersect_ray(tip, axis)
         if np.isfinite(s):
