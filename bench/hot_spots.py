@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from radioguide.gamma import CountModel, GammaMap, SourceInCamera
+from radioguide.gamma import CountModel, GammaMap
 from radioguide.geometry.se3 import invert_transform
-from radioguide.pipeline.demo import place_sources
+from radioguide.pipeline.demo import place_sources, sources_in_camera
 from radioguide.sensing.intersect import march_ray
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 from radioguide.sim.kernels import PART_TISSUE
@@ -92,15 +92,8 @@ def run_protocol(protocol: Protocol, seed: int) -> tuple[list[float], list[float
     depth = np.where(view.part == PART_TISSUE, view.depth, 0.0).astype(np.float32)
     surface = SurfaceEstimate(depth, scene.rig.left, "truth")
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
-    R, t = T_cam_tissue[:3, :3], T_cam_tissue[:3, 3]
+    sources, above = sources_in_camera(scene, T_cam_tissue)
     model = CountModel()
-    sources, above = [], []
-    for s in scene.sources:
-        x, y, _ = s.position_mm
-        n = np.asarray(scene.surface.normal(x, y), dtype=np.float64).reshape(3)
-        sources.append(SourceInCamera(R @ np.array(s.position_mm) + t, s.depth_mm,
-                                      s.activity_mbq, R @ n))
-        above.append(R @ np.array([x, y, float(scene.surface.height(x, y))]) + t)
     gm = GammaMap(surface, model, tissue_mask=depth > 0)
     dwell = 1.0 / 25.0
     for i, pose in enumerate(poses):

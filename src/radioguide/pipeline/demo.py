@@ -24,7 +24,7 @@ from radioguide.pipeline.session import ArPipeline, FrameOutput, PipelineConfig
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 from radioguide.sim.sources import GammaSource
 
-__all__ = ["DemoConfig", "DemoResult", "place_sources", "run_demo"]
+__all__ = ["DemoConfig", "DemoResult", "place_sources", "run_demo", "sources_in_camera"]
 
 
 @dataclass(frozen=True)
@@ -121,6 +121,29 @@ def place_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[f
     return out
 
 
+def sources_in_camera(scene: Scene, T_cam_tissue: NDArray[np.float64]
+                      ) -> tuple[list[SourceInCamera], NDArray[np.float64]]:
+    """The scene's sources in a camera frame, and the surface point above each.
+
+    Args:
+        scene: The phantom with its sources.
+        T_cam_tissue: (4, 4) tissue frame to the camera frame.
+
+    Returns:
+        The sources for the count model (with the tissue's normal above them), and (S, 3) the
+        surface points straight above them (tissue z), camera frame, mm.
+    """
+    R, t = T_cam_tissue[:3, :3], T_cam_tissue[:3, 3]
+    sources, above = [], []
+    for s in scene.sources:
+        x, y, _ = s.position_mm
+        n = np.asarray(scene.surface.normal(x, y), dtype=np.float64).reshape(3)
+        sources.append(SourceInCamera(R @ np.array(s.position_mm) + t, s.depth_mm,
+                                      s.activity_mbq, R @ n))
+        above.append(R @ np.array([x, y, float(scene.surface.height(x, y))]) + t)
+    return sources, np.array(above).reshape(-1, 3)
+
+
 def run_demo(config: DemoConfig | None = None,
              progress: Callable[[int, int], None] | None = None) -> DemoResult:
     """Simulate the session and run the pipeline on it.
@@ -143,16 +166,8 @@ def run_demo(config: DemoConfig | None = None,
                              fulcrum_mm=cfg.fulcrum_mm, probe_tilt_deg=cfg.probe_tilt_deg)
     hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
     scene.sources = place_sources(scene, hits, cfg.source_depths_mm, cfg.source_activity_mbq)
-    T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
-    R, t = T_cam_tissue[:3, :3], T_cam_tissue[:3, 3]
+    sources_cam, above = sources_in_camera(scene, invert_transform(poses[0].T_tissue_cam))
     model = CountModel()
-    sources_cam, above = [], []
-    for s in scene.sources:
-        x, y, _ = s.position_mm
-        n = np.asarray(scene.surface.normal(x, y), dtype=np.float64).reshape(3)
-        sources_cam.append(SourceInCamera(R @ np.array(s.position_mm) + t, s.depth_mm,
-                                          s.activity_mbq, R @ n))
-        above.append(R @ np.array([x, y, float(scene.surface.height(x, y))]) + t)
     pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                           PipelineConfig(camera_moves=cfg.camera_motion_mm > 0), model)
     dwell = 1.0 / cfg.fps
