@@ -176,3 +176,30 @@ def test_blur_glare_and_half_out_of_view_are_handled(marker_scene):
             assert np.all(np.isfinite(res.T_cam_probe)) and res.reproj_err_px < 2.0, name
         else:
             assert np.isnan(res.T_cam_probe).all(), name
+
+
+def test_a_followed_pose_that_slid_into_the_wrong_solution_is_dropped():
+    """Demo seed 1, frames 20-40 (640 x 512, the probe 100 mm away, two lines in view).
+
+    Followed from frame to frame, the stereo pose slid into the wrong one of two near-planar
+    solutions at frame 28 (19 degrees off, 0.75 px) and stayed there to frame 56, fitting
+    at 1-2.5 px; a followed pose fitting worse than a fresh identification must give way.
+    """
+    from radioguide.geometry.se3 import invert_transform
+    from radioguide.sim import LaparoscopeConfig, sweep_trajectory
+    from radioguide.tracking import StereoProbeTracker
+
+    scene = Scene(SceneConfig(seed=1, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    poses = sweep_trajectory(scene, 200, np.random.default_rng([1, 5]), fps=25.0,
+                             camera_distance_mm=100.0)
+    renderer = Renderer(scene)
+    tracker = StereoProbeTracker(scene.rig, MarkerDesign.for_working_range())
+    errors = []
+    for i in range(20, 41):
+        frame = renderer.render_frame(poses[i], seed=i)
+        res = tracker.process(frame.left.rgb, frame.right.rgb)
+        assert res.detected
+        T = invert_transform(poses[i].T_tissue_cam) @ poses[i].T_tissue_probe
+        errors.append(np.degrees(np.arccos(np.clip(T[:3, 2] @ res.axis_dir, -1.0, 1.0))))
+    assert max(errors) < 3.0
