@@ -1,13 +1,14 @@
 """End-to-end speed of the main job at 1280 x 720: frames/s and per-stage latency.
 
-Phantom stereo frames of the marked probe sweeping over the tissue (rendered first, not
-timed) go through the pipeline (tracking, surface, sensing point and footprint, gamma map,
-overlay) five ways: the surface recomputed every frame, every 10th frame (fused), fixed after
-the first, and in a background thread (``surface_async``: continuously, or at most every 10th
-frame) while the frames go on with the last surface; the first row, every frame, is the
-baseline. "surfaces" counts the frames on which a new surface came into use. "steady" leaves
-out the first frame (the tracker's full search and the first stereo surface). The mean latency
-per stage is printed beside the total. Target: >= 30 frames/s end to end on this CPU.
+Phantom stereo frames of the marked probe sweeping over the tissue (rendered first, not timed)
+go through the pipeline (tracking, surface, sensing point and footprint, gamma map, overlay)
+five ways: the surface recomputed every frame, every 10th frame (fused), fixed after the first,
+and in a background thread (``surface_async``: continuously, or at most every 10th frame) while
+the frames go on with the last surface; the first row, every frame, is the baseline. Poses are
+tracked as by default (the right view joins when the left pose is loose); one row tracks in the
+left image only. "surfaces" counts the frames on which a new surface came into use. "steady"
+leaves out the first frame (the tracker's full search and the first stereo surface). The mean
+latency per stage is printed beside the total. Target: >= 30 frames/s end to end on this CPU.
 
 Run: ``.venv/bin/python bench/pipeline_speed.py``.
 """
@@ -50,6 +51,7 @@ def main() -> None:
             ("every 10th frame", {"surface_every": 10}),
             ("first frame only", {"surface_every": 0}),
             ("first frame only, no overlay", {"surface_every": 0, "draw": False}),
+            ("first frame only, mono tracking", {"surface_every": 0, "stereo_tracking": False}),
             ("background, continuous", {"surface_every": 1, "surface_async": True}),
             ("background, continuous, half-res stereo",
              {"surface_every": 1, "surface_async": True, "stereo": half}),

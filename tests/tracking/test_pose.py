@@ -122,3 +122,40 @@ def test_dot_centroid_offset_matches_the_centroid_of_the_rendered_dot():
         centroid = origin + np.array([m["m10"], m["m01"]]) / m["m00"] / scale
         assert np.linalg.norm(offset) > 0.05  # the bias is real at this range
         np.testing.assert_allclose(offset, centroid - c_px, atol=0.02)
+
+
+def _pose_of(cam, design, T, lines):
+    from radioguide.tracking.pose import PoseEstimate
+
+    feats = [f for f in design.features() if f.line in lines]
+    model = np.array([f.xyz for f in feats])
+    rvec, _ = cv2.Rodrigues(T[:3, :3])
+    return PoseEstimate(rvec.ravel(), T[:3, 3].copy(), _project(cam, T, model), model,
+                        np.array([f.kind for f in feats]), 0.3, 1.0)
+
+
+def test_pose_spread_matches_monte_carlo_and_falls_with_a_third_line():
+    """The predicted axis and tip spread against re-solved poses under 0.3 px image noise."""
+    from radioguide.tracking.pose import pose_spread
+
+    cam, design, T = _setup(1)
+    rng = np.random.default_rng(3)
+    spreads = {}
+    for lines in ((0, 1), (0, 1, 2)):
+        est = _pose_of(cam, design, T, lines)
+        axis_deg, tip_mm = pose_spread(cam, est, sigma_px=0.3)
+        axes, tips = [], []
+        for _ in range(300):
+            noisy = est.image_points + rng.normal(0, 0.3, est.image_points.shape)
+            ok, rv, tv = cv2.solvePnP(est.model_points, noisy, cam.K, cam.dist,
+                                      est.rvec.copy(), est.tvec.copy(), True,
+                                      cv2.SOLVEPNP_ITERATIVE)
+            assert ok
+            axes.append(cv2.Rodrigues(rv)[0][:, 2])
+            tips.append(tv.ravel())
+        axes, tips = np.array(axes), np.array(tips)
+        mc_axis = np.degrees(np.sqrt(np.trace(np.cov(axes.T))))
+        mc_tip = np.sqrt(np.trace(np.cov(tips.T)))
+        assert 0.8 < axis_deg / mc_axis < 1.25 and 0.8 < tip_mm / mc_tip < 1.25
+        spreads[lines] = axis_deg
+    assert spreads[(0, 1, 2)] < 0.9 * spreads[(0, 1)]  # a third line helps (0.17 vs 0.22 deg)

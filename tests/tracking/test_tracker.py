@@ -127,6 +127,34 @@ def test_stereo_refinement_is_at_least_as_accurate(marker_scene):
     assert np.mean(stereo) <= np.mean(mono) * 1.05 and np.mean(stereo) < 0.5
 
 
+def test_stereo_uses_the_right_view_only_when_the_left_pose_is_loose(marker_scene):
+    """The right view joins when the left pose's first-order spread exceeds the thresholds."""
+    from radioguide.tracking import StereoProbeTracker
+    from radioguide.tracking.pose import pose_spread
+
+    scene, renderer, design = marker_scene
+    poses = random_poses(scene, 8, np.random.default_rng(11),
+                         PoseRanges(camera_distance_mm=(60.0, 200.0)))
+    used = []
+    for i, pose in enumerate(poses):
+        frame = renderer.render_frame(pose, seed=i)
+        mono = ProbeTracker(scene.rig.left, design)
+        m = mono.process(frame.left.rgb)
+        if not m.detected:
+            continue
+        axis_sd, tip_sd = pose_spread(scene.rig.left, mono.last_estimate)
+        loose = axis_sd > 0.5 or tip_sd > 0.25
+        s = StereoProbeTracker(scene.rig, design, axis_spread_deg=0.5, tip_spread_mm=0.25
+                               ).process(frame.left.rgb, frame.right.rgb)
+        assert s.detected
+        assert (s.n_features > m.n_features) == loose  # both views' features when loose
+        both = StereoProbeTracker(scene.rig, design, axis_spread_deg=0.0, tip_spread_mm=0.0
+                                  ).process(frame.left.rgb, frame.right.rgb)
+        assert both.n_features > m.n_features  # thresholds of 0: always both views
+        used.append(loose)
+    assert len(used) >= 5 and any(used) and not all(used)
+
+
 def test_printed_marker_under_other_light_and_background(tmp_path):
     """A marker written by `marker print` (other sizes), rendered by the phantom from its
     marker.json under dimmer fixed exposure and another tissue, is tracked."""

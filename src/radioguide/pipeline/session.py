@@ -58,10 +58,11 @@ class PipelineConfig:
         stereo: Stereo matcher settings.
         style: Overlay styling.
         draw: Draw the overlay (False: numbers only, for speed measurements).
-        stereo_tracking: Refine the pose in both images when a right image is given. A mono
-            pose from the two marker lines a small probe image shows is nearly planar and
-            tilted by 5-15 degrees in some frames of the demo (640 x 512), which moves the
-            sensing point by up to 10 mm; the right view costs about 13 ms more per frame.
+        stereo_tracking: Refine the pose in both images when a right image is given and the
+            left pose alone leaves the axis or tip loosely fixed. A mono pose from the two
+            marker lines a small probe image shows is nearly planar and tilted by 5-15 degrees
+            in some frames of the demo (640 x 512), which moves the sensing point by up to
+            10 mm; the right view costs about 20 ms more on the frames that need it.
         camera_moves: Register every frame to the map's reference view (ORB + PnP) so the
             map stays on the tissue; the surface is then recomputed, not fused.
         surface_async: Compute the surface updates after the first in a background thread:

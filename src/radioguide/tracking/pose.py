@@ -15,6 +15,7 @@ same); it does not move the tip, the axis or the sensing area.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -30,6 +31,7 @@ __all__ = [
     "dot_centroid_offsets",
     "estimate_unit_pose",
     "facing_cosines",
+    "pose_spread",
     "refine_pose",
     "stripe_score",
 ]
@@ -335,3 +337,46 @@ def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,
         rvec, tvec = rv, tv
         current = PoseEstimate(rv, tv, img_a, obj_a, kinds_a, err, est.stripe)
     return current
+
+
+def pose_spread(cam: PinholeCamera, est: PoseEstimate, sigma_px: float | None = None
+                ) -> tuple[float, float]:
+    """How well the features fix the probe's axis and tip: first-order standard deviations.
+
+    The covariance of ``(rvec, tvec)`` is ``sigma^2 (J^T J)^-1`` with ``J`` the Jacobian of the
+    projected features (``cv2.projectPoints``); it is carried to the axis (``R e_z``, by finite
+    differences of the Rodrigues map) and the tip (the origin of frame P, i.e. ``tvec``).
+    Features on two neighbouring lines only are nearly coplanar and leave the tilt of the axis
+    weakly fixed; a third line helps, a second camera more.
+
+    Args:
+        cam: The camera.
+        est: A pose with its identified features (at least 4).
+        sigma_px: Image noise per coordinate, px (default: the pose's RMS error, at least
+            0.2 px).
+
+    Returns:
+        ``(axis_deg, tip_mm)``: the standard deviation of the axis direction (deg) and of the tip
+        position (mm, root of the trace); infinite when the features do not fix the pose.
+    """
+    if len(est.model_points) < 4:
+        return math.inf, math.inf
+    sigma = max(est.reproj_err_px, 0.2) if sigma_px is None else sigma_px
+    _, jac = cv2.projectPoints(est.model_points, est.rvec, est.tvec, cam.K, cam.dist)
+    J = jac[:, :6]
+    try:
+        cov = sigma ** 2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return math.inf, math.inf
+    eps = 1e-6
+    R0, _ = cv2.Rodrigues(est.rvec)
+    dA = np.empty((3, 3))
+    for i in range(3):
+        step = np.zeros(3)
+        step[i] = eps
+        Ri, _ = cv2.Rodrigues(est.rvec + step)
+        dA[:, i] = (Ri[:, 2] - R0[:, 2]) / eps
+    cov_axis = dA @ cov[:3, :3] @ dA.T
+    axis_std = math.degrees(math.sqrt(max(float(np.trace(cov_axis)), 0.0)))
+    tip_std = math.sqrt(max(float(np.trace(cov[3:, 3:])), 0.0))
+    return axis_std, tip_std

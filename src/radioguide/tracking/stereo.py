@@ -1,10 +1,14 @@
 """Stereo tracking: track in both views and refine one pose on both views' features.
 
 The right view constrains the depth along the left camera's viewing ray, which one view
-measures least well. Each view is tracked on its own (:class:`ProbeTracker`); the right pose,
-brought into the left camera frame, has its roll label turned to the left's (the marker's
-symmetry leaves the labels free by a multiple of 90 degrees), and a Levenberg-Marquardt fit
-(``scipy.optimize.least_squares``) minimises the reprojection error in both images.
+measures least well, and the tilt of the axis when only two marker lines are in view (their
+features are nearly coplanar). The left view is tracked first (:class:`ProbeTracker`); when its
+pose leaves the axis or the tip loosely fixed (first-order spread above ``axis_spread_deg`` or
+``tip_spread_mm``, :func:`~radioguide.tracking.pose.pose_spread`), the right view is tracked
+around the left pose carried into the right camera (or on its own when the left view lost the
+probe), its roll label is turned to the left's (the marker's symmetry leaves the labels free by
+a multiple of 90 degrees), and a Levenberg-Marquardt fit (``scipy.optimize.least_squares``)
+minimises the reprojection error in both images.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from radioguide.geometry.se3 import make_transform, rotation_angle, rotation_z
 from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import MarkerDesign
 from radioguide.tracking.detect import DetectorParams
+from radioguide.tracking.pose import pose_spread
 from radioguide.tracking.tracker import ProbeTracker, TrackResult
 
 __all__ = ["StereoProbeTracker"]
@@ -31,11 +36,17 @@ class StereoProbeTracker:
         design: The marker.
         params: Detector settings.
         use_optical_flow: Optical-flow fallback in each view.
+        axis_spread_deg: The right view is used when the left pose's axis spread exceeds
+            this (1 degree moves the sensing point 25 mm away by about 0.44 mm); 0: always.
+        tip_spread_mm: Likewise for the tip's spread.
     """
 
     def __init__(self, rig: StereoRig, design: MarkerDesign, params: DetectorParams | None = None,
-                 use_optical_flow: bool = True) -> None:
+                 use_optical_flow: bool = True, axis_spread_deg: float = 1.0,
+                 tip_spread_mm: float = 0.5) -> None:
         self.rig = rig
+        self.axis_spread_deg = float(axis_spread_deg)
+        self.tip_spread_mm = float(tip_spread_mm)
         self.left = ProbeTracker(rig.left, design, params, use_optical_flow)
         self.right = ProbeTracker(rig.right, design, params, use_optical_flow)
         self.symmetry = design.n_lines // 2
@@ -47,7 +58,15 @@ class StereoProbeTracker:
             The left-frame result; ``n_features`` counts both views' features when both are used.
         """
         res_l = self.left.process(left_rgb)
-        res_r = self.right.process(right_rgb)
+        est_l = self.left.last_estimate
+        if res_l.detected and est_l is not None:
+            axis_sd, tip_sd = pose_spread(self.rig.left, est_l)
+            if axis_sd <= self.axis_spread_deg and tip_sd <= self.tip_spread_mm:
+                self.right.reset()  # its last pose would be stale when next needed
+                return res_l
+            res_r = self.right.process(right_rgb, self.rig.T_right_left @ res_l.T_cam_probe)
+        else:
+            res_r = self.right.process(right_rgb)
         if not res_r.detected:
             return res_l
         T_l_r = self.rig.T_left_right
@@ -57,7 +76,7 @@ class StereoProbeTracker:
                                reproj_err_px=res_r.reproj_err_px, pattern=res_r.pattern,
                                n_features=res_r.n_features, quality=res_r.quality)
         k = self._roll_steps(res_l.T_cam_probe, T_from_right)
-        est_l, est_r = self.left.last_estimate, self.right.last_estimate
+        est_r = self.right.last_estimate
         if est_l is None or est_r is None:
             return res_l
         turn = rotation_z(-2 * np.pi * k / self.symmetry)

@@ -145,10 +145,10 @@ class ProbeTracker:
         self._prev = None
         self._last_gray = None
 
-    def _roi(self) -> tuple[int, int, int, int] | None:
-        if self._last is None:
+    def _roi(self, around: PoseEstimate | None) -> tuple[int, int, int, int] | None:
+        if around is None:
             return None
-        pts = self._project_all(self._last)
+        pts = self._project_all(around)
         if len(pts) == 0:
             return None
         x0, y0 = pts.min(0)
@@ -212,13 +212,15 @@ class ProbeTracker:
         return PoseEstimate(rvec.reshape(3), tvec, last.image_points, last.model_points,
                             last.kinds, last.reproj_err_px, last.stripe)
 
-    def _from_last_pose(self, det: Detections) -> PoseEstimate | None:
-        """Match detections to the model projected with the predicted or the last pose, refine.
+    def _from_last_pose(self, det: Detections, starts: tuple[PoseEstimate | None, ...]
+                        ) -> PoseEstimate | None:
+        """Match detections to the model projected with each start pose in turn, refine.
 
-        The prediction (constant velocity) keeps the matches right when the probe moves more
-        than a third of the feature pitch between frames.
+        The starts are the predicted and the last pose, or a guide: the prediction (constant
+        velocity) keeps the matches right when the probe moves more than a third of the
+        feature pitch between frames.
         """
-        for start in (self._predicted(), self._last):
+        for start in starts:
             if start is None:
                 continue
             est = refine_pose(self.camera, self.design, start, det.dots, det.vertices)
@@ -307,12 +309,13 @@ class ProbeTracker:
         err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
         return PoseEstimate(rv, tv, img, obj, kinds[good], err, last.stripe)
 
-    def _estimate(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8]
-                  ) -> tuple[PoseEstimate | None, str]:
+    def _estimate(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8],
+                  guide: PoseEstimate | None = None) -> tuple[PoseEstimate | None, str]:
         """Detection (fast path, then full frame), else optical flow; ``(pose, how)``."""
-        roi = self._roi()
+        starts = (guide,) if guide is not None else (self._predicted(), self._last)
+        roi = self._roi(starts[-1])
         det = detect_features(rgb, roi, self.params)
-        est = self._from_last_pose(det) if self._last is not None else None
+        est = self._from_last_pose(det, starts) if starts[-1] is not None else None
         if est is None or est.reproj_err_px > _SUSPECT_ERR_PX:
             fresh = self._from_detections(det, gray.shape)
             if fresh is not None and (est is None or fresh.reproj_err_px < est.reproj_err_px):
@@ -327,18 +330,28 @@ class ProbeTracker:
                 return flow, "optical_flow"
         return None, "none"
 
-    def process(self, rgb: NDArray[np.uint8]) -> TrackResult:
+    def process(self, rgb: NDArray[np.uint8], guide_T: NDArray[np.float64] | None = None
+                ) -> TrackResult:
         """Track the probe in one frame.
 
         Args:
             rgb: (H, W, 3) uint8 RGB image of the camera the tracker was made for.
+            guide_T: Optional (4, 4) pose of the probe in this camera to search around in
+                place of the tracker's own last pose (e.g. the other camera's pose of the same
+                instant, carried into this one).
 
         Returns:
             The result; never raises on image content (blur, glare, no probe).
         """
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        guide = None
+        if guide_T is not None and np.all(np.isfinite(guide_T)):
+            rvec, _ = cv2.Rodrigues(np.ascontiguousarray(guide_T[:3, :3]))
+            none = np.zeros((0, 2))
+            guide = PoseEstimate(rvec.reshape(3), guide_T[:3, 3].astype(np.float64), none,
+                                 np.zeros((0, 3)), np.zeros(0, dtype="<U6"), 0.0, 1.0)
         try:
-            est, how = self._estimate(rgb, gray)
+            est, how = self._estimate(rgb, gray, guide)
         except (cv2.error, np.linalg.LinAlgError):  # degenerate geometry: report a lost probe
             est, how = None, "none"
         if est is None:
