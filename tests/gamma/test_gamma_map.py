@@ -9,14 +9,18 @@ from radioguide.surface import SurfaceEstimate
 CAM = PinholeCamera.from_fov(320, 256, 70.0)
 
 
-def _scan(sources, n=600, seed=0, noise=True):
-    """A raster-like random scan over a flat tissue 120 mm away, probe 25 mm above it."""
+def _scan(sources, n=600, seed=0, noise=True, half_mm=(40.0, 30.0), background_cps=None):
+    """A raster-like random scan over a flat tissue 120 mm away, probe 25 mm above it.
+
+    The sensing points cover ``+-half_mm`` (x, y) about the optical axis.
+    """
     surf = SurfaceEstimate(np.full((256, 320), 120.0, np.float32), CAM, "plane")
     model = CountModel()
-    gm = GammaMap(surf, model, step=2)
+    gm = GammaMap(surf, model, step=2, background_cps=background_cps)
     rng = np.random.default_rng(seed)
+    hx, hy = half_mm
     for _ in range(n):
-        hit = np.array([rng.uniform(-40, 40), rng.uniform(-30, 30), 120.0])
+        hit = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, hy), 120.0])
         axis = np.array([rng.normal(0, 0.1), rng.normal(0, 0.1), 1.0])
         axis /= np.linalg.norm(axis)
         tip = hit - 25.0 * axis
@@ -159,3 +163,21 @@ def test_a_two_peak_region_is_cut_even_beside_small_regions():
     assert labels[centres[0]] > 0 and labels[centres[1]] > 0
     assert labels[centres[0]] != labels[centres[1]]
     assert np.all(labels[specks[:, 0], specks[:, 1]] > 0)  # the specks are kept
+
+
+def test_a_measured_background_finds_a_source_the_whole_scan_sees():
+    """A scan kept within 15 mm of a 10 mm deep source: every reading sees it, the map's median
+    is ~2.8x the true background and no cell reaches twice it; the background measured over
+    normal tissue (the model's 20 cps) finds the source."""
+    sources = [_src(2.0, -3.0, 10.0, 1.0)]
+    kept = _scan(sources, n=300, seed=0, half_mm=(15.0, 15.0))
+    assert kept.hot_spots() == []
+    assert kept.background() > 2.0 * 20.0 / CountModel().geometric(25.0)
+    gm = _scan(sources, n=300, seed=0, half_mm=(15.0, 15.0), background_cps=20.0)
+    assert gm.background() == pytest.approx(20.0 / CountModel().geometric(25.0), rel=1e-9)
+    spots = gm.hot_spots()
+    assert len(spots) == 1
+    above = sources[0].position_mm - [0, 0, sources[0].depth_mm]
+    assert np.linalg.norm(spots[0].position_mm - above) < 5.0
+    # and no source, no hot spot, with the measured background too
+    assert _scan([], n=300, seed=1, half_mm=(15.0, 15.0), background_cps=20.0).hot_spots() == []

@@ -7,6 +7,7 @@ from typer.testing import CliRunner
 
 from radioguide.ar import draw_ar
 from radioguide.cli.main import app
+from radioguide.gamma import CountModel
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.pipeline.demo import DemoConfig, run_demo
 from radioguide.pipeline.report import write_demo_report
@@ -90,6 +91,17 @@ def test_run_cli_and_bad_input(tmp_path):
     assert res.exit_code == 0, res.stderr
     lines = (root / "out" / "frames.jsonl").read_text().splitlines()
     assert len(lines) == 4 and json.loads(lines[1])["counts"] == 4
+    estimated = json.loads((root / "out" / "summary.json").read_text())["background"]
+    assert estimated["measured_cps"] is None and estimated["map_cps"] > 0
+    # a background measured over normal tissue replaces the map's estimate
+    res = runner.invoke(app, [*base, "--counts", str(root / "counts.csv"), "--background-cps",
+                              "20", "--out", str(root / "out_bg")])
+    assert res.exit_code == 0, res.stderr
+    measured = json.loads((root / "out_bg" / "summary.json").read_text())["background"]
+    g = CountModel().geometric(np.array([20.0, 40.0]))  # sensing distances of the working range
+    assert measured["measured_cps"] == 20.0 and 20.0 / g[0] <= measured["map_cps"] <= 20.0 / g[1]
+    res = runner.invoke(app, [*base, "--background-cps", "0", "--out", str(root / "out_bg0")])
+    assert res.exit_code == 2 and "Traceback" not in res.stderr
     # no counts: runs, and says the map is empty
     res = runner.invoke(app, [*base, "--out", str(root / "out2")])
     assert res.exit_code == 0 and "no counts" in res.stderr

@@ -16,7 +16,8 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
                     marker: Path, out: Path, tbr: float, max_frames: int | None,
                     duration: float | None, display: bool | None, igtl: bool, igtl_port: int,
                     igtl_host: str, igtl_image_every: int, depth_model: Path | None = None,
-                    seg_model: Path | None = None, backend: str = "torch") -> None:
+                    seg_model: Path | None = None, backend: str = "torch",
+                    background_cps: float | None = None) -> None:
     """Open the camera(s), run the live session, write ``summary.json``.
 
     Raises:
@@ -47,7 +48,8 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
     if show and not display_available():
         raise DataError("no display (or OpenCV without GUI support): use --no-display")
     # live: surface updates run behind the frames instead of holding them up
-    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, surface_async=True),
+    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, surface_async=True,
+                                                  background_cps=background_cps),
                       depth_network=network, segmenter=segmenter)
     with ExitStack() as stack:
         on_frame = None

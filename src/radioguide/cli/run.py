@@ -110,6 +110,10 @@ def run(
     out: Path = typer.Option(..., help="Output folder: ar.mp4, frames.jsonl, summary.json."),
     fps: float = typer.Option(25.0, help="Frame rate of an image folder."),
     tbr: float = typer.Option(2.0, min=1.0, help="Hot-spot target-to-background ratio."),
+    background_cps: float | None = typer.Option(
+        None, "--background-cps", min=0.001,
+        help="Background count rate measured over normal tissue, cps (default: estimated "
+             "from the map)."),
     camera_moves: bool = typer.Option(False, help="Register every frame to the first (the "
                                                   "camera moves; stereo only)."),
     depth_model: Path | None = typer.Option(None, help="A trained depth checkpoint (`radioguide "
@@ -157,7 +161,7 @@ def run(
 
         run_live_camera(camera, camera_right, side_by_side, calib, marker, out, tbr,
                         max_frames, duration, display, igtl, igtl_port, igtl_host,
-                        igtl_image_every, depth_model, seg_model, backend)
+                        igtl_image_every, depth_model, seg_model, backend, background_cps)
         return
     assert left is not None
     src_l, src_r, rig = open_recording(left, right, calib, fps)
@@ -171,7 +175,8 @@ def run(
     n = src_l.count or 0
     frame_times = np.arange(max(n, 1)) / src_l.fps
     per_counts, per_dwell = align_to_frames(readings, frame_times)
-    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves),
+    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves,
+                                                  background_cps=background_cps),
                       surface=fixed, depth_network=network, segmenter=segmenter)
     detected, n_done = 0, 0
     right_frames = iter(src_r) if src_r is not None else None
@@ -232,6 +237,9 @@ def run(
         "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
                        "p_value": h.p_value, "source_mm": h.source_mm, "depth_mm": h.depth_mm}
                       for h in hot],
+        "background": {"measured_cps": background_cps,
+                       "map_cps": (pipe.gamma_map.background() if pipe.gamma_map is not None
+                                   else None)},
         "notes": ([] if detected else ["the probe was never detected: no sensing point"])
         + ([] if readings else ["no counts given: the gamma map is empty"])})
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")

@@ -120,6 +120,10 @@ class GammaMap:
         sharpness: A reading is spread with the angular response raised to this power, within
             the footprint (half the FWHM): 1 spreads it as the probe sees, larger values keep
             it nearer the axis (a sharper map; 4 halves the Gaussian's width).
+        background_cps: A measured background rate of the probe over normal tissue, cps (e.g.
+            a reading away from the tracer before the scan, as gamma-probe practice has it).
+            The map's background is then that rate normalised like the readings, not the
+            median of the map, which a scan drawn over the sources inflates.
         prior_weight: Weight of a prior at the background rate in each cell's mean, in
             readings aimed straight at the cell (each weighs 1 there, less towards its
             footprint's rim): cells that few readings reached stay near the background instead
@@ -128,9 +132,12 @@ class GammaMap:
 
     def __init__(self, surface: SurfaceEstimate, model: CountModel | None = None, step: int = 4,
                  tissue_mask: NDArray[np.bool_] | None = None, sharpness: float = 4.0,
-                 prior_weight: float = 4.0) -> None:
+                 prior_weight: float = 4.0, background_cps: float | None = None) -> None:
         if prior_weight < 0:
             raise ConfigError("prior_weight must be >= 0")
+        if background_cps is not None and not background_cps > 0:
+            raise ConfigError("background_cps must be > 0")
+        self.background_cps = background_cps
         self.model = model or CountModel()
         self.sharpness = float(sharpness)
         self.prior_weight = float(prior_weight)
@@ -335,7 +342,17 @@ class GammaMap:
         return out
 
     def background(self) -> float:
-        """Median of the cells' mean rates over the covered cells (NaN when nothing was read)."""
+        """The background in the map's units (contact-equivalent cps; NaN when nothing was read).
+
+        With a measured ``background_cps``: that rate over the distance term of each reading's
+        sensing distance, median over the readings. Otherwise the median of the cells' mean
+        rates over the covered cells.
+        """
+        if self.background_cps is not None:
+            if not self._readings:
+                return math.nan
+            d = np.array([np.linalg.norm(r[4] - r[2]) for r in self._readings])
+            return float(np.median(self.background_cps / self.model.geometric(d)))
         v = self._mean_rates()
         ok = np.isfinite(v)
         return float(np.median(v[ok])) if ok.any() else math.nan

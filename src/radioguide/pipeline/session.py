@@ -54,6 +54,8 @@ class PipelineConfig:
         map_step: Gamma-map cell spacing, px.
         hot_every: Recompute the hot spots every N frames.
         tbr: Target-to-background ratio of a hot spot.
+        background_cps: A measured background rate over normal tissue, cps (None: estimated
+            from the map; see :class:`~radioguide.gamma.GammaMap`).
         alpha: Poisson significance of a hot spot.
         stereo: Stereo matcher settings.
         style: Overlay styling.
@@ -75,6 +77,7 @@ class PipelineConfig:
     map_step: int = 4
     hot_every: int = 10
     tbr: float = 2.0
+    background_cps: float | None = None
     alpha: float = 1e-3
     stereo: StereoConfig = field(default_factory=StereoConfig)
     style: ArStyle = field(default_factory=ArStyle)
@@ -250,7 +253,8 @@ class ArPipeline:
         cfg = self.config
         self.surface = surface
         if self.gamma_map is None:
-            self.gamma_map = GammaMap(self.surface, self.model, cfg.map_step, tissue)
+            self.gamma_map = GammaMap(self.surface, self.model, cfg.map_step, tissue,
+                                      background_cps=cfg.background_cps)
             if cfg.camera_moves:
                 self.anchor = FrameAnchor(left, self.surface, tissue)
         elif not cfg.camera_moves:
@@ -331,7 +335,8 @@ class ArPipeline:
         t0 = time.perf_counter()
         self._update_surface(left, right, res)
         if self._fixed_surface and self.gamma_map is None and self.surface is not None:
-            self.gamma_map = GammaMap(self.surface, self.model, self.config.map_step)
+            self.gamma_map = GammaMap(self.surface, self.model, self.config.map_step,
+                                      background_cps=self.config.background_cps)
         lat["surface"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         sensing = footprint = None
