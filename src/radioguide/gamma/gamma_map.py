@@ -14,7 +14,8 @@ normalised rates of the readings that covered it, shrunk towards the background 
 ``prior_weight`` (in readings aimed straight at the cell): a plain mean gives a cell that only
 the rims of a few footprints reached the full rate of those readings, so the map's peak drifted
 to the border of the scan, 10-25 mm from the sources (``bench/hot_spots.py``). The background is
-the median value over the covered cells (the scan is mostly over normal tissue); a hot spot is a
+a rate measured over normal tissue when one is given, else the median of the cells' plain means
+(which assumes the scan is mostly over normal tissue); a hot spot is a
 connected region of cells at ``tbr`` times the background or more whose weighted counts are
 significant against the background's Poisson expectation (``p < alpha``). A region with two
 peaks is cut between them (watershed). A hot spot is marked at the region's peak of the map
@@ -45,10 +46,10 @@ _MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
 # (the demo, seed 1: 12.4 mm from a deep source fitted too shallow); sources really found by
 # the subtraction pass sat 15.5-18.9 mm from the bright one (tests: 18 mm apart)
 _RESIDUAL_EXCLUSION_MM = 14.0
-# the hot-spot marker is the peak of the map smoothed this much; the point-source fit placed it
-# worse on oblique scans, where depth and lateral position trade off along the probe's axis
-# (bench/hot_spots.py: 13/16 against 15/16 sources within 5 mm on the demo's and a 40-degree
-# scan's 8 seeds each)
+# the hot-spot marker is the peak of the map smoothed this much; the point-source fit's cell is
+# no better on oblique scans, where depth and lateral position trade off along the probe's axis
+# (bench/hot_spots.py, 8 seeds, a prior of 4 towards zero: sources within 5 mm on the demo's
+# and a 40-degree scan, fit 13/16 and 14/16, smoothed peak 13/16 and 15/16)
 _MARKER_SMOOTH_MM = 2.5
 
 
