@@ -164,6 +164,7 @@ class GammaMap:
         self.exposure = np.zeros(n)
         # (counts, dwell, tip, axis, sensing point), reference frame
         self._readings: list[tuple[float, float, NDArray, NDArray, NDArray]] = []
+        self._sensing_mm: list[float] = []  # tip-to-surface distance of each reading
 
     def update_surface(self, surface: SurfaceEstimate,
                        tissue_mask: NDArray[np.bool_] | None = None) -> None:
@@ -209,6 +210,7 @@ class GammaMap:
         if not self._deposit(reading, float(counts)):
             return False
         self._readings.append(reading)
+        self._sensing_mm.append(float(distance_mm))
         return True
 
     def _deposit(self, reading: tuple[float, float, NDArray, NDArray, NDArray],
@@ -335,11 +337,12 @@ class GammaMap:
 
     def _shrunk(self, bg: float) -> NDArray[np.float64]:
         """The cells' mean rates with ``prior_weight`` of ``bg`` in them."""
-        out = self._mean_rates()
-        if self.prior_weight > 0 and math.isfinite(bg):
-            c = self.covered
-            out[c] = ((self.weighted_rate[c] + self.prior_weight * bg)
-                      / (self.weight[c] + self.prior_weight))
+        if not (self.prior_weight > 0 and math.isfinite(bg)):
+            return self._mean_rates()
+        out = np.full(self.grid_shape, np.nan)
+        c = self.covered
+        out[c] = ((self.weighted_rate[c] + self.prior_weight * bg)
+                  / (self.weight[c] + self.prior_weight))
         return out
 
     def background(self) -> float:
@@ -350,9 +353,9 @@ class GammaMap:
         rates over the covered cells.
         """
         if self.background_cps is not None:
-            if not self._readings:
+            if not self._sensing_mm:
                 return math.nan
-            d = np.array([np.linalg.norm(r[4] - r[2]) for r in self._readings])
+            d = np.asarray(self._sensing_mm)
             return float(np.median(self.background_cps / self.model.geometric(d)))
         v = self._mean_rates()
         ok = np.isfinite(v)
