@@ -26,9 +26,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from radioguide.gamma import CountModel, GammaMap
+from radioguide.gamma.gamma_map import _smoothed as smoothed
 from radioguide.geometry.se3 import invert_transform
 from radioguide.pipeline.demo import place_sources, sources_in_camera
 from radioguide.sensing.intersect import march_ray
@@ -65,8 +65,7 @@ def _map_peak_near(gm: GammaMap, point: np.ndarray) -> float:
     """Distance from ``point`` to the highest smoothed map cell within the baseline radius."""
     v = gm.values()
     known = np.isfinite(v)
-    smooth = (ndimage.gaussian_filter(np.where(known, v, 0.0), 2.0)
-              / np.maximum(ndimage.gaussian_filter(known.astype(float), 2.0), 1e-9))
+    smooth = smoothed(v, 2.0)
     d = np.linalg.norm(np.nan_to_num(gm.points - point, nan=1e9), axis=2)
     smooth[~known | (d > BASELINE_RADIUS_MM)] = -np.inf
     if not np.isfinite(smooth.max()):
@@ -132,7 +131,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"hot spots over {args.seeds} seeds; sources 2 MBq at 5 and 10 mm; error to the surface "
           "point above the source, mm (target <= 5)")
-    print(f"{'protocol':<14} {'depth':>5}  {'hot spots (fit)':<44} {'baseline: map peak':<40}"
+    print(f"{'protocol':<14} {'depth':>5}  {'hot spots':<44} {'baseline: map peak':<40}"
           f" false  s/scan")
     for protocol in PROTOCOLS:
         t0 = time.perf_counter()

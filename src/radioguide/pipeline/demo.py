@@ -196,6 +196,6 @@ def run_demo(config: DemoConfig | None = None,
             progress(i + 1, cfg.frames)
     pipeline.finish()
     assert first is not None
-    return DemoResult(outputs, first, true_px, true_mm, np.array(above),
+    return DemoResult(outputs, first, true_px, true_mm, above,
                       np.array(cfg.source_depths_mm, dtype=np.float64), pipeline, run_s,
                       render_s)

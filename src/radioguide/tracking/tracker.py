@@ -347,9 +347,9 @@ class ProbeTracker:
         guide = None
         if guide_T is not None and np.all(np.isfinite(guide_T)):
             rvec, _ = cv2.Rodrigues(np.ascontiguousarray(guide_T[:3, :3]))
-            none = np.zeros((0, 2))
-            guide = PoseEstimate(rvec.reshape(3), guide_T[:3, 3].astype(np.float64), none,
-                                 np.zeros((0, 3)), np.zeros(0, dtype="<U6"), 0.0, 1.0)
+            guide = PoseEstimate(rvec.reshape(3), guide_T[:3, 3].astype(np.float64),
+                                 np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0, dtype="<U6"),
+                                 0.0, 1.0)
         try:
             est, how = self._estimate(rgb, gray, guide)
         except (cv2.error, np.linalg.LinAlgError):  # degenerate geometry: report a lost probe
