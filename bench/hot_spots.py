@@ -13,8 +13,11 @@ normal, nearly one direction); ``demo+fulcrum`` the same about a trocar 150 mm b
 ``40deg 30s`` a 30 s scan leaning 40 degrees (the working range's limit) about the fulcrum;
 ``20deg 30s`` likewise at 20 degrees. The error is the distance from the surface point above a
 source to the nearest hot spot (a miss counts as no hot spot); false spots are hot spots more
-than 15 mm from every source. The baseline is the peak of the map (the highest smoothed cell)
-within 25 mm of the source: what the colour map alone shows. Run:
+than 15 mm from every source. Hot spots are judged against a 10 s background reading over
+the tissue farthest from the sources (as the demo takes it, ``measure_background``) and,
+beside it, against the background the map estimates from the scan. The baseline is the
+peak of the map (the highest smoothed cell) within 25 mm of the source: what the colour map
+alone shows. Run:
 ``.venv/bin/python bench/hot_spots.py [--seeds N]``.
 """
 
@@ -30,12 +33,13 @@ import numpy as np
 from radioguide.gamma import CountModel, GammaMap
 from radioguide.gamma.gamma_map import _smoothed as smoothed
 from radioguide.geometry.se3 import invert_transform
-from radioguide.pipeline.demo import place_sources, sources_in_camera
-from radioguide.sensing.intersect import march_ray
-from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
-from radioguide.sim.kernels import PART_TISSUE
-from radioguide.sim.render import FramePose
-from radioguide.surface import SurfaceEstimate
+from radioguide.pipeline.demo import (
+    measure_background,
+    place_sources,
+    simulate_scan_map,
+    sources_in_camera,
+)
+from radioguide.sim import LaparoscopeConfig, Scene, SceneConfig, sweep_trajectory
 
 TIP_NOISE_MM = 0.3
 AXIS_NOISE_RAD = math.radians(0.5)
@@ -73,8 +77,31 @@ def _map_peak_near(gm: GammaMap, point: np.ndarray) -> float:
     return float(d.ravel()[int(np.argmax(smooth))])
 
 
-def run_protocol(protocol: Protocol, seed: int) -> tuple[list[float], list[float], int]:
-    """Hot-spot and baseline errors (per source) and the false spots of one seeded scan."""
+@dataclass(frozen=True)
+class ScanResult:
+    """Errors per source (mm, NaN: missed) and false spots of one scan.
+
+    ``reading``: hot spots against a 10 s background reading over normal tissue;
+    ``median``: against the map's median; ``baseline``: the map's peak near each source.
+    """
+
+    reading: list[float]
+    median: list[float]
+    baseline: list[float]
+    false_reading: int
+    false_median: int
+
+
+def _score(spots: list, above: np.ndarray) -> tuple[list[float], int]:
+    errors = [min((float(np.linalg.norm(h.position_mm - p)) for h in spots), default=math.nan)
+              for p in above]
+    false = sum(all(np.linalg.norm(h.position_mm - p) > FALSE_SPOT_MM for p in above)
+                for h in spots)
+    return errors, false
+
+
+def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
+    """Hot spots of one seeded scan, against both backgrounds, and the baseline."""
     scene = Scene(SceneConfig(seed=seed, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=640, height=512)))
     rng = np.random.default_rng([seed, 5])
@@ -83,35 +110,15 @@ def run_protocol(protocol: Protocol, seed: int) -> tuple[list[float], list[float
     hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
     depths = (5.0, 10.0)
     scene.sources = place_sources(scene, hits, depths, 2.0)
-    # the tissue alone (the probe lifted out of view): the surface the pipeline would build
-    # up over the session, with no hole where the probe hid it in the first frame
-    away = poses[0].T_tissue_probe.copy()
-    away[2, 3] += 2000.0
-    view = Renderer(scene).render_frame(FramePose(poses[0].T_tissue_cam, away, 0.0), seed=0).left
-    depth = np.where(view.part == PART_TISSUE, view.depth, 0.0).astype(np.float32)
-    surface = SurfaceEstimate(depth, scene.rig.left, "truth")
+    model = CountModel()
+    gm = simulate_scan_map(scene, poses, model, rng, 1.0 / 25.0, TIP_NOISE_MM, AXIS_NOISE_RAD)
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
     sources, above = sources_in_camera(scene, T_cam_tissue)
-    model = CountModel()
-    gm = GammaMap(surface, model, tissue_mask=depth > 0)
-    dwell = 1.0 / 25.0
-    for i, pose in enumerate(poses):
-        T = T_cam_tissue @ pose.T_tissue_probe
-        tip, axis = T[:3, 3], T[:3, 2]
-        counts = model.sample(model.rate(tip, axis, sources, elapsed_s=i * dwell), dwell, rng)
-        seen_tip = tip + rng.normal(0.0, TIP_NOISE_MM, 3)
-        seen_axis = axis + rng.normal(0.0, AXIS_NOISE_RAD, 3)
-        seen_axis /= np.linalg.norm(seen_axis)
-        distance, _ = march_ray(surface, seen_tip, seen_axis, 150.0)
-        if math.isfinite(distance):
-            gm.add_reading(counts, dwell, seen_tip, seen_axis, distance)
-    spots = gm.hot_spots()
-    errors = [min((float(np.linalg.norm(h.position_mm - p)) for h in spots), default=math.nan)
-              for p in above]
+    median, false_median = _score(gm.hot_spots(), above)
     baseline = [_map_peak_near(gm, p) for p in above]
-    false = sum(all(np.linalg.norm(h.position_mm - p) > FALSE_SPOT_MM for p in above)
-                for h in spots)
-    return errors, baseline, false
+    gm.background_cps = measure_background(scene, T_cam_tissue, sources, model, 10.0, rng)
+    reading, false_reading = _score(gm.hot_spots(), above)
+    return ScanResult(reading, median, baseline, false_reading, false_median)
 
 
 def _fmt(values: list[float]) -> str:
@@ -131,18 +138,20 @@ def main() -> None:
     args = parser.parse_args()
     print(f"hot spots over {args.seeds} seeds; sources 2 MBq at 5 and 10 mm; error to the surface "
           "point above the source, mm (target <= 5)")
-    print(f"{'protocol':<14} {'depth':>5}  {'hot spots':<44} {'baseline: map peak':<40}"
-          f" false  s/scan")
+    print(f"{'protocol':<14} {'depth':>5}  {'hot spots, background reading':<44} "
+          f"{'hot spots, background from the scan':<44} {'baseline: map peak':<40}"
+          f" false r/s  s/scan")
     for protocol in PROTOCOLS:
         t0 = time.perf_counter()
         rows = [run_protocol(protocol, seed) for seed in range(args.seeds)]
         per_scan = (time.perf_counter() - t0) / args.seeds
-        false = sum(r[2] for r in rows)
+        false = f"{sum(r.false_reading for r in rows)} / {sum(r.false_median for r in rows)}"
         for k, depth in enumerate((5, 10)):
-            fit = [r[0][k] for r in rows]
-            base = [r[1][k] for r in rows]
-            tail = f" {false:5d}  {per_scan:6.1f}" if k == 0 else ""
-            print(f"{protocol.name:<14} {depth:>3} mm  {_fmt(fit):<44} {_fmt(base):<40}{tail}")
+            cells = [_fmt([getattr(r, name)[k] for r in rows])
+                     for name in ("reading", "median", "baseline")]
+            tail = f" {false:>9}  {per_scan:6.1f}" if k == 0 else ""
+            print(f"{protocol.name:<14} {depth:>3} mm  {cells[0]:<44} {cells[1]:<44} "
+                  f"{cells[2]:<40}{tail}")
 
 
 if __name__ == "__main__":

@@ -34,6 +34,10 @@ def test_pipeline_end_to_end_against_the_phantom(short_demo, tmp_path):
     summary = write_demo_report(res, tmp_path / "report.html")
     page = (tmp_path / "report.html").read_text()
     assert page.count("data:image/png;base64,") == 3 and summary["frames"] == 16
+    # the background reading before the scan: 10 s at the true 20 cps, the sources far away
+    assert abs(summary["background_reading_cps"] - 20.0) < 4 * np.sqrt(20.0 / 10.0)
+    assert res.pipeline.gamma_map.background_cps == res.background_cps
+    assert "background reading before the scan" in page
     line = json.loads(json.dumps(res.outputs[5].to_json(), default=list))
     assert {"point_px", "point_cam_mm", "distance_mm", "uncertainty_mm", "source",
             "counts", "hot_spots"} <= set(line)
@@ -56,6 +60,12 @@ def test_demo_cli(tmp_path):
     for name in ("ar.mp4", "report.html", "frames.jsonl", "summary.json"):
         assert (tmp_path / "d" / name).stat().st_size > 0
     assert len((tmp_path / "d" / "frames.jsonl").read_text().splitlines()) == 10
+    assert "background reading" in res.stdout
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path / "e"), "--frames", "10",
+                              "--width", "320", "--height", "256", "--background-s", "0"])
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads((tmp_path / "e" / "summary.json").read_text())
+    assert summary["background_reading_cps"] is None
 
 
 def _recording(tmp_path):

@@ -55,7 +55,10 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
          width: int = typer.Option(640, min=160, help="Image width, px."),
          height: int = typer.Option(512, min=128, help="Image height, px."),
          camera_motion: float = typer.Option(0.0, min=0.0,
-                                             help="Camera drift amplitude, mm (0: still).")
+                                             help="Camera drift amplitude, mm (0: still)."),
+         background_s: float = typer.Option(
+             10.0, min=0.0, help="Background reading over normal tissue before the scan, s "
+             "(0: the map estimates the background from the scan).")
          ) -> None:
     """Simulate a scanning session with hidden sources and run the whole pipeline on it.
 
@@ -70,7 +73,7 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
     from radioguide.utils.jsonio import dumps_clean
 
     cfg = DemoConfig(frames=frames, seed=seed, width=width, height=height,
-                     camera_motion_mm=camera_motion)
+                     camera_motion_mm=camera_motion, background_s=background_s)
     with progress_bar("demo", frames) as update:
         res = run_demo(cfg, progress=update)
     out.mkdir(parents=True, exist_ok=True)
@@ -89,6 +92,8 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
             ("probe detected", f"{summary['detection_rate']:.1%}"),
             ("sensing error (median)", f"{summary['sensing_err_mm_median']:.2f} mm / "
                                        f"{summary['sensing_err_px_median']:.1f} px"),
+            ("background reading", "none" if summary["background_reading_cps"] is None
+             else f"{summary['background_reading_cps']:.1f} cps"),
             ("hot spots", str(summary["hot_spots"]))]
     rows += [(f"source {s['source']} ({s['depth_mm']:.0f} mm deep) to nearest hot spot",
               f"{s['nearest_hot_spot_mm']:.1f} mm") for s in summary["sources"]]

@@ -217,12 +217,7 @@ class GammaMap:
                  counts: float) -> bool:
         """Spread one reading (with ``counts`` in place of its own) over its footprint."""
         _, dwell_s, tip, a, hit = reading
-        v = self.points[self.known] - tip
-        d = np.linalg.norm(v, axis=1)
-        cos = np.clip((v @ a) / np.maximum(d, 1e-9), -1.0, 1.0)
-        theta = np.arccos(cos)
-        w = self.model.angular_response(theta) ** self.sharpness
-        w[theta > 0.5 * math.radians(self.model.fwhm_deg)] = 0.0  # the footprint only
+        w = self._footprint_weights(self.points[self.known], tip[None], a[None])[0]
         if not np.any(w > 0):
             return False
         g = float(self.model.geometric(float(np.linalg.norm(hit - tip))))
@@ -232,6 +227,20 @@ class GammaMap:
         self.weighted_counts[idx] += w * counts
         self.exposure[idx] += w * dwell_s * g
         return True
+
+    def _footprint_weights(self, points: NDArray[np.float64], tips: NDArray[np.float64],
+                           axes: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(R, C) weights with which R readings (tips, unit axes (R, 3)) reach C points (C, 3).
+
+        The angular response raised to ``sharpness``, zero beyond half the FWHM (the footprint).
+        """
+        v = points[None] - tips[:, None]
+        d = np.linalg.norm(v, axis=2)
+        cos = np.clip(np.einsum("rck,rk->rc", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
+        theta = np.arccos(cos)
+        w = self.model.angular_response(theta) ** self.sharpness
+        w[theta > 0.5 * math.radians(self.model.fwhm_deg)] = 0.0
+        return w
 
     def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
         """Deposit every reading again on the current cells.
@@ -459,6 +468,8 @@ class GammaMap:
             return []
         counts = np.array([r[0] for r in self._readings])
         first = self._find(bg, tbr, alpha, counts)
+        first.sort(key=lambda pair: -pair[0].peak_cps)
+        first = self._unexplained(first, counts, bg, tbr)
         found = list(first)
         if first and second_pass:
             t = np.array([r[1] for r in self._readings])
@@ -486,3 +497,45 @@ class GammaMap:
                    for k in kept):
                 kept.append(sp)
         return kept
+
+    def _unexplained(self, spots: list[tuple[HotSpot, float]], counts: NDArray[np.float64],
+                     bg: float, tbr: float) -> list[tuple[HotSpot, float]]:
+        """The first pass's spots (hottest first) that hotter ones' fitted sources do not explain.
+
+        The tails of two bright sources add up between them, and a bright source's rim can
+        pass ``tbr`` times a measured background: such a spot fades once the hotter spots'
+        fitted sources are taken from the readings (what CLEAN does in radio astronomy:
+        J. A. Hogbom, "Aperture synthesis with a non-regular distribution of interferometer
+        baselines", A&AS 1974). A spot is kept when its peak, scaled by the share of the map
+        around it (within ``_MARKER_SMOOTH_MM``) that the kept spots' sources leave, still
+        reaches ``tbr`` times ``bg``.
+        """
+        kept: list[tuple[HotSpot, float]] = []
+        t = np.array([r[1] for r in self._readings])
+        everyone = np.ones(len(counts), bool)
+        for sp, amp in spots:
+            if kept:
+                expected = sum(a * t * self._kernel(k.source_mm[None], everyone)[0]
+                               for k, a in kept)
+                left = np.maximum(counts - expected, 0.0)
+                share = (self._level_near(sp.position_mm, left, bg)
+                         / self._level_near(sp.position_mm, counts, bg))
+                if not sp.peak_cps * share >= tbr * bg:
+                    continue
+            kept.append((sp, amp))
+        return kept
+
+    def _level_near(self, position: NDArray[np.float64], counts: NDArray[np.float64],
+                    bg: float) -> float:
+        """Mean map value within ``_MARKER_SMOOTH_MM`` of ``position`` with these counts."""
+        cells = self.known & (np.linalg.norm(np.nan_to_num(self.points - position, nan=np.inf),
+                                             axis=2) <= _MARKER_SMOOTH_MM)
+        if not cells.any():
+            return math.nan
+        tips = np.array([r[2] for r in self._readings])
+        axes = np.array([r[3] for r in self._readings])
+        dwell = np.array([r[1] for r in self._readings])
+        w = self._footprint_weights(self.points[cells], tips, axes)
+        rate = counts / dwell / self.model.geometric(np.asarray(self._sensing_mm))
+        return float(np.mean((rate @ w + self.prior_weight * bg)
+                             / (w.sum(axis=0) + self.prior_weight)))

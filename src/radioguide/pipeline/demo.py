@@ -9,22 +9,27 @@ afterwards.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.gamma.counts import CountModel, SourceInCamera
+from radioguide.gamma.gamma_map import GammaMap
 from radioguide.geometry.se3 import invert_transform
 from radioguide.marker.design import MarkerDesign
 from radioguide.pipeline.session import ArPipeline, FrameOutput, PipelineConfig
+from radioguide.sensing.intersect import march_ray
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
+from radioguide.sim.render import FramePose
 from radioguide.sim.sources import GammaSource
+from radioguide.surface.depth_map import SurfaceEstimate
 
-__all__ = ["DemoConfig", "DemoResult", "place_sources", "run_demo", "sources_in_camera"]
+__all__ = ["DemoConfig", "DemoResult", "measure_background", "place_sources", "run_demo",
+           "simulate_scan_map", "sources_in_camera"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +49,11 @@ class DemoConfig:
         camera_distance_mm: Camera to the scanned patch, mm.
         fulcrum_mm: The probe's axis pivots about a point this far behind the patch (the
             trocar's fulcrum effect), so it looks at the tissue from changing directions.
+        probe_tilt_deg: The probe's lean from the tissue normal (None: the sweep's own).
+        background_s: Before the scan the probe counts this long over normal tissue (the
+            background reading of gamma-probe practice; :func:`measure_background`), and the
+            map takes that rate as its background. 0: the map estimates the background from
+            the scan itself.
     """
 
     frames: int = 200
@@ -57,6 +67,7 @@ class DemoConfig:
     camera_distance_mm: float = 100.0
     fulcrum_mm: float | None = None
     probe_tilt_deg: float | None = None
+    background_s: float = 10.0
 
 
 @dataclass
@@ -73,6 +84,7 @@ class DemoResult:
         pipeline: The pipeline (its gamma map).
         seconds: Wall time of the run (rendering excluded).
         render_seconds: Wall time of the rendering.
+        background_cps: The background reading before the scan, cps (None: not taken).
     """
 
     outputs: list[FrameOutput]
@@ -84,7 +96,7 @@ class DemoResult:
     pipeline: ArPipeline
     seconds: float
     render_seconds: float
-    extra: dict[str, Any] = field(default_factory=dict)
+    background_cps: float | None = None
 
 
 def place_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[float, ...],
@@ -119,6 +131,85 @@ def place_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[f
         z = float(scene.surface.height(x, y)) - depth
         out.append(GammaSource((x, y, z), depth, 2.0, activity_mbq))
     return out
+
+
+def measure_background(scene: Scene, T_cam_tissue: NDArray[np.float64],
+                       sources: list[SourceInCamera], model: CountModel, dwell_s: float,
+                       rng: np.random.Generator, distance_mm: float = 25.0) -> float:
+    """A background reading: the probe held over the tissue farthest from every source.
+
+    Gamma-probe practice measures the background over normal tissue away from the tracer
+    before a scan; hot spots are then judged against it. The reading is simulated with the
+    count model (the sources' tails included) and Poisson noise.
+
+    Args:
+        scene: The phantom with its sources.
+        T_cam_tissue: (4, 4) tissue frame to the camera frame.
+        sources: The sources in that camera frame.
+        model: The probe's count model.
+        dwell_s: Counting time, s.
+        rng: Draws the counts.
+        distance_mm: Probe tip above the tissue, along the normal, mm.
+
+    Returns:
+        The measured rate, cps.
+    """
+    x0, x1, y0, y1 = scene.surface.extent_mm
+    xs, ys = np.meshgrid(np.linspace(x0, x1, 41), np.linspace(y0, y1, 41))
+    grid = np.column_stack([xs.ravel(), ys.ravel()])
+    where = np.array([s.position_mm[:2] for s in scene.sources]).reshape(-1, 2)
+    clearance = (np.min(np.linalg.norm(grid[:, None] - where[None], axis=2), axis=1)
+                 if len(where) else np.zeros(len(grid)))
+    x, y = grid[int(np.argmax(clearance))]
+    normal = np.asarray(scene.surface.normal(x, y), dtype=np.float64).reshape(3)
+    point = np.array([x, y, float(scene.surface.height(x, y))])
+    R, t = T_cam_tissue[:3, :3], T_cam_tissue[:3, 3]
+    tip = R @ (point + distance_mm * normal) + t
+    rate = model.rate(tip, -(R @ normal), sources)
+    return model.sample(rate, dwell_s, rng) / dwell_s
+
+
+def simulate_scan_map(scene: Scene, poses: list[FramePose], model: CountModel,
+                      rng: np.random.Generator, dwell_s: float = 0.04,
+                      tip_noise_mm: float = 0.0, axis_noise_rad: float = 0.0) -> GammaMap:
+    """The gamma map of a scan without rendering it: one reading per pose, on the true surface.
+
+    The surface is the tissue's true depth in the first pose's camera with the probe out of
+    view (what the pipeline builds up over a session). Each pose gives one reading simulated
+    from the true pose with the count model (Poisson) and the scene's sources; the map gets
+    the pose with normal tracking noise and the sensing distance marched on the surface.
+    Long scan protocols can be studied this way in seconds.
+
+    Args:
+        scene: The phantom with its sources.
+        poses: The scan, camera still at the first pose's.
+        model: The probe's count model.
+        rng: Draws counts and noise.
+        dwell_s: Dwell per reading, s.
+        tip_noise_mm: Tracking noise of the tip, mm per axis (std).
+        axis_noise_rad: Tracking noise of the axis, radians per component (std).
+
+    Returns:
+        The map, in the first pose's camera frame.
+    """
+    T_tissue_cam = poses[0].T_tissue_cam
+    depth = Renderer(scene).tissue_depth(scene.rig.left, T_tissue_cam)
+    surface = SurfaceEstimate(depth, scene.rig.left, "truth")
+    T_cam_tissue = invert_transform(T_tissue_cam)
+    sources, _ = sources_in_camera(scene, T_cam_tissue)
+    gm = GammaMap(surface, model, tissue_mask=depth > 0)
+    for i, pose in enumerate(poses):
+        T = T_cam_tissue @ pose.T_tissue_probe
+        tip, axis = T[:3, 3], T[:3, 2]
+        counts = model.sample(model.rate(tip, axis, sources, elapsed_s=i * dwell_s), dwell_s,
+                              rng)
+        seen_tip = tip + rng.normal(0.0, tip_noise_mm, 3)
+        seen_axis = axis + rng.normal(0.0, axis_noise_rad, 3)
+        seen_axis /= np.linalg.norm(seen_axis)
+        distance, _ = march_ray(surface, seen_tip, seen_axis, 150.0)
+        if math.isfinite(distance):
+            gm.add_reading(counts, dwell_s, seen_tip, seen_axis, distance)
+    return gm
 
 
 def sources_in_camera(scene: Scene, T_cam_tissue: NDArray[np.float64]
@@ -166,10 +257,14 @@ def run_demo(config: DemoConfig | None = None,
                              fulcrum_mm=cfg.fulcrum_mm, probe_tilt_deg=cfg.probe_tilt_deg)
     hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
     scene.sources = place_sources(scene, hits, cfg.source_depths_mm, cfg.source_activity_mbq)
-    sources_cam, above = sources_in_camera(scene, invert_transform(poses[0].T_tissue_cam))
+    T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
+    sources_cam, above = sources_in_camera(scene, T_cam_tissue)
     model = CountModel()
+    background = (measure_background(scene, T_cam_tissue, sources_cam, model, cfg.background_s,
+                                     rng) if cfg.background_s > 0 else None)
     pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
-                          PipelineConfig(camera_moves=cfg.camera_motion_mm > 0), model)
+                          PipelineConfig(camera_moves=cfg.camera_motion_mm > 0,
+                                         background_cps=background), model)
     dwell = 1.0 / cfg.fps
     outputs: list[FrameOutput] = []
     true_px = np.full((cfg.frames, 2), np.nan)
@@ -198,4 +293,4 @@ def run_demo(config: DemoConfig | None = None,
     assert first is not None
     return DemoResult(outputs, first, true_px, true_mm, above,
                       np.array(cfg.source_depths_mm, dtype=np.float64), pipeline, run_s,
-                      render_s)
+                      render_s, background)

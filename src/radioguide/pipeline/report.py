@@ -48,7 +48,7 @@ def demo_summary(res: DemoResult) -> dict[str, Any]:
         "sensing_err_px_median": float(np.median(err_px)) if err_px else math.nan,
         "sensing_err_mm_median": float(np.median(err_mm)) if err_mm else math.nan,
         "sensing_err_mm_p90": float(np.percentile(err_mm, 90)) if err_mm else math.nan,
-        "hot_spots": len(hot), "sources": src,
+        "hot_spots": len(hot), "sources": src, "background_reading_cps": res.background_cps,
         "latency_ms_mean": {s: float(np.mean(v)) for s, v in lat.items()},
         "pipeline_fps": float(len(total) / max(sum(total), 1e-9)),
         "run_s": res.seconds, "render_s": res.render_seconds,
@@ -130,6 +130,9 @@ def write_demo_report(res: DemoResult, path: str | os.PathLike[str]) -> dict[str
             ("sensing point error, median", f"{summary['sensing_err_mm_median']:.2f} mm, "
                                             f"{summary['sensing_err_px_median']:.1f} px"),
             ("sensing point error, 90th percentile", f"{summary['sensing_err_mm_p90']:.2f} mm"),
+            ("background reading before the scan",
+             "none (estimated from the scan)" if res.background_cps is None
+             else f"{res.background_cps:.1f} cps"),
             ("hot spots found", f"{summary['hot_spots']}")]
     for s in summary["sources"]:
         rows.append((f"source {s['source']} ({s['depth_mm']:.0f} mm deep): nearest hot spot",
@@ -151,7 +154,8 @@ img{{max-width:100%}} figcaption{{color:#555;font-size:0.9em}}</style></head><bo
 <p>A stereo laparoscope (still camera) watches the marked gamma probe sweep over the phantom's
 tissue; two 99mTc sources are hidden under it. The pipeline sees only the images and the
 simulated counts (Poisson, one reading per frame) and runs tracking, stereo surface, sensing
-point, gamma map and hot spots; the phantom's truth scores it. Source positions are compared
+point, gamma map and hot spots, the hot spots judged against a background reading taken over
+normal tissue before the scan; the phantom's truth scores it. Source positions are compared
 with the tissue surface point straight above each source.</p>
 <table>{table}</table>
 {figs}

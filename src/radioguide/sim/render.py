@@ -243,6 +243,21 @@ class Renderer:
             gb.radiance)
         return gb
 
+    def tissue_depth(self, camera: PinholeCamera, T_tissue_cam: NDArray[np.float64]
+                     ) -> NDArray[np.float32]:
+        """The tissue's true depth map with every instrument out of view.
+
+        Args:
+            camera: The camera's intrinsics.
+            T_tissue_cam: (4, 4) camera pose in the tissue frame.
+
+        Returns:
+            (H, W) depth along the optical axis, mm; 0 where a ray meets no tissue.
+        """
+        away = make_transform(np.eye(3), T_tissue_cam[:3, 3] + [0.0, 0.0, 1e5])
+        gb = self.geometry(camera, T_tissue_cam, away)
+        return np.where(gb.part == kernels.PART_TISSUE, gb.depth, 0.0).astype(np.float32)
+
     def laser_radiance(self, camera: PinholeCamera, T_tissue_cam: NDArray[np.float64],
                        gbuffer: GBuffer, T_tissue_probe: NDArray[np.float64],
                        tip_to_surface_mm: float) -> NDArray[np.float32]:
