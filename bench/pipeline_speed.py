@@ -4,7 +4,9 @@ Phantom stereo frames of the marked probe sweeping over the tissue (rendered fir
 go through the pipeline (tracking, surface, sensing point and footprint, gamma map, overlay)
 five ways: the surface recomputed every frame, every 10th frame (fused), fixed after the first,
 and in a background thread (``surface_async``: continuously, or at most every 10th frame) while
-the frames go on with the last surface; the first row, every frame, is the baseline. Poses are
+the frames go on with the last surface. Updates after the first surface search only the depths
+it spans (+-25 %); the first row, every frame with the full search each time, is the baseline,
+and two rows show updates with the full search or without the right view's cross-check. Poses are
 tracked as by default (the right view joins when the left pose is loose); one row tracks in the
 left image only. "surfaces" counts the frames on which a new surface came into use. "steady"
 leaves out the first frame (the tracker's full search and the first stereo surface). The mean
@@ -43,12 +45,18 @@ def main() -> None:
     design = MarkerDesign.for_working_range()
     print(f"1280 x 720, {N_FRAMES} frames, 2 threads for OpenCV; mean ms per frame")
     head = " | ".join(f"{s:>8}" for s in STAGES)
-    print(f"{'surface update':<38} | {head} | {'total':>7} | {'frames/s':>8} | "
+    print(f"{'surface update':<42} | {head} | {'total':>7} | {'frames/s':>8} | "
           f"{'steady':>6} | surfaces | point err | detected")
-    print("-" * 125)
+    print("-" * 129)
     half = StereoConfig(downscale=2)
-    rows = (("every frame (baseline)", {"surface_every": 1}),
+    rows = (("every frame, full-range search (baseline)",
+             {"surface_every": 1, "update_depth_margin": None}),
+            ("every frame", {"surface_every": 1}),
+            ("every 10th frame, full-range search", {"surface_every": 10,
+                                                     "update_depth_margin": None}),
             ("every 10th frame", {"surface_every": 10}),
+            ("every 10th frame, no cross-check", {"surface_every": 10,
+                                                  "update_cross_check": False}),
             ("first frame only", {"surface_every": 0}),
             ("first frame only, no overlay", {"surface_every": 0, "draw": False}),
             ("first frame only, mono tracking", {"surface_every": 0, "stereo_tracking": False}),
@@ -79,7 +87,7 @@ def main() -> None:
         pipe.finish()
         cells = " | ".join(f"{1000 * lat[s] / N_FRAMES:>8.1f}" for s in STAGES)
         steady = (N_FRAMES - 1) / (total - first)  # without the first frame's set-up
-        print(f"{label:<38} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
+        print(f"{label:<42} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
               f"{N_FRAMES / total:>8.1f} | {steady:>6.1f} | {updates:>8} | "
               f"{np.nanmedian(errors) if errors else np.nan:>6.2f} mm | {det}/{N_FRAMES}")
 

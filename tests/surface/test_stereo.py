@@ -17,6 +17,35 @@ def test_stereo_depth_against_the_phantom(vga_scene, vga_frame, wls, median_mm):
     assert acc.p90_mm < 5.0
 
 
+@pytest.mark.parametrize("cross_check, p90_mm", [(True, 2.5), (False, 3.5)])
+def test_a_narrowed_depth_search_keeps_the_tissue_and_drops_what_is_nearer(
+        vga_scene, vga_frame, cross_check, p90_mm):
+    """Searching only the tissue's depths (what the pipeline's updates do) gives its depth as
+    well as the full search (p90 2.0 mm here), and what lies nearer than the range is left
+    unknown."""
+    scene, _ = vga_scene
+    _, frame = vga_frame
+    tissue = frame.left.part == 1
+    z = frame.left.depth[tissue]
+    near, far = float(z.min()) / 1.25, float(z.max()) * 1.25
+    stereo = StereoDepth(scene.rig)
+    lo, num = stereo._search_range((near, far))
+    assert lo > 0 and lo + num < stereo._num_disp  # narrower at both ends
+    full = depth_accuracy(stereo.compute(frame.left.rgb, frame.right.rgb), frame.left.depth,
+                          tissue)
+    narrow = depth_accuracy(stereo.compute(frame.left.rgb, frame.right.rgb, (near, far),
+                                           cross_check), frame.left.depth, tissue)
+    assert abs(narrow.median_mm - full.median_mm) < 0.1 and narrow.p90_mm < p90_mm
+    assert narrow.coverage > 0.8
+    # a range starting at the tissue's median depth: the nearer half is unknown
+    half = stereo.compute(frame.left.rgb, frame.right.rgb, (float(np.median(z)), far),
+                          cross_check).depth
+    nearer = tissue & (frame.left.depth < 0.95 * np.median(z))
+    farther = tissue & (frame.left.depth > 1.05 * np.median(z))
+    assert nearer.sum() > 1000 and np.mean(half[nearer] > 0) < 0.02
+    assert np.mean(half[farther] > 0) > 0.8
+
+
 def test_left_depth_is_on_the_left_grid():
     """A plane's rectified disparity lifts to its true depth at every left pixel, for a real
     (rotated, distorted) laparoscope calibration."""

@@ -236,10 +236,11 @@ class GammaMap:
         """
         v = points[None] - tips[:, None]
         d = np.linalg.norm(v, axis=2)
-        cos = np.clip(np.einsum("rck,rk->rc", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
-        theta = np.arccos(cos)
-        w = self.model.angular_response(theta) ** self.sharpness
-        w[theta > 0.5 * math.radians(self.model.fwhm_deg)] = 0.0
+        cos = np.einsum("rck,rk->rc", v, axes) / np.maximum(d, 1e-9)
+        inside = cos >= math.cos(0.5 * math.radians(self.model.fwhm_deg))
+        w = np.zeros(cos.shape)
+        w[inside] = self.model.angular_response(np.arccos(np.minimum(cos[inside], 1.0))
+                                                ) ** self.sharpness
         return w
 
     def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:

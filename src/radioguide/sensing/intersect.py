@@ -110,6 +110,10 @@ def _bilinear(depth: NDArray[np.float32], px: NDArray[np.float64]) -> NDArray[np
     return out
 
 
+# bisections of a crossing's bracket: a 0.25 mm step is narrowed to 0.06 um
+_BISECTIONS = 12
+
+
 def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLike,
                max_distance_mm: float = 150.0, step_mm: float = 0.25, start_mm: float = 0.5,
                passes: int = 3) -> NDArray[np.float64]:
@@ -156,7 +160,7 @@ def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLik
         idx = np.argmax(masked[rays], axis=1)
         lo, hi = t[idx].copy(), t[idx + 1].copy()
         live = np.ones(len(rays), bool)
-        for _ in range(30):
+        for _ in range(_BISECTIONS):
             mid = 0.5 * (lo + hi)
             fm = f_at(mid, rays)
             live &= np.isfinite(fm)

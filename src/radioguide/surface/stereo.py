@@ -115,46 +115,79 @@ class StereoDepth:
         s = self.config.downscale
         max_disp = f * b / self.config.min_depth_mm / s
         self._num_disp = int(16 * np.ceil(max_disp / 16))
-        bs = self.config.block_size
-        self._left_matcher = cv2.StereoSGBM.create(
-            minDisparity=0, numDisparities=self._num_disp, blockSize=bs,
-            P1=8 * 3 * bs * bs, P2=32 * 3 * bs * bs, disp12MaxDiff=1,
-            uniquenessRatio=self.config.uniqueness, speckleWindowSize=100, speckleRange=2,
-            mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        self._matchers: dict[tuple[int, int], cv2.StereoSGBM] = {}
 
-    def _disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
+    def _matcher(self, min_disp: int, num_disp: int) -> cv2.StereoSGBM:
+        """The SGBM matcher searching ``min_disp .. min_disp + num_disp`` (cached)."""
+        key = (min_disp, num_disp)
+        if key not in self._matchers:
+            bs = self.config.block_size
+            self._matchers[key] = cv2.StereoSGBM.create(
+                minDisparity=min_disp, numDisparities=num_disp, blockSize=bs,
+                P1=8 * 3 * bs * bs, P2=32 * 3 * bs * bs, disp12MaxDiff=1,
+                uniquenessRatio=self.config.uniqueness, speckleWindowSize=100, speckleRange=2,
+                mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        return self._matchers[key]
+
+    def _search_range(self, depth_range_mm: tuple[float, float] | None) -> tuple[int, int]:
+        """(min disparity, number of disparities) at the matching scale for a depth range."""
+        if depth_range_mm is None:
+            return 0, self._num_disp
+        fb = self.rect.focal_px * self.rect.baseline_mm / self.config.downscale
+        near = max(float(depth_range_mm[0]), self.config.min_depth_mm)
+        far = min(float(depth_range_mm[1]), self.config.max_depth_mm)
+        lo = max(0, int(np.floor(fb / far)) - 1)
+        num = 16 * int(np.ceil((fb / near + 1 - lo) / 16))
+        return (0, self._num_disp) if lo + num > self._num_disp else (lo, num)
+
+    def _disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
+                   depth_range_mm: tuple[float, float] | None = None,
+                   cross_check: bool = True) -> NDArray[np.float32]:
         """Rectified-grid disparity in full-resolution pixels (NaN where unknown)."""
         cfg = self.config
         lr, rr = self.rect.remap(left, right)
         if cfg.downscale == 2:
             lr, rr = cv2.pyrDown(lr), cv2.pyrDown(rr)
-        disp_l = self._left_matcher.compute(lr, rr)
+        min_disp, num_disp = self._search_range(depth_range_mm)
+        matcher = self._matcher(min_disp, num_disp)
+        disp_l = matcher.compute(lr, rr)
+        unmatched = disp_l < 16 * min_disp
         if cfg.wls:
-            right_matcher = cv2.ximgproc.createRightMatcher(self._left_matcher)
-            disp_r = right_matcher.compute(rr, lr)
-            wls = cv2.ximgproc.createDisparityWLSFilter(self._left_matcher)
+            wls = (cv2.ximgproc.createDisparityWLSFilter(matcher) if cross_check
+                   else cv2.ximgproc.createDisparityWLSFilterGeneric(False))
             wls.setLambda(cfg.wls_lambda)
             wls.setSigmaColor(cfg.wls_sigma)
-            wls.setLRCthresh(int(round(cfg.max_lr_difference_px * 16)))
-            filtered = wls.filter(disp_l, lr, disparity_map_right=disp_r)
-            conf = wls.getConfidenceMap()
+            if cross_check:
+                disp_r = cv2.ximgproc.createRightMatcher(matcher).compute(rr, lr)
+                wls.setLRCthresh(int(round(cfg.max_lr_difference_px * 16)))
+                filtered = wls.filter(disp_l, lr, disparity_map_right=disp_r)
+                unmatched |= wls.getConfidenceMap() < 128  # inconsistent left and right
+            else:  # SGBM's own left-right check (disp12MaxDiff) marked the inconsistent ones
+                filtered = wls.filter(disp_l, lr)
             disp = filtered.astype(np.float32) / 16.0
-            disp[(conf < 128) | (disp_l < 0)] = np.nan  # unmatched or inconsistent pixels
         else:
             disp = disp_l.astype(np.float32) / 16.0
-            disp[disp_l < 0] = np.nan
-        disp[disp <= 0] = np.nan
+        disp[unmatched | (disp <= 0)] = np.nan
         if cfg.downscale == 2:
             disp = cv2.resize(disp, (disp.shape[1] * 2, disp.shape[0] * 2),
                               interpolation=cv2.INTER_NEAREST) * 2.0
         return disp
 
-    def compute(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> SurfaceEstimate:
+    def compute(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
+                depth_range_mm: tuple[float, float] | None = None,
+                cross_check: bool = True) -> SurfaceEstimate:
         """Depth of a stereo pair in the left camera.
 
         Args:
             left: (H, W, 3) uint8 RGB left image (unrectified, as captured).
             right: The right image, same size.
+            depth_range_mm: Search only the disparities of depths in (near, far), mm (e.g.
+                those an earlier surface spans, with a margin); None: the configured range.
+                Depths outside it (nearer tools) are left unknown. SGBM's cost is about
+                proportional to the disparities searched.
+            cross_check: Match the right view against the left too and keep only consistent
+                pixels (the WLS filter's confidence); False leaves the left-right check to
+                SGBM itself (``disp12MaxDiff = 1``), about half the cost.
 
         Returns:
             The surface on the left image's pixel grid.
@@ -169,6 +202,9 @@ class StereoDepth:
                                 f"calibration is {cam.width} x {cam.height}")
         gray_l = cv2.cvtColor(np.ascontiguousarray(left), cv2.COLOR_RGB2GRAY)
         gray_r = cv2.cvtColor(np.ascontiguousarray(right), cv2.COLOR_RGB2GRAY)
-        disp = self._disparity(gray_l, gray_r)
-        depth = self.grid.left_depth(disp, self.config.min_depth_mm, self.config.max_depth_mm)
+        disp = self._disparity(gray_l, gray_r, depth_range_mm, cross_check)
+        near, far = self.config.min_depth_mm, self.config.max_depth_mm
+        if depth_range_mm is not None:  # what lies beyond matches at the search's ends
+            near, far = max(near, depth_range_mm[0]), min(far, depth_range_mm[1])
+        depth = self.grid.left_depth(disp, near, far)
         return SurfaceEstimate(depth, cam, "stereo" if self.config.wls else "sgbm")
