@@ -11,6 +11,7 @@ from radioguide.gamma import CountModel
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.pipeline.demo import DemoConfig, run_demo
 from radioguide.pipeline.report import write_demo_report
+from radioguide.sim import LaparoscopeConfig
 
 runner = CliRunner()
 
@@ -300,3 +301,31 @@ def test_the_map_is_painted_where_its_cells_project():
     # the painted area's centre lies on the shown cells' projections (the cells are 4 px
     # apart; an overlay that stretched its grid to the image size was 3.7 px off here)
     np.testing.assert_allclose([xs.mean(), ys.mean()], cells_px.mean(0), atol=2.5)
+
+
+def test_the_readout_integrates_the_last_second_of_counts():
+    """A console shows counts over ~1 s, not one 40 ms frame's (0 or 25 cps at 20 cps)."""
+    from radioguide.marker import MarkerDesign
+    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.sim import Scene, SceneConfig
+    from radioguide.surface import SurfaceEstimate
+
+    scene = Scene(SceneConfig(seed=1, laparoscope=LaparoscopeConfig(width=160, height=128)))
+    cam = scene.rig.left
+    flat = SurfaceEstimate(np.full((128, 160), 100.0, np.float32), cam, "plane")
+    counts = np.random.default_rng(4).poisson(0.8, 60)
+    blank = np.full((128, 160, 3), 120, np.uint8)
+    for measured in (None, 20.0):
+        pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
+                          PipelineConfig(background_cps=measured), surface=flat)
+        outs = [pipe.process(blank, None, k * 0.04, int(c), 0.04) for k, c in enumerate(counts)]
+        for k, o in enumerate(outs):
+            first = max(0, k - 24)  # the 25 readings of the last second, this one included
+            assert o.window_rate_cps == pytest.approx(counts[first:k + 1].sum()
+                                                      / (0.04 * (k + 1 - first)))
+            assert o.to_json()["window_rate_cps"] == o.window_rate_cps
+        if measured is None:
+            plain = outs[-1].image
+    readout = (slice(18, 66), slice(-198, -8))  # top right: where the rate is written
+    assert not np.array_equal(plain[readout], outs[-1].image[readout])  # "x bg" added
+    assert pipe.process(blank, None, 10.0, 0, 0.0).window_rate_cps is None  # a second later

@@ -118,7 +118,8 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
             footprint: Footprint | None, rate_cps: float | None,
             gamma_map: GammaMap | None = None, hot_spots: list[HotSpot] | None = None,
             T_cam_ref: NDArray[np.float64] | None = None, style: ArStyle | None = None,
-            tool_mask: NDArray[np.bool_] | None = None) -> NDArray[np.uint8]:
+            tool_mask: NDArray[np.bool_] | None = None,
+            background_cps: float | None = None) -> NDArray[np.uint8]:
     """Draw the AR view on a copy of the frame.
 
     Args:
@@ -128,12 +129,14 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
         tip_mm: (3,) probe tip (camera frame), when detected.
         sensing: The sensing point, when computed.
         footprint: The collimator footprint, when computed.
-        rate_cps: The current count rate (None: no reading this frame).
+        rate_cps: The current count rate (None: no reading yet).
         gamma_map: The accumulated map (drawn under everything else).
         hot_spots: Hot spots of the map (reference frame).
         T_cam_ref: (4, 4) reference to current camera (None: the camera has not moved).
         style: Styling.
         tool_mask: (H, W) True on instruments: the gamma map is not drawn there.
+        background_cps: A measured background rate: the readout then gives the rate as a
+            multiple of it too.
 
     Returns:
         The annotated (H, W, 3) RGB image.
@@ -176,7 +179,10 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
     if rate_cps is None:
         _label(img, "counts: --", (x0, y0))
     else:
-        _label(img, f"{rate_cps:7.0f} cps", (x0, y0), 0.65)
+        text = f"{rate_cps:5.0f} cps"
+        if background_cps is not None and background_cps > 0:
+            text += f"  {rate_cps / background_cps:4.1f}x bg"
+        _label(img, text, (x0, y0), 0.65 if background_cps is None else 0.55)
         frac = float(np.clip(math.log10(max(rate_cps, 1.0)) / 4.0, 0, 1))
         cv2.rectangle(img, (x0, y0 + 8), (x0 + int(170 * frac), y0 + 16), (255, 140, 0), -1)
     return img

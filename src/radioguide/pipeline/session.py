@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -75,6 +76,8 @@ class PipelineConfig:
             current surface spans (0.5-99.5th percentile) widened by this fraction each way
             (None: the whole configured range every time); about 40 % cheaper at
             1280 x 720, where the tissue lies 120-280 mm away and the search starts at 30 mm.
+        rate_window_s: The count-rate readout sums the readings of this many seconds (a
+            console integrates ~1 s: one 40 ms frame at 20 cps holds 0.8 counts).
         update_cross_check: Stereo updates match the right view back against the left
             (False: SGBM's own left-right check only; about 40 % cheaper again, with more
             outliers: 95th percentile depth error 7.7 instead of 5.8 mm on a phantom frame).
@@ -94,6 +97,7 @@ class PipelineConfig:
     surface_async: bool = False
     update_depth_margin: float | None = 0.25
     update_cross_check: bool = True
+    rate_window_s: float = 1.0
 
 
 @dataclass
@@ -111,6 +115,8 @@ class FrameOutput:
         hot_spots: Current hot spots (reference frame).
         latency_s: Seconds per stage.
         image: The AR view (None when not drawn).
+        window_rate_cps: Count rate over the readings of the last ``rate_window_s`` (what
+            the overlay shows; None before the first reading).
     """
 
     frame: int
@@ -123,6 +129,7 @@ class FrameOutput:
     hot_spots: list[HotSpot]
     latency_s: dict[str, float]
     image: NDArray[np.uint8] | None
+    window_rate_cps: float | None = None
 
     @property
     def rate_cps(self) -> float | None:
@@ -144,6 +151,7 @@ class FrameOutput:
             "reason": "" if found else ("probe not visible" if not self.track.detected
                                         else (s.reason if s is not None else "no surface")),
             "counts": self.counts, "dwell_s": self.dwell_s, "rate_cps": self.rate_cps,
+            "window_rate_cps": self.window_rate_cps,
             "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
                            "peak_cps": h.peak_cps, "p_value": h.p_value,
                            "source_mm": h.source_mm, "depth_mm": h.depth_mm}
@@ -220,6 +228,7 @@ class ArPipeline:
         self._n = 0
         self._worker: ThreadPoolExecutor | None = None
         self._keyframe_inliers = 0  # RANSAC inliers just after the last keyframe
+        self._recent: deque[tuple[float, int, float]] = deque()  # (time, counts, dwell)
         # a background surface update: (its future, its left frame, its tissue mask)
         self._pending: tuple[Future[SurfaceEstimate], NDArray[np.uint8],
                              NDArray[np.bool_]] | None = None
@@ -388,7 +397,8 @@ class ArPipeline:
         lat["gamma"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         out = FrameOutput(self._n, time_s, res, sensing, footprint, counts, dwell_s,
-                          list(self.hot_spots), lat, None)
+                          list(self.hot_spots), lat, None, self._window_rate(time_s, counts,
+                                                                             dwell_s))
         if self.config.draw:
             T_cam_ref = None if self.T_ref_cam is None else invert_transform(self.T_ref_cam)
             tools = None  # only the gamma map is kept off the instruments
@@ -397,11 +407,22 @@ class ArPipeline:
                 if self.segmenter is not None:
                     tools |= np.asarray(self.segmenter.predict_mask(left), dtype=bool)
             out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,
-                                sensing, footprint, out.rate_cps, self.gamma_map,
-                                self.hot_spots, T_cam_ref, self.config.style, tools)
+                                sensing, footprint, out.window_rate_cps, self.gamma_map,
+                                self.hot_spots, T_cam_ref, self.config.style, tools,
+                                self.config.background_cps)
         lat["overlay"] = time.perf_counter() - t0
         self._n += 1
         return out
+
+    def _window_rate(self, time_s: float, counts: int, dwell_s: float) -> float | None:
+        """Counts over dwell of the readings within ``rate_window_s`` up to this one."""
+        if dwell_s > 0:
+            self._recent.append((time_s, counts, dwell_s))
+        start = time_s - self.config.rate_window_s + 1e-9  # frame times carry rounding
+        while self._recent and self._recent[0][0] <= start:
+            self._recent.popleft()
+        dwell = sum(r[2] for r in self._recent)
+        return sum(r[1] for r in self._recent) / dwell if dwell > 0 else None
 
     def finish(self) -> list[HotSpot]:
         """Final hot spots over everything read (all readings spread on the final surface)."""
