@@ -76,11 +76,11 @@ class PipelineConfig:
             current surface spans (0.5-99.5th percentile) widened by this fraction each way
             (None: the whole configured range every time); about 40 % cheaper at
             1280 x 720, where the tissue lies 120-280 mm away and the search starts at 30 mm.
-        rate_window_s: The count-rate readout sums the readings of this many seconds (a
-            console integrates ~1 s: one 40 ms frame at 20 cps holds 0.8 counts).
         update_cross_check: Stereo updates match the right view back against the left
             (False: SGBM's own left-right check only; about 40 % cheaper again, with more
             outliers: 95th percentile depth error 7.7 instead of 5.8 mm on a phantom frame).
+        rate_window_s: The count-rate readout sums the readings of this many seconds (a
+            console integrates ~1 s: one 40 ms frame at 20 cps holds 0.8 counts).
     """
 
     surface_every: int = 5
