@@ -8,8 +8,10 @@ from radioguide.errors import DataError
 from radioguide.gamma import (
     TC99M_HALF_LIFE_S,
     CountModel,
+    CountReading,
     SourceInCamera,
     align_to_frames,
+    background_rate,
     decay_factor,
     read_count_stream,
     read_counts_csv,
@@ -83,3 +85,14 @@ def test_alignment_to_frames():
                 CountReading(0.05, 1, 0.01), CountReading(0.5, 9, 0.04)]  # last: after the video
     counts, dwell = align_to_frames(readings, times)
     assert counts.tolist() == [2, 4, 0, 0, 0] and dwell[1] == pytest.approx(0.05)
+
+
+def test_background_rate_over_a_window_of_readings():
+    readings = [CountReading(0.1 * k, c, 0.1) for k, c in enumerate([2, 1, 3, 2, 40, 55], 1)]
+    # dwells ending at 0.1 ... 0.4 s lie within 0-0.4 s: 8 counts in 0.4 s
+    assert background_rate(readings, 0.0, 0.4) == pytest.approx(20.0)
+    assert background_rate(readings, 0.05, 0.4) == pytest.approx(6 / 0.3)  # the first starts at 0
+    with pytest.raises(DataError, match="no counts reading"):
+        background_rate(readings, 0.61, 0.9)
+    with pytest.raises(DataError, match="empty"):
+        background_rate(readings, 0.4, 0.4)

@@ -113,6 +113,20 @@ def test_run_cli_and_bad_input(tmp_path):
     assert measured["measured_cps"] == 20.0 and 20.0 / g[0] <= measured["map_cps"] <= 20.0 / g[1]
     res = runner.invoke(app, [*base, "--background-cps", "0", "--out", str(root / "out_bg0")])
     assert res.exit_code == 2 and "Traceback" not in res.stderr
+    # or the stretch of the counts when the probe was over normal tissue
+    (root / "timed.csv").write_text("time_s,counts,dwell_s\n0.04,1,0.04\n0.08,0,0.04\n"
+                                    "0.12,2,0.04\n0.16,50,0.04\n")
+    timed = [*base, "--counts", str(root / "timed.csv")]
+    res = runner.invoke(app, [*timed, "--background-window", "0:0.12", "--out",
+                              str(root / "out_win")])
+    assert res.exit_code == 0, res.stderr
+    windowed = json.loads((root / "out_win" / "summary.json").read_text())["background"]
+    assert windowed["measured_cps"] == pytest.approx(3 / 0.12) and windowed["window_s"] == "0:0.12"
+    for bad, message in ((["--background-window", "1:2"], "no counts reading"),
+                         (["--background-window", "soon"], "START:END"),
+                         (["--background-window", "0:1", "--background-cps", "20"], "excludes")):
+        res = runner.invoke(app, [*timed, *bad, "--out", str(root / "out_bad")])
+        assert res.exit_code == 2 and message in res.stderr and "Traceback" not in res.stderr
     # no counts: runs, and says the map is empty
     res = runner.invoke(app, [*base, "--out", str(root / "out2")])
     assert res.exit_code == 0 and "no counts" in res.stderr

@@ -18,8 +18,8 @@ if TYPE_CHECKING:
     from radioguide.geometry.stereo import StereoRig
     from radioguide.utils.frames import FrameSource
 
-__all__ = ["EXIT_BAD_INPUT", "fail", "handle_errors", "open_recording", "progress_bar",
-           "read_frames"]
+__all__ = ["EXIT_BAD_INPUT", "fail", "handle_errors", "open_recording", "parse_window",
+           "progress_bar", "read_frames"]
 
 EXIT_BAD_INPUT = 2
 F = TypeVar("F", bound=Callable[..., Any])
@@ -46,6 +46,23 @@ def handle_errors(func: F) -> F:
             raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def parse_window(text: str) -> tuple[float, float]:
+    """``"START:END"`` (seconds) as two floats.
+
+    Raises:
+        DataError: If the text is not two numbers separated by a colon.
+    """
+    from radioguide.errors import DataError
+
+    start, sep, end = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return float(start), float(end)
+    except ValueError:
+        raise DataError(f"expected START:END in seconds, got {text!r}") from None
 
 
 @contextmanager

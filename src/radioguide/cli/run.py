@@ -8,7 +8,7 @@ from typing import Any
 
 import typer
 
-from radioguide.cli.common import handle_errors, open_recording, progress_bar
+from radioguide.cli.common import handle_errors, open_recording, parse_window, progress_bar
 
 
 def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, backend: str,
@@ -119,6 +119,10 @@ def run(
         None, "--background-cps", min=0.001,
         help="Background count rate measured over normal tissue, cps (default: estimated "
              "from the map)."),
+    background_window: str | None = typer.Option(
+        None, "--background-window", metavar="START:END",
+        help="Seconds of the counts file when the probe counted over normal tissue: their "
+             "rate is the background."),
     camera_moves: bool = typer.Option(False, help="Register every frame to the first (the "
                                                   "camera moves; stereo only)."),
     depth_model: Path | None = typer.Option(None, help="A trained depth checkpoint (`radioguide "
@@ -152,7 +156,7 @@ def run(
     import numpy as np
 
     from radioguide.errors import DataError
-    from radioguide.gamma import align_to_frames, read_counts_csv
+    from radioguide.gamma import align_to_frames, background_rate, read_counts_csv
     from radioguide.marker import load_marker
     from radioguide.pipeline import ArPipeline, PipelineConfig
     from radioguide.surface import load_surface
@@ -172,6 +176,11 @@ def run(
     src_l, src_r, rig = open_recording(left, right, calib, fps)
     design = load_marker(marker).design
     readings = read_counts_csv(counts) if counts is not None else []
+    if background_window is not None:
+        if background_cps is not None or counts is None:
+            raise DataError("--background-window needs --counts and excludes --background-cps")
+        start_s, end_s = parse_window(background_window)
+        background_cps = background_rate(readings, start_s, end_s)
     fixed = load_surface(surface_dir) if surface_dir is not None else None
     if fixed is None and src_r is None and depth_model is None:
         raise DataError("a mono recording needs --surface or --depth-model (or give --right "
@@ -242,7 +251,7 @@ def run(
         "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
                        "p_value": h.p_value, "source_mm": h.source_mm, "depth_mm": h.depth_mm}
                       for h in hot],
-        "background": {"measured_cps": background_cps,
+        "background": {"measured_cps": background_cps, "window_s": background_window,
                        "map_cps": (pipe.gamma_map.background() if pipe.gamma_map is not None
                                    else None)},
         "notes": ([] if detected else ["the probe was never detected: no sensing point"])

@@ -5,6 +5,7 @@ from radioguide.gamma.gamma_map import GammaMap, HotSpot
 from radioguide.gamma.readings import (
     CountReading,
     align_to_frames,
+    background_rate,
     parse_count_line,
     read_count_stream,
     read_counts_csv,
@@ -18,6 +19,7 @@ __all__ = [
     "HotSpot",
     "SourceInCamera",
     "align_to_frames",
+    "background_rate",
     "decay_factor",
     "parse_count_line",
     "read_count_stream",

@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 
 from radioguide.errors import DataError
 
-__all__ = ["CountReading", "align_to_frames", "parse_count_line", "read_count_stream",
-           "read_counts_csv"]
+__all__ = ["CountReading", "align_to_frames", "background_rate", "parse_count_line",
+           "read_count_stream", "read_counts_csv"]
 
 
 @dataclass(frozen=True)
@@ -147,3 +147,31 @@ def align_to_frames(readings: list[CountReading], frame_times_s: NDArray[np.floa
             counts[i] += r.counts
             dwell[i] += r.dwell_s
     return counts, dwell
+
+
+def background_rate(readings: list[CountReading], start_s: float, end_s: float) -> float:
+    """The count rate of the readings taken between two times: a background reading.
+
+    Gamma-probe practice counts over normal tissue, away from the tracer, before the scan;
+    a recording that starts that way gives its background from that stretch. A reading
+    belongs to it when its whole dwell lies within ``[start_s, end_s]``.
+
+    Args:
+        readings: The session's readings.
+        start_s: Start of the stretch, s (the readings' clock).
+        end_s: Its end, s.
+
+    Returns:
+        Counts over dwell, cps.
+
+    Raises:
+        DataError: If the stretch is empty or holds no reading.
+    """
+    if not end_s > start_s:
+        raise DataError(f"background window {start_s:g}-{end_s:g} s is empty")
+    inside = [r for r in readings
+              if r.time_s - r.dwell_s >= start_s - 1e-9 and r.time_s <= end_s + 1e-9]
+    if not inside:
+        raise DataError(f"no counts reading lies within the background window "
+                        f"{start_s:g}-{end_s:g} s")
+    return sum(r.counts for r in inside) / sum(r.dwell_s for r in inside)
