@@ -67,6 +67,7 @@ class RectifiedGrid:
         # where each original left pixel lands on the rectified grid
         rect_px = cv2.undistortPoints(pix, cam.K, cam.dist, R=self.rect.R1, P=self.rect.P1)
         self.left_to_rect = rect_px.reshape(cam.height, cam.width, 2).astype(np.float32)
+        self._z_factor: NDArray[np.float32] | None = None
 
     def left_depth(self, disparity: NDArray[np.float32], min_depth_mm: float = 0.0,
                    max_depth_mm: float = np.inf) -> NDArray[np.float32]:
@@ -86,14 +87,17 @@ class RectifiedGrid:
                       borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
         P1 = self.rect.P1
         f, b = self.rect.focal_px, self.rect.baseline_mm
+        # left = R1^T rect, so z_left = R1[:, 2] . p_rect with p_rect = z_rect (x', y', 1):
+        # the per-pixel factor (x', y', 1) . R1[:, 2] depends on the grid only (cached)
+        if self._z_factor is None:
+            r = self.rect.R1[:, 2]
+            self._z_factor = ((m[..., 0] - P1[0, 2]) / f * r[0]
+                              + (m[..., 1] - P1[1, 2]) / P1[1, 1] * r[1] + r[2]
+                              ).astype(np.float32)
         with np.errstate(invalid="ignore", divide="ignore"):
-            z_rect = np.where(d > 0, f * b / d, np.nan)
-            x_rect = (m[..., 0] - P1[0, 2]) / f * z_rect
-            y_rect = (m[..., 1] - P1[1, 2]) / P1[1, 1] * z_rect
-        pts_rect = np.stack([x_rect, y_rect, z_rect], axis=-1)
-        z_left = pts_rect @ self.rect.R1[:, 2]  # left = R1^T rect, so z = R1[:, 2] . p_rect
-        ok = np.isfinite(z_left) & (z_left >= min_depth_mm) & (z_left <= max_depth_mm)
-        return np.where(ok, z_left, 0.0).astype(np.float32)
+            z_left = np.float32(f * b) / d * self._z_factor
+        ok = (d > 0) & (z_left >= min_depth_mm) & (z_left <= max_depth_mm)
+        return np.where(ok, z_left, np.float32(0.0))
 
 
 class StereoDepth:
