@@ -96,3 +96,5 @@ def test_background_rate_over_a_window_of_readings():
         background_rate(readings, 0.61, 0.9)
     with pytest.raises(DataError, match="empty"):
         background_rate(readings, 0.4, 0.4)
+    with pytest.raises(DataError, match="no counts within"):
+        background_rate([CountReading(0.1, 0, 0.1)], 0.0, 0.1)

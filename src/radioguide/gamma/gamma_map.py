@@ -516,16 +516,16 @@ class GammaMap:
         kept: list[tuple[HotSpot, float]] = []
         t = np.array([r[1] for r in self._readings])
         everyone = np.ones(len(counts), bool)
+        expected = np.zeros(len(counts))  # the kept spots' fitted sources, per reading
         for sp, amp in spots:
             if kept:
-                expected = sum(a * t * self._kernel(k.source_mm[None], everyone)[0]
-                               for k, a in kept)
                 left = np.maximum(counts - expected, 0.0)
                 share = (self._level_near(sp.position_mm, left, bg)
                          / self._level_near(sp.position_mm, counts, bg))
                 if not sp.peak_cps * share >= tbr * bg:
                     continue
             kept.append((sp, amp))
+            expected += amp * t * self._kernel(sp.source_mm[None], everyone)[0]
         return kept
 
     def _level_near(self, position: NDArray[np.float64], counts: NDArray[np.float64],

@@ -165,7 +165,7 @@ def background_rate(readings: list[CountReading], start_s: float, end_s: float) 
         Counts over dwell, cps.
 
     Raises:
-        DataError: If the stretch is empty or holds no reading.
+        DataError: If the stretch is empty, holds no reading or no count.
     """
     if not end_s > start_s:
         raise DataError(f"background window {start_s:g}-{end_s:g} s is empty")
@@ -174,4 +174,8 @@ def background_rate(readings: list[CountReading], start_s: float, end_s: float) 
     if not inside:
         raise DataError(f"no counts reading lies within the background window "
                         f"{start_s:g}-{end_s:g} s")
-    return sum(r.counts for r in inside) / sum(r.dwell_s for r in inside)
+    counts = sum(r.counts for r in inside)
+    if counts == 0:
+        raise DataError(f"no counts within the background window {start_s:g}-{end_s:g} s: a "
+                        f"background needs a longer window")
+    return counts / sum(r.dwell_s for r in inside)
