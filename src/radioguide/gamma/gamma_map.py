@@ -519,26 +519,25 @@ class GammaMap:
         expected = np.zeros(len(counts))  # the kept spots' fitted sources, per reading
         for sp, amp in spots:
             if kept:
-                left = np.maximum(counts - expected, 0.0)
-                share = (self._level_near(sp.position_mm, left, bg)
-                         / self._level_near(sp.position_mm, counts, bg))
-                if not sp.peak_cps * share >= tbr * bg:
+                left, full = self._levels_near(sp.position_mm,
+                                               (np.maximum(counts - expected, 0.0), counts), bg)
+                if not sp.peak_cps * left / full >= tbr * bg:
                     continue
             kept.append((sp, amp))
             expected += amp * t * self._kernel(sp.source_mm[None], everyone)[0]
         return kept
 
-    def _level_near(self, position: NDArray[np.float64], counts: NDArray[np.float64],
-                    bg: float) -> float:
-        """Mean map value within ``_MARKER_SMOOTH_MM`` of ``position`` with these counts."""
+    def _levels_near(self, position: NDArray[np.float64],
+                     counts: tuple[NDArray[np.float64], ...], bg: float) -> list[float]:
+        """Mean map value within ``_MARKER_SMOOTH_MM`` of ``position``, per set of counts."""
         cells = self.known & (np.linalg.norm(np.nan_to_num(self.points - position, nan=np.inf),
                                              axis=2) <= _MARKER_SMOOTH_MM)
         if not cells.any():
-            return math.nan
+            return [math.nan] * len(counts)
         tips = np.array([r[2] for r in self._readings])
         axes = np.array([r[3] for r in self._readings])
         dwell = np.array([r[1] for r in self._readings])
         w = self._footprint_weights(self.points[cells], tips, axes)
-        rate = counts / dwell / self.model.geometric(np.asarray(self._sensing_mm))
-        return float(np.mean((rate @ w + self.prior_weight * bg)
-                             / (w.sum(axis=0) + self.prior_weight)))
+        norm = dwell * self.model.geometric(np.asarray(self._sensing_mm))
+        den = w.sum(axis=0) + self.prior_weight
+        return [float(np.mean(((c / norm) @ w + self.prior_weight * bg) / den)) for c in counts]
