@@ -5,8 +5,10 @@ go through the pipeline (tracking, surface, sensing point and footprint, gamma m
 five ways: the surface recomputed every frame, every 10th frame (fused), fixed after the first,
 and in a background thread (``surface_async``: continuously, or at most every 10th frame) while
 the frames go on with the last surface. Updates after the first surface search only the depths
-it spans (+-25 %); the first row, every frame with the full search each time, is the baseline,
-and two rows show updates with the full search or without the right view's cross-check. Poses are
+it spans (+-25 %) and match only the rows where the probe sensed on the last frame (+-10 % of
+the image height); the first row, every frame with the whole frame and depth range searched
+each time, is the baseline, and rows show updates of the whole frame (all depths or the narrowed
+ones) or without the right view's cross-check. Poses are
 tracked as by default (the right view joins when the left pose is loose); one row tracks in the
 left image only. "surfaces" counts the frames on which a new surface came into use. "steady"
 leaves out the first frame (the tracker's full search and the first stereo surface). The mean
@@ -45,15 +47,16 @@ def main() -> None:
     design = MarkerDesign.for_working_range()
     print(f"1280 x 720, {N_FRAMES} frames, 2 threads for OpenCV; mean ms per frame")
     head = " | ".join(f"{s:>8}" for s in STAGES)
-    print(f"{'surface update':<42} | {head} | {'total':>7} | {'frames/s':>8} | "
+    print(f"{'surface update':<46} | {head} | {'total':>7} | {'frames/s':>8} | "
           f"{'steady':>6} | surfaces | point err | detected")
-    print("-" * 129)
+    print("-" * 133)
     half = StereoConfig(downscale=2)
-    rows = (("every frame, full-range search (baseline)",
-             {"surface_every": 1, "update_depth_margin": None}),
+    whole = {"update_depth_margin": None, "update_band": None}
+    rows = (("every frame, whole frame and range (baseline)", {"surface_every": 1, **whole}),
+            ("every frame, whole frame", {"surface_every": 1, "update_band": None}),
             ("every frame", {"surface_every": 1}),
-            ("every 10th frame, full-range search", {"surface_every": 10,
-                                                     "update_depth_margin": None}),
+            ("every 10th frame, whole frame and range", {"surface_every": 10, **whole}),
+            ("every 10th frame, whole frame", {"surface_every": 10, "update_band": None}),
             ("every 10th frame", {"surface_every": 10}),
             ("every 10th frame, no cross-check", {"surface_every": 10,
                                                   "update_cross_check": False}),
@@ -87,7 +90,7 @@ def main() -> None:
         pipe.finish()
         cells = " | ".join(f"{1000 * lat[s] / N_FRAMES:>8.1f}" for s in STAGES)
         steady = (N_FRAMES - 1) / (total - first)  # without the first frame's set-up
-        print(f"{label:<42} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
+        print(f"{label:<46} | {cells} | {1000 * total / N_FRAMES:>7.1f} | "
               f"{N_FRAMES / total:>8.1f} | {steady:>6.1f} | {updates:>8} | "
               f"{np.nanmedian(errors) if errors else np.nan:>6.2f} mm | {det}/{N_FRAMES}")
 

@@ -102,6 +102,29 @@ def test_fitted_source_depth_and_position():
         assert np.linalg.norm(best.source_mm[:2] - best.position_mm[:2]) < 5.0
 
 
+@pytest.mark.parametrize("distance_mm, lean", [(25.0, 0.1), (1.0, 0.0), (40.0, 0.9)])
+def test_a_reading_weighs_the_cells_it_reaches_as_weighing_every_cell_does(distance_mm, lean):
+    """The deposit weighs only a box around the footprint found on coarse cells: the same
+    weights as every cell weighed (a curved surface with holes; near, usual and grazing)."""
+    v, u = np.mgrid[0:256, 0:320]
+    depth = (120.0 + 10.0 * np.sin(u / 40.0) * np.cos(v / 30.0)).astype(np.float32)
+    depth[100:120, 150:200] = 0.0
+    surf = SurfaceEstimate(depth, CAM, "curved")
+    gm = GammaMap(surf, CountModel(), step=2)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        hit = gm.points[rng.integers(20, 108), rng.integers(20, 140)]
+        axis = np.array([lean, rng.normal(0, 0.1), 1.0])
+        axis /= np.linalg.norm(axis)
+        tip = hit - distance_mm * axis
+        before = gm.weight.copy()
+        gm.add_reading(10, 0.1, tip, axis, distance_mm)
+        every = np.zeros(gm.grid_shape)
+        every[gm.known] = gm._footprint_weights(gm.points[gm.known], tip[None], axis[None])[0]
+        assert (every > 0).sum() > 0
+        np.testing.assert_allclose(gm.weight - before, every, rtol=1e-12, atol=1e-15)
+
+
 def test_rebuild_on_a_refined_surface_equals_a_map_built_on_it():
     """Readings deposited on a first, wrong surface, rebuilt after update_surface, give the
     map that depositing them on the final surface from the start gives."""

@@ -343,3 +343,37 @@ def test_the_readout_integrates_the_last_second_of_counts():
     readout = (slice(18, 66), slice(-198, -8))  # top right: where the rate is written
     assert not np.array_equal(plain[readout], outs[-1].image[readout])  # "x bg" added
     assert pipe.process(blank, None, 10.0, 0, 0.0).window_rate_cps is None  # a second later
+
+
+def test_surface_updates_match_the_rows_the_probe_senses():
+    """An update after the first surface matches only the rows around where the probe sensed
+    on the last frame: every other row keeps its depth, and those rows get the tissue's."""
+    from radioguide.marker import MarkerDesign
+    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.sim import Renderer, Scene, SceneConfig, sweep_trajectory
+
+    scene = Scene(SceneConfig(seed=0, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    poses = sweep_trajectory(scene, 60, np.random.default_rng(0))[::6]
+    pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
+                      PipelineConfig(surface_every=2, draw=False))
+    bands = 0
+    for i, pose in enumerate(poses[:6]):
+        frame = renderer.render_frame(pose, seed=i)
+        rows = pipe._update_rows()
+        before = None if pipe.surface is None else pipe.surface.depth.copy()
+        out = pipe.process(frame.left.rgb, frame.right.rgb, i / 25)
+        if i % 2 or before is None:
+            continue
+        assert rows is not None and out.sensing is not None and out.sensing.found
+        top, bottom = rows
+        assert 0.15 * 512 <= bottom - top < 512  # the sensed rows and 10 % each way
+        after = pipe.surface.depth
+        np.testing.assert_array_equal(after[:top], before[:top])
+        np.testing.assert_array_equal(after[bottom:], before[bottom:])
+        tissue = (frame.left.part == 1)[top:bottom] & (after[top:bottom] > 0)
+        err = np.abs(after[top:bottom] - frame.left.depth[top:bottom])[tissue]
+        assert tissue.mean() > 0.5 and np.median(err) < 1.5
+        bands += 1
+    assert bands == 2

@@ -46,6 +46,27 @@ def test_a_narrowed_depth_search_keeps_the_tissue_and_drops_what_is_nearer(
     assert np.mean(half[farther] > 0) > 0.8
 
 
+def test_a_band_of_rows_is_matched_alone_and_as_well(vga_scene, vga_frame):
+    """Matching only some rows (a pipeline update where the probe senses) gives those rows'
+    depth as well as the whole frame does and leaves every other row unknown."""
+    scene, _ = vga_scene
+    _, frame = vga_frame
+    tissue = frame.left.part == 1
+    stereo = StereoDepth(scene.rig)
+    band = stereo.compute(frame.left.rgb, frame.right.rgb, rows=(200, 300)).depth
+    full = stereo.compute(frame.left.rgb, frame.right.rgb).depth
+    seen_rows = np.nonzero((band > 0).any(axis=1))[0]
+    assert 200 <= seen_rows.min() <= 202 and 297 <= seen_rows.max() <= 299
+    inside = np.zeros_like(tissue)
+    inside[200:300] = True
+    err_band = np.abs(band - frame.left.depth)[inside & tissue & (band > 0)]
+    err_full = np.abs(full - frame.left.depth)[inside & tissue & (full > 0)]
+    assert np.mean(band[inside & tissue] > 0) > 0.8
+    assert np.median(err_band) < 1.0 and np.median(err_band) < 1.3 * np.median(err_full)
+    with pytest.raises(DataError, match="empty"):
+        stereo.compute(frame.left.rgb, frame.right.rgb, rows=(300, 300))
+
+
 def test_left_depth_is_on_the_left_grid():
     """A plane's rectified disparity lifts to its true depth at every left pixel, for a real
     (rotated, distorted) laparoscope calibration."""

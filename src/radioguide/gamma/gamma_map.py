@@ -53,6 +53,7 @@ _RESIDUAL_EXCLUSION_MM = 14.0
 # (bench/hot_spots.py, 8 seeds, a prior of 4 towards zero: sources within 5 mm on the demo's
 # and a 40-degree scan, fit 13/16 and 14/16, smoothed peak 13/16 and 15/16)
 _MARKER_SMOOTH_MM = 2.5
+_COARSE = 4  # cells: a reading's footprint is found on every 4th cell first
 
 
 @dataclass(frozen=True)
@@ -180,9 +181,17 @@ class GammaMap:
         ok = depth > 0
         if tissue_mask is not None:
             ok &= tissue_mask[vs, us]
+        ok &= ~(self.known & (self.points[..., 2] == depth))  # cells that move or join
+        rows = np.nonzero(ok.any(axis=1))[0]
+        if not len(rows):
+            return
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
         self.known |= ok
-        self.normals = _grid_normals(self.points)
+        # normals change on the changed rows and their neighbours (central differences)
+        h = self.grid_shape[0]
+        top, bottom = max(0, int(rows[0]) - 1), min(h, int(rows[-1]) + 2)
+        lo, hi = max(0, top - 1), min(h, bottom + 1)
+        self.normals[top:bottom] = _grid_normals(self.points[lo:hi])[top - lo:bottom - lo]
 
     def add_reading(self, counts: int, dwell_s: float, tip_mm: ArrayLike, axis_dir: ArrayLike,
                     distance_mm: float, T_ref_cam: NDArray[np.float64] | None = None) -> bool:
@@ -219,16 +228,37 @@ class GammaMap:
                  counts: float) -> bool:
         """Spread one reading (with ``counts`` in place of its own) over its footprint."""
         _, dwell_s, tip, a, hit = reading
-        w = self._footprint_weights(self.points[self.known], tip[None], a[None])[0]
+        box, w = self._reach(tip, a)
         if not np.any(w > 0):
             return False
         g = float(self.model.geometric(float(np.linalg.norm(hit - tip))))
-        idx = np.nonzero(self.known)
-        self.weight[idx] += w
-        self.weighted_rate[idx] += w * (counts / dwell_s) / g
-        self.weighted_counts[idx] += w * counts
-        self.exposure[idx] += w * dwell_s * g
+        self.weight[box] += w
+        self.weighted_rate[box] += w * (counts / dwell_s) / g
+        self.weighted_counts[box] += w * counts
+        self.exposure[box] += w * dwell_s * g
         return True
+
+    def _reach(self, tip: NDArray[np.float64], axis: NDArray[np.float64]
+               ) -> tuple[tuple[slice, slice], NDArray[np.float64]]:
+        """The cells one reading reaches: a box of the grid and the weights in it.
+
+        The footprint is found on every ``_COARSE``-th cell first and only the box around it
+        (two coarse cells wider each way) is weighed cell by cell; a footprint too small for
+        the coarse cells is searched on the whole grid. Unknown cells (NaN points) weigh 0.
+        """
+        c = _COARSE
+        coarse = self.points[::c, ::c]
+        wc = self._footprint_weights(coarse.reshape(-1, 3), tip[None], axis[None])[0]
+        rows, cols = np.nonzero(wc.reshape(coarse.shape[:2]) > 0)
+        h, w = self.grid_shape
+        if len(rows):
+            box = (slice(max(0, (int(rows.min()) - 2) * c), min(h, (int(rows.max()) + 3) * c)),
+                   slice(max(0, (int(cols.min()) - 2) * c), min(w, (int(cols.max()) + 3) * c)))
+        else:
+            box = (slice(0, h), slice(0, w))
+        pts = self.points[box]
+        weights = self._footprint_weights(pts.reshape(-1, 3), tip[None], axis[None])[0]
+        return box, weights.reshape(pts.shape[:2])
 
     def _footprint_weights(self, points: NDArray[np.float64], tips: NDArray[np.float64],
                            axes: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -239,7 +269,8 @@ class GammaMap:
         v = points[None] - tips[:, None]
         d = np.linalg.norm(v, axis=2)
         cos = np.einsum("rck,rk->rc", v, axes) / np.maximum(d, 1e-9)
-        inside = cos >= math.cos(0.5 * math.radians(self.model.fwhm_deg))
+        with np.errstate(invalid="ignore"):  # unknown cells (NaN) are outside
+            inside = cos >= math.cos(0.5 * math.radians(self.model.fwhm_deg))
         w = np.zeros(cos.shape)
         w[inside] = self.model.angular_response(np.arccos(np.minimum(cos[inside], 1.0))
                                                 ) ** self.sharpness

@@ -81,6 +81,11 @@ class PipelineConfig:
             outliers: 95th percentile depth error 7.7 instead of 5.8 mm on a phantom frame).
         rate_window_s: The count-rate readout sums the readings of this many seconds (a
             console integrates ~1 s: one 40 ms frame at 20 cps holds 0.8 counts).
+        update_band: Stereo updates after the first match only the rows where the probe
+            sensed on the last frame (its footprint and sensing point), widened by this
+            fraction of the image height each way, and fuse them in; the other rows keep
+            their depth (None: the whole frame every time). SGBM's cost is about proportional
+            to the rows: about a third at 1280 x 720.
     """
 
     surface_every: int = 5
@@ -98,6 +103,7 @@ class PipelineConfig:
     update_depth_margin: float | None = 0.25
     update_cross_check: bool = True
     rate_window_s: float = 1.0
+    update_band: float | None = 0.1
 
 
 @dataclass
@@ -229,6 +235,7 @@ class ArPipeline:
         self._worker: ThreadPoolExecutor | None = None
         self._keyframe_inliers = 0  # RANSAC inliers just after the last keyframe
         self._recent: deque[tuple[float, int, float]] = deque()  # (time, counts, dwell)
+        self._sensed_rows: tuple[float, float] | None = None  # image rows sensed last frame
         # a background surface update: (its future, its left frame, its tissue mask)
         self._pending: tuple[Future[SurfaceEstimate], NDArray[np.uint8],
                              NDArray[np.bool_]] | None = None
@@ -251,11 +258,12 @@ class ArPipeline:
         depth = self._grid.left_depth(disparity.astype(np.float32))
         return SurfaceEstimate(depth, self.rig.left, "learned")
 
-    def _depth(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None
-               ) -> SurfaceEstimate:
+    def _depth(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
+               rows: tuple[int, int] | None = None) -> SurfaceEstimate:
         """This frame's depth (network or stereo), fused with the earlier ones.
 
-        Not fused when the camera moves (each surface is then on its own view).
+        Stereo matches only ``rows`` of the left image when given. Not fused when the camera
+        moves (each surface is then on its own view).
         """
         if self.depth_network is not None:
             depth = self._network_surface(left, right)
@@ -265,8 +273,19 @@ class ArPipeline:
                 self.stereo_depth = StereoDepth(self.rig, self.config.stereo)
             depth = self.stereo_depth.compute(left, right, self._update_range(),
                                               self.surface is None
-                                              or self.config.update_cross_check)
+                                              or self.config.update_cross_check, rows)
         return depth if self.config.camera_moves else self.fusion.add(depth)
+
+    def _update_rows(self) -> tuple[int, int] | None:
+        """The rows a stereo update matches: those sensed last frame, widened (None: all)."""
+        band = self.config.update_band
+        if (band is None or self._sensed_rows is None or self.surface is None
+                or self.config.camera_moves or self.depth_network is not None):
+            return None
+        margin = band * self.rig.left.height
+        top, bottom = self._sensed_rows
+        return (max(0, math.floor(top - margin)),
+                min(self.rig.left.height, math.ceil(bottom + margin) + 1))
 
     def _update_range(self) -> tuple[float, float] | None:
         """The depths a stereo update searches: the current surface's, with the margin."""
@@ -332,10 +351,10 @@ class ArPipeline:
             if self._worker is None:
                 self._worker = ThreadPoolExecutor(1, thread_name_prefix="surface")
             left_copy, right_copy = left.copy(), None if right is None else right.copy()
-            self._pending = (self._worker.submit(self._depth, left_copy, right_copy),
-                             left_copy, tissue)
+            self._pending = (self._worker.submit(self._depth, left_copy, right_copy,
+                                                 self._update_rows()), left_copy, tissue)
             return
-        self._install(self._depth(left, right), left, tissue)
+        self._install(self._depth(left, right, self._update_rows()), left, tissue)
 
     def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
                 time_s: float = 0.0, counts: int = 0, dwell_s: float = 0.0) -> FrameOutput:
@@ -378,6 +397,10 @@ class ArPipeline:
                 footprint = collimator_footprint(self.surface, res.tip_mm, res.axis_dir,
                                                  self.model.fwhm_deg, n_rays=24,
                                                  max_distance_mm=2.0 * sensing.distance_mm + 10)
+        if footprint is not None and sensing is not None:
+            y = np.append(footprint.pixels[:, 1], sensing.pixel_left[1])
+            y = y[np.isfinite(y)]
+            self._sensed_rows = (float(y.min()), float(y.max())) if y.size else None
         lat["sensing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         anchored = True

@@ -110,8 +110,8 @@ def _bilinear(depth: NDArray[np.float32], px: NDArray[np.float64]) -> NDArray[np
     return out
 
 
-# bisections of a crossing's bracket: a 0.25 mm step is narrowed to 0.06 um
-_BISECTIONS = 12
+# bisections of a crossing's bracket: a 0.25 mm step is narrowed to 1 um
+_BISECTIONS = 8
 
 
 def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLike,

@@ -27,30 +27,42 @@ class DepthFusion:
         self.tol_mm = float(tol_mm)
         self._sum: NDArray[np.float64] | None = None
         self._n: NDArray[np.float64] | None = None
+        self._mean: NDArray[np.float32] | None = None  # _sum / _n, 0 where never seen
         self._camera = None
         self.frames = 0
 
     def add(self, surface: SurfaceEstimate) -> SurfaceEstimate:
-        """Fuse one more surface; returns the fused surface so far."""
-        d = surface.depth.astype(np.float64)
+        """Fuse one more surface; returns the fused surface so far.
+
+        Only the rows the new surface sees are touched (a stereo update of a band of rows
+        costs in proportion to the band).
+        """
+        seen_rows = np.nonzero((surface.depth > 0).any(axis=1))[0]
         if self._sum is None or self._n is None:
-            self._sum, self._n = np.zeros_like(d), np.zeros_like(d)
+            self._sum = np.zeros(surface.depth.shape)
+            self._n = np.zeros(surface.depth.shape)
+            self._mean = np.zeros(surface.depth.shape, np.float32)
             self._camera = surface.camera
-        mean = np.divide(self._sum, self._n, out=np.zeros_like(d), where=self._n > 0)
-        seen = d > 0
-        empty = seen & (self._n == 0)
-        same = seen & (self._n > 0) & (np.abs(d - mean) <= self.tol_mm)
-        farther = seen & (self._n > 0) & (d > mean + self.tol_mm)
-        self._sum[same] += d[same]
-        self._n[same] += 1
-        reset = empty | farther
-        self._sum[reset] = d[reset]
-        self._n[reset] = 1
+        if len(seen_rows):
+            rows = slice(int(seen_rows[0]), int(seen_rows[-1]) + 1)
+            d = surface.depth[rows].astype(np.float64)
+            total, n = self._sum[rows], self._n[rows]
+            mean = self._mean[rows]
+            seen = d > 0
+            empty = seen & (n == 0)
+            same = seen & (n > 0) & (np.abs(d - mean) <= self.tol_mm)
+            farther = seen & (n > 0) & (d > mean + self.tol_mm)
+            total[same] += d[same]
+            n[same] += 1
+            reset = empty | farther
+            total[reset] = d[reset]
+            n[reset] = 1
+            changed = same | reset
+            mean[changed] = total[changed] / n[changed]
         self.frames += 1
         return self.surface(surface.method)
 
     def surface(self, method: str = "fused") -> SurfaceEstimate:
         """The fused surface."""
-        assert self._sum is not None and self._n is not None and self._camera is not None
-        mean = np.divide(self._sum, self._n, out=np.zeros_like(self._sum), where=self._n > 0)
-        return SurfaceEstimate(mean.astype(np.float32), self._camera, f"{method}+fused")
+        assert self._mean is not None and self._camera is not None
+        return SurfaceEstimate(self._mean.copy(), self._camera, f"{method}+fused")

@@ -22,6 +22,9 @@ from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["RectifiedGrid", "StereoConfig", "StereoDepth"]
 
+# rows matched beyond a band's edges on each side (their disparities are dropped)
+_BAND_CONTEXT = 16
+
 
 @dataclass(frozen=True)
 class StereoConfig:
@@ -70,18 +73,30 @@ class RectifiedGrid:
         self._z_factor: NDArray[np.float32] | None = None
 
     def left_depth(self, disparity: NDArray[np.float32], min_depth_mm: float = 0.0,
-                   max_depth_mm: float = np.inf) -> NDArray[np.float32]:
+                   max_depth_mm: float = np.inf, rows: tuple[int, int] | None = None
+                   ) -> NDArray[np.float32]:
         """Depth on the left image's grid from a rectified-grid disparity.
 
         Args:
             disparity: (H, W) rectified left disparity, px (NaN or <= 0 where unknown).
             min_depth_mm: Nearest depth kept.
             max_depth_mm: Farthest depth kept.
+            rows: Only the left image's rows ``top .. bottom - 1`` (the others 0).
 
         Returns:
             (H, W) float32 z in the left camera frame, mm, 0 where unknown.
         """
-        m = self.left_to_rect
+        if rows is not None:
+            out = np.zeros(self.left_to_rect.shape[:2], np.float32)
+            out[rows[0]:rows[1]] = self._depth_rows(disparity, min_depth_mm, max_depth_mm,
+                                                    slice(*rows))
+            return out
+        return self._depth_rows(disparity, min_depth_mm, max_depth_mm, slice(None))
+
+    def _depth_rows(self, disparity: NDArray[np.float32], min_depth_mm: float,
+                    max_depth_mm: float, rows: slice) -> NDArray[np.float32]:
+        """:meth:`left_depth` on a slice of the left image's rows."""
+        m = self.left_to_rect[rows]
         # sample at each left pixel's rectified position; nearest keeps holes and edges sharp
         d = cv2.remap(np.asarray(disparity, np.float32), m[..., 0], m[..., 1], cv2.INTER_NEAREST,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
@@ -90,12 +105,12 @@ class RectifiedGrid:
         # left = R1^T rect, so z_left = R1[:, 2] . p_rect with p_rect = z_rect (x', y', 1):
         # the per-pixel factor (x', y', 1) . R1[:, 2] depends on the grid only (cached)
         if self._z_factor is None:
-            r = self.rect.R1[:, 2]
-            self._z_factor = ((m[..., 0] - P1[0, 2]) / f * r[0]
-                              + (m[..., 1] - P1[1, 2]) / P1[1, 1] * r[1] + r[2]
+            full, r = self.left_to_rect, self.rect.R1[:, 2]
+            self._z_factor = ((full[..., 0] - P1[0, 2]) / f * r[0]
+                              + (full[..., 1] - P1[1, 2]) / P1[1, 1] * r[1] + r[2]
                               ).astype(np.float32)
         with np.errstate(invalid="ignore", divide="ignore"):
-            z_left = np.float32(f * b) / d * self._z_factor
+            z_left = np.float32(f * b) / d * self._z_factor[rows]
         ok = (d > 0) & (z_left >= min_depth_mm) & (z_left <= max_depth_mm)
         return np.where(ok, z_left, np.float32(0.0))
 
@@ -144,12 +159,38 @@ class StereoDepth:
         num = 16 * int(np.ceil((fb / near + 1 - lo) / 16))
         return (0, self._num_disp) if lo + num > self._num_disp else (lo, num)
 
+    def _rect_band(self, rows: tuple[int, int] | None) -> tuple[int, int, int, int]:
+        """Rectified rows to match for left-image rows ``rows`` and, within them, to keep.
+
+        Returns:
+            ``(match_top, match_bottom, keep_top, keep_bottom)``: the rows given to SGBM carry
+            ``_BAND_CONTEXT`` more on each side (within the image), whose disparities are
+            dropped: matching costs near a cut edge lack their neighbours.
+        """
+        h = self.rect.map_left[0].shape[0]
+        if rows is None:
+            return 0, h, 0, h
+        top, bottom = max(0, int(rows[0])), min(self.rig.left.height, int(rows[1]))
+        if bottom <= top:
+            raise DataError("stereo rows: the band is empty")
+        y = self.grid.left_to_rect[top:bottom, :, 1]
+        keep_top = int(np.clip(np.floor(np.nanmin(y)), 0, h))
+        keep_bottom = int(np.clip(np.ceil(np.nanmax(y)) + 1, keep_top + 1, h))
+        step = self.config.downscale
+        match_top = max(0, keep_top - _BAND_CONTEXT) // step * step
+        match_bottom = min(h, -(-(keep_bottom + _BAND_CONTEXT) // step) * step)
+        return match_top, match_bottom, keep_top, keep_bottom
+
     def _disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
                    depth_range_mm: tuple[float, float] | None = None,
-                   cross_check: bool = True) -> NDArray[np.float32]:
+                   cross_check: bool = True, rows: tuple[int, int] | None = None
+                   ) -> NDArray[np.float32]:
         """Rectified-grid disparity in full-resolution pixels (NaN where unknown)."""
         cfg = self.config
-        lr, rr = self.rect.remap(left, right)
+        top, bottom, keep_top, keep_bottom = self._rect_band(rows)
+        ml, mr = self.rect.map_left, self.rect.map_right
+        lr = cv2.remap(left, ml[0][top:bottom], ml[1][top:bottom], cv2.INTER_LINEAR)
+        rr = cv2.remap(right, mr[0][top:bottom], mr[1][top:bottom], cv2.INTER_LINEAR)
         if cfg.downscale == 2:
             lr, rr = cv2.pyrDown(lr), cv2.pyrDown(rr)
         min_disp, num_disp = self._search_range(depth_range_mm)
@@ -175,11 +216,16 @@ class StereoDepth:
         if cfg.downscale == 2:
             disp = cv2.resize(disp, (disp.shape[1] * 2, disp.shape[0] * 2),
                               interpolation=cv2.INTER_NEAREST) * 2.0
-        return disp
+        if (top, bottom) == (0, self.rect.map_left[0].shape[0]):
+            return disp
+        full = np.full(self.rect.map_left[0].shape, np.nan, np.float32)
+        full[keep_top:keep_bottom] = disp[keep_top - top:keep_bottom - top]
+        return full
 
     def compute(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
                 depth_range_mm: tuple[float, float] | None = None,
-                cross_check: bool = True) -> SurfaceEstimate:
+                cross_check: bool = True, rows: tuple[int, int] | None = None
+                ) -> SurfaceEstimate:
         """Depth of a stereo pair in the left camera.
 
         Args:
@@ -192,12 +238,17 @@ class StereoDepth:
             cross_check: Match the right view against the left too and keep only consistent
                 pixels (the WLS filter's confidence); False leaves the left-right check to
                 SGBM itself (``disp12MaxDiff = 1``), about half the cost.
+            rows: Match only the left image's rows ``top .. bottom - 1`` (the rectified rows
+                they land on; e.g. where the probe senses): the rest of the surface is left
+                unknown, for :class:`~radioguide.surface.fusion.DepthFusion` to keep as it
+                was. SGBM's cost is about proportional to the rows matched.
 
         Returns:
             The surface on the left image's pixel grid.
 
         Raises:
-            DataError: If the images differ in size from each other or the calibration.
+            DataError: If the images differ in size from each other or the calibration, or
+                ``rows`` is empty.
         """
         cam = self.rig.left
         for name, img in (("left", left), ("right", right)):
@@ -206,9 +257,10 @@ class StereoDepth:
                                 f"calibration is {cam.width} x {cam.height}")
         gray_l = cv2.cvtColor(np.ascontiguousarray(left), cv2.COLOR_RGB2GRAY)
         gray_r = cv2.cvtColor(np.ascontiguousarray(right), cv2.COLOR_RGB2GRAY)
-        disp = self._disparity(gray_l, gray_r, depth_range_mm, cross_check)
+        disp = self._disparity(gray_l, gray_r, depth_range_mm, cross_check, rows)
         near, far = self.config.min_depth_mm, self.config.max_depth_mm
         if depth_range_mm is not None:  # what lies beyond matches at the search's ends
             near, far = max(near, depth_range_mm[0]), min(far, depth_range_mm[1])
-        depth = self.grid.left_depth(disp, near, far)
+        band = None if rows is None else (max(0, int(rows[0])), min(cam.height, int(rows[1])))
+        depth = self.grid.left_depth(disp, near, far, band)
         return SurfaceEstimate(depth, cam, "stereo" if self.config.wls else "sgbm")
