@@ -231,3 +231,22 @@ def test_a_followed_pose_that_slid_into_the_wrong_solution_is_dropped():
         T = invert_transform(poses[i].T_tissue_cam) @ poses[i].T_tissue_probe
         errors.append(np.degrees(np.arccos(np.clip(T[:3, 2] @ res.axis_dir, -1.0, 1.0))))
     assert max(errors) < 3.0
+
+
+def test_a_probe_seen_18_degrees_from_end_on_is_posed():
+    """Nearly end-on the marker's lines foreshorten (the axial pitch ~5 px at 100 mm): the
+    dots must still pass the white-ring test against their close neighbours."""
+    from radioguide.sim import LaparoscopeConfig
+    from radioguide.validation.scenarios import camera_frame_pose, pose_in_view
+
+    scene = Scene(SceneConfig(seed=0, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=1280, height=1024)))
+    renderer, design = Renderer(scene), MarkerDesign.for_working_range()
+    for k, yaw in enumerate((72.0, 252.0)):  # tip towards the camera, then the back
+        frame = renderer.render_frame(
+            pose_in_view(scene, camera_frame_pose(100.0, yaw=np.deg2rad(yaw))), seed=k)
+        res = ProbeTracker(scene.rig.left, design, use_optical_flow=False).process(
+            frame.left.rgb)
+        assert res.detected and res.pattern == "both"
+        tip, ang = _errors(res, frame.truth)
+        assert tip < 1.0 and ang < 1.0

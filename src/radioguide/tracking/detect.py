@@ -93,10 +93,12 @@ def _isolated_dark(gray: NDArray[np.uint8], white: NDArray[np.bool_], pts: NDArr
     """Which blobs are dark spots enclosed by marker background (the printed dots), and where.
 
     The blob is segmented around its centre (half way between its darkest pixel and the local
-    background); a ring one to three pixels outside it must be mostly marker white, and the blob
-    must end within its window. Blobs along an edge (a grasper's silhouette, the marker's rim)
-    run out of the window or have tissue and shadow around them; checker squares touch their
-    diagonal neighbours.
+    background); a ring one to two pixels outside it must be mostly marker white (a wider one
+    reaches the next dot of a line seen nearly end-on, whose axial pitch shrinks to ~5 px at
+    100 mm: with a 7 x 7 ring instead of 5 x 5 the yaw sweep at 100 mm lost the probe from 22
+    instead of 18 degrees from end-on), and the blob must end within its window. Blobs along an
+    edge (a grasper's silhouette, the marker's rim) run out of the window or have tissue and
+    shadow around them; checker squares touch their diagonal neighbours.
 
     The centre returned is the darkness-weighted centroid of the segmented dot and its one-pixel
     rim (the area centroid to a fraction of a pixel): the blob detector's own centre, an average
@@ -108,7 +110,7 @@ def _isolated_dark(gray: NDArray[np.uint8], white: NDArray[np.bool_], pts: NDArr
     h, w = gray.shape
     keep = np.zeros(len(pts), bool)
     centres = pts.copy()
-    inner, outer = np.ones((3, 3), np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
+    inner, outer = np.ones((3, 3), np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     for i, ((x, y), d) in enumerate(zip(pts, sizes, strict=True)):
         m = int(np.ceil(1.5 * d)) + 4
         xi, yi = int(round(x)), int(round(y))
