@@ -347,7 +347,9 @@ def test_the_readout_integrates_the_last_second_of_counts():
 
 def test_surface_updates_match_the_rows_the_probe_senses():
     """An update after the first surface matches only the rows around where the probe sensed
-    on the last frame: every other row keeps its depth, and those rows get the tissue's."""
+    on the last frame: every other row keeps its depth, and those rows get the tissue's. After
+    a frame without a sensing point (here the first surface's hole under the probe) the
+    update is of the whole frame."""
     from radioguide.marker import MarkerDesign
     from radioguide.pipeline import ArPipeline, PipelineConfig
     from radioguide.sim import Renderer, Scene, SceneConfig, sweep_trajectory
@@ -359,14 +361,18 @@ def test_surface_updates_match_the_rows_the_probe_senses():
     pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                       PipelineConfig(surface_every=2, draw=False))
     bands = 0
-    for i, pose in enumerate(poses[:6]):
+    sensed = False
+    for i, pose in enumerate(poses[:8]):
         frame = renderer.render_frame(pose, seed=i)
         rows = pipe._update_rows()
         before = None if pipe.surface is None else pipe.surface.depth.copy()
         out = pipe.process(frame.left.rgb, frame.right.rgb, i / 25)
+        sensed, sensed_before = out.sensing is not None and out.sensing.found, sensed
         if i % 2 or before is None:
             continue
-        assert rows is not None and out.sensing is not None and out.sensing.found
+        assert (rows is not None) == sensed_before
+        if rows is None:
+            continue
         top, bottom = rows
         assert 0.15 * 512 <= bottom - top < 512  # the sensed rows and 10 % each way
         after = pipe.surface.depth
@@ -376,4 +382,7 @@ def test_surface_updates_match_the_rows_the_probe_senses():
         err = np.abs(after[top:bottom] - frame.left.depth[top:bottom])[tissue]
         assert tissue.mean() > 0.5 and np.median(err) < 1.5
         bands += 1
-    assert bands == 2
+    assert bands >= 2
+    grey = np.full_like(frame.left.rgb, 128)  # no probe: the next update is of the whole frame
+    assert not pipe.process(grey, grey, 1.0).track.detected
+    assert pipe._update_rows() is None

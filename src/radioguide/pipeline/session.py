@@ -84,8 +84,9 @@ class PipelineConfig:
         update_band: Stereo updates after the first match only the rows where the probe
             sensed on the last frame (its footprint and sensing point), widened by this
             fraction of the image height each way, and fuse them in; the other rows keep
-            their depth (None: the whole frame every time). SGBM's cost is about proportional
-            to the rows: about a third at 1280 x 720.
+            their depth (None: the whole frame every time; so is an update after a frame
+            without a sensing point). SGBM's cost is about proportional to the rows: about a
+            third at 1280 x 720.
     """
 
     surface_every: int = 5
@@ -397,6 +398,7 @@ class ArPipeline:
                 footprint = collimator_footprint(self.surface, res.tip_mm, res.axis_dir,
                                                  self.model.fwhm_deg, n_rays=24,
                                                  max_distance_mm=2.0 * sensing.distance_mm + 10)
+        self._sensed_rows = None  # not sensing: the next update matches the whole frame
         if footprint is not None and sensing is not None:
             y = np.append(footprint.pixels[:, 1], sensing.pixel_left[1])
             y = y[np.isfinite(y)]
