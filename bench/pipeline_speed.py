@@ -8,11 +8,12 @@ the frames go on with the last surface. Updates after the first surface search o
 it spans (+-25 %) and match only the rows where the probe sensed on the last frame (+-10 % of
 the image height); the first row, every frame with the whole frame and depth range searched
 each time, is the baseline, and rows show updates of the whole frame (all depths or the narrowed
-ones) or without the right view's cross-check. Poses are
-tracked as by default (the right view joins when the left pose is loose); one row tracks in the
-left image only. "surfaces" counts the frames on which a new surface came into use. "steady"
-leaves out the first frame (the tracker's full search and the first stereo surface). The mean
-latency per stage is printed beside the total. Target: >= 30 frames/s end to end on this CPU.
+ones) or without the right view's cross-check. Poses are tracked as by default (the right view
+joins when the left pose is loose); one row tracks in the left image only; the last three run
+OpenCV on one thread instead of two. "surfaces" counts the frames on which a new surface came
+into use. "steady" leaves out the first frame (the tracker's full search and the first stereo
+surface). The mean latency per stage is printed beside the total. Target: >= 30 frames/s end
+to end on this CPU.
 
 Run: ``.venv/bin/python bench/pipeline_speed.py``.
 """
@@ -35,7 +36,6 @@ N_FRAMES = 60
 
 
 def main() -> None:
-    cv2.setNumThreads(2)
     scene = Scene(SceneConfig(seed=0, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=1280, height=720)))
     renderer = Renderer(scene)
@@ -45,7 +45,7 @@ def main() -> None:
     rng = np.random.default_rng(1)
     counts = rng.poisson(5, N_FRAMES)
     design = MarkerDesign.for_working_range()
-    print(f"1280 x 720, {N_FRAMES} frames, 2 threads for OpenCV; mean ms per frame")
+    print(f"1280 x 720, {N_FRAMES} frames, 2 threads for OpenCV unless said; mean ms per frame")
     head = " | ".join(f"{s:>8}" for s in STAGES)
     print(f"{'surface update':<46} | {head} | {'total':>7} | {'frames/s':>8} | "
           f"{'steady':>6} | surfaces | point err | detected")
@@ -66,8 +66,13 @@ def main() -> None:
             ("background, continuous", {"surface_every": 1, "surface_async": True}),
             ("background, continuous, half-res stereo",
              {"surface_every": 1, "surface_async": True, "stereo": half}),
-            ("background, every 10th frame", {"surface_every": 10, "surface_async": True}))
+            ("background, every 10th frame", {"surface_every": 10, "surface_async": True}),
+            ("every 10th frame, 1 OpenCV thread", {"surface_every": 10, "threads": 1}),
+            ("first frame only, 1 OpenCV thread", {"surface_every": 0, "threads": 1}),
+            ("background, every 10th, 1 OpenCV thread",
+             {"surface_every": 10, "surface_async": True, "threads": 1}))
     for label, kwargs in rows:
+        cv2.setNumThreads(int(kwargs.pop("threads", 2)))
         pipe = ArPipeline(scene.rig, design, PipelineConfig(**kwargs), CountModel())
         updates, errors = 0, []
         lat = {s: 0.0 for s in STAGES}
