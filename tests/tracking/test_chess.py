@@ -43,3 +43,15 @@ def test_response_prefers_x_junctions_over_edges_and_blobs():
 def test_blank_and_tiny_images():
     assert len(chess_corners(np.full((50, 50), 128, np.uint8))[0]) == 0
     assert len(chess_corners(np.zeros((5, 5), np.uint8))[0]) == 0
+
+
+def test_vertices_at_several_radii_are_merged_into_one_each():
+    """The tracker's detector runs ChESS at several ring radii: each corner once."""
+    from radioguide.tracking.detect import _vertices
+
+    img, corners = _checkerboard(square=12)
+    merged = _vertices(img, (3.0, 5.0, 2.0))
+    assert len(merged) == len(corners)
+    assert np.all(np.linalg.norm(corners[:, None] - merged[None], axis=2).min(1) < 0.3)
+    gaps = np.linalg.norm(merged[:, None] - merged[None], axis=2) + 1e9 * np.eye(len(merged))
+    assert gaps.min() > 2.0

@@ -172,13 +172,19 @@ def _between_dots(vertices: NDArray[np.float64], dots: NDArray[np.float64],
 
 def _vertices(gray: NDArray[np.uint8], radii: tuple[float, ...]) -> NDArray[np.float64]:
     """ChESS vertices at several ring radii, merged (detections within 2 px are one)."""
-    found: list[NDArray[np.float64]] = []
+    found = np.zeros((0, 2))
     for r in radii:
-        pts, _ = chess_corners(gray, radius=r)
-        for q in pts:
-            if all(np.linalg.norm(q - f) > 2.0 for f in found):
-                found.append(q)
-    return np.array(found, dtype=np.float64).reshape(-1, 2)
+        pts = np.asarray(chess_corners(gray, radius=r)[0], dtype=np.float64).reshape(-1, 2)
+        if len(found) and len(pts):
+            pts = pts[np.linalg.norm(pts[:, None] - found[None], axis=2).min(1) > 2.0]
+        # in the detector's order, a point within 2 px of an earlier kept one is dropped
+        close = np.triu(np.linalg.norm(pts[:, None] - pts[None], axis=2) <= 2.0, 1)
+        keep = np.ones(len(pts), bool)
+        for i, j in zip(*np.nonzero(close), strict=True):  # row-major: i's fate is settled
+            if keep[i]:
+                keep[j] = False
+        found = np.vstack([found, pts[keep]])
+    return found
 
 
 def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | None = None,
