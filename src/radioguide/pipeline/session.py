@@ -284,9 +284,9 @@ class ArPipeline:
                 or self.config.camera_moves or self.depth_network is not None):
             return None
         margin = band * self.rig.left.height
-        top, bottom = self._sensed_rows
-        return (max(0, math.floor(top - margin)),
-                min(self.rig.left.height, math.ceil(bottom + margin) + 1))
+        top = max(0, math.floor(self._sensed_rows[0] - margin))
+        bottom = min(self.rig.left.height, math.ceil(self._sensed_rows[1] + margin) + 1)
+        return (top, bottom) if bottom > top else None
 
     def _update_range(self) -> tuple[float, float] | None:
         """The depths a stereo update searches: the current surface's, with the margin."""
