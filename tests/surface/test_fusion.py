@@ -24,7 +24,7 @@ def test_fusion_averages_the_tissue_ignores_a_tool_and_takes_uncovered_tissue():
         frames.append(d)
         fused = fusion.add(SurfaceEstimate(d.astype(np.float32), cam, "stereo")).depth
     # noise falls with the frames; tissue the first frame's tool hid replaced its depth
-    assert np.std(fused[(slice(0, 5))] - 100.0) < 0.5 / np.sqrt(8) * 1.5
+    assert np.std(fused[:5] - 100.0) < 0.5 / np.sqrt(8) * 1.5
     assert np.all(np.abs(fused[5:10, 5:10] - 100.0) < 1.5)
     # the later tool is nearer than the fused tissue: ignored
     assert np.all(np.abs(fused[15:20, 20:25] - 100.0) < 1.5)

@@ -399,10 +399,9 @@ class ArPipeline:
                                                  self.model.fwhm_deg, n_rays=24,
                                                  max_distance_mm=2.0 * sensing.distance_mm + 10)
         self._sensed_rows = None  # not sensing: the next update matches the whole frame
-        if footprint is not None and sensing is not None:
+        if footprint is not None and sensing is not None:  # a footprint has a sensing point
             y = np.append(footprint.pixels[:, 1], sensing.pixel_left[1])
-            y = y[np.isfinite(y)]
-            self._sensed_rows = (float(y.min()), float(y.max())) if y.size else None
+            self._sensed_rows = (float(y.min()), float(y.max()))
         lat["sensing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         anchored = True
