@@ -55,16 +55,27 @@ def test_marker_files_round_trip(tmp_path):
     d = MarkerDesign.for_working_range(far_mm=180.0)
     path = write_marker(d, tmp_path, dpi=600)
     m = load_marker(path)
-    assert m.design == d and len(m.features) == d.n_lines * d.rows
+    n_face = 2 * d.face_dots + 1
+    assert m.design == d and len(m.features) == d.n_lines * d.rows + n_face
     np.testing.assert_allclose(m.points(), d.points())
     meta = json.loads(path.read_text())
     assert meta["radius_mm"] == 6.0 and meta["z_far_mm"] == pytest.approx(d.z_far_mm)
     png = (tmp_path / "marker_print.png").read_bytes()
     assert b"pHYs" in png[:100]
     svg = (tmp_path / "marker_print.svg").read_text()
-    assert f'width="{2 * math.pi * 6 + 20:.3f}mm"' in svg and "10 mm" in svg
+    assert f'width="{2 * math.pi * 6 + 20 + 38:.3f}mm"' in svg and "10 mm" in svg
+    assert svg.count('fill="rgb(20,20,20)"') == d.rows * d.n_lines // 2 + (
+        d.rows + 1) * d.n_lines // 2 + n_face
     img = cv2.imread(str(tmp_path / "marker_print.png"))
     assert img.shape[1] == round(2 * math.pi * 6 / 25.4 * 600)
+    assert meta["face_textures"] == {"front": "marker_face_front.png",
+                                     "back": "marker_face_back.png"}
+    face = cv2.imread(str(tmp_path / "marker_face_back.png"))
+    assert face.shape[:2] == (round(12 / 25.4 * 600),) * 2
+    plain = MarkerDesign.for_working_range(face_code=False)
+    thesis = write_marker(plain, tmp_path / "thesis")
+    assert len(load_marker(thesis).features) == plain.n_lines * plain.rows
+    assert not (tmp_path / "thesis" / "marker_face_front.png").exists()
 
 
 def test_malformed_marker_json(tmp_path):
@@ -83,3 +94,34 @@ def test_bad_designs():
         MarkerDesign(n_lines=5)
     with pytest.raises(ConfigError):
         MarkerDesign(square_mm=3.0)
+
+
+@pytest.mark.parametrize("face", ["front", "back"])
+def test_face_dots_in_the_face_texture_follow_the_mapping(face):
+    d = MarkerDesign.for_working_range()
+    s = 40.0
+    img = d.face_texture(face, s)
+    n, _, _, centroids = cv2.connectedComponentsWithStats(
+        (cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) < 128).astype(np.uint8))
+    xyz = d.points(f"{face}_dot")
+    assert n - 1 == len(xyz) == d.face_dots + (face == "front")
+    np.testing.assert_allclose(xyz[:, 2], 0.0 if face == "front" else -d.body_length_mm)
+    sign = 1.0 if face == "front" else -1.0  # both as seen from outside the probe
+    expected = np.column_stack([(xyz[:, 0] + d.radius_mm) * s,
+                                (d.radius_mm - sign * xyz[:, 1]) * s])
+    dist = np.linalg.norm(expected[:, None] - (centroids[1:] + 0.5)[None], axis=2).min(1)
+    assert dist.max() < 0.15  # texels
+
+
+def test_the_back_band_closes_the_marker_and_the_thesis_design_has_none():
+    d = MarkerDesign.for_working_range()
+    img = d.texture(40.0)
+    band = img[round((d.back_band_mm[0] - d.z_near_mm) * 40) + 2:].astype(int)
+    assert band.shape[0] == pytest.approx(d.stripe_mm * 40, abs=2)
+    assert np.all(band[..., 2] > band[..., 0] + 100)  # blue
+    thesis = MarkerDesign.for_working_range(face_code=False)
+    assert thesis.length_mm == pytest.approx(d.length_mm - d.stripe_mm)
+    plain = thesis.texture(40.0).astype(int)
+    assert not np.any(plain[..., 2] > plain[..., 0] + 100)
+    with pytest.raises(ConfigError):
+        thesis.face_texture("front")

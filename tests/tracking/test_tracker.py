@@ -68,7 +68,11 @@ def test_fast_path_keeps_the_pose_when_the_stripe_is_hidden(marker_scene):
         img = second.left.rgb.copy()
         green = (img[..., 1].astype(int) - np.maximum(img[..., 0], img[..., 2])) > 30
         img[green] = (60, 60, 60)  # the stripe is smudged: a fresh search cannot orient it
-        assert not ProbeTracker(scene.rig.left, design).process(img).detected
+        fresh = ProbeTracker(scene.rig.left, design).process(img)
+        if fresh.detected:  # from a face ring, which needs no stripe
+            assert fresh.pattern == "dots" and _errors(fresh, second.truth)[0] < 1.0
+        plain = replace(design, face_code=False)
+        assert not ProbeTracker(scene.rig.left, plain).process(img).detected
         res = tracker.process(img)  # but the last pose labels the features
         assert res.detected and res.tracked_by == "detection"
         tip, ang = _errors(res, second.truth)

@@ -6,6 +6,12 @@ checker strip); a green stripe at the end nearest the tip fixes the direction al
 Two adjacent lines are generators of the cylinder and hence coplanar, so each two-line unit is a
 planar target for IPPE. Feature positions are exact in float64 mm in the probe frame P, and the
 texture follows the mapping of ``docs/conventions.md``.
+
+Our addition (``face_code``, on by default; off is the thesis design): a ring of dots on each end
+face, with a dot at the centre of the front face, and a blue band at the marker's back edge. Seen
+nearly end-on, the lines foreshorten to nothing while a face ring is a planar target seen almost
+squarely; the green stripe (behind the front face) and the blue band (ahead of the back face)
+are the features off the face's plane that resolve IPPE's two-fold ambiguity.
 """
 
 from __future__ import annotations
@@ -20,12 +26,14 @@ from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError
 
-__all__ = ["Feature", "MarkerDesign"]
+__all__ = ["FACE_KINDS", "Feature", "MarkerDesign"]
 
 _SHIFT = 4  # sub-pixel bits for OpenCV drawing
 _BLACK = (20, 20, 20)
 _WHITE = (235, 235, 235)
 _GREEN = (30, 160, 60)
+_BLUE = (30, 70, 200)
+FACE_KINDS = ("front_dot", "back_dot")
 
 
 def _coverage(lo: float, hi: float, n: int) -> NDArray[np.float64]:
@@ -53,7 +61,7 @@ def _fill_box(img: NDArray[np.uint8], u0: float, u1: float, v0: float, v1: float
 @functools.lru_cache(maxsize=64)
 def _feature_points(design: MarkerDesign, kind: str | None) -> NDArray[np.float64]:
     """The tracker asks for these every frame: build them once per design (designs are frozen)."""
-    pts = np.array([f.xyz for f in design.features() if kind in (None, f.kind)])
+    pts = np.array([f.xyz for f in design.features() if kind in (None, f.kind)]).reshape(-1, 3)
     pts.setflags(write=False)
     return pts
 
@@ -64,9 +72,12 @@ class Feature:
 
     Attributes:
         id: Index in :meth:`MarkerDesign.features`.
-        kind: ``"dot"`` or ``"vertex"``.
-        line: Index of the line (0 .. n_lines - 1), counter-clockwise from the seam.
-        row: Index along the line, 0 nearest the tip.
+        kind: ``"dot"`` or ``"vertex"`` (the lines), ``"front_dot"`` or ``"back_dot"`` (the
+            face rings).
+        line: Index of the line (0 .. n_lines - 1), counter-clockwise from the seam; -1 for
+            a face dot.
+        row: Index along the line, 0 nearest the tip; for a face dot its slot on the ring
+            (counter-clockwise from +x), ``face_dots`` for the front face's centre dot.
         xyz: Position in the probe frame P, mm (on the cylinder surface).
     """
 
@@ -91,6 +102,11 @@ class MarkerDesign:
         z_near_mm: Distance from the front face to the marker's tip-side edge.
         stripe_mm: Length of the green stripe at the tip-side edge.
         gap_mm: Blank band between the stripe and the first square, and after the last one.
+        face_code: Add the face rings and the blue back band (False: the thesis design).
+        face_dots: Dots on each face ring.
+        face_dot_mm: Diameter of a face dot.
+        body_length_mm: Probe body length (where the back face is), mm.
+        cable_radius_mm: Radius of the tether cable leaving the back face's centre, mm.
     """
 
     radius_mm: float = 6.0
@@ -101,6 +117,11 @@ class MarkerDesign:
     z_near_mm: float = 4.0
     stripe_mm: float = 2.5
     gap_mm: float = 1.0
+    face_code: bool = True
+    face_dots: int = 10
+    face_dot_mm: float = 1.2
+    body_length_mm: float = 35.0
+    cable_radius_mm: float = 1.75
 
     def __post_init__(self) -> None:
         if self.radius_mm <= 0 or self.square_mm <= 0 or self.dot_diameter_mm <= 0:
@@ -113,11 +134,23 @@ class MarkerDesign:
             raise ConfigError("checker strips would touch: fewer lines or smaller squares")
         if self.dot_diameter_mm > 0.75 * self.square_mm:
             raise ConfigError("dots must stay well apart: diameter <= 0.75 x the pitch")
+        if self.face_code:
+            if self.face_dots < 5:
+                raise ConfigError("a face ring needs at least 5 dots (an ellipse)")
+            ring, d = self.face_ring_mm, self.face_dot_mm
+            if d <= 0 or ring + d / 2 > 0.9 * self.radius_mm \
+                    or ring - d / 2 < self.cable_radius_mm + 0.3:
+                raise ConfigError("face dots must fit between the cable and the rim")
+            if 2 * ring * math.sin(math.pi / self.face_dots) < 1.8 * d:
+                raise ConfigError("face dots would touch: fewer or smaller dots")
+            if self.z_far_mm > self.body_length_mm - 1.0:
+                raise ConfigError("the marker reaches the back face: a longer body or fewer rows")
 
     @classmethod
     def for_working_range(cls, radius_mm: float = 6.0, far_mm: float = 220.0,
                           focal_px: float = 914.0, min_feature_px: float = 7.5,
-                          max_length_mm: float = 26.0, n_lines: int = 8) -> MarkerDesign:
+                          max_length_mm: float = 26.0, n_lines: int = 8,
+                          face_code: bool = True) -> MarkerDesign:
         """Size the marker so each feature spans ``min_feature_px`` at the far working distance.
 
         Args:
@@ -128,6 +161,7 @@ class MarkerDesign:
             max_length_mm: Axial length available for the marker (from ``z_near``).
             n_lines: Lines around the circumference; with 8, two lines face the camera within
                 +-45 degrees of the line of sight whatever the roll.
+            face_code: Add the face rings and the back band (False: the thesis design).
 
         Returns:
             The design.
@@ -135,11 +169,12 @@ class MarkerDesign:
         spacing = 2 * math.pi * radius_mm / n_lines
         square = min(max(min_feature_px * far_mm / focal_px, 0.8), 0.42 * spacing)
         base = cls(radius_mm=radius_mm, n_lines=n_lines, square_mm=square,
-                   dot_diameter_mm=0.6 * square, rows=2)
+                   dot_diameter_mm=0.6 * square, rows=2, face_code=False)
         usable = max_length_mm - base.stripe_mm - 2 * base.gap_mm
         rows = max(2, int(usable / square) - 1)
         return cls(radius_mm=radius_mm, n_lines=n_lines, square_mm=square,
-                   dot_diameter_mm=0.6 * square, rows=rows)
+                   dot_diameter_mm=0.6 * square, rows=rows, face_code=face_code,
+                   face_dot_mm=0.2 * radius_mm)
 
     @property
     def line_spacing_mm(self) -> float:
@@ -148,8 +183,21 @@ class MarkerDesign:
 
     @property
     def length_mm(self) -> float:
-        """Axial length of the marker, mm."""
-        return self.stripe_mm + 2 * self.gap_mm + (self.rows + 1) * self.square_mm
+        """Axial length of the marker (with the back band when there is one), mm."""
+        return self.stripe_mm * (2 if self.face_code else 1) + 2 * self.gap_mm + (
+            self.rows + 1) * self.square_mm
+
+    @property
+    def face_ring_mm(self) -> float:
+        """Radius of the face rings, mm (0.65 of the probe radius)."""
+        return 0.65 * self.radius_mm
+
+    @property
+    def back_band_mm(self) -> tuple[float, float]:
+        """Axial extent of the blue back band behind the front face, mm (empty without it)."""
+        if not self.face_code:
+            return (self.z_far_mm, self.z_far_mm)
+        return (self.z_far_mm - self.stripe_mm, self.z_far_mm)
 
     @property
     def z_far_mm(self) -> float:
@@ -177,6 +225,14 @@ class MarkerDesign:
                 xyz = (self.radius_mm * math.cos(theta), self.radius_mm * math.sin(theta),
                        -self.row_depth(row))
                 out.append(Feature(len(out), self.line_kind(line), line, row, xyz))
+        if self.face_code:
+            for kind, z in (("front_dot", 0.0), ("back_dot", -self.body_length_mm)):
+                for slot in range(self.face_dots):
+                    phi = 2 * math.pi * slot / self.face_dots
+                    xyz = (self.face_ring_mm * math.cos(phi), self.face_ring_mm * math.sin(phi), z)
+                    out.append(Feature(len(out), kind, -1, slot, xyz))
+                if kind == "front_dot":
+                    out.append(Feature(len(out), kind, -1, self.face_dots, (0.0, 0.0, 0.0)))
         return out
 
     def points(self, kind: str | None = None) -> NDArray[np.float64]:
@@ -203,6 +259,8 @@ class MarkerDesign:
         img = np.full((h, w, 3), _WHITE, np.uint8)
         one = 1 << _SHIFT
         img[: max(1, round(self.stripe_mm * sv))] = _GREEN
+        if self.face_code:
+            img[round((self.back_band_mm[0] - self.z_near_mm) * sv):] = _BLUE
         for line in range(self.n_lines):
             cu = w * (line + 0.5) / self.n_lines
             for row in range(self.rows):
@@ -220,6 +278,39 @@ class MarkerDesign:
                         u0 = cu + (side - 1) * self.square_mm * su
                         _fill_box(img, u0, u0 + self.square_mm * su, v0,
                                   v0 + self.square_mm * sv, _BLACK)
+        return img
+
+    def face_texture(self, face: str, px_per_mm: float = 40.0) -> NDArray[np.uint8]:
+        """Draw one end face (the disc and its ring) as seen from outside the probe.
+
+        Texel ``(col, row)`` covers the face point ``x = (col + 0.5) / s - r`` and ``y = r -
+        (row + 0.5) / s`` on the front face, ``y = (row + 0.5) / s - r`` on the back face
+        (``s`` texels per mm), so that both print the right way round.
+
+        Args:
+            face: ``"front"`` or ``"back"``.
+            px_per_mm: Resolution.
+
+        Returns:
+            (S, S, 3) uint8 RGB, S = round(2 r px_per_mm); outside the disc white.
+
+        Raises:
+            ConfigError: Without a face code, or for an unknown face.
+        """
+        if not self.face_code or face not in ("front", "back"):
+            raise ConfigError(f"no face texture {face!r} (face_code is {self.face_code})")
+        size = round(2 * self.radius_mm * px_per_mm)
+        s = size / (2 * self.radius_mm)
+        img = np.full((size, size, 3), _WHITE, np.uint8)
+        one = 1 << _SHIFT
+        sign = 1.0 if face == "front" else -1.0
+        for f in self.features():
+            if f.kind != f"{face}_dot":
+                continue
+            col = (f.xyz[0] + self.radius_mm) * s
+            row = (self.radius_mm - sign * f.xyz[1]) * s
+            cv2.circle(img, (round(col * one - one / 2), round(row * one - one / 2)),
+                       round(self.face_dot_mm / 2 * s * one), _BLACK, -1, cv2.LINE_AA, _SHIFT)
         return img
 
     def to_dict(self) -> dict[str, object]:

@@ -1,8 +1,10 @@
 """Marker files: ``marker.json``, the printable texture (PNG at a DPI) and an SVG at scale.
 
 ``marker.json`` holds ``radius_mm``, ``z_near_mm``, ``z_far_mm``, the texture file and its size
-in texels, the design parameters and every feature (``id``, ``kind`` dot|vertex, ``line``,
-``row``, ``xyz`` in frame P, mm). The texture follows the mapping of ``docs/conventions.md``.
+in texels, the design parameters and every feature (``id``, ``kind``
+dot|vertex|front_dot|back_dot, ``line``, ``row``, ``xyz`` in frame P, mm), and with a face code
+the two face textures (``face_textures``). The textures follow the mappings of
+``docs/conventions.md``.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.errors import DataError
-from radioguide.marker.design import Feature, MarkerDesign
+from radioguide.marker.design import FACE_KINDS, Feature, MarkerDesign
 from radioguide.utils.atomic import atomic_path, write_text_atomic
 from radioguide.utils.jsonio import write_json_atomic
 
@@ -74,8 +76,9 @@ def _svg(design: MarkerDesign) -> str:
     h = design.length_mm
     m = 10.0  # margin for the marks and the scale bar
     su = 1.0  # mm per mm around (SVG works in mm directly)
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w + 2 * m:.3f}mm" '
-           f'height="{h + 2 * m + 8:.3f}mm" viewBox="{-m:.3f} {-m:.3f} {w + 2 * m:.3f} '
+    extra = (4 * design.radius_mm + 4 + m) if design.face_code else 0.0  # the face discs
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w + 2 * m + extra:.3f}mm" '
+           f'height="{h + 2 * m + 8:.3f}mm" viewBox="{-m:.3f} {-m:.3f} {w + 2 * m + extra:.3f} '
            f'{h + 2 * m + 8:.3f}">',
            f'<rect x="0" y="0" width="{w:.4f}" height="{h:.4f}" fill="rgb(235,235,235)"/>',
            f'<rect x="0" y="0" width="{w:.4f}" height="{design.stripe_mm:.4f}" '
@@ -95,6 +98,19 @@ def _svg(design: MarkerDesign) -> str:
                     if (side + k) % 2 == 0:
                         out.append(f'<rect x="{cu + (side - 1) * s:.4f}" y="{v0:.4f}" '
                                    f'width="{s:.4f}" height="{s:.4f}" fill="rgb(20,20,20)"/>')
+    if design.face_code:  # the two end faces, as seen from outside, beside the strip
+        r = design.radius_mm
+        for k, face in enumerate(("front", "back")):
+            cx, cy = w + m + r + k * (2 * r + 4), r
+            out.append(f'<circle cx="{cx:.4f}" cy="{cy:.4f}" r="{r:.4f}" fill="rgb(235,235,235)" '
+                       'stroke="black" stroke-width="0.1"/>')
+            for f in design.features():
+                if f.kind == f"{face}_dot":
+                    y = -f.xyz[1] if face == "front" else f.xyz[1]
+                    out.append(f'<circle cx="{cx + f.xyz[0]:.4f}" cy="{cy + y:.4f}" '
+                               f'r="{design.face_dot_mm / 2:.4f}" fill="rgb(20,20,20)"/>')
+            out.append(f'<text x="{cx - r:.3f}" y="{2 * r + 4:.3f}" font-size="2.5" '
+                       f'font-family="sans-serif">{face} face</text>')
     for x, y in ((0, 0), (w, 0), (0, h), (w, h)):  # cut marks just outside each corner
         dx = -1 if x == 0 else 1
         dy = -1 if y == 0 else 1
@@ -115,7 +131,8 @@ def write_marker(design: MarkerDesign, out: str | os.PathLike[str], dpi: float =
 
     The files: ``marker.json``, ``marker_texture.png`` (for rendering), ``marker_print.png``
     (at ``dpi``, with its physical size in the PNG header) and ``marker_print.svg`` (at scale,
-    with cut marks and a 10 mm scale bar).
+    with cut marks and a 10 mm scale bar); with a face code also ``marker_face_front.png`` and
+    ``marker_face_back.png`` (at ``dpi``; the SVG has both discs).
 
     Args:
         design: The marker design.
@@ -132,6 +149,11 @@ def write_marker(design: MarkerDesign, out: str | os.PathLike[str], dpi: float =
     _write_png(folder / "marker_texture.png", texture, texture_px_per_mm * MM_PER_INCH)
     _write_png(folder / "marker_print.png", design.texture(dpi / MM_PER_INCH), dpi)
     write_text_atomic(folder / "marker_print.svg", _svg(design))
+    faces = {}
+    if design.face_code:
+        for face in ("front", "back"):
+            faces[face] = f"marker_face_{face}.png"
+            _write_png(folder / faces[face], design.face_texture(face, dpi / MM_PER_INCH), dpi)
     meta = {
         "radius_mm": design.radius_mm, "z_near_mm": design.z_near_mm,
         "z_far_mm": design.z_far_mm, "texture": "marker_texture.png",
@@ -140,6 +162,8 @@ def write_marker(design: MarkerDesign, out: str | os.PathLike[str], dpi: float =
         "features": [{"id": f.id, "kind": f.kind, "line": f.line, "row": f.row,
                       "xyz": list(f.xyz)} for f in design.features()],
     }
+    if faces:
+        meta["face_textures"] = faces
     write_json_atomic(folder / "marker.json", meta)
     return folder / "marker.json"
 
@@ -163,7 +187,7 @@ def load_marker(path: str | os.PathLike[str]) -> MarkerFile:
         size = (int(meta["texture_size_px"][0]), int(meta["texture_size_px"][1]))
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
         raise DataError(f"{p}: malformed marker.json ({exc.__class__.__name__}: {exc})") from exc
-    if any(f.kind not in ("dot", "vertex") or len(f.xyz) != 3 for f in features):
+    if any(f.kind not in ("dot", "vertex", *FACE_KINDS) or len(f.xyz) != 3 for f in features):
         raise DataError(f"{p}: malformed marker.json (feature kind or xyz)")
     if not texture.is_file():
         raise DataError(f"{p}: texture {texture.name} not found next to marker.json")

@@ -201,7 +201,7 @@ def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, gmax, cyl
 @nb.njit(parallel=True, cache=True, fastmath=_FASTMATH)
 def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, coarse,
                   tex, tex_h, tex_w, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far,
-                  materials, light, shade,
+                  faces, face_s, face_ks, materials, light, shade,
                   out_t, out_part, out_albedo, out_normal, out_spec, out_local, out_rad):
     """Ray-cast every pixel; fill the G-buffer and the radiance under a point light.
 
@@ -214,7 +214,10 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
     (tiles_y, tiles_x, 8, 8, 4), so that bilinear neighbours share cache lines; it is decoded
     through ``tex_lut`` (256 linear values) before filtering. ``cyl_box`` holds, per cylinder, the
     bounding rectangle ``(x_min, x_max, y_min, y_max)`` of its projection in ideal normalised
-    image coordinates (a ray outside it cannot hit the cylinder).
+    image coordinates (a ray outside it cannot hit the cylinder). ``faces`` (2, S, S, 3) holds the
+    front and back face textures of the marked probe body (``face_s`` texels per mm, 0 for none;
+    mapping as :meth:`radioguide.marker.design.MarkerDesign.face_texture`), shown with specular
+    weight ``face_ks``.
     """
     H, W = rays.shape[0], rays.shape[1]
     ch = (H - 1) // coarse + 2
@@ -361,6 +364,23 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
                         ar = bilerp(marker, iv, iu, iv1, iu1, au, av, 0)
                         ag = bilerp(marker, iv, iu, iv1, iu1, au, av, 1)
                         ab = bilerp(marker, iv, iu, iv1, iu1, au, av, 2)
+                face_tex = -1
+                if face_s > 0.0 and cface == 2 and part == PART_PROBE_FACE:
+                    face_tex = 0
+                elif face_s > 0.0 and cface == 1 and mode == 2:
+                    face_tex = 1
+                if face_tex >= 0:
+                    half = 0.5 * faces.shape[1] / face_s
+                    fu_ = min(max((lx + half) * face_s - 0.5, 0.0), faces.shape[2] - 1.001)
+                    fy = half - ly if face_tex == 0 else ly + half
+                    fv_ = min(max(fy * face_s - 0.5, 0.0), faces.shape[1] - 1.001)
+                    iu, iv = int(fu_), int(fv_)
+                    au, av = fu_ - iu, fv_ - iv
+                    ft = faces[face_tex]
+                    ar = bilerp(ft, iv, iu, iv + 1, iu + 1, au, av, 0)
+                    ag = bilerp(ft, iv, iu, iv + 1, iu + 1, au, av, 1)
+                    ab = bilerp(ft, iv, iu, iv + 1, iu + 1, au, av, 2)
+                    ks = face_ks
             out_albedo[v, u, 0] = ar
             out_albedo[v, u, 1] = ag
             out_albedo[v, u, 2] = ab

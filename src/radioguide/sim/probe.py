@@ -29,11 +29,15 @@ class MarkerTexture:
             the tip.
         z_near_mm: Distance from the front face to the marker's tip-side edge, mm.
         z_far_mm: Distance from the front face to the marker's far edge, mm.
+        faces: Optional (2, S, S, 3) float32 linear albedo of the front and back face (as
+            :meth:`radioguide.marker.design.MarkerDesign.face_texture`, S texels across the
+            probe's diameter).
     """
 
     albedo: NDArray[np.float32]
     z_near_mm: float
     z_far_mm: float
+    faces: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
         a = np.ascontiguousarray(self.albedo, dtype=np.float32)
@@ -42,6 +46,12 @@ class MarkerTexture:
         if not 0.0 <= self.z_near_mm < self.z_far_mm:
             raise ConfigError("marker needs 0 <= z_near_mm < z_far_mm")
         object.__setattr__(self, "albedo", a)
+        if self.faces is not None:
+            f = np.ascontiguousarray(self.faces, dtype=np.float32)
+            if f.ndim != 4 or f.shape[0] != 2 or f.shape[1] != f.shape[2] or f.shape[3] != 3 \
+                    or f.shape[1] < 2:
+                raise ConfigError("face textures must be a (2, S, S, 3) image pair")
+            object.__setattr__(self, "faces", f)
 
 
 def _frame_with_z(direction: NDArray[np.float64]) -> NDArray[np.float64]:

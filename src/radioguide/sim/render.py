@@ -34,6 +34,7 @@ _MATERIALS = np.array([
     [0.12, 0.125, 0.13, 0.6, 60.0, 0.0],  # grasper (steel)
 ])
 
+_FACE_KS = 0.08  # a printed face label is far less glossy than the probe's casing
 _SRGB_LUT = shading_kernels.srgb_lut()
 _SRGB_DECODE = srgb_to_linear(np.arange(256, dtype=np.uint8)).astype(np.float64)
 
@@ -190,6 +191,10 @@ class Renderer:
         self._marker = (marker.albedo if marker is not None else np.zeros((1, 1, 3), np.float32))
         self._z_near = marker.z_near_mm if marker is not None else 0.0
         self._z_far = marker.z_far_mm if marker is not None else 1.0
+        faces = marker.faces if marker is not None else None
+        self._faces = faces if faces is not None else np.zeros((2, 2, 2, 3), np.float32)
+        self._face_s = (faces.shape[1] / (2 * scene.probe.radius_mm) if faces is not None
+                        else 0.0)
         self._materials = _MATERIALS.copy()
         if marker is None:
             self._materials[kernels.PART_PROBE_BODY, 5] = 0.0
@@ -238,7 +243,8 @@ class Renderer:
             cyl, _cylinder_boxes(cyl, invert_transform(T_tissue_cam)), self._settings.coarse_step,
             self._texture_tiles, *self.scene.texture.shape[:2], _SRGB_DECODE, 0.0, 0.0,
             1.0 / self.scene.config.phantom.mm_per_texel,
-            self._marker, self._z_near, self._z_far, self._materials, light,
+            self._marker, self._z_near, self._z_far, self._faces, self._face_s,
+            _FACE_KS * (self._materials[kernels.PART_PROBE_FACE, 3] > 0), self._materials, light,
             self._settings.shading, gb.depth, gb.part, gb.albedo, gb.normal, gb.spec, gb.local,
             gb.radiance)
         return gb

@@ -270,5 +270,12 @@ class Scene:
         if abs(design.radius_mm - ProbeModel().radius_mm) > 1e-6:
             raise ConfigError(f"the marker is for a {design.radius_mm} mm radius probe; the "
                               f"phantom's probe has {ProbeModel().radius_mm} mm")
+        faces = None
+        if design.face_code and abs(design.body_length_mm - ProbeModel().length_mm) > 1e-6:
+            raise ConfigError(f"the marker's face code is for a {design.body_length_mm} mm long "
+                              f"probe; the phantom's probe is {ProbeModel().length_mm} mm")
+        if design.face_code:
+            faces = np.stack([srgb_to_linear(design.face_texture(face, 40.0))
+                              for face in ("front", "back")])
         return MarkerTexture(albedo=srgb_to_linear(np.ascontiguousarray(rgb)),
-                             z_near_mm=design.z_near_mm, z_far_mm=design.z_far_mm)
+                             z_near_mm=design.z_near_mm, z_far_mm=design.z_far_mm, faces=faces)

@@ -11,7 +11,7 @@ and posed again. A probe that cannot be found is a result: ``detected`` False, N
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -21,6 +21,7 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import rotation_angle
 from radioguide.marker.design import MarkerDesign
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
+from radioguide.tracking.face import estimate_face_pose, face_ring_dots
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
 from radioguide.tracking.pose import (
     PoseEstimate,
@@ -76,7 +77,8 @@ class TrackResult:
 
 
 def _pattern(kinds: NDArray[np.str_]) -> str:
-    has_d, has_v = bool(np.any(kinds == "dot")), bool(np.any(kinds == "vertex"))
+    has_d = bool(np.any(np.char.endswith(kinds.astype(str), "dot")))
+    has_v = bool(np.any(kinds == "vertex"))
     return "both" if has_d and has_v else ("dots" if has_d else ("vertices" if has_v else "none"))
 
 
@@ -161,7 +163,19 @@ class ProbeTracker:
         proj, _ = cv2.projectPoints(model, est.rvec, est.tvec, self.camera.K, self.camera.dist)
         return proj.reshape(-1, 2)
 
-    def _from_detections(self, det: Detections, shape: tuple[int, int]) -> PoseEstimate | None:
+    def _from_detections(self, det: Detections, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
+        """Identify and pose the lines; where that finds no confirmed pose, an end face."""
+        ring = face_ring_dots(det.dots, det.dot_sizes, self.design)
+        side = replace(det, dots=det.dots[~ring], dot_sizes=det.dot_sizes[~ring])
+        lines = self._from_lines(side, rgb.shape[:2])
+        if ring.any() and (lines is None or lines.stripe <= _MIN_STRIPE):
+            lines = self._from_lines(det, rgb.shape[:2])  # a "ring" of side dots, perhaps
+        if lines is not None and lines.stripe > _MIN_STRIPE or not self.params.use_dots:
+            return lines
+        face = estimate_face_pose(self.camera, self.design, det.dots, det.dot_sizes, rgb)
+        return face if face is not None else lines
+
+    def _from_lines(self, det: Detections, shape: tuple[int, int]) -> PoseEstimate | None:
         axis = axis_direction([det.dots, det.vertices])
         if axis is None:
             return None
@@ -317,11 +331,11 @@ class ProbeTracker:
         det = detect_features(rgb, roi, self.params)
         est = self._from_last_pose(det, starts) if starts[-1] is not None else None
         if est is None or est.reproj_err_px > _SUSPECT_ERR_PX:
-            fresh = self._from_detections(det, gray.shape)
+            fresh = self._from_detections(det, rgb)
             if fresh is not None and (est is None or fresh.reproj_err_px < est.reproj_err_px):
                 est = fresh
         if est is None and roi is not None:  # fast path missed: search the whole frame
-            est = self._from_detections(detect_features(rgb, None, self.params), gray.shape)
+            est = self._from_detections(detect_features(rgb, None, self.params), rgb)
         if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
             return est, "detection"
         if self.use_optical_flow:
