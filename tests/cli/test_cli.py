@@ -116,3 +116,18 @@ def test_track_stereo_and_smoothing(tracked_inputs, tmp_path):
                               "--marker", str(root / "mk" / "marker.json"), "--out", str(out)])
     assert res.exit_code == 0, res.stderr
     assert len(out.read_text().splitlines()) == 6
+
+
+def test_marker_print_writes_the_face_discs_unless_asked_for_the_thesis_design(tmp_path):
+    res = runner.invoke(app, ["marker", "print", "--out", str(tmp_path / "a"), "--dpi", "300"])
+    assert res.exit_code == 0 and "face rings of 10 dots" in res.stdout
+    assert (tmp_path / "a" / "marker_face_back.png").is_file()
+    res = runner.invoke(app, ["marker", "print", "--out", str(tmp_path / "b"), "--dpi", "300",
+                              "--no-face-code"])
+    assert res.exit_code == 0 and "face rings" not in res.stdout
+    assert not (tmp_path / "b" / "marker_face_front.png").exists()
+    meta = json.loads((tmp_path / "b" / "marker.json").read_text())
+    assert {f["kind"] for f in meta["features"]} == {"dot", "vertex"}
+    res = runner.invoke(app, ["marker", "print", "--out", str(tmp_path / "c"),
+                              "--cable-radius", "3.5"])
+    assert res.exit_code == 2 and "cable" in res.stderr

@@ -150,7 +150,8 @@ class MarkerDesign:
     def for_working_range(cls, radius_mm: float = 6.0, far_mm: float = 220.0,
                           focal_px: float = 914.0, min_feature_px: float = 7.5,
                           max_length_mm: float = 26.0, n_lines: int = 8,
-                          face_code: bool = True) -> MarkerDesign:
+                          face_code: bool = True, body_length_mm: float = 35.0,
+                          cable_radius_mm: float = 1.75) -> MarkerDesign:
         """Size the marker so each feature spans ``min_feature_px`` at the far working distance.
 
         Args:
@@ -162,6 +163,8 @@ class MarkerDesign:
             n_lines: Lines around the circumference; with 8, two lines face the camera within
                 +-45 degrees of the line of sight whatever the roll.
             face_code: Add the face rings and the back band (False: the thesis design).
+            body_length_mm: Probe body length (the back face's ring sits there).
+            cable_radius_mm: Tether cable radius (the back ring stays clear of it).
 
         Returns:
             The design.
@@ -174,7 +177,8 @@ class MarkerDesign:
         rows = max(2, int(usable / square) - 1)
         return cls(radius_mm=radius_mm, n_lines=n_lines, square_mm=square,
                    dot_diameter_mm=0.6 * square, rows=rows, face_code=face_code,
-                   face_dot_mm=0.2 * radius_mm)
+                   face_dot_mm=0.2 * radius_mm, body_length_mm=body_length_mm,
+                   cable_radius_mm=cable_radius_mm)
 
     @property
     def line_spacing_mm(self) -> float:

@@ -109,6 +109,10 @@ def _svg(design: MarkerDesign) -> str:
                     y = -f.xyz[1] if face == "front" else f.xyz[1]
                     out.append(f'<circle cx="{cx + f.xyz[0]:.4f}" cy="{cy + y:.4f}" '
                                f'r="{design.face_dot_mm / 2:.4f}" fill="rgb(20,20,20)"/>')
+            if face == "back":  # the cable's hole, cut out
+                out.append(f'<circle cx="{cx:.4f}" cy="{cy:.4f}" r="{design.cable_radius_mm:.4f}" '
+                           'fill="none" stroke="black" stroke-width="0.1" '
+                           'stroke-dasharray="0.5,0.5"/>')
             out.append(f'<text x="{cx - r:.3f}" y="{2 * r + 4:.3f}" font-size="2.5" '
                        f'font-family="sans-serif">{face} face</text>')
     for x, y in ((0, 0), (w, 0), (0, h), (w, h)):  # cut marks just outside each corner

@@ -70,20 +70,28 @@ def _rings(dots: NDArray[np.float64], sizes: NDArray[np.float64], design: Marker
     """Candidate rings: (ring dot indices, centre dot indices, ellipse), largest first."""
     ratio = 2 * design.face_ring_mm / design.face_dot_mm  # ring diameter in dot diameters
     found: dict[tuple[int, ...], tuple[NDArray, NDArray, tuple]] = {}
+    taken = np.zeros(len(dots), bool)
     for i in range(len(dots)):
+        if taken[i]:  # already on a ring: it would find the same one
+            continue
         near = np.linalg.norm(dots - dots[i], axis=1) <= 1.3 * ratio * sizes[i]
         near &= (sizes < 1.8 * sizes[i]) & (sizes > sizes[i] / 1.8)
         members = np.flatnonzero(near)
-        for _ in range(4):  # drop the dot whose removal fits the rest best, while any is off
-            if len(members) < 5 or _ring_residual(dots[members]) < _RING_TOL:
+        if len(members) > design.face_dots + 5:  # a ring, its centre and four strays at most
+            continue
+        fits = False
+        for _ in range(5):  # drop the dot whose removal fits the rest best, while any is off
+            if len(members) < 5:
+                break
+            if _ring_residual(dots[members]) < _RING_TOL:
+                fits = True
                 break
             if len(members) == 5:
-                members = members[:0]
                 break
             drop = min(range(len(members)),
                        key=lambda k: _ring_residual(dots[np.delete(members, k)]))
             members = np.delete(members, drop)
-        if len(members) < 5 or len(members) > design.face_dots:
+        if not fits or len(members) > design.face_dots:
             continue
         ellipse = cv2.fitEllipse(dots[members].astype(np.float32))
         if min(ellipse[1]) < 4.0 or _slots(_normalised(ellipse, dots[members])[1],
@@ -93,6 +101,7 @@ def _rings(dots: NDArray[np.float64], sizes: NDArray[np.float64], design: Marker
         centre = np.flatnonzero((r_all < 0.25) & (sizes < 1.8 * np.median(sizes[members])))
         key = tuple(sorted(members.tolist()))
         found[key] = (np.array(key), centre, ellipse)
+        taken[members] = True
     return sorted(found.values(), key=lambda c: -len(c[0]))
 
 
@@ -126,9 +135,8 @@ def _body_evidence(cam: PinholeCamera, design: MarkerDesign, face: str, rvec: ND
     pts = _side_samples(design, face)
     R, _ = cv2.Rodrigues(rvec)
     cam_pts = pts @ R.T + tvec
-    normal = (pts * [1.0, 1.0, 0.0]) @ R.T
-    facing = np.einsum("ij,ij->i", normal, -cam_pts) > 0.02 * design.radius_mm * np.linalg.norm(
-        cam_pts, axis=1)
+    normal = (pts * [1.0, 1.0, 0.0]) @ R.T / design.radius_mm  # unit, outward
+    facing = np.einsum("ij,ij->i", normal, -cam_pts) > 0.02 * np.linalg.norm(cam_pts, axis=1)
     proj, _ = cv2.projectPoints(pts, rvec, tvec, cam.K, cam.dist)
     uv = proj.reshape(-1, 2)
     rim = design.radius_mm * np.column_stack([np.cos(np.linspace(0, 2 * math.pi, 64)),

@@ -165,6 +165,8 @@ class ProbeTracker:
 
     def _from_detections(self, det: Detections, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
         """Identify and pose the lines; where that finds no confirmed pose, an end face."""
+        # near a line's end a face ring's dot would extend the line (at 114 degrees yaw, roll
+        # 0.4, into a confirmed pose 8 mm off): the lines are identified without the ring
         ring = face_ring_dots(det.dots, det.dot_sizes, self.design)
         side = replace(det, dots=det.dots[~ring], dot_sizes=det.dot_sizes[~ring])
         lines = self._from_lines(side, rgb.shape[:2])
