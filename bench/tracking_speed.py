@@ -4,8 +4,10 @@ Frames are phantom renders of the marked probe about 100 mm from the camera. For
 resolution: full-frame detection (a fresh tracker every frame, as when the probe is lost), the
 fast path (tracking from the previous frame's pose: the search is limited to around it; the
 sequence is played forwards and backwards so no frame jumps), and
-``cv2.findChessboardCornersSB`` on the same grey frames as a reference cost. OpenCV runs on
-one thread (``cv2.setNumThreads(1)``). Run: ``.venv/bin/python bench/tracking_speed.py``.
+``cv2.findChessboardCornersSB`` on the same grey frames as a reference cost; full-frame
+detection again with the thesis design's tracker (no face code: no ring search) shows what the
+face rings cost. OpenCV runs on one thread (``cv2.setNumThreads(1)``). Run:
+``.venv/bin/python bench/tracking_speed.py``.
 """
 
 from __future__ import annotations
@@ -49,13 +51,15 @@ def _rate(fn, frames) -> float:
 def main() -> None:
     cv2.setNumThreads(1)
     design = MarkerDesign.for_working_range()
-    print(f"{'resolution':>12} | {'full frame':>11} | {'fast path':>11} | "
+    plain = MarkerDesign.for_working_range(face_code=False)
+    print(f"{'resolution':>12} | {'full frame':>11} | {'thesis design':>13} | {'fast path':>11} | "
           f"{'findChessboardCornersSB':>24} | detected")
-    print("-" * 82)
+    print("-" * 98)
     for width, height in ((1280, 720), (1920, 1080)):
         frames, scene = _frames(width, height)
         cam = scene.rig.left
         full = _rate(lambda f, cam=cam: ProbeTracker(cam, design).process(f), frames)
+        thesis = _rate(lambda f, cam=cam: ProbeTracker(cam, plain).process(f), frames)
         tracker = ProbeTracker(cam, design)
         tracker.process(frames[0])
         # forwards then backwards: every frame follows a neighbour, also across repeats
@@ -63,8 +67,8 @@ def main() -> None:
         grays = [cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in frames]
         ref = _rate(lambda g: cv2.findChessboardCornersSB(g, (4, 4)), grays)
         hits = sum(ProbeTracker(cam, design).process(f).detected for f in frames)
-        print(f"{width:>5} x {height:<5}| {full:7.1f} f/s | {fast:7.1f} f/s | {ref:20.1f} f/s |"
-              f" {hits}/{len(frames)}")
+        print(f"{width:>5} x {height:<5}| {full:7.1f} f/s | {thesis:9.1f} f/s | {fast:7.1f} f/s |"
+              f" {ref:20.1f} f/s | {hits}/{len(frames)}")
     print("\none core for OpenCV; target: >= 60 f/s at 1280 x 720 in the fast path")
 
 

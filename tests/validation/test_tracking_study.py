@@ -53,3 +53,16 @@ def test_quick_study_writes_a_report(tmp_path):
     if both["detected"]:
         assert both["tip_mm"]["mean"] < 3.0
     assert (tmp_path / "limits.png").stat().st_size > 1000
+    end_on = data["results"]["limits"]["end_on"]
+    assert set(end_on) == {"90", "270"} and end_on["90"]["angles_deg"] == [80.0, 90.0, 100.0]
+    assert "End-on views" in text and "| 90° (tip towards the camera) | 80–100° by 10° |" in text
+
+
+def test_end_on_rows_bound_the_blind_zone():
+    from radioguide.validation.tracking_report import _end_on_rows
+
+    hit = [True, True, False, False, False, True, True]
+    row = _end_on_rows({"270": {"angles_deg": [264.0, 266, 268, 270, 272, 274, 276],
+                                "detected": hit, "tip_mm": [0.1, 0.5, 0, 0, 0, 2.0, 0.2],
+                                "axis_deg": [0.2, 1.0, 0, 0, 0, 3.5, 0.3]}})[0]
+    assert "268°, 270°, 272°" in row and "| 4–8° |" in row and "2.0 mm / 3.5°" in row

@@ -66,10 +66,10 @@ def _ring_residual(pts: NDArray[np.float64]) -> float:
 
 
 def _rings(dots: NDArray[np.float64], sizes: NDArray[np.float64], design: MarkerDesign
-           ) -> list[tuple[NDArray[np.intp], NDArray[np.intp], tuple]]:
-    """Candidate rings: (ring dot indices, centre dot indices, ellipse), largest first."""
+           ) -> list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]]:
+    """Candidate rings: (ring dot indices, centre dot indices, their slots), largest first."""
     ratio = 2 * design.face_ring_mm / design.face_dot_mm  # ring diameter in dot diameters
-    found: dict[tuple[int, ...], tuple[NDArray, NDArray, tuple]] = {}
+    found: dict[tuple[int, ...], tuple[NDArray, NDArray, NDArray]] = {}
     taken = np.zeros(len(dots), bool)
     for i in range(len(dots)):
         if taken[i]:  # already on a ring: it would find the same one
@@ -93,14 +93,14 @@ def _rings(dots: NDArray[np.float64], sizes: NDArray[np.float64], design: Marker
             members = np.delete(members, drop)
         if not fits or len(members) > design.face_dots:
             continue
+        members = np.sort(members)
         ellipse = cv2.fitEllipse(dots[members].astype(np.float32))
-        if min(ellipse[1]) < 4.0 or _slots(_normalised(ellipse, dots[members])[1],
-                                           design.face_dots) is None:
+        slots = _slots(_normalised(ellipse, dots[members])[1], design.face_dots)
+        if min(ellipse[1]) < 4.0 or slots is None:
             continue
         r_all, _ = _normalised(ellipse, dots)
         centre = np.flatnonzero((r_all < 0.25) & (sizes < 1.8 * np.median(sizes[members])))
-        key = tuple(sorted(members.tolist()))
-        found[key] = (np.array(key), centre, ellipse)
+        found[tuple(members.tolist())] = (members, centre, slots)
         taken[members] = True
     return sorted(found.values(), key=lambda c: -len(c[0]))
 
@@ -252,8 +252,8 @@ def estimate_face_pose(cam: PinholeCamera, design: MarkerDesign, dots: NDArray[n
         rgb: (H, W, 3) uint8 RGB image the dots were found in.
 
     Returns:
-        The pose (``stripe`` holds the body evidence margin, 1 when the mirrored poses agree),
-        or None.
+        The pose, or None. Its ``stripe`` holds the evidence's margin between the two mirrored
+        poses (1 when they agree; 0.25 when neither predicts anything visible beside the face).
     """
     if not design.face_code or len(dots) < 5:
         return None
@@ -262,9 +262,7 @@ def estimate_face_pose(cam: PinholeCamera, design: MarkerDesign, dots: NDArray[n
         return None
     probe_like = probe_likeness(cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV))
     gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-    for ring, centre, ellipse in rings:
-        slots = _slots(_normalised(ellipse, dots[ring])[1], design.face_dots)
-        assert slots is not None  # kept by _rings only if so
+    for ring, centre, slots in rings:
         face = "front" if len(centre) == 1 else "back"
         centre_img = dots[centre[0]][None] if face == "front" else None
         poses = _face_poses(cam, design, face, dots[ring], slots, centre_img)

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import rotation_angle
-from radioguide.marker.design import MarkerDesign
+from radioguide.marker.design import FACE_KINDS, MarkerDesign
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
 from radioguide.tracking.face import estimate_face_pose, face_ring_dots
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
@@ -159,7 +159,13 @@ class ProbeTracker:
         return (int(x0 - m), int(y0 - m), int(x1 + m), int(y1 + m))
 
     def _project_all(self, est: PoseEstimate) -> NDArray[np.float64]:
-        model = np.vstack([self.design.points(), [[0, 0, 0], [0, 0, -self.design.z_far_mm]]])
+        """The marker's lines, its axis ends and the faces the pose rests on, projected.
+
+        (A face the pose does not rest on would only widen the search window: 10 % slower.)
+        """
+        kinds = ["dot", "vertex", *sorted(set(est.kinds.tolist()) & set(FACE_KINDS))]
+        model = np.vstack([*(self.design.points(k) for k in kinds),
+                           [[0, 0, 0], [0, 0, -self.design.z_far_mm]]])
         proj, _ = cv2.projectPoints(model, est.rvec, est.tvec, self.camera.K, self.camera.dist)
         return proj.reshape(-1, 2)
 

@@ -48,6 +48,33 @@ def _ranges(angles: list[float], detected: list[bool], step: float) -> str:
     return " ∪ ".join(f"{a:.0f}°–{b:.0f}°" for a, b in out) if out else "none"
 
 
+def _end_on_rows(end_on: dict[str, Any]) -> list[str]:
+    """Rows of the end-on table: undetected yaws, blind zone bounds, errors near end-on."""
+    rows = []
+    for centre, v in end_on.items():
+        a = np.asarray(v["angles_deg"])
+        hit = np.asarray(v["detected"], bool)
+        step = float(a[1] - a[0]) if len(a) > 1 else 0.0
+        missed = a[~hit]
+        # the widest run of misses: the zone is at least as wide as the run, and narrower than
+        # the gap between the detections on either side
+        run, best = 0, 0
+        for h in hit:
+            run = 0 if h else run + 1
+            best = max(best, run)
+        zone = (f"{(best - 1) * step:.0f}–{(best + 1) * step:.0f}°" if best > 1
+                else f"< {(best + 1) * step:.0f}°")
+        err_tip = np.asarray(v["tip_mm"], float)[hit]
+        err_axis = np.asarray(v["axis_deg"], float)[hit]
+        worst = (f"{np.nanmax(err_tip):.1f} mm / {np.nanmax(err_axis):.1f}°" if hit.any()
+                 else "—")
+        where = ", ".join(f"{m:.0f}°" for m in missed) if len(missed) else "none"
+        face = "tip towards the camera" if centre == "90" else "back face and cable towards it"
+        rows.append(f"| {centre}° ({face}) | {a[0]:.0f}–{a[-1]:.0f}° by {step:.0f}° | {where} | "
+                    f"{zone} | {worst} |")
+    return rows
+
+
 def _plot_limits(limits: dict[str, Any], path: Path) -> None:
     fig, axes = plt.subplots(1, 4, figsize=(14, 2.8))
     axes[0].step(limits["distance_mm"], np.asarray(limits["distance_detected"], int), where="mid")
@@ -134,6 +161,11 @@ def write_tracking_report(results: dict[str, Any], out: str | Path, config: dict
         f"{THESIS['yaw']} |",
         f"| distance to camera (mm) | {dist_range} | {THESIS['distance']} |",
         "", "![detection limits](limits.png)", "",
+        "### End-on views (yaw at 100 mm, roll 0.4 rad; the thesis's blind zone: ~16°)", "",
+        "| end-on at | swept | not detected | blind zone | worst tip / axis error detected |",
+        "| --- | --- | --- | --- | --- |",
+        *_end_on_rows(lim.get("end_on", {})),
+        "",
         "## Detection rates", "", "| range (mm) | ours | thesis |", "| --- | --- | --- |",
     ]
     for name in ("near", "middle", "far"):

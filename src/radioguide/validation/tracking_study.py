@@ -60,6 +60,8 @@ class TrackingStudyConfig:
         n_pose: Poses for the pose-error table (the AX = YB protocol uses 10 + 50 of them).
         n_rate: Poses per range for the detection rates.
         sweep_step_deg: Step of the roll, pitch and yaw sweeps.
+        end_on_step_deg: Step of the fine yaw sweeps around the two end-on views.
+        end_on_span_deg: How far those sweeps reach either side of end-on.
         distance_step_mm: Step of the distance sweep.
         n_sequence: Frames of the occlusion and projection-error sequences.
     """
@@ -70,6 +72,8 @@ class TrackingStudyConfig:
     n_pose: int = 60
     n_rate: int = 40
     sweep_step_deg: float = 10.0
+    end_on_step_deg: float = 2.0
+    end_on_span_deg: float = 20.0
     distance_step_mm: float = 10.0
     n_sequence: int = 30
 
@@ -77,7 +81,8 @@ class TrackingStudyConfig:
     def quick(cls) -> TrackingStudyConfig:
         """A small study for tests and smoke runs."""
         return cls(width=640, height=512, n_pose=12, n_rate=6, sweep_step_deg=60.0,
-                   distance_step_mm=60.0, n_sequence=6)
+                   end_on_step_deg=10.0, end_on_span_deg=10.0, distance_step_mm=60.0,
+                   n_sequence=6)
 
 
 def pose_errors(T_est: NDArray[np.float64], T_true: NDArray[np.float64]) -> tuple[float, float]:
@@ -211,8 +216,23 @@ class TrackingStudy:
                 T = camera_frame_pose(100.0, **kw)
                 found.append(self._track(self._render(pose_in_view(self.scene, T))[0]).detected)
             sweeps[name] = {"angles_deg": angles.tolist(), "detected": found}
+        end_on = {}
+        for centre in (90.0, 270.0):  # the tip towards the camera, then away from it
+            span, fine = cfg.end_on_span_deg, cfg.end_on_step_deg
+            yaws = centre + np.arange(-span, span + 1e-9, fine)
+            found, tip, axis = [], [], []
+            for a in yaws:
+                rgb, T_true = self._render(pose_in_view(
+                    self.scene, camera_frame_pose(100.0, roll=0.4, yaw=np.deg2rad(a))))
+                res = self._track(rgb)
+                e = pose_errors(res.T_cam_probe, T_true) if res.detected else (np.nan, np.nan)
+                found.append(res.detected)
+                tip.append(e[0])
+                axis.append(e[1])
+            end_on[f"{centre:.0f}"] = {"angles_deg": yaws.tolist(), "detected": found,
+                                       "tip_mm": tip, "axis_deg": axis}
         self.results["limits"] = {"distance_mm": dist.tolist(), "distance_detected": det_d,
-                                  **sweeps}
+                                  **sweeps, "end_on": end_on}
 
     def _rates(self) -> None:
         rng = np.random.default_rng([self.config.seed, 2])
