@@ -17,7 +17,7 @@ def test_frames_register_to_the_reference_view():
     moved = []
     for i in (30, 99):
         f = renderer.render_frame(poses[i], seed=i)
-        T = anchor.register(f.left.rgb)
+        T = anchor.register(f.left.rgb, f.left.part >= 2)  # the instruments left out
         T_true = invert_transform(poses[0].T_tissue_cam) @ poses[i].T_tissue_cam
         moved.append(np.linalg.norm(T_true[:3, 3]))
         assert T is not None

@@ -5,7 +5,7 @@ import pytest
 from radioguide.geometry.se3 import make_transform, rotation_x, rotation_y
 from radioguide.marker import MarkerDesign, write_marker
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
-from radioguide.tracking import ProbeTracker
+from radioguide.tracking import ProbeTracker, StereoProbeTracker
 from radioguide.tracking.face import estimate_face_pose
 from radioguide.validation.scenarios import camera_frame_pose, pose_in_view
 
@@ -36,6 +36,11 @@ def test_a_probe_seen_nearly_end_on_is_posed_from_its_faces(tmp_path):
         tip, ang = _errors(res.T_cam_probe, frame.truth.T_cam_probe)
         # the mirrored IPPE pose would tilt the axis by ~12 degrees
         assert tip < 1.5 and ang < 2.0, (yaw, tip, ang)
+        if yaw == 84.0:  # a face ring fixes no roll: stereo must not force the lines' roll on it
+            both = StereoProbeTracker(scene.rig, design, use_optical_flow=False).process(
+                frame.left.rgb, frame.right.rgb)
+            tip, ang = _errors(both.T_cam_probe, frame.truth.T_cam_probe)
+            assert both.detected and tip < 1.5 and ang < 2.0, (tip, ang)
     plain = MarkerDesign.for_working_range(face_code=False)
     thesis = _scene(marker_path=str(write_marker(plain, tmp_path)))
     frame = Renderer(thesis).render_frame(

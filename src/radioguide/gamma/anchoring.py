@@ -96,8 +96,15 @@ class FrameAnchor:
         self._views.append(len(xyz_ref))
         return len(xyz_ref)
 
-    def register(self, rgb: NDArray[np.uint8]) -> NDArray[np.float64] | None:
+    def register(self, rgb: NDArray[np.uint8], tool_mask: NDArray[np.bool_] | None = None
+                 ) -> NDArray[np.float64] | None:
         """``T_ref_cam`` of a frame (current camera to reference camera), or None when lost.
+
+        Args:
+            rgb: (H, W, 3) RGB frame.
+            tool_mask: Optional (H, W) pixels of instruments, where no feature is taken (they
+                move with the tools, and a marked probe's high-contrast pattern would take a
+                share of the features).
 
         :attr:`last_inliers` then holds the RANSAC inliers (0 when lost early).
         """
@@ -105,7 +112,8 @@ class FrameAnchor:
         if self._desc is None or len(self._desc) < self.min_inliers:
             return None
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        kps, desc = self._orb.detectAndCompute(gray, None)
+        mask = None if tool_mask is None else (~np.asarray(tool_mask, bool)).astype(np.uint8) * 255
+        kps, desc = self._orb.detectAndCompute(gray, mask)
         if desc is None or len(kps) < self.min_inliers:
             return None
         pairs = self._matcher.knnMatch(desc, self._desc, k=2)

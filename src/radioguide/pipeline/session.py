@@ -405,8 +405,10 @@ class ArPipeline:
         lat["sensing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         anchored = True
+        tracked_probe = None
         if self.anchor is not None and self._n > 0:
-            T = self.anchor.register(left)
+            tracked_probe = _probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+            T = self.anchor.register(left, tracked_probe)
             anchored = T is not None
             self.T_ref_cam = T if T is not None else self.T_ref_cam
             self._keyframe(left, res, T)
@@ -427,7 +429,8 @@ class ArPipeline:
             T_cam_ref = None if self.T_ref_cam is None else invert_transform(self.T_ref_cam)
             tools = None  # only the gamma map is kept off the instruments
             if self.gamma_map is not None:
-                tools = _probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+                tools = (tracked_probe if tracked_probe is not None else _probe_silhouette(
+                    left.shape[:2], res, self.rig, self.design.radius_mm))
                 if self.segmenter is not None:
                     tools |= np.asarray(self.segmenter.predict_mask(left), dtype=bool)
             out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,

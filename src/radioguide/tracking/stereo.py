@@ -7,7 +7,8 @@ pose leaves the axis or the tip loosely fixed (first-order spread above ``axis_s
 ``tip_spread_mm``, :func:`~radioguide.tracking.pose.pose_spread`), the right view is tracked
 around the left pose carried into the right camera (or on its own when the left view lost the
 probe), its roll label is turned to the left's (the marker's symmetry leaves the labels free by
-a multiple of 90 degrees), and a Levenberg-Marquardt fit (``scipy.optimize.least_squares``)
+a multiple of 90 degrees; a face ring leaves the roll free altogether, and the labels are turned
+by the two poses' own difference), and a Levenberg-Marquardt fit (``scipy.optimize.least_squares``)
 minimises the reprojection error in both images.
 """
 
@@ -20,7 +21,7 @@ from scipy.optimize import least_squares
 
 from radioguide.geometry.se3 import make_transform, rotation_angle, rotation_z
 from radioguide.geometry.stereo import StereoRig
-from radioguide.marker.design import MarkerDesign
+from radioguide.marker.design import FACE_KINDS, MarkerDesign
 from radioguide.tracking.detect import DetectorParams
 from radioguide.tracking.pose import pose_spread
 from radioguide.tracking.tracker import ProbeTracker, TrackResult
@@ -75,11 +76,16 @@ class StereoProbeTracker:
             return TrackResult(detected=True, tracked_by=res_r.tracked_by, T_cam_probe=T_from_right,
                                reproj_err_px=res_r.reproj_err_px, pattern=res_r.pattern,
                                n_features=res_r.n_features, quality=res_r.quality)
-        k = self._roll_steps(res_l.T_cam_probe, T_from_right)
         est_r = self.right.last_estimate
         if est_l is None or est_r is None:
             return res_l
-        turn = rotation_z(-2 * np.pi * k / self.symmetry)
+        if np.isin(np.concatenate([est_l.kinds, est_r.kinds]), FACE_KINDS).any():
+            # a face ring fixes no roll: the right's labels turned by the views' own difference
+            R_rel = res_l.T_cam_probe[:3, :3].T @ T_from_right[:3, :3]
+            turn = rotation_z(float(np.arctan2(R_rel[1, 0], R_rel[0, 0])))
+        else:
+            k = self._roll_steps(res_l.T_cam_probe, T_from_right)
+            turn = rotation_z(-2 * np.pi * k / self.symmetry)
         model_r = est_r.model_points @ turn.T
         T = self._refine(res_l.T_cam_probe, est_l.model_points, est_l.image_points, model_r,
                          est_r.image_points)
