@@ -76,6 +76,13 @@ def test_marker_files_round_trip(tmp_path):
     thesis = write_marker(plain, tmp_path / "thesis")
     assert len(load_marker(thesis).features) == plain.n_lines * plain.rows
     assert not (tmp_path / "thesis" / "marker_face_front.png").exists()
+    old = json.loads((tmp_path / "thesis" / "marker.json").read_text())
+    for key in ("face_code", "face_dots", "face_dot_mm", "body_length_mm", "cable_radius_mm"):
+        del old["design"][key]  # as written before the face code existed
+    (tmp_path / "thesis" / "marker.json").write_text(json.dumps(old))
+    loaded = load_marker(tmp_path / "thesis" / "marker.json").design
+    assert not loaded.face_code and loaded.z_far_mm == pytest.approx(plain.z_far_mm)
+    np.testing.assert_allclose(loaded.points(), plain.points())
 
 
 def test_malformed_marker_json(tmp_path):

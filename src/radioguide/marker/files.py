@@ -183,7 +183,8 @@ def load_marker(path: str | os.PathLike[str]) -> MarkerFile:
         raise DataError(f"{p}: marker file not found")
     try:
         meta = json.loads(p.read_text())
-        design = MarkerDesign(**meta["design"])
+        # a marker.json written before the face code existed describes a marker without one
+        design = MarkerDesign(**{"face_code": False, **meta["design"]})
         features = [Feature(int(f["id"]), str(f["kind"]), int(f["line"]), int(f["row"]),
                             tuple(float(c) for c in f["xyz"]))  # type: ignore[arg-type]
                     for f in meta["features"]]

@@ -8,9 +8,8 @@ taking it to the unit circle) their angles are the ring's angles up to a rotatio
 reflection, which numbers them. The ring is planar: ``cv2.SOLVEPNP_IPPE`` (Collins and Bartoli,
 IJCV 2014) gives two poses mirrored about the line of sight, told apart by what each predicts
 beside the front face: the probe's body (dark casing, marker white, coloured bands), not tissue;
-over the back face: the tether cable where it hides the face.
-Roll is fixed only up to the ring's symmetry (it does not move the tip, the axis or the sensing
-area).
+over the back face: the tether cable where it hides the face. The ring is symmetric, so the
+roll is left free (it does not move the tip, the axis or the sensing area).
 """
 
 from __future__ import annotations
@@ -30,7 +29,7 @@ __all__ = ["estimate_face_pose", "face_ring_dots", "probe_likeness"]
 _RING_TOL = 0.12  # |normalised radius - 1| of a ring dot
 _SLOT_TOL = 0.3  # angle residual of a ring dot, in slots
 _MAX_ERR_PX = 1.5  # RMS reprojection error of an accepted face pose
-_MARGIN = 0.25  # body evidence one mirrored pose needs over the other
+_MARGIN = 0.25  # evidence (body or cable) one mirrored pose needs over the other
 _SAME_AXIS_RAD = math.radians(1.5)  # mirrored poses this close need no evidence
 
 

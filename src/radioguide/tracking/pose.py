@@ -46,9 +46,10 @@ class PoseEstimate:
         tvec: (3,) translation of ``T_cam_probe``, mm.
         image_points: (N, 2) detections used.
         model_points: (N, 3) their marker features in frame P.
-        kinds: (N,) ``"dot"``/``"vertex"``.
+        kinds: (N,) ``"dot"``/``"vertex"`` (``"front_dot"``/``"back_dot"`` on a face ring).
         reproj_err_px: RMS reprojection error.
-        stripe: Stripe score in [-1, 1] (1: the predicted stripe is green and its neighbours not).
+        stripe: Stripe score in [-1, 1] (1: the predicted stripe is green and its neighbours not);
+            for a pose from a face ring, the evidence margin over its mirrored pose.
     """
 
     rvec: NDArray[np.float64]
