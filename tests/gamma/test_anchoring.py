@@ -30,7 +30,8 @@ def test_frames_register_to_the_reference_view():
 
 def test_a_keyframe_keeps_the_registration_as_the_camera_drifts_away():
     """30 mm of drift: frame 75 matches the reference weakly; with frame 50 as a keyframe
-    (registered itself, so it carries its own error) it matches well and registers closer."""
+    (registered itself, so it carries its own error) it matches with far more inliers and
+    stays within 1 mm (with the probe left out, frame 75 alone registers well too)."""
     scene = Scene(SceneConfig(seed=0, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=640, height=512)))
     renderer = Renderer(scene)
@@ -45,13 +46,13 @@ def test_a_keyframe_keeps_the_registration_as_the_camera_drifts_away():
         return np.linalg.norm(T[:3, 3] - T_true[:3, 3])
 
     anchor = FrameAnchor(frames[0].left.rgb, truth(frames[0]), frames[0].left.part == 1)
-    T_far = anchor.register(frames[75].left.rgb)
+    T_far = anchor.register(frames[75].left.rgb, frames[75].left.part >= 2)
     alone = anchor.last_inliers
-    T_mid = anchor.register(frames[50].left.rgb)
+    T_mid = anchor.register(frames[50].left.rgb, frames[50].left.part >= 2)
     assert T_mid is not None and error(T_mid, 50) < 1.0
     assert anchor.add_view(frames[50].left.rgb, truth(frames[50]), T_mid,
                            frames[50].left.part == 1) > 200
-    T_kf = anchor.register(frames[75].left.rgb)
+    T_kf = anchor.register(frames[75].left.rgb, frames[75].left.part >= 2)
     assert T_kf is not None and anchor.last_inliers > 2 * alone
     assert error(T_kf, 75) < 1.0
-    assert T_far is None or error(T_kf, 75) < error(T_far, 75)
+    assert T_far is None or error(T_far, 75) < 1.0

@@ -120,15 +120,14 @@ def test_face_dots_in_the_face_texture_follow_the_mapping(face):
     assert dist.max() < 0.15  # texels
 
 
-def test_the_back_band_closes_the_marker_and_the_thesis_design_has_none():
+def test_the_face_code_leaves_the_lines_as_in_the_thesis_design():
     d = MarkerDesign.for_working_range()
-    img = d.texture(40.0)
-    band = img[round((d.back_band_mm[0] - d.z_near_mm) * 40) + 2:].astype(int)
-    assert band.shape[0] == pytest.approx(d.stripe_mm * 40, abs=2)
-    assert np.all(band[..., 2] > band[..., 0] + 100)  # blue
     thesis = MarkerDesign.for_working_range(face_code=False)
-    assert thesis.length_mm == pytest.approx(d.length_mm - d.stripe_mm)
-    plain = thesis.texture(40.0).astype(int)
-    assert not np.any(plain[..., 2] > plain[..., 0] + 100)
+    assert thesis.length_mm == d.length_mm and thesis.z_far_mm == d.z_far_mm
+    np.testing.assert_array_equal(thesis.texture(40.0), d.texture(40.0))
+    np.testing.assert_allclose(d.points("dot"), thesis.points("dot"))
+    assert len(d.features()) == len(thesis.features()) + 2 * d.face_dots + 1
     with pytest.raises(ConfigError):
         thesis.face_texture("front")
+    with pytest.raises(ConfigError, match="cable"):
+        MarkerDesign(cable_radius_mm=3.5)

@@ -21,8 +21,8 @@ def print_marker(
     lines: int = typer.Option(8, help="Feature lines around the probe (even)."),
     length: float = typer.Option(26.0, help="Axial length available for the marker, mm."),
     dpi: float = typer.Option(1200.0, help="Resolution of the printable PNG."),
-    face_code: bool = typer.Option(True, help="Add a ring of dots on each end face and a blue "
-                                   "back band (--no-face-code: the thesis design)."),
+    face_code: bool = typer.Option(True, help="Add a ring of dots on each end face "
+                                   "(--no-face-code: the thesis design)."),
     body_length: float = typer.Option(35.0, help="Probe body length (the back face), mm."),
     cable_radius: float = typer.Option(1.75, help="Tether cable radius, mm."),
 ) -> None:

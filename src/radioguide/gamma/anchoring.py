@@ -104,7 +104,7 @@ class FrameAnchor:
             rgb: (H, W, 3) RGB frame.
             tool_mask: Optional (H, W) pixels of instruments, where no feature is taken (they
                 move with the tools, and a marked probe's high-contrast pattern would take a
-                share of the features).
+                share of the features); nor within ORB's patch radius (15 px) of them.
 
         :attr:`last_inliers` then holds the RANSAC inliers (0 when lost early).
         """
@@ -112,7 +112,10 @@ class FrameAnchor:
         if self._desc is None or len(self._desc) < self.min_inliers:
             return None
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        mask = None if tool_mask is None else (~np.asarray(tool_mask, bool)).astype(np.uint8) * 255
+        mask = None
+        if tool_mask is not None:
+            near_tool = cv2.dilate(np.asarray(tool_mask, np.uint8), np.ones((31, 31), np.uint8))
+            mask = (near_tool == 0).astype(np.uint8) * 255
         kps, desc = self._orb.detectAndCompute(gray, mask)
         if desc is None or len(kps) < self.min_inliers:
             return None

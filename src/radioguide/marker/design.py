@@ -8,10 +8,9 @@ planar target for IPPE. Feature positions are exact in float64 mm in the probe f
 texture follows the mapping of ``docs/conventions.md``.
 
 Our addition (``face_code``, on by default; off is the thesis design): a ring of dots on each end
-face, with a dot at the centre of the front face, and a blue band at the marker's back edge. Seen
-nearly end-on, the lines foreshorten to nothing while a face ring is a planar target seen almost
-squarely; the green stripe (behind the front face) and the blue band (ahead of the back face)
-are the features off the face's plane that resolve IPPE's two-fold ambiguity.
+face, with a dot at the centre of the front face. Seen nearly end-on, the lines foreshorten to
+nothing while a face ring is a planar target seen almost squarely (see
+:mod:`radioguide.tracking.face`).
 """
 
 from __future__ import annotations
@@ -32,7 +31,6 @@ _SHIFT = 4  # sub-pixel bits for OpenCV drawing
 _BLACK = (20, 20, 20)
 _WHITE = (235, 235, 235)
 _GREEN = (30, 160, 60)
-_BLUE = (30, 70, 200)
 FACE_KINDS = ("front_dot", "back_dot")
 
 
@@ -102,7 +100,7 @@ class MarkerDesign:
         z_near_mm: Distance from the front face to the marker's tip-side edge.
         stripe_mm: Length of the green stripe at the tip-side edge.
         gap_mm: Blank band between the stripe and the first square, and after the last one.
-        face_code: Add the face rings and the blue back band (False: the thesis design).
+        face_code: Add the face rings (False: the thesis design).
         face_dots: Dots on each face ring.
         face_dot_mm: Diameter of a face dot.
         body_length_mm: Probe body length (where the back face is), mm.
@@ -162,7 +160,7 @@ class MarkerDesign:
             max_length_mm: Axial length available for the marker (from ``z_near``).
             n_lines: Lines around the circumference; with 8, two lines face the camera within
                 +-45 degrees of the line of sight whatever the roll.
-            face_code: Add the face rings and the back band (False: the thesis design).
+            face_code: Add the face rings (False: the thesis design).
             body_length_mm: Probe body length (the back face's ring sits there).
             cable_radius_mm: Tether cable radius (the back ring stays clear of it).
 
@@ -187,21 +185,13 @@ class MarkerDesign:
 
     @property
     def length_mm(self) -> float:
-        """Axial length of the marker (with the back band when there is one), mm."""
-        return self.stripe_mm * (2 if self.face_code else 1) + 2 * self.gap_mm + (
-            self.rows + 1) * self.square_mm
+        """Axial length of the marker, mm."""
+        return self.stripe_mm + 2 * self.gap_mm + (self.rows + 1) * self.square_mm
 
     @property
     def face_ring_mm(self) -> float:
         """Radius of the face rings, mm (0.65 of the probe radius)."""
         return 0.65 * self.radius_mm
-
-    @property
-    def back_band_mm(self) -> tuple[float, float]:
-        """Axial extent of the blue back band behind the front face, mm (empty without it)."""
-        if not self.face_code:
-            return (self.z_far_mm, self.z_far_mm)
-        return (self.z_far_mm - self.stripe_mm, self.z_far_mm)
 
     @property
     def z_far_mm(self) -> float:
@@ -263,8 +253,6 @@ class MarkerDesign:
         img = np.full((h, w, 3), _WHITE, np.uint8)
         one = 1 << _SHIFT
         img[: max(1, round(self.stripe_mm * sv))] = _GREEN
-        if self.face_code:
-            img[round((self.back_band_mm[0] - self.z_near_mm) * sv):] = _BLUE
         for line in range(self.n_lines):
             cu = w * (line + 0.5) / self.n_lines
             for row in range(self.rows):

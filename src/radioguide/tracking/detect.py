@@ -33,8 +33,7 @@ class DetectorParams:
         white_max_saturation: Marker background: maximum HSV saturation (0-255).
         green_hue: Hue range of the stripe (OpenCV hue, 0-180).
         green_min_saturation: Minimum saturation of the stripe.
-        green_min_chroma: Minimum excess of the band's colour over the other two (0-255).
-        blue_hue: Hue range of the back band (saturation and chroma as for the stripe).
+        green_min_chroma: Minimum excess of green over red and blue (0-255).
         min_marker_area: Smallest white region (px) taken as part of the marker.
         use_dots: Detect the circular dots (False: vertices only, for the validation study).
         use_vertices: Detect the chessboard vertices (False: dots only).
@@ -48,7 +47,6 @@ class DetectorParams:
     green_hue: tuple[int, int] = (40, 90)
     green_min_saturation: int = 80
     green_min_chroma: int = 30
-    blue_hue: tuple[int, int] = (100, 130)
     min_marker_area: float = 40.0
     use_dots: bool = True
     use_vertices: bool = True
@@ -63,25 +61,21 @@ class Detections:
         dot_sizes: (N,) dot diameters, px.
         vertices: (M, 2) vertex positions.
         green: (K, 2) pixels of the green stripe.
-        blue: (K, 2) pixels of the blue back band.
     """
 
     dots: NDArray[np.float64]
     dot_sizes: NDArray[np.float64]
     vertices: NDArray[np.float64]
     green: NDArray[np.float64]
-    blue: NDArray[np.float64]
 
 
-def _colour_pixels(hsv: NDArray[np.uint8], rgb: NDArray[np.int16], hue: tuple[int, int],
-                   channel: int, p: DetectorParams) -> NDArray[np.float64]:
-    """(K, 2) pixels of a saturated colour band whose ``channel`` (RGB index) dominates."""
-    others = [c for c in range(3) if c != channel]
-    mask = ((hsv[..., 0] >= hue[0]) & (hsv[..., 0] <= hue[1])
+def _green_pixels(hsv: NDArray[np.uint8], rgb: NDArray[np.int16], p: DetectorParams
+                  ) -> NDArray[np.float64]:
+    """(K, 2) pixels of the green stripe."""
+    mask = ((hsv[..., 0] >= p.green_hue[0]) & (hsv[..., 0] <= p.green_hue[1])
             & (hsv[..., 1] >= p.green_min_saturation) & (hsv[..., 2] >= 60)
             # dark noisy pixels have random hue and high saturation: demand real chroma
-            & (rgb[..., channel] - np.maximum(rgb[..., others[0]], rgb[..., others[1]])
-               >= p.green_min_chroma))
+            & (rgb[..., 1] - np.maximum(rgb[..., 0], rgb[..., 2]) >= p.green_min_chroma))
     ys, xs = np.nonzero(mask)
     return np.column_stack([xs, ys]).astype(np.float64)
 
@@ -221,8 +215,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
     x0, y0 = max(0, int(x0)), max(0, int(y0))
     x1, y1 = min(w, int(x1)), min(h, int(y1))
-    empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)),
-                       np.zeros((0, 2)))
+    empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2)))
     if x1 - x0 < 8 or y1 - y0 < 8:
         return empty
     crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
@@ -243,8 +236,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     gx0, gy0 = max(0, bx - gpad), max(0, by - gpad)
     ghsv = hsv[gy0:by + bh + gpad, gx0:bx + bw + gpad]
     grgb = crop[gy0:by + bh + gpad, gx0:bx + bw + gpad].astype(np.int16)
-    green_pts, blue_pts = (_colour_pixels(ghsv, grgb, hue, channel, p) + [gx0 + x0, gy0 + y0]
-                           for hue, channel in ((p.green_hue, 1), (p.blue_hue, 2)))
+    green_pts = _green_pixels(ghsv, grgb, p) + [gx0 + x0, gy0 + y0]
     # search only the marker's bounding box from here on
     pad = 8
     cx0, cy0 = max(0, bx - pad), max(0, by - pad)
@@ -278,4 +270,4 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
             dots, sizes = dots[keep], sizes[keep]
     off = np.array([x0, y0], dtype=np.float64)
     return Detections(dots=dots + off, dot_sizes=sizes, vertices=vpts + off,
-                      green=green_pts, blue=blue_pts)
+                      green=green_pts)

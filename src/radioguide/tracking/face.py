@@ -7,7 +7,7 @@ an ellipse through five or more detected dots; in the ellipse's normalised frame
 taking it to the unit circle) their angles are the ring's angles up to a rotation and a
 reflection, which numbers them. The ring is planar: ``cv2.SOLVEPNP_IPPE`` (Collins and Bartoli,
 IJCV 2014) gives two poses mirrored about the line of sight, told apart by what each predicts
-beside the front face: the probe's body (dark casing, marker white, coloured bands), not tissue;
+beside the front face: the probe's body (dark casing, marker white, green stripe), not tissue;
 over the back face: the tether cable where it hides the face. The ring is symmetric, so the
 roll is left free (it does not move the tip, the axis or the sensing area).
 """
@@ -41,7 +41,7 @@ def probe_likeness(hsv: NDArray[np.uint8]) -> NDArray[np.bool_]:
 
     Returns:
         Boolean array of the leading shape: the probe's casing (dark), the marker (white,
-        black) and its bands (green, blue) are True.
+        black) and its green stripe are True.
     """
     h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
     tissue = ((h <= 25) | (h >= 155)) & (s >= 60) & (v >= 60)

@@ -161,7 +161,7 @@ class ProbeTracker:
     def _project_all(self, est: PoseEstimate) -> NDArray[np.float64]:
         """The marker's lines, its axis ends and the faces the pose rests on, projected.
 
-        (A face the pose does not rest on would only widen the search window: 10 % slower.)
+        (A face the pose does not rest on would only widen the search window.)
         """
         kinds = ["dot", "vertex", *sorted(set(est.kinds.tolist()) & set(FACE_KINDS))]
         model = np.vstack([*(self.design.points(k) for k in kinds),
@@ -178,7 +178,7 @@ class ProbeTracker:
         lines = self._from_lines(side, rgb.shape[:2])
         if ring.any() and (lines is None or lines.stripe <= _MIN_STRIPE):
             lines = self._from_lines(det, rgb.shape[:2])  # a "ring" of side dots, perhaps
-        if lines is not None and lines.stripe > _MIN_STRIPE or not self.params.use_dots:
+        if (lines is not None and lines.stripe > _MIN_STRIPE) or not self.params.use_dots:
             return lines
         face = estimate_face_pose(self.camera, self.design, det.dots, det.dot_sizes, rgb)
         return face if face is not None else lines
