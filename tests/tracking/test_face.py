@@ -6,7 +6,7 @@ from radioguide.geometry.se3 import make_transform, rotation_x, rotation_y
 from radioguide.marker import MarkerDesign, write_marker
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
 from radioguide.tracking import ProbeTracker, StereoProbeTracker
-from radioguide.tracking.face import estimate_face_pose
+from radioguide.tracking.face import estimate_face_pose, face_rings
 from radioguide.validation.scenarios import camera_frame_pose, pose_in_view
 
 
@@ -70,7 +70,8 @@ def test_front_face_pose_against_truth_and_solvepnp(tilt_deg):
     dots = np.vstack([truth + rng.normal(0, 0.1, truth.shape), [[100.0, 100.0]]])
     order = rng.permutation(len(dots))
     size = design.face_dot_mm * cam.K[0, 0] / T[2, 3]
-    est = estimate_face_pose(cam, design, dots[order], np.full(len(dots), size), rgb)
+    rings = face_rings(dots[order], np.full(len(dots), size), design)
+    est = estimate_face_pose(cam, design, dots[order], rings, rgb)
     assert est is not None and len(est.image_points) == design.face_dots + 1
     T_est = make_transform(cv2.Rodrigues(est.rvec)[0], est.tvec)
     tip, ang = _errors(T_est, T)

@@ -24,7 +24,11 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.marker.design import MarkerDesign
 from radioguide.tracking.pose import PoseEstimate
 
-__all__ = ["estimate_face_pose", "face_ring_dots", "probe_likeness"]
+__all__ = ["FaceRing", "estimate_face_pose", "face_rings", "probe_likeness"]
+
+# a ring candidate: its dots, a centre dot if any, and each ring dot's slot (indices into the
+# detected dots)
+FaceRing = tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]
 
 _RING_TOL = 0.12  # |normalised radius - 1| of a ring dot
 _SLOT_TOL = 0.3  # angle residual of a ring dot, in slots
@@ -48,6 +52,11 @@ def probe_likeness(hsv: NDArray[np.uint8]) -> NDArray[np.bool_]:
     return ~tissue
 
 
+def _pixels(rgb: NDArray[np.uint8], ij: NDArray[np.intp], code: int) -> NDArray[np.uint8]:
+    """The image's pixels at ``ij`` ((K, 2) x, y), colour-converted with ``code``."""
+    return cv2.cvtColor(np.ascontiguousarray(rgb[ij[:, 1], ij[:, 0]][:, None]), code)[:, 0]
+
+
 def _normalised(ellipse: tuple, pts: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     """Radius and angle of points in the frame that maps ``ellipse`` to the unit circle."""
     (cx, cy), (w, h), ang = ellipse
@@ -64,9 +73,20 @@ def _ring_residual(pts: NDArray[np.float64]) -> float:
     return float(np.abs(r - 1.0).max())
 
 
-def _rings(dots: NDArray[np.float64], sizes: NDArray[np.float64], design: MarkerDesign
-           ) -> list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]]:
-    """Candidate rings: (ring dot indices, centre dot indices, their slots), largest first."""
+def face_rings(dots: NDArray[np.float64], sizes: NDArray[np.float64], design: MarkerDesign
+               ) -> list[FaceRing]:
+    """Candidate face rings among detected dots, largest first.
+
+    Args:
+        dots: (N, 2) detected dot centres, px.
+        sizes: (N,) their diameters, px.
+        design: The marker (without ``face_code`` there is none).
+
+    Returns:
+        ``(ring dot indices, centre dot indices, their slots)`` per candidate.
+    """
+    if not design.face_code or len(dots) < 5:
+        return []
     ratio = 2 * design.face_ring_mm / design.face_dot_mm  # ring diameter in dot diameters
     found: dict[tuple[int, ...], tuple[NDArray, NDArray, NDArray]] = {}
     taken = np.zeros(len(dots), bool)
@@ -125,7 +145,7 @@ def _side_samples(design: MarkerDesign, face: str) -> NDArray[np.float64]:
 
 
 def _body_evidence(cam: PinholeCamera, design: MarkerDesign, face: str, rvec: NDArray,
-                   tvec: NDArray, probe_like: NDArray[np.bool_]) -> float:
+                   tvec: NDArray, rgb: NDArray[np.uint8]) -> float:
     """Fraction of the body's predicted visible side (next to the face) that looks like probe.
 
     Only side points facing the camera and outside the face's image (the face is nearer and
@@ -146,17 +166,17 @@ def _body_evidence(cam: PinholeCamera, design: MarkerDesign, face: str, rvec: ND
     hull = rim_uv.reshape(-1, 1, 2).astype(np.float32)
     outside = np.array([cv2.pointPolygonTest(hull, (float(u), float(v)), True) < -1.5
                         for u, v in uv])
-    h, w = probe_like.shape
+    h, w = rgb.shape[:2]
     ij = np.round(uv).astype(int)
     inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
     use = facing & outside & inside
     if not np.any(use):
         return math.nan
-    return float(probe_like[ij[use, 1], ij[use, 0]].mean())
+    return float(probe_likeness(_pixels(rgb, ij[use], cv2.COLOR_RGB2HSV)).mean())
 
 
 def _cable_evidence(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: NDArray,
-                    gray: NDArray[np.uint8]) -> float:
+                    rgb: NDArray[np.uint8]) -> float:
     """How well the cable a pose predicts over the back face matches the image, in [-1, 1].
 
     The tether leaves the back face's centre along the axis, towards a camera that sees that
@@ -179,11 +199,11 @@ def _cable_evidence(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tve
     hidden = np.linalg.norm(eye[:2] + u[:, None] * dxy, axis=1) < design.cable_radius_mm
     proj, _ = cv2.projectPoints(q, rvec, tvec, cam.K, cam.dist)
     ij = np.round(proj.reshape(-1, 2)).astype(int)
-    h, w = gray.shape
+    h, w = rgb.shape[:2]
     ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
     if not (np.any(ok & hidden) and np.any(ok & ~hidden)):
         return math.nan
-    g = gray[ij[ok, 1], ij[ok, 0]].astype(np.float64)
+    g = _pixels(rgb, ij[ok], cv2.COLOR_RGB2GRAY).astype(np.float64)
     seen, covered = g[~hidden[ok]].mean(), g[hidden[ok]].mean()
     return float((seen - covered) / max(seen, covered, 1.0))
 
@@ -224,44 +244,22 @@ def _face_poses(cam: PinholeCamera, design: MarkerDesign, face: str, img: NDArra
     return out
 
 
-def face_ring_dots(dots: NDArray[np.float64], sizes: NDArray[np.float64], design: MarkerDesign
-                   ) -> NDArray[np.bool_]:
-    """(N,) which dots belong to the largest face ring found (and its centre dot).
-
-    The lines are identified without them: near a line's end a face dot would extend it.
-    """
-    out = np.zeros(len(dots), bool)
-    if design.face_code and len(dots) >= 5:
-        rings = _rings(dots, sizes, design)
-        if rings:
-            out[rings[0][0]] = True
-            out[rings[0][1]] = True
-    return out
-
-
 def estimate_face_pose(cam: PinholeCamera, design: MarkerDesign, dots: NDArray[np.float64],
-                       sizes: NDArray[np.float64], rgb: NDArray[np.uint8]) -> PoseEstimate | None:
+                       rings: list[FaceRing], rgb: NDArray[np.uint8]) -> PoseEstimate | None:
     """Pose the probe from a face ring among the detected dots.
 
     Args:
         cam: The camera.
         design: The marker (without ``face_code`` there is nothing to find).
         dots: (N, 2) detected dot centres, px.
-        sizes: (N,) their diameters, px.
+        rings: Their face rings (:func:`face_rings`); the first three are tried.
         rgb: (H, W, 3) uint8 RGB image the dots were found in.
 
     Returns:
         The pose, or None. Its ``stripe`` holds the evidence's margin between the two mirrored
         poses (1 when they agree; 0.25 when neither predicts anything visible beside the face).
     """
-    if not design.face_code or len(dots) < 5:
-        return None
-    rings = _rings(dots, sizes, design)[:3]
-    if not rings:
-        return None
-    probe_like = probe_likeness(cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV))
-    gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-    for ring, centre, slots in rings:
+    for ring, centre, slots in rings[:3]:
         face = "front" if len(centre) == 1 else "back"
         centre_img = dots[centre[0]][None] if face == "front" else None
         poses = _face_poses(cam, design, face, dots[ring], slots, centre_img)
@@ -272,7 +270,7 @@ def estimate_face_pose(cam: PinholeCamera, design: MarkerDesign, dots: NDArray[n
         rivals = [p for p in poses[1:] if _axis_angle(p[0], best[0]) > _SAME_AXIS_RAD]
         margin = 1.0
         if rivals and face == "back":
-            ev = [_cable_evidence(cam, design, p[0], p[1], gray) for p in (best, rivals[0])]
+            ev = [_cable_evidence(cam, design, p[0], p[1], rgb) for p in (best, rivals[0])]
             ev = [-1.0 if math.isnan(e) else e for e in ev]
             margin = abs(ev[0] - ev[1])
             if margin < _MARGIN:
@@ -280,7 +278,7 @@ def estimate_face_pose(cam: PinholeCamera, design: MarkerDesign, dots: NDArray[n
             if ev[1] > ev[0]:
                 best = rivals[0]
         elif rivals:
-            ev = [_body_evidence(cam, design, face, p[0], p[1], probe_like)
+            ev = [_body_evidence(cam, design, face, p[0], p[1], rgb)
                   for p in (best, rivals[0])]
             if math.isnan(ev[0]) and math.isnan(ev[1]):
                 # both see the face squarely (within a degree or two, where perspective alone

@@ -21,7 +21,7 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import rotation_angle
 from radioguide.marker.design import FACE_KINDS, MarkerDesign
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
-from radioguide.tracking.face import estimate_face_pose, face_ring_dots
+from radioguide.tracking.face import estimate_face_pose, face_rings
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
 from radioguide.tracking.pose import (
     PoseEstimate,
@@ -173,14 +173,17 @@ class ProbeTracker:
         """Identify and pose the lines; where that finds no confirmed pose, an end face."""
         # near a line's end a face ring's dot would extend the line (at 114 degrees yaw, roll
         # 0.4, into a confirmed pose 8 mm off): the lines are identified without the ring
-        ring = face_ring_dots(det.dots, det.dot_sizes, self.design)
+        rings = face_rings(det.dots, det.dot_sizes, self.design)
+        ring = np.zeros(len(det.dots), bool)
+        if rings:
+            ring[np.concatenate(rings[0][:2])] = True  # the largest ring and its centre dot
         side = replace(det, dots=det.dots[~ring], dot_sizes=det.dot_sizes[~ring])
         lines = self._from_lines(side, rgb.shape[:2])
         if ring.any() and (lines is None or lines.stripe <= _MIN_STRIPE):
             lines = self._from_lines(det, rgb.shape[:2])  # a "ring" of side dots, perhaps
         if (lines is not None and lines.stripe > _MIN_STRIPE) or not self.params.use_dots:
             return lines
-        face = estimate_face_pose(self.camera, self.design, det.dots, det.dot_sizes, rgb)
+        face = estimate_face_pose(self.camera, self.design, det.dots, rings, rgb)
         return face if face is not None else lines
 
     def _from_lines(self, det: Detections, shape: tuple[int, int]) -> PoseEstimate | None:
