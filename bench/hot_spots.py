@@ -8,16 +8,21 @@ the map receives the pose with tracking noise (tip 0.3 mm, axis 0.5 degrees per 
 and the sensing distance marched on the surface. No images are rendered, so the protocols can
 be long and many.
 
-Protocols: ``demo`` is the demo's sweep (8 s, the axis leaning about 60 degrees from the
-normal, nearly one direction); ``demo+fulcrum`` the same about a trocar 150 mm back;
-``40deg 30s`` a 30 s scan leaning 40 degrees (the working range's limit) about the fulcrum;
-``20deg 30s`` likewise at 20 degrees. The error is the distance from the surface point above a
-source to the nearest hot spot (a miss counts as no hot spot); false spots are hot spots more
-than 15 mm from every source. Hot spots are judged against a 10 s background reading over
-the tissue farthest from the sources (as the demo takes it, ``measure_background``) and,
-beside it, against the background the map estimates from the scan. The baseline is the
-peak of the map (the highest smoothed cell) within 25 mm of the source: what the colour map
-alone shows. Run:
+Protocols: ``demo`` is ``radioguide demo``'s session: an 8 s sweep leaning 40 degrees from
+the normal (the working poses' limit), then the probe taken back to the two places where the
+count rate (over 0.5 s, with the background reading as the floor) was highest, 3 s of a
+10 mm rose about each (``count_guided_revisits``), the camera 115 mm from the patch (the
+others: 100 mm); ``40deg 8s`` is its sweep alone;
+``60-70deg 8s`` the sweep leaning 60-70 degrees in nearly one direction (the demo's before),
+``+fulcrum`` the same about a trocar 150 mm back; ``40deg 30s`` a 30 s scan leaning 40
+degrees about the fulcrum; ``20deg 30s`` likewise at 20 degrees. The error is the distance
+from the surface point above a source to the nearest hot spot (a miss counts as no hot spot);
+false spots are hot spots more than 15 mm from every source. Hot spots are judged against a 10 s
+background reading over the tissue farthest from the sources (as the demo takes it,
+``measure_background``) and, beside it, against the background the map estimates from the scan.
+The baseline is the peak of the map (the highest smoothed cell) within 25 mm of the source: what
+the colour map alone shows.
+Run:
 ``.venv/bin/python bench/hot_spots.py [--seeds N]``.
 """
 
@@ -34,8 +39,10 @@ from radioguide.gamma import CountModel, GammaMap
 from radioguide.gamma.gamma_map import _smoothed as smoothed
 from radioguide.geometry.se3 import invert_transform
 from radioguide.pipeline.demo import (
+    count_guided_revisits,
     measure_background,
     place_sources,
+    scan_counts,
     simulate_scan_map,
     sources_in_camera,
 )
@@ -49,17 +56,22 @@ BASELINE_RADIUS_MM = 25.0
 
 @dataclass(frozen=True)
 class Protocol:
-    """A scan: frames at 25 frames/s, the fulcrum distance and the lean (None: the demo's)."""
+    """A scan: frames at 25 frames/s, the fulcrum distance, the lean (None: 60-70 degrees),
+    the places revisited after it and the camera's distance from the patch."""
 
     name: str
     frames: int
     fulcrum_mm: float | None
     tilt_deg: float | None
+    revisits: int = 0
+    camera_mm: float = 100.0
 
 
 PROTOCOLS = (
-    Protocol("demo", 200, None, None),
-    Protocol("demo+fulcrum", 200, 150.0, None),
+    Protocol("demo", 200, None, 40.0, 2, 115.0),
+    Protocol("40deg 8s", 200, None, 40.0, 0, 115.0),
+    Protocol("60-70deg 8s", 200, None, None),
+    Protocol("+fulcrum", 200, 150.0, None),
     Protocol("40deg 30s", 750, 150.0, 40.0),
     Protocol("20deg 30s", 750, 150.0, 20.0),
 )
@@ -104,19 +116,36 @@ def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
     """Hot spots of one seeded scan, against both backgrounds, and the baseline."""
     scene = Scene(SceneConfig(seed=seed, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=640, height=512)))
-    rng = np.random.default_rng([seed, 5])
-    poses = sweep_trajectory(scene, protocol.frames, rng, camera_distance_mm=100.0,
-                             fulcrum_mm=protocol.fulcrum_mm, probe_tilt_deg=protocol.tilt_deg)
+    dwell = 1.0 / 25.0
+
+    def scan(revisit_xy: np.ndarray | None = None) -> list:
+        return sweep_trajectory(scene, protocol.frames, np.random.default_rng([seed, 5]),
+                                camera_distance_mm=protocol.camera_mm,
+                                fulcrum_mm=protocol.fulcrum_mm,
+                                probe_tilt_deg=protocol.tilt_deg,
+                                revisit_xy=[] if revisit_xy is None else
+                                [tuple(map(float, q)) for q in revisit_xy])
+
+    poses = scan()
     hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
     depths = (5.0, 10.0)
     scene.sources = place_sources(scene, hits, depths, 2.0)
     model = CountModel()
-    gm = simulate_scan_map(scene, poses, model, rng, 1.0 / 25.0, TIP_NOISE_MM, AXIS_NOISE_RAD)
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
     sources, above = sources_in_camera(scene, T_cam_tissue)
+    rng = np.random.default_rng([seed, 6])
+    background = measure_background(scene, T_cam_tissue, sources, model, 10.0, rng)
+    counts = scan_counts(poses, T_cam_tissue, sources, model, dwell, rng)
+    if protocol.revisits:
+        places = count_guided_revisits(hits[:, :2], counts, dwell, background, protocol.revisits)
+        poses = scan(places)
+        counts = np.concatenate([counts, scan_counts(poses[len(counts):], T_cam_tissue,
+                                                     sources, model, dwell, rng, len(counts))])
+    gm = simulate_scan_map(scene, poses, model, rng, dwell, TIP_NOISE_MM, AXIS_NOISE_RAD,
+                           counts)
     median, false_median = _score(gm.hot_spots(), above)
     baseline = [_map_peak_near(gm, p) for p in above]
-    gm.background_cps = measure_background(scene, T_cam_tissue, sources, model, 10.0, rng)
+    gm.background_cps = background
     reading, false_reading = _score(gm.hot_spots(), above)
     return ScanResult(reading, median, baseline, false_reading, false_median)
 

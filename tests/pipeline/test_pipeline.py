@@ -18,7 +18,7 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def short_demo():
-    return run_demo(DemoConfig(frames=16, width=640, height=512, seed=1))
+    return run_demo(DemoConfig(frames=16, width=640, height=512, seed=1, revisits=0))
 
 
 def test_pipeline_end_to_end_against_the_phantom(short_demo, tmp_path):
@@ -56,14 +56,15 @@ def test_overlay_states():
 
 def test_demo_cli(tmp_path):
     res = runner.invoke(app, ["demo", "--out", str(tmp_path / "d"), "--frames", "10",
-                              "--width", "320", "--height", "256"])
+                              "--width", "320", "--height", "256", "--revisits", "0"])
     assert res.exit_code == 0, res.stderr
     for name in ("ar.mp4", "report.html", "frames.jsonl", "summary.json"):
         assert (tmp_path / "d" / name).stat().st_size > 0
     assert len((tmp_path / "d" / "frames.jsonl").read_text().splitlines()) == 10
     assert "background reading" in res.stdout
     res = runner.invoke(app, ["demo", "--out", str(tmp_path / "e"), "--frames", "10",
-                              "--width", "320", "--height", "256", "--background-s", "0"])
+                              "--width", "320", "--height", "256", "--background-s", "0",
+                              "--revisits", "0"])
     assert res.exit_code == 0, res.stderr
     summary = json.loads((tmp_path / "e" / "summary.json").read_text())
     assert summary["background_reading_cps"] is None
@@ -286,7 +287,8 @@ def test_a_moving_camera_stays_registered_through_keyframes():
     from radioguide.geometry.se3 import invert_transform
     from radioguide.sim import LaparoscopeConfig, Scene, SceneConfig, sweep_trajectory
 
-    cfg = DemoConfig(frames=48, camera_motion_mm=10.0, seed=1, width=480, height=384)
+    cfg = DemoConfig(frames=48, camera_motion_mm=10.0, seed=1, width=480, height=384,
+                     revisits=0)
     res = run_demo(cfg)
     scene = Scene(SceneConfig(seed=cfg.seed, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=cfg.width, height=cfg.height)))

@@ -73,3 +73,25 @@ def test_sweep_about_a_fulcrum_turns_the_axis_about_one_point(scene):
 def test_fulcrum_in_front_of_the_tip_raises(scene):
     with pytest.raises(ConfigError, match="fulcrum"):
         sweep_trajectory(scene, 5, np.random.default_rng(0), fulcrum_mm=10.0)
+
+
+def test_revisits_follow_the_sweep_and_cross_each_place_in_three_directions(scene):
+    sweep = sweep_trajectory(scene, 40, np.random.default_rng(2))
+    centre = (float(sweep[10].T_tissue_probe[0, 3]), float(sweep[20].T_tissue_probe[1, 3]))
+    poses = sweep_trajectory(scene, 40, np.random.default_rng(2), revisit_xy=[centre],
+                             revisit_frames=90, revisit_radius_mm=10.0)
+    for a, b in zip(sweep, poses[:40], strict=True):  # the sweep itself is unchanged
+        np.testing.assert_array_equal(a.T_tissue_probe, b.T_tissue_probe)
+    aimed = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
+    rose = aimed[-90:, :2] - np.array(centre)
+    r = np.linalg.norm(rose, axis=1)
+    assert r.max() == pytest.approx(10.0, abs=0.8)  # the aim misses the target by the
+    assert r.min() < 0.8                            # surface's curvature at most
+    # the passes through the centre go in three directions, 60 degrees apart
+    through = np.nonzero(r < 2.0)[0]
+    heading = np.degrees(np.arctan2(*(rose[through + 1] - rose[through - 1]).T[::-1])) % 180
+    assert len(np.unique(np.round(heading / 60) % 3)) == 3
+    # the move there keeps to 40 mm/s (1.6 mm per frame at 25 frames/s)
+    move = np.linalg.norm(np.diff(aimed[39:-89, :2], axis=0), axis=1)
+    assert len(move) >= 1 and move.max() < 1.6 + 0.3
+    assert poses[-1].time_s == pytest.approx((len(poses) - 1) / 25.0)

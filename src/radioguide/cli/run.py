@@ -50,7 +50,8 @@ def _print_summary(title: str, rows: list[tuple[str, str]]) -> None:
 
 @handle_errors
 def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
-         frames: int = typer.Option(200, min=10, help="Video frames (25 per second)."),
+         frames: int = typer.Option(200, min=10, help="Video frames of the sweep (25 per "
+                                                      "second; the revisits add theirs)."),
          seed: int = typer.Option(0, help="Random seed."),
          width: int = typer.Option(640, min=160, help="Image width, px."),
          height: int = typer.Option(512, min=128, help="Image height, px."),
@@ -58,7 +59,13 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
                                              help="Camera drift amplitude, mm (0: still)."),
          background_s: float = typer.Option(
              10.0, min=0.0, help="Background reading over normal tissue before the scan, s "
-             "(0: the map estimates the background from the scan).")
+             "(0: the map estimates the background from the scan)."),
+         probe_tilt: float = typer.Option(40.0, min=0.0, max=80.0,
+                                          help="The probe's lean from the tissue normal, "
+                                               "degrees."),
+         revisits: int = typer.Option(2, min=0, help="Places the probe returns to after the "
+                                                     "sweep, where it counted highest (0: "
+                                                     "none).")
          ) -> None:
     """Simulate a scanning session with hidden sources and run the whole pipeline on it.
 
@@ -73,7 +80,8 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
     from radioguide.utils.jsonio import dumps_clean
 
     cfg = DemoConfig(frames=frames, seed=seed, width=width, height=height,
-                     camera_motion_mm=camera_motion, background_s=background_s)
+                     camera_motion_mm=camera_motion, background_s=background_s,
+                     probe_tilt_deg=probe_tilt, revisits=revisits)
     with progress_bar("demo", frames) as update:
         res = run_demo(cfg, progress=update)
     out.mkdir(parents=True, exist_ok=True)

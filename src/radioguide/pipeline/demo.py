@@ -3,8 +3,9 @@
 The phantom renders a stereo laparoscope (still, or drifting slowly) watching the marked
 probe sweep over the tissue; two 99mTc sources sit under the sweep, at different depths.
 Counts are simulated from the true probe pose with the count model (Poisson, one reading per
-frame). The pipeline only sees the images and the counts; the truth is used to score it
-afterwards.
+frame). After the sweep the simulated surgeon returns to where the count rate was highest, as
+a probe's sound leads one to (:func:`count_guided_revisits`), and circles each place. The
+pipeline only sees the images and the counts; the truth is used to score it afterwards.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from radioguide.gamma.counts import CountModel, SourceInCamera
 from radioguide.gamma.gamma_map import GammaMap
@@ -28,8 +30,8 @@ from radioguide.sim.render import FramePose
 from radioguide.sim.sources import GammaSource
 from radioguide.surface.depth_map import SurfaceEstimate
 
-__all__ = ["DemoConfig", "DemoResult", "measure_background", "place_sources", "run_demo",
-           "simulate_scan_map", "sources_in_camera"]
+__all__ = ["DemoConfig", "DemoResult", "count_guided_revisits", "measure_background",
+           "place_sources", "run_demo", "scan_counts", "simulate_scan_map", "sources_in_camera"]
 
 
 @dataclass(frozen=True)
@@ -37,7 +39,7 @@ class DemoConfig:
     """Demo settings.
 
     Attributes:
-        frames: Video frames.
+        frames: Video frames of the sweep (the revisits add theirs).
         fps: Frame rate.
         width: Image width, px.
         height: Image height, px.
@@ -46,10 +48,18 @@ class DemoConfig:
         source_activity_mbq: Their activity.
         camera_motion_mm: Amplitude of a slow camera drift (0: still); the pipeline then
             registers every frame to the first.
-        camera_distance_mm: Camera to the scanned patch, mm.
+        camera_distance_mm: Camera to the scanned patch, mm (from 100 mm the probe, leaning 40
+            degrees, left the image at the sweep's edge on 2 of 8 seeds: 10-13 % of the frames).
         fulcrum_mm: The probe's axis pivots about a point this far behind the patch (the
             trocar's fulcrum effect), so it looks at the tissue from changing directions.
-        probe_tilt_deg: The probe's lean from the tissue normal (None: the sweep's own).
+        probe_tilt_deg: The probe's lean from the tissue normal (None: the sweep's own, 60-70
+            degrees). 40 is the largest lean of the working poses (``PoseRanges``); the
+            hot spots of a sweep leaning 60-70 degrees sat up to 10 mm from their sources
+            (``bench/hot_spots.py``).
+        revisits: After the sweep the probe returns to up to this many places where its count
+            rate was highest (:func:`count_guided_revisits`) and circles each
+            (``sweep_trajectory``'s ``revisit_xy``; 0: the sweep alone).
+        revisit_frames: Frames of each revisit's circling (a three-petal rose of 10 mm).
         background_s: Before the scan the probe counts this long over normal tissue (the
             background reading of gamma-probe practice; :func:`measure_background`), and the
             map takes that rate as its background. 0: the map estimates the background from
@@ -64,10 +74,12 @@ class DemoConfig:
     source_depths_mm: tuple[float, ...] = (5.0, 10.0)
     source_activity_mbq: float = 2.0
     camera_motion_mm: float = 0.0
-    camera_distance_mm: float = 100.0
+    camera_distance_mm: float = 115.0
     fulcrum_mm: float | None = None
-    probe_tilt_deg: float | None = None
+    probe_tilt_deg: float | None = 40.0
     background_s: float = 10.0
+    revisits: int = 2
+    revisit_frames: int = 75
 
 
 @dataclass
@@ -171,7 +183,8 @@ def measure_background(scene: Scene, T_cam_tissue: NDArray[np.float64],
 
 def simulate_scan_map(scene: Scene, poses: list[FramePose], model: CountModel,
                       rng: np.random.Generator, dwell_s: float = 0.04,
-                      tip_noise_mm: float = 0.0, axis_noise_rad: float = 0.0) -> GammaMap:
+                      tip_noise_mm: float = 0.0, axis_noise_rad: float = 0.0,
+                      counts: NDArray[np.int64] | None = None) -> GammaMap:
     """The gamma map of a scan without rendering it: one reading per pose, on the true surface.
 
     The surface is the tissue's true depth in the first pose's camera with the probe out of
@@ -188,6 +201,8 @@ def simulate_scan_map(scene: Scene, poses: list[FramePose], model: CountModel,
         dwell_s: Dwell per reading, s.
         tip_noise_mm: Tracking noise of the tip, mm per axis (std).
         axis_noise_rad: Tracking noise of the axis, radians per component (std).
+        counts: (len(poses),) the readings' counts when already drawn (:func:`scan_counts`;
+            None: drawn here).
 
     Returns:
         The map, in the first pose's camera frame.
@@ -201,15 +216,78 @@ def simulate_scan_map(scene: Scene, poses: list[FramePose], model: CountModel,
     for i, pose in enumerate(poses):
         T = T_cam_tissue @ pose.T_tissue_probe
         tip, axis = T[:3, 3], T[:3, 2]
-        counts = model.sample(model.rate(tip, axis, sources, elapsed_s=i * dwell_s), dwell_s,
-                              rng)
+        n_counts = (model.sample(model.rate(tip, axis, sources, elapsed_s=i * dwell_s), dwell_s,
+                                 rng) if counts is None else int(counts[i]))
         seen_tip = tip + rng.normal(0.0, tip_noise_mm, 3)
         seen_axis = axis + rng.normal(0.0, axis_noise_rad, 3)
         seen_axis /= np.linalg.norm(seen_axis)
         distance, _ = march_ray(surface, seen_tip, seen_axis, 150.0)
         if math.isfinite(distance):
-            gm.add_reading(counts, dwell_s, seen_tip, seen_axis, distance)
+            gm.add_reading(n_counts, dwell_s, seen_tip, seen_axis, distance)
     return gm
+
+
+def scan_counts(poses: list[FramePose], T_cam_tissue: NDArray[np.float64],
+                sources: list[SourceInCamera], model: CountModel, dwell_s: float,
+                rng: np.random.Generator, first: int = 0) -> NDArray[np.int64]:
+    """One Poisson reading per pose, from the true probe pose.
+
+    Args:
+        poses: The scan (tissue frame).
+        T_cam_tissue: (4, 4) tissue frame to the camera frame the sources are in (the first
+            pose's: a drifting camera does not move the sources).
+        sources: The sources in that frame.
+        model: The probe's count model.
+        dwell_s: Dwell per reading, s.
+        rng: Draws the counts.
+        first: Frame index of the first pose (the activity decays with time).
+
+    Returns:
+        (len(poses),) counts.
+    """
+    out = np.zeros(len(poses), np.int64)
+    for k, pose in enumerate(poses):
+        T = T_cam_tissue @ pose.T_tissue_probe
+        rate = model.rate(T[:3, 3], T[:3, 2], sources, elapsed_s=(first + k) * dwell_s)
+        out[k] = model.sample(rate, dwell_s, rng)
+    return out
+
+
+def count_guided_revisits(aimed_xy: NDArray[np.float64], counts: NDArray[np.int64],
+                          dwell_s: float, background_cps: float | None, n: int,
+                          separation_mm: float = 25.0, window_s: float = 0.5
+                          ) -> NDArray[np.float64]:
+    """Where a surgeon returns after a sweep: the places the probe counted highest.
+
+    A gamma probe's console sounds its count rate; one goes back to where it rose. The rate
+    is summed over ``window_s`` (as one hears it); the sweep's frame with the highest rate is
+    the first place, then the highest at least ``separation_mm`` from those chosen, as long as
+    the rate is twice the background (the background reading, else the sweep's median rate).
+    The places are where the probe pointed then; the sources are not consulted.
+
+    Args:
+        aimed_xy: (N, 2) the points the probe pointed at, tissue frame, mm.
+        counts: (N,) counts of each reading.
+        dwell_s: Dwell of a reading, s.
+        background_cps: The background reading, cps (None: not taken).
+        n: Places at most.
+        separation_mm: Least distance between two places, mm.
+        window_s: The rate's integration time, s.
+
+    Returns:
+        (M, 2) the places, M <= n, hottest first.
+    """
+    size = max(1, int(round(window_s / dwell_s)))
+    rate = ndimage.uniform_filter1d(np.asarray(counts, dtype=np.float64), size,
+                                    mode="nearest") / dwell_s
+    floor = 2.0 * (background_cps if background_cps is not None else float(np.median(rate)))
+    chosen: list[int] = []
+    for i in np.argsort(-rate, kind="stable"):
+        if len(chosen) == n or rate[i] < floor:
+            break
+        if all(np.linalg.norm(aimed_xy[i] - aimed_xy[j]) > separation_mm for j in chosen):
+            chosen.append(int(i))
+    return np.asarray(aimed_xy, dtype=np.float64)[chosen].reshape(-1, 2)
 
 
 def sources_in_camera(scene: Scene, T_cam_tissue: NDArray[np.float64]
@@ -250,25 +328,40 @@ def run_demo(config: DemoConfig | None = None,
     scene = Scene(SceneConfig(seed=cfg.seed, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=cfg.width, height=cfg.height)))
     renderer = Renderer(scene)
-    rng = np.random.default_rng([cfg.seed, 5])
-    poses = sweep_trajectory(scene, cfg.frames, rng, fps=cfg.fps,
-                             camera_motion_mm=cfg.camera_motion_mm,
-                             camera_distance_mm=cfg.camera_distance_mm,
-                             fulcrum_mm=cfg.fulcrum_mm, probe_tilt_deg=cfg.probe_tilt_deg)
-    hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
-    scene.sources = place_sources(scene, hits, cfg.source_depths_mm, cfg.source_activity_mbq)
+    dwell = 1.0 / cfg.fps
+
+    def scan(revisit_xy: NDArray[np.float64] | None = None) -> list[FramePose]:
+        # the same seed gives the same sweep, with or without revisits after it
+        return sweep_trajectory(scene, cfg.frames, np.random.default_rng([cfg.seed, 5]),
+                                fps=cfg.fps, camera_motion_mm=cfg.camera_motion_mm,
+                                camera_distance_mm=cfg.camera_distance_mm,
+                                fulcrum_mm=cfg.fulcrum_mm, probe_tilt_deg=cfg.probe_tilt_deg,
+                                revisit_xy=[] if revisit_xy is None else
+                                [(float(x), float(y)) for x, y in revisit_xy],
+                                revisit_frames=cfg.revisit_frames)
+
+    poses = scan()
+    aimed = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
+    scene.sources = place_sources(scene, aimed, cfg.source_depths_mm, cfg.source_activity_mbq)
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
     sources_cam, above = sources_in_camera(scene, T_cam_tissue)
     model = CountModel()
+    rng = np.random.default_rng([cfg.seed, 6])
     background = (measure_background(scene, T_cam_tissue, sources_cam, model, cfg.background_s,
                                      rng) if cfg.background_s > 0 else None)
+    counts = scan_counts(poses, T_cam_tissue, sources_cam, model, dwell, rng)
+    if cfg.revisits > 0:
+        targets = count_guided_revisits(aimed[:, :2], counts, dwell, background, cfg.revisits)
+        poses = scan(targets)
+        counts = np.concatenate([counts, scan_counts(poses[len(counts):], T_cam_tissue,
+                                                     sources_cam, model, dwell, rng,
+                                                     first=len(counts))])
     pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                           PipelineConfig(camera_moves=cfg.camera_motion_mm > 0,
                                          background_cps=background), model)
-    dwell = 1.0 / cfg.fps
     outputs: list[FrameOutput] = []
-    true_px = np.full((cfg.frames, 2), np.nan)
-    true_mm = np.full((cfg.frames, 3), np.nan)
+    true_px = np.full((len(poses), 2), np.nan)
+    true_mm = np.full((len(poses), 3), np.nan)
     run_s = render_s = 0.0
     first = None
     for i, pose in enumerate(poses):
@@ -279,16 +372,14 @@ def run_demo(config: DemoConfig | None = None,
         if truth.intersection_visible["left"]:
             true_px[i] = truth.intersection_px["left"]
             true_mm[i] = truth.intersection_mm
-        rate = model.rate(truth.tip_mm, truth.axis_dir, sources_cam, elapsed_s=i * dwell)
-        counts = model.sample(rate, dwell, rng)
         t0 = time.perf_counter()
-        outputs.append(pipeline.process(frame.left.rgb, frame.right.rgb, i * dwell, counts,
-                                        dwell))
+        outputs.append(pipeline.process(frame.left.rgb, frame.right.rgb, i * dwell,
+                                        int(counts[i]), dwell))
         run_s += time.perf_counter() - t0
         if first is None:
             first = frame.left.rgb
         if progress is not None:
-            progress(i + 1, cfg.frames)
+            progress(i + 1, len(poses))
     pipeline.finish()
     assert first is not None
     return DemoResult(outputs, first, true_px, true_mm, above,

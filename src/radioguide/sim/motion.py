@@ -7,6 +7,7 @@ steps of 36 degrees under a fixed camera and probe (ch. 7).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -208,7 +209,10 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
                      camera_motion_mm: float = 0.0, probe_distance_mm: float = 25.0,
                      camera_distance_mm: float | None = None,
                      fulcrum_mm: float | None = None,
-                     probe_tilt_deg: float | None = None) -> list[FramePose]:
+                     probe_tilt_deg: float | None = None,
+                     revisit_xy: Sequence[tuple[float, float]] = (),
+                     revisit_frames: int = 75,
+                     revisit_radius_mm: float = 10.0) -> list[FramePose]:
     """A smooth scan: the probe sweeps over the tissue, the camera still or drifting slowly.
 
     The probe's target point follows a Lissajous path over a 70 x 50 mm patch, the tip
@@ -231,9 +235,17 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
             (None: no pivot). At 150 mm the axis turns by about +-13 degrees over the sweep.
         probe_tilt_deg: Angle between the axis and the smoothed surface normal, degrees (None:
             the axis mixes the normal with the lean as 0.25 : 0.78, about 60-70 degrees).
+        revisit_xy: Tissue points (x, y, mm) the probe returns to after the sweep, as a
+            surgeon homes in on what counted high: for each, a straight move there (at most
+            40 mm/s) and ``revisit_frames`` frames of a three-petal rose of
+            ``revisit_radius_mm`` about it, which crosses the point in three directions
+            (one pass over a source leaves its position across the pass to the count level
+            alone). The sweep's first ``count`` poses do not depend on them.
+        revisit_frames: Frames of each rose.
+        revisit_radius_mm: The rose's radius, mm.
 
     Returns:
-        The poses, time-stamped.
+        The poses, time-stamped: ``count`` of the sweep, then the revisits'.
     """
     surf = scene.surface
     x_min, x_max, y_min, y_max = surf.extent_mm
@@ -269,11 +281,14 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
     duration = count / fps
     w1, w2 = 2 * np.pi / max(duration, 1e-3) * np.array([1.0, 1.5])
     ph = rng.uniform(0, 2 * np.pi)
+    path = [(cx + 35.0 * np.sin(w1 * i / fps), cy + 25.0 * np.sin(w2 * i / fps + ph))
+            for i in range(count)]
+    for centre_xy in revisit_xy:
+        path += _revisit_path(path[-1] if path else tuple(centre_xy), centre_xy, revisit_frames,
+                              revisit_radius_mm, fps)
     poses = []
-    for i in range(count):
+    for i, (x, y) in enumerate(path):
         t = i / fps
-        x = cx + 35.0 * np.sin(w1 * t)
-        y = cy + 25.0 * np.sin(w2 * t + ph)
         target = np.array([x, y, float(surf.height(x, y))])
         if fulcrum is None:
             axis = leaning_axis(x, y)
@@ -288,3 +303,22 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
         T_tc = look_at(eye0 + drift, centre + np.array([0, 0, 15.0]), np.array([0, 1.0, 0]))
         poses.append(FramePose(T_tissue_cam=T_tc, T_tissue_probe=T_tp, time_s=t))
     return poses
+
+
+def _revisit_path(start_xy: tuple[float, float], centre_xy: tuple[float, float], frames: int,
+                  radius_mm: float, fps: float, speed_mm_s: float = 40.0
+                  ) -> list[tuple[float, float]]:
+    """Targets (x, y) of a straight move from ``start_xy`` and a three-petal rose about a point.
+
+    The rose ``r = radius cos(3 phi)``, phi over [0, pi), starts at ``radius`` along +x and
+    passes through the centre six times, in three directions.
+    """
+    cx, cy = centre_xy
+    first = np.array([cx + radius_mm, cy])
+    start = np.asarray(start_xy, dtype=np.float64)
+    n_move = int(np.ceil(np.linalg.norm(first - start) / speed_mm_s * fps))
+    out = [tuple(start + (first - start) * (k + 1) / n_move) for k in range(n_move)]
+    phi = np.pi * np.arange(frames) / max(frames, 1)
+    r = radius_mm * np.cos(3.0 * phi)
+    out += list(zip(cx + r * np.cos(phi), cy + r * np.sin(phi), strict=True))
+    return [(float(x), float(y)) for x, y in out]
