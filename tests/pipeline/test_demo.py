@@ -39,15 +39,18 @@ def test_a_bump_under_twice_the_background_or_too_close_is_not_revisited():
     assert len(count_guided_revisits(aimed, np.zeros_like(counts), 0.04, 20.0, 2)) == 0
 
 
-def test_the_demo_goes_back_to_the_hottest_place_after_its_sweep():
+def test_the_demo_goes_back_to_the_hottest_place_after_its_sweep(tmp_path):
     from radioguide.pipeline.demo import DemoConfig, run_demo
+    from radioguide.pipeline.report import write_demo_report
 
     cfg = DemoConfig(frames=40, width=320, height=256, seed=1, revisits=1, revisit_frames=15)
     res = run_demo(cfg)
     n = len(res.outputs)
     assert n >= 40 + 15 + 1  # the sweep, the move there, the rose
     assert [o.frame for o in res.outputs] == list(range(n))
-    assert res.true_points_mm.shape == (n, 3)
+    assert res.true_points_mm.shape == (n, 3) and res.sweep_frames == 40
+    write_demo_report(res, tmp_path / "report.html")
+    assert f"{n} (sweep 40, revisits {n - 40})" in (tmp_path / "report.html").read_text()
     # the rose circles within 10 mm of a place the sweep counted high: near a source
     rose = res.true_points_mm[-15:]
     rose = rose[np.all(np.isfinite(rose), axis=1)]

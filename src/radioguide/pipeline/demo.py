@@ -97,6 +97,7 @@ class DemoResult:
         seconds: Wall time of the run (rendering excluded).
         render_seconds: Wall time of the rendering.
         background_cps: The background reading before the scan, cps (None: not taken).
+        sweep_frames: Frames of the sweep; the ones after it are the revisits'.
     """
 
     outputs: list[FrameOutput]
@@ -109,6 +110,7 @@ class DemoResult:
     seconds: float
     render_seconds: float
     background_cps: float | None = None
+    sweep_frames: int = 0
 
 
 def place_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[float, ...],
@@ -384,4 +386,4 @@ def run_demo(config: DemoConfig | None = None,
     assert first is not None
     return DemoResult(outputs, first, true_px, true_mm, above,
                       np.array(cfg.source_depths_mm, dtype=np.float64), pipeline, run_s,
-                      render_s, background)
+                      render_s, background, cfg.frames)

@@ -124,7 +124,9 @@ def _figures(res: DemoResult, summary: dict[str, Any]) -> list[tuple[str, str]]:
 def write_demo_report(res: DemoResult, path: str | os.PathLike[str]) -> dict[str, Any]:
     """Write ``report.html``; returns the summary."""
     summary = demo_summary(res)
-    rows = [("frames", f"{summary['frames']}"),
+    revisit = summary["frames"] - res.sweep_frames
+    split = f" (sweep {res.sweep_frames}, revisits {revisit})" if res.sweep_frames else ""
+    rows = [("frames", f"{summary['frames']}" + (split if revisit > 0 else "")),
             ("probe detected", f"{summary['detection_rate']:.1%}"),
             ("sensing point found", f"{summary['sensing_found']} frames"),
             ("sensing point error, median", f"{summary['sensing_err_mm_median']:.2f} mm, "
@@ -151,12 +153,13 @@ def write_demo_report(res: DemoResult, path: str | os.PathLike[str]) -> dict[str
 td{{padding:3px 12px;border-bottom:1px solid #ddd}} figure{{margin:1.5em 0}}
 img{{max-width:100%}} figcaption{{color:#555;font-size:0.9em}}</style></head><body>
 <h1>radioguide demo: a scanning session on the phantom</h1>
-<p>A stereo laparoscope (still camera) watches the marked gamma probe sweep over the phantom's
-tissue; two 99mTc sources are hidden under it. The pipeline sees only the images and the
-simulated counts (Poisson, one reading per frame) and runs tracking, stereo surface, sensing
-point, gamma map and hot spots, the hot spots judged against a background reading taken over
-normal tissue before the scan; the phantom's truth scores it. Source positions are compared
-with the tissue surface point straight above each source.</p>
+<p>A stereo laparoscope watches the marked gamma probe sweep over the phantom's tissue, then
+return to the places where its count rate was highest and circle them, as a surgeon follows the
+probe's sound; two 99mTc sources are hidden under the tissue. The pipeline sees only the
+images and the simulated counts (Poisson, one reading per frame) and runs tracking, stereo
+surface, sensing point, gamma map and hot spots, the hot spots judged against a background
+reading taken over normal tissue before the scan; the phantom's truth scores it. Source
+positions are compared with the tissue surface point straight above each source.</p>
 <table>{table}</table>
 {figs}
 </body></html>
