@@ -2,7 +2,8 @@
 
 For each seed the phantom's tissue is seen by the left camera (its true depth map, the probe
 out of view, is the surface); two 99mTc sources (2 MBq, 5 and 10 mm deep) lie under the sweep
-where it passes most often, as in ``radioguide demo``. The probe follows ``sweep_trajectory``;
+where it passes most often: each scan is planned as the demo's (``plan_session``). The probe
+follows ``sweep_trajectory``;
 each frame gives one reading simulated from the true pose with the count model (Poisson), while
 the map receives the pose with tracking noise (tip 0.3 mm, axis 0.5 degrees per axis, normal)
 and the sensing distance marched on the surface. No images are rendered, so the protocols can
@@ -37,16 +38,8 @@ import numpy as np
 
 from radioguide.gamma import CountModel, GammaMap
 from radioguide.gamma.gamma_map import _smoothed as smoothed
-from radioguide.geometry.se3 import invert_transform
-from radioguide.pipeline.demo import (
-    count_guided_revisits,
-    measure_background,
-    place_sources,
-    scan_counts,
-    simulate_scan_map,
-    sources_in_camera,
-)
-from radioguide.sim import LaparoscopeConfig, Scene, SceneConfig, sweep_trajectory
+from radioguide.pipeline.demo import DemoConfig, plan_session
+from radioguide.pipeline.scan import simulate_scan_map
 
 TIP_NOISE_MM = 0.3
 AXIS_NOISE_RAD = math.radians(0.5)
@@ -114,38 +107,19 @@ def _score(spots: list, above: np.ndarray) -> tuple[list[float], int]:
 
 def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
     """Hot spots of one seeded scan, against both backgrounds, and the baseline."""
-    scene = Scene(SceneConfig(seed=seed, probe_variant="marker",
-                              laparoscope=LaparoscopeConfig(width=640, height=512)))
-    dwell = 1.0 / 25.0
-
-    def scan(revisit_xy: np.ndarray | None = None) -> list:
-        return sweep_trajectory(scene, protocol.frames, np.random.default_rng([seed, 5]),
-                                camera_distance_mm=protocol.camera_mm,
-                                fulcrum_mm=protocol.fulcrum_mm,
-                                probe_tilt_deg=protocol.tilt_deg,
-                                revisit_xy=[] if revisit_xy is None else
-                                [tuple(map(float, q)) for q in revisit_xy])
-
-    poses = scan()
-    hits = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
-    depths = (5.0, 10.0)
-    scene.sources = place_sources(scene, hits, depths, 2.0)
+    session = plan_session(DemoConfig(frames=protocol.frames, seed=seed,
+                                      camera_distance_mm=protocol.camera_mm,
+                                      fulcrum_mm=protocol.fulcrum_mm,
+                                      probe_tilt_deg=protocol.tilt_deg,
+                                      revisits=protocol.revisits))
     model = CountModel()
-    T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
-    sources, above = sources_in_camera(scene, T_cam_tissue)
-    rng = np.random.default_rng([seed, 6])
-    background = measure_background(scene, T_cam_tissue, sources, model, 10.0, rng)
-    counts = scan_counts(poses, T_cam_tissue, sources, model, dwell, rng)
-    if protocol.revisits:
-        places = count_guided_revisits(hits[:, :2], counts, dwell, background, protocol.revisits)
-        poses = scan(places)
-        counts = np.concatenate([counts, scan_counts(poses[len(counts):], T_cam_tissue,
-                                                     sources, model, dwell, rng, len(counts))])
-    gm = simulate_scan_map(scene, poses, model, rng, dwell, TIP_NOISE_MM, AXIS_NOISE_RAD,
-                           counts)
+    noise = np.random.default_rng([seed, 7])  # the tracking noise
+    gm = simulate_scan_map(session.scene, session.poses, model, noise, 1.0 / 25.0, TIP_NOISE_MM,
+                           AXIS_NOISE_RAD, session.counts)
+    above = session.above_mm
     median, false_median = _score(gm.hot_spots(), above)
     baseline = [_map_peak_near(gm, p) for p in above]
-    gm.background_cps = background
+    gm.background_cps = session.background_cps
     reading, false_reading = _score(gm.hot_spots(), above)
     return ScanResult(reading, median, baseline, false_reading, false_median)
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from radioguide.pipeline.demo import count_guided_revisits
+from radioguide.pipeline.scan import count_guided_revisits
 
 
 def _sweep(peaks_cps, rng, background_cps=20.0):
