@@ -19,7 +19,7 @@ def test_the_surgeon_returns_to_where_the_rate_peaked_hottest_first():
     places = count_guided_revisits(aimed, counts, 0.04, 20.0, 2)
     assert places.shape == (2, 2)
     np.testing.assert_allclose(places[:, 0], [55.0, 15.0], atol=2.0)
-    # one place only when asked for one; none beyond the sweep's own rate
+    # one place only when asked for one
     assert len(count_guided_revisits(aimed, counts, 0.04, 20.0, 1)) == 1
 
 
@@ -51,7 +51,7 @@ def test_the_demo_goes_back_to_the_hottest_place_after_its_sweep(tmp_path):
     assert res.true_points_mm.shape == (n, 3) and res.sweep_frames == 40
     write_demo_report(res, tmp_path / "report.html")
     assert f"{n} (sweep 40, revisits {n - 40})" in (tmp_path / "report.html").read_text()
-    # the rose circles within 10 mm of a place the sweep counted high: near a source
+    # the rose (10 mm radius) circles a place the sweep counted high: near a source
     rose = res.true_points_mm[-15:]
     rose = rose[np.all(np.isfinite(rose), axis=1)]
     assert len(rose) >= 10
