@@ -146,7 +146,7 @@ def plan_session(cfg: DemoConfig, model: CountModel | None = None) -> ScanSessio
     with or without revisits after it.
 
     Args:
-        cfg: The settings (rendering ones unused).
+        cfg: The demo's settings (the scene's camera among them: the demo renders it).
         model: The probe's count model (default: ``CountModel()``).
 
     Returns:
