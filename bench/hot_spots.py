@@ -107,12 +107,12 @@ def _score(spots: list, above: np.ndarray) -> tuple[list[float], int]:
 
 def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
     """Hot spots of one seeded scan, against both backgrounds, and the baseline."""
+    model = CountModel()
     session = plan_session(DemoConfig(frames=protocol.frames, seed=seed,
                                       camera_distance_mm=protocol.camera_mm,
                                       fulcrum_mm=protocol.fulcrum_mm,
                                       probe_tilt_deg=protocol.tilt_deg,
-                                      revisits=protocol.revisits))
-    model = CountModel()
+                                      revisits=protocol.revisits), model)
     noise = np.random.default_rng([seed, 7])  # the tracking noise
     gm = simulate_scan_map(session.scene, session.poses, model, noise, 1.0 / 25.0, TIP_NOISE_MM,
                            AXIS_NOISE_RAD, session.counts)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from radioguide.gamma.counts import CountModel, SourceInCamera
+from radioguide.gamma.counts import CountModel
 from radioguide.geometry.se3 import invert_transform
 from radioguide.marker.design import MarkerDesign
 from radioguide.pipeline.scan import (
@@ -122,17 +122,14 @@ class ScanSession:
         scene: The phantom, its sources placed.
         poses: The sweep's poses, then the revisits'.
         counts: (len(poses),) one reading per frame, from the true poses.
-        T_cam_tissue: (4, 4) tissue frame to the first camera's frame.
-        sources_cam: The sources in that frame.
-        above_mm: (S, 3) the surface points straight above them, that frame, mm.
+        above_mm: (S, 3) the surface points straight above the sources, first camera's
+            frame, mm.
         background_cps: The background reading before the scan, cps (None: not taken).
     """
 
     scene: Scene
     poses: list[FramePose]
     counts: NDArray[np.int64]
-    T_cam_tissue: NDArray[np.float64]
-    sources_cam: list[SourceInCamera]
     above_mm: NDArray[np.float64]
     background_cps: float | None
 
@@ -181,7 +178,7 @@ def plan_session(cfg: DemoConfig, model: CountModel | None = None) -> ScanSessio
         counts = np.concatenate([counts, scan_counts(poses[len(counts):], T_cam_tissue,
                                                      sources_cam, model, dwell, rng,
                                                      first=len(counts))])
-    return ScanSession(scene, poses, counts, T_cam_tissue, sources_cam, above, background)
+    return ScanSession(scene, poses, counts, above, background)
 
 
 def run_demo(config: DemoConfig | None = None,
@@ -201,10 +198,9 @@ def run_demo(config: DemoConfig | None = None,
     scene, poses, counts = session.scene, session.poses, session.counts
     renderer = Renderer(scene)
     dwell = 1.0 / cfg.fps
-    background = session.background_cps
     pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                           PipelineConfig(camera_moves=cfg.camera_motion_mm > 0,
-                                         background_cps=background), model)
+                                         background_cps=session.background_cps), model)
     outputs: list[FrameOutput] = []
     true_px = np.full((len(poses), 2), np.nan)
     true_mm = np.full((len(poses), 3), np.nan)
@@ -230,4 +226,4 @@ def run_demo(config: DemoConfig | None = None,
     assert first is not None
     return DemoResult(outputs, first, true_px, true_mm, session.above_mm,
                       np.array(cfg.source_depths_mm, dtype=np.float64), pipeline, run_s,
-                      render_s, background, cfg.frames)
+                      render_s, session.background_cps, cfg.frames)

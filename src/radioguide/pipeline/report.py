@@ -124,9 +124,10 @@ def _figures(res: DemoResult, summary: dict[str, Any]) -> list[tuple[str, str]]:
 def write_demo_report(res: DemoResult, path: str | os.PathLike[str]) -> dict[str, Any]:
     """Write ``report.html``; returns the summary."""
     summary = demo_summary(res)
-    revisit = summary["frames"] - res.sweep_frames
-    split = f" (sweep {res.sweep_frames}, revisits {revisit})" if res.sweep_frames else ""
-    rows = [("frames", f"{summary['frames']}" + (split if revisit > 0 else "")),
+    frames = f"{summary['frames']}"
+    if 0 < res.sweep_frames < summary["frames"]:
+        frames += f" (sweep {res.sweep_frames}, revisits {summary['frames'] - res.sweep_frames})"
+    rows = [("frames", frames),
             ("probe detected", f"{summary['detection_rate']:.1%}"),
             ("sensing point found", f"{summary['sensing_found']} frames"),
             ("sensing point error, median", f"{summary['sensing_err_mm_median']:.2f} mm, "
