@@ -59,7 +59,7 @@ def test_surface_then_sensing(stereo_files):
 
 
 @pytest.mark.parametrize("case, message", [
-    ("size", "left is 640x512 but right is 320x256"),
+    ("size", "left.png is 640x512 but"),
     ("no_right", "needs --right"),
     ("calib", "malformed calibration"),
     ("surface", "not a surface folder"),

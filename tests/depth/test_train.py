@@ -1,16 +1,16 @@
 """Training on the phantom: the loss falls, Abs Rel beats the untrained net, resume, NaN, DDP."""
 
+import csv
 import os
 import socket
 
+import numpy as np
 import pytest
 import torch
 import torch.multiprocessing as mp
 
 from radioguide.depth.checkpoint import load_checkpoint, load_model
 from radioguide.depth.config import TrainConfig, load_train_config
-from radioguide.depth.data import PhantomStereo
-from radioguide.depth.evaluate import EvalProtocol, evaluate
 from radioguide.depth.methods import build_method
 from radioguide.depth.training import train
 from radioguide.errors import ConfigError, DataError, TrainingError
@@ -23,20 +23,26 @@ def _config(tmp_path, method="m3depth", **kw):
     return TrainConfig.from_dict(raw)
 
 
-@pytest.mark.parametrize("method", ["m3depth", "sadepth"])
-def test_short_training_lowers_the_loss_and_beats_the_untrained_net(tmp_path, method):
-    torch.manual_seed(0)
-    untrained = build_method(method)
-    result = train(_config(tmp_path, method, max_steps=36))
-    log = (tmp_path / method / "log.csv").read_text().splitlines()
-    assert len(log) == 37 and (tmp_path / method / "tensorboard").is_dir()
-    first = sum(float(r.split(",")[4]) for r in log[1:7]) / 6
-    last = sum(float(r.split(",")[4]) for r in log[-6:]) / 6
-    assert last < first
-    held_out = PhantomStereo(6, (64, 96), seed=50)
-    before = evaluate(untrained, held_out, EvalProtocol()).metrics["abs_rel"]
-    after = evaluate(load_model(result.checkpoint), held_out, EvalProtocol()).metrics["abs_rel"]
-    assert after < 0.8 * before
+def _log(path):
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_m3depth_memorises_two_pairs(tmp_path):
+    """15 steps on the same two pairs: the loss falls to <= 0.85 x its first value.
+
+    Measured (5 seeds x default / ATEN_CPU_CAPABILITY=default / 1 thread): 0.53-0.70. Whether a
+    short run beats the untrained net on held-out pairs is bench/learning_checks.py's.
+    """
+    cfg = _config(tmp_path, max_steps=15, batch_size=2,
+                  data={"kind": "phantom", "frames": 2, "seed": 3, "augment": False})
+    result = train(cfg)
+    rows = _log(tmp_path / "m3depth" / "log.csv")
+    assert [int(r["step"]) for r in rows] == list(range(1, 16))
+    assert (tmp_path / "m3depth" / "tensorboard").is_dir()
+    total = [float(r["total"]) for r in rows]
+    assert np.mean(total[-3:]) < 0.85 * total[0], total
+    assert result.steps == 15 and load_checkpoint(result.checkpoint)["step"] == 15
 
 
 def test_resume_continues_exactly(tmp_path):

@@ -83,8 +83,10 @@ def test_alignment_to_frames():
     times = np.arange(5) * 0.04
     readings = [CountReading(0.001, 2, 0.04), CountReading(0.041, 3, 0.04),
                 CountReading(0.05, 1, 0.01), CountReading(0.5, 9, 0.04)]  # last: after the video
-    counts, dwell = align_to_frames(readings, times)
-    assert counts.tolist() == [2, 4, 0, 0, 0] and dwell[1] == pytest.approx(0.05)
+    aligned = align_to_frames(readings, times)
+    assert aligned.counts.tolist() == [2, 4, 0, 0, 0] and aligned.dwell_s[1] == pytest.approx(0.05)
+    assert aligned.frame_of.tolist() == [0, 1, 1, -1]
+    assert aligned.used() == 3 and aligned.used(n_frames=1) == 1
 
 
 def test_background_rate_over_a_window_of_readings():

@@ -11,7 +11,6 @@ from radioguide.sensing.evaluate import (
     SensingEvalRow,
     dataset_intrinsics,
     format_sensing_table,
-    mean_point,
     predict_points,
     score_predictions,
 )
@@ -36,23 +35,27 @@ def _held_out(root):
             for ln in (root / f"{s}.txt").read_text().splitlines() if ln]
 
 
-def test_short_training_beats_predicting_the_mean(coffbee, tmp_path):
+def test_sensing_net_memorises_four_frames(coffbee, tmp_path):
+    """15 steps on the same four frames: the point loss falls below 0.1 x its first value
+    (measured over 5 seeds and the three CPU settings: <= 0.003), and the trained checkpoint
+    scores through the evaluation path. Beating the mean label on held-out frames takes
+    150 steps and is bench/learning_checks.py's."""
+    four = [ln for ln in (coffbee / "train.txt").read_text().splitlines() if ln][:4]
+    (coffbee / "four.txt").write_text("\n".join(four) + "\n")
     cfg = TrainConfig(method="sensing", model={"backbone": "resnet18", "points": "mlp"},
-                      data=DataConfig(kind="jerry", path=str(coffbee), split="train",
+                      data=DataConfig(kind="jerry", path=str(coffbee), split="four",
                                       augment=False),
-                      height=64, width=64, batch_size=8, epochs=1000, max_steps=150, lr=3e-4,
-                      out=str(tmp_path / "run"), checkpoint_every=1000, amp=False, device="cpu")
+                      height=64, width=64, batch_size=4, epochs=1000, max_steps=15, lr=1e-3,
+                      out=str(tmp_path / "run"), checkpoint_every=1000, log_every=1, amp=False,
+                      device="cpu")
     model = load_model(train(cfg).checkpoint)
+    total = [float(r.split(",")[4]) for r in
+             (tmp_path / "run" / "log.csv").read_text().splitlines()[1:]]
+    assert len(total) == 15 and np.mean(total[-3:]) < 0.1 * total[0], total
     held_out = JerryDataset(coffbee, "all", (64, 64), ids=_held_out(coffbee))
     pred, fps = predict_points(model, held_out)
-    K = dataset_intrinsics(coffbee)
-    net = score_predictions(pred, held_out, K)
-    mean = score_predictions(np.repeat(mean_point(JerryDataset(coffbee, "train", (64, 64)))[None],
-                                       len(held_out), axis=0), held_out, K)
-    assert net.mean_px < 0.9 * mean.mean_px, (net, mean)
-    assert net.r2 > mean.r2
-    assert net.n_scored_3d == len(held_out) and np.isfinite(net.mean_mm)
-    assert fps > 0
+    net = score_predictions(pred, held_out, dataset_intrinsics(coffbee))
+    assert net.n_scored_3d == len(held_out) and np.isfinite(net.mean_mm) and fps > 0
 
 
 class _Oracle(torch.nn.Module):

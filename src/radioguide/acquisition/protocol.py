@@ -27,6 +27,7 @@ import numpy as np
 
 from radioguide.errors import ConfigError, DataError
 from radioguide.utils.atomic import atomic_path, link_or_copy, write_jpeg_atomic, write_text_atomic
+from radioguide.utils.checks import check_fields, check_value, yaml_numbers
 from radioguide.utils.jsonio import dumps_clean, write_json_atomic
 from radioguide.utils.yamlio import read_yaml_mapping
 
@@ -72,16 +73,32 @@ class AcquisitionProtocol:
     split_seed: int = 0
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if self.backend not in ("simulated", "hardware"):
             raise ConfigError(f"backend must be 'simulated' or 'hardware', got {self.backend!r}")
         if self.setups < 1 or self.positions < 1:
             raise ConfigError("setups and positions must be at least 1")
+        if not -360.0 <= self.step_deg <= 360.0:
+            raise ConfigError(f"step_deg must be within +-360, got {self.step_deg}")
         bad = [c for c in self.captures if c not in CAPTURES]
         if bad or not self.captures:
             raise ConfigError(f"unknown capture(s) {bad}; choose from {list(CAPTURES)}")
+        if len(set(self.captures)) != len(self.captures):
+            raise ConfigError(f"captures lists one kind twice: {list(self.captures)}")
+        if self.exposure_us is not None and self.exposure_us <= 0:
+            raise ConfigError(f"exposure_us must be positive, got {self.exposure_us}")
+        if self.white_balance is not None and min(self.white_balance) <= 0:
+            raise ConfigError(f"white_balance gains must be positive, got "
+                              f"{list(self.white_balance)}")
+        if self.settle_s < 0:
+            raise ConfigError(f"settle_s must not be negative, got {self.settle_s}")
         unknown = sorted(set(self.simulation) - {"width", "height", "seed"})
         if unknown:
             raise ConfigError(f"unknown simulation key(s): {', '.join(unknown)}")
+        for key, value in self.simulation.items():
+            check_value(value, int, f"simulation.{key}")
+            if key != "seed" and not 32 <= value <= 8192:
+                raise ConfigError(f"simulation.{key} must be 32-8192 px, got {value}")
         if self.backend == "hardware":
             missing = [k for k in ("camera", "shutter", "laser", "stage") if k not in self.devices]
             if "structured_light" in self.captures and "projector" not in self.devices:
@@ -108,12 +125,13 @@ def load_protocol(path: str | Path) -> AcquisitionProtocol:
     unknown = sorted(set(raw) - {f.name for f in fields(AcquisitionProtocol)})
     if unknown:
         raise ConfigError(f"{p}: unknown protocol key(s): {', '.join(unknown)}")
+    raw = yaml_numbers(raw, AcquisitionProtocol)
     for key in ("captures", "white_balance"):
-        if raw.get(key) is not None:
+        if isinstance(raw.get(key), list):
             raw[key] = tuple(raw[key])
     try:
         return AcquisitionProtocol(**raw)
-    except TypeError as exc:
+    except (TypeError, ConfigError) as exc:
         raise ConfigError(f"{p}: {exc}") from None
 
 
@@ -189,10 +207,13 @@ def run_protocol(protocol: AcquisitionProtocol, devices: RigDevices, out: str | 
     out.mkdir(parents=True, exist_ok=True)
     meta = out / "protocol.json"
     wanted = json.loads(dumps_clean(protocol.to_dict()))
-    if meta.is_file():
+    started = any((out / "captures").glob("*.json"))
+    if meta.is_file() and started:
         if json.loads(meta.read_text()) != wanted:
             raise DataError(f"{out}: holds a session of another protocol; use a new folder")
-    else:
+    elif not meta.is_file() or json.loads(meta.read_text()) != wanted:
+        # nothing captured yet: a corrected protocol replaces the one that failed to start
+        (out / "calibration.yaml").unlink(missing_ok=True)
         write_json_atomic(meta, wanted)
     if devices.calibration is not None and not (out / "calibration.yaml").is_file():
         devices.calibration(out / "calibration.yaml")

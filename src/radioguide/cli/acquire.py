@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar
+from radioguide.cli.common import check_output, handle_errors, progress_bar
 
 
 @handle_errors
@@ -17,12 +17,19 @@ def acquire(
 ) -> None:
     """Capture light-on, laser-on, laser-off and structured light at every stage position."""
     from radioguide.acquisition import load_protocol, open_devices, run_protocol
+    from radioguide.errors import DataError
 
+    # a folder holding a session resumes it; any other non-empty folder is refused
+    check_output(out, folder=True, overwrite=(out / "protocol.json").is_file())
     proto = load_protocol(protocol)
 
     def prompt(setup: int) -> None:
-        typer.prompt(f"place the camera and probe for set-up {setup + 1} of {proto.setups}, "
-                     f"then press Enter", default="", show_default=False)
+        try:
+            typer.prompt(f"place the camera and probe for set-up {setup + 1} of "
+                         f"{proto.setups}, then press Enter", default="", show_default=False)
+        except (EOFError, typer.Abort):
+            raise DataError("the hardware protocol needs an operator at the terminal to "
+                            "place the set-ups (standard input is closed)") from None
 
     devices = open_devices(proto, prompt if proto.backend == "hardware" else None)
     total = proto.setups * proto.positions

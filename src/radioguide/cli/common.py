@@ -18,11 +18,16 @@ if TYPE_CHECKING:
     from radioguide.geometry.stereo import StereoRig
     from radioguide.utils.frames import FrameSource
 
-__all__ = ["EXIT_BAD_INPUT", "fail", "handle_errors", "open_recording", "parse_window",
-           "progress_bar", "read_frames"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "OVERWRITE", "check_output", "decoding_notes",
+           "fail",
+           "handle_errors", "open_recording", "parse_window", "progress_bar", "read_frames"]
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 F = TypeVar("F", bound=Callable[..., Any])
+
+OVERWRITE = typer.Option(False, "--overwrite",
+                         help="Replace the files of an existing output (else: exit 2).")
 
 
 def fail(message: str) -> typer.Exit:
@@ -31,8 +36,25 @@ def fail(message: str) -> typer.Exit:
     return typer.Exit(EXIT_BAD_INPUT)
 
 
+def interrupted() -> typer.Exit:
+    """Print the one line of a Ctrl-C and return the exit (130) to raise."""
+    print("radioguide: interrupted; finished files are kept", file=sys.stderr)
+    return typer.Exit(EXIT_INTERRUPTED)
+
+
+def _is_interrupt(exc: BaseException) -> bool:
+    """A KeyboardInterrupt, or the SystemError numba raises when Ctrl-C hits compiled code."""
+    return isinstance(exc, KeyboardInterrupt) or (
+        isinstance(exc, SystemError)
+        and isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt))
+
+
 def handle_errors(func: F) -> F:
-    """Turn radioguide's own errors (bad input) into one line on stderr and exit code 2."""
+    """One line on stderr for bad input (exit 2), a file-system error (exit 2) or Ctrl-C (130).
+
+    Bad input is radioguide's own :class:`~radioguide.errors.RadioguideError`; a path that
+    cannot be read or written (``OSError``) is reported with its file name.
+    """
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -40,12 +62,54 @@ def handle_errors(func: F) -> F:
             return func(*args, **kwargs)
         except RadioguideError as exc:
             raise fail(str(exc)) from None
-        except KeyboardInterrupt:
-            print("radioguide: interrupted; finished files are kept, rerun to resume",
-                  file=sys.stderr)
-            raise typer.Exit(130) from None
+        except OSError as exc:
+            where = f"{exc.filename}: " if exc.filename else ""
+            raise fail(f"{where}{exc.strerror or exc}") from None
+        except (KeyboardInterrupt, SystemError) as exc:
+            if not _is_interrupt(exc):
+                raise
+            raise interrupted() from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def check_output(path: Path, folder: bool, overwrite: bool = False) -> None:
+    """Check an output path before any work is done, creating nothing.
+
+    Args:
+        path: The output folder or file.
+        folder: Whether it is a folder (else a file).
+        overwrite: Whether existing contents may be replaced.
+
+    Raises:
+        DataError: If a folder is a file or a file a folder, the output exists (a non-empty
+            folder, or a file) without ``overwrite``, a parent is a file, or nothing can be
+            written where it would go.
+    """
+    import os
+    import tempfile
+
+    from radioguide.errors import DataError
+
+    if path.exists():
+        if folder and not path.is_dir():
+            raise DataError(f"{path}: exists and is a file, not a folder")
+        if not folder and path.is_dir():
+            raise DataError(f"{path}: is a folder; give a file name")
+        if not overwrite and (not folder or any(path.iterdir())):
+            raise DataError(f"{path}: {'folder is not empty' if folder else 'exists'} (use "
+                            f"--overwrite to replace {'its files' if folder else 'it'})")
+    base = path if path.is_dir() else path.parent
+    while not base.exists() and not base.is_symlink() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise DataError(f"{path}: {base} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".radioguide-write-check.", dir=base)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot write in {base} ({exc.strerror or exc})") from None
 
 
 def parse_window(text: str) -> tuple[float, float]:
@@ -103,9 +167,27 @@ def open_recording(left: Path, right: Path | None, calib: Path, fps: float
         if src_r.size != rig.right.size:
             raise DataError(f"{right}: frames are {src_r.size[0]}x{src_r.size[1]} but the "
                             f"calibration is for {rig.right.width}x{rig.right.height}")
-        if src_l.count and src_r.count and src_l.count != src_r.count:
+        # a video header's count is not trusted (a damaged file announces what it lacks): the
+        # frame loops compare the frames really decoded; image folders are counted exactly
+        if src_l.count_is_exact and src_r.count_is_exact and src_l.count != src_r.count:
             raise DataError(f"left has {src_l.count} frames, right has {src_r.count}")
     return src_l, src_r, rig
+
+
+def decoding_notes(path: Path, announced: int, decoded: int, interrupted: bool = False
+                   ) -> list[str]:
+    """A note when a video decodes fewer frames than its header announces (a damaged file).
+
+    Args:
+        path: The video.
+        announced: Frames its header gives (0: unknown).
+        decoded: Frames that were read.
+        interrupted: The reading was stopped on purpose (no note).
+    """
+    if interrupted or not announced or decoded >= announced:
+        return []
+    return [f"{path}: decoded {decoded} of the {announced} frames its header announces (a "
+            f"damaged or truncated file?)"]
 
 
 def read_frames(path: Path) -> list:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar, read_frames
+from radioguide.cli.common import OVERWRITE, check_output, handle_errors, progress_bar, read_frames
 
 depth_app = typer.Typer(no_args_is_help=True, help="Self-supervised depth (SADepth, M3Depth): "
                         "train, evaluate, predict, export to ONNX.")
@@ -21,12 +21,22 @@ def train_cmd(
     out: str = typer.Option(None, "--out", help="Run folder (overrides the config's 'out')."),
     max_steps: int = typer.Option(None, "--max-steps", help="Stop after this many steps."),
     device: str = typer.Option(None, "--device", help="auto, cpu, cuda or cuda:N."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Start again in a run folder "
+                                   "that holds a run (else --resume continues it)."),
 ) -> None:
     """Train SADepth or M3Depth; checkpoints OUT/last.pt, logs OUT/log.csv and TensorBoard."""
     from radioguide.depth.config import load_train_config
     from radioguide.depth.training import train
+    from radioguide.errors import ConfigError
 
     cfg = load_train_config(config, out=out, max_steps=max_steps, device=device)
+    if resume and overwrite:
+        raise ConfigError("--resume continues a run, --overwrite starts again: give one")
+    if not resume:
+        if (Path(cfg.out) / "last.pt").is_file() and not overwrite:
+            raise ConfigError(f"{cfg.out} holds a run (last.pt): --resume continues it, "
+                              f"--overwrite starts again")
+        check_output(Path(cfg.out), folder=True, overwrite=overwrite)
     if os.environ.get("RANK", "0") != "0":  # torchrun: rank 0 reports
         train(cfg, resume=resume)
         return
@@ -47,6 +57,7 @@ def eval_cmd(
     max_depth: float = typer.Option(150.0, "--max-depth", help="Depth cap, mm."),
     sgbm: bool = typer.Option(True, "--sgbm/--no-sgbm", help="Add the OpenCV SGBM baseline."),
     out: Path = typer.Option(None, "--out", help="Write the table as Markdown here."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Abs Rel, Sq Rel, RMSE, RMSE log, delta accuracies and reconstruction SSIM."""
     from radioguide.depth.checkpoint import load_model
@@ -54,13 +65,15 @@ def eval_cmd(
     from radioguide.depth.evaluate import EvalProtocol, evaluate, evaluate_sgbm, format_table
     from radioguide.utils.atomic import write_text_atomic
 
+    if out is not None:
+        check_output(out, folder=False, overwrite=overwrite)
     cfg = load_train_config(config)
     data = build_dataset(cfg.data, (cfg.height, cfg.width), train=False)
     protocol = EvalProtocol(median_scaling=median_scaling, max_depth_mm=max_depth)
     rows = []
     ssim_lines = []
     for ck in checkpoint:
-        model = load_model(ck)
+        model = load_model(ck, kind="depth")
         with progress_bar(f"evaluating {ck.name}", len(data)) as update:
             result = evaluate(model, data, protocol, progress=update)
         mc = model.config
@@ -88,14 +101,21 @@ def eval_cmd(
 
 
 def _rig_numbers(calib: Path | None, focal_px: float | None, baseline_mm: float | None,
-                 size: tuple[int, int]) -> tuple[float, float, object, int]:
-    """Rectified focal (px), baseline (mm), the rectification if needed, and its image width."""
+                 size: tuple[int, int], frames: Path | None = None
+                 ) -> tuple[float, float, object, int]:
+    """Rectified focal (px), baseline (mm), the rectification if needed, and its image width.
+
+    With ``frames`` (the images of ``size``), the calibration must be for that size.
+    """
     from radioguide.depth.data import rectified_view
-    from radioguide.errors import CalibrationError
+    from radioguide.errors import CalibrationError, DataError
     from radioguide.geometry.stereo import load_stereo_calibration
 
     if calib is not None:
         rig = load_stereo_calibration(calib, image_size=size)
+        if frames is not None and rig.left.size != size:
+            raise DataError(f"{frames}: frames are {size[0]}x{size[1]} but the calibration is "
+                            f"for {rig.left.width}x{rig.left.height}")
         K, baseline, needs = rectified_view(rig)
         return float(K[0, 0]), baseline, rig.rectify() if needs else None, rig.left.width
     if focal_px is None or baseline_mm is None:
@@ -115,6 +135,7 @@ def predict_cmd(
     focal_px: float = typer.Option(None, "--focal-px", help="Without --calib: focal, px."),
     baseline_mm: float = typer.Option(None, "--baseline-mm", help="Without --calib: mm."),
     backend: str = typer.Option("torch", "--backend", help="torch or onnx."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Depth (mm) of each frame, on the rectified left grid."""
     import cv2
@@ -125,9 +146,10 @@ def predict_cmd(
     from radioguide.surface.depth_map import SurfaceEstimate
     from radioguide.utils.atomic import atomic_path
 
+    check_output(out, folder=True, overwrite=overwrite)
     frames_l = read_frames(left)
     frames_r = read_frames(right) if right is not None else None
-    f, b, rect, _ = _rig_numbers(calib, focal_px, baseline_mm, _size_of(frames_l))
+    f, b, rect, _ = _rig_numbers(calib, focal_px, baseline_mm, _size_of(frames_l), left)
     predictor = NetworkDepth(checkpoint, f, b, backend=backend)
     w, h = _size_of(frames_l)
     camera = PinholeCamera(K=np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]]),
@@ -164,6 +186,7 @@ def export_cmd(
     baseline_mm: float = typer.Option(None, "--baseline-mm", help="Without --calib: mm."),
     height: int = typer.Option(None, "--height", help="Network input height (default: training)."),
     width: int = typer.Option(None, "--width", help="Network input width (default: training)."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Export to ONNX (input 'images' in [0, 1], output 'depth_mm') and check it against PyTorch."""
     import numpy as np
@@ -173,10 +196,11 @@ def export_cmd(
     from radioguide.depth.checkpoint import load_checkpoint, load_model
     from radioguide.depth.inference import DepthInference, export_onnx
 
+    check_output(out, folder=False, overwrite=overwrite)
     cfg = load_checkpoint(checkpoint).get("train_config", {})
     h = height or int(cfg.get("height", 256))
     w = width or int(cfg.get("width", 320))
-    model = load_model(checkpoint)
+    model = load_model(checkpoint, kind="depth")
     f, b, _, calib_width = _rig_numbers(calib, focal_px, baseline_mm, (w, h))
     f *= w / calib_width  # the focal length at the network's input size
     export_onnx(model, out, h, w, f, b)

@@ -44,10 +44,5 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
     """Radio-guided surgery toolkit."""
 
 
-def main() -> None:
-    """Console-script entry point."""
+if __name__ == "__main__":  # torchrun -m radioguide.cli.main (docs/depth.md)
     app()
-
-
-if __name__ == "__main__":
-    main()

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors
+from radioguide.cli.common import OVERWRITE, check_output, handle_errors
 
 marker_app = typer.Typer(no_args_is_help=True, help="The dual-pattern probe marker.")
 
@@ -25,9 +25,15 @@ def print_marker(
                                    "(--no-face-code: the thesis design)."),
     body_length: float = typer.Option(35.0, help="Probe body length (the back face), mm."),
     cable_radius: float = typer.Option(1.75, help="Tether cable radius, mm."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Write a printable marker (PNG at DPI, SVG at scale, face discs) and its marker.json."""
+    from radioguide.errors import ConfigError
     from radioguide.marker import MarkerDesign, write_marker
+
+    check_output(out, folder=True, overwrite=overwrite)
+    if not (dpi > 0 and focal > 0 and far > 0 and length > 0):
+        raise ConfigError("--dpi, --focal, --far and --length must be positive")
 
     design = MarkerDesign.for_working_range(radius_mm=radius, far_mm=far, focal_px=focal,
                                             n_lines=lines, max_length_mm=length,

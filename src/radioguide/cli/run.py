@@ -8,7 +8,15 @@ from typing import Any
 
 import typer
 
-from radioguide.cli.common import handle_errors, open_recording, parse_window, progress_bar
+from radioguide.cli.common import (
+    OVERWRITE,
+    check_output,
+    decoding_notes,
+    handle_errors,
+    open_recording,
+    parse_window,
+    progress_bar,
+)
 
 
 def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, backend: str,
@@ -65,7 +73,8 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
                                                "degrees."),
          revisits: int = typer.Option(2, min=0, help="Places the probe returns to after the "
                                                      "sweep, where it counted highest (0: "
-                                                     "none).")
+                                                     "none)."),
+         overwrite: bool = OVERWRITE,
          ) -> None:
     """Simulate a scanning session with hidden sources and run the whole pipeline on it.
 
@@ -79,12 +88,12 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
     from radioguide.utils.atomic import atomic_path, write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
 
+    check_output(out, folder=True, overwrite=overwrite)
     cfg = DemoConfig(frames=frames, seed=seed, width=width, height=height,
                      camera_motion_mm=camera_motion, background_s=background_s,
                      probe_tilt_deg=probe_tilt, revisits=revisits)
     with progress_bar("demo", frames) as update:
         res = run_demo(cfg, progress=update)
-    out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "ar.mp4") as tmp:
         writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), cfg.fps,
                                  (width, height))
@@ -158,6 +167,7 @@ def run(
                                           help="Live: stop after this many seconds."),
     display: bool | None = typer.Option(None, "--display/--no-display",
                                         help="Live: show a window (default: when possible)."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings or a live camera."""
     import cv2
@@ -173,6 +183,7 @@ def run(
 
     if (left is None) == (camera is None):
         raise DataError("give either --left (a recording) or --camera (live)")
+    check_output(out, folder=True, overwrite=overwrite)
     if camera is not None:
         from radioguide.cli.live import run_live_camera
 
@@ -196,7 +207,11 @@ def run(
     network, segmenter = learned_models(rig, depth_model, seg_model, backend, src_r is not None)
     n = src_l.count or 0
     frame_times = np.arange(max(n, 1)) / src_l.fps
-    per_counts, per_dwell = align_to_frames(readings, frame_times)
+    aligned = align_to_frames(readings, frame_times)
+    if readings and n and not aligned.used():
+        raise DataError(f"{counts}: none of its {len(readings)} readings "
+                        f"({readings[0].time_s:g}-{readings[-1].time_s:g} s) falls within the "
+                        f"video (0-{frame_times[-1]:g} s)")
     pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves,
                                                   background_cps=background_cps),
                       surface=fixed, depth_network=network, segmenter=segmenter)
@@ -229,8 +244,8 @@ def run(
                         if nxt is None:
                             raise DataError(f"{right}: ends at frame {i}, before {left}")
                         rgb_r = nxt[2]
-                    c, d = (int(per_counts[i]), float(per_dwell[i])) if i < len(per_counts) \
-                        else (0, 0.0)
+                    c, d = ((int(aligned.counts[i]), float(aligned.dwell_s[i]))
+                            if i < len(aligned.counts) else (0, 0.0))
                     o = pipe.process(rgb, rgb_r, t, c, d)
                     if streamer is not None:
                         streamer.send(o, start_time + t)
@@ -242,14 +257,21 @@ def run(
                     update(n_done, max(n, n_done))
         except KeyboardInterrupt:
             summary["interrupted_at_frame"] = n_done
+        if right_frames is not None and "interrupted_at_frame" not in summary \
+                and next(right_frames, None) is not None:
+            raise DataError(f"{left}: ends at frame {n_done}, before {right}")
         written = [out / "ar.mp4", out / "frames.jsonl"]
         if streamer is not None:
             summary["igtl"] = {"host": igtl_host, "port": streamer.server.port,
                                "frames_sent": streamer.sent,
                                "messages_dropped": streamer.server.dropped}
     hot = pipe.finish()
+    used = aligned.used(n_done)
+    decoding = decoding_notes(left, src_l.count, n_done, "interrupted_at_frame" in summary)
     summary.update({
-        "frames": n_done, "detected": detected, "readings": len(readings),
+        "frames": n_done, "frames_announced": src_l.count or None, "detected": detected,
+        "readings": len(readings), "readings_used": used,
+        "readings_dropped": len(readings) - used,
         "backend": backend if (network is not None or segmenter is not None) else "none",
         "surface_source": ("fixed" if fixed is not None else
                            f"network {depth_model} ({backend})" if network is not None
@@ -262,8 +284,11 @@ def run(
         "background": {"measured_cps": background_cps, "window_s": background_window,
                        "map_cps": (pipe.gamma_map.background() if pipe.gamma_map is not None
                                    else None)},
-        "notes": ([] if detected else ["the probe was never detected: no sensing point"])
-        + ([] if readings else ["no counts given: the gamma map is empty"])})
+        "notes": decoding
+        + ([] if detected else ["the probe was never detected: no sensing point"])
+        + ([] if readings else ["no counts given: the gamma map is empty"])
+        + ([f"{len(readings) - used} of {len(readings)} readings fall outside the "
+             f"{n_done} processed frames and were dropped"] if used < len(readings) else [])})
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     for note in summary["notes"]:
         typer.echo(f"note: {note}", err=True)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar, read_frames
+from radioguide.cli.common import OVERWRITE, check_output, handle_errors, progress_bar, read_frames
 from radioguide.cli.depth import train_cmd
 
 seg_app = typer.Typer(no_args_is_help=True, help="Tool segmentation (SDSNet, U-Net): train, "
@@ -22,6 +22,7 @@ def eval_cmd(
     config: Path = typer.Option(..., "--config", help="YAML whose 'data' section is the test "
                                 "set, with true masks (a training config works)."),
     out: Path = typer.Option(None, "--out", help="Write the table as Markdown here."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """IoU and Dice (per image, averaged) and the depth branch's SSIM."""
     from radioguide.depth.checkpoint import load_model
@@ -29,11 +30,13 @@ def eval_cmd(
     from radioguide.segmentation.evaluate import evaluate_segmentation, format_segmentation_table
     from radioguide.utils.atomic import write_text_atomic
 
+    if out is not None:
+        check_output(out, folder=False, overwrite=overwrite)
     cfg = load_train_config(config)
     data = build_dataset(cfg.data, (cfg.height, cfg.width), train=False)
     rows = []
     for ck in checkpoint:
-        model = load_model(ck)
+        model = load_model(ck, kind="segmentation")
         with progress_bar(f"evaluating {ck.name}", len(data)) as update:
             result = evaluate_segmentation(model, data, progress=update)
         variant = getattr(model.config, "variant", "")
@@ -57,6 +60,7 @@ def predict_cmd(
     backend: str = typer.Option("torch", "--backend", help="torch or onnx."),
     threshold: float = typer.Option(0.5, "--threshold", min=0.0, max=1.0,
                                     help="Tool probability threshold."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Tool masks of each frame."""
     import cv2
@@ -65,6 +69,7 @@ def predict_cmd(
     from radioguide.segmentation.inference import NetworkSegmenter
     from radioguide.utils.atomic import atomic_path
 
+    check_output(out, folder=True, overwrite=overwrite)
     frames = read_frames(images)
     segmenter = NetworkSegmenter(checkpoint, backend=backend, threshold=threshold)
     with progress_bar("segmenting", len(frames)) as update:
@@ -83,6 +88,7 @@ def export_cmd(
     out: Path = typer.Option(..., "--out", help="ONNX file to write."),
     height: int = typer.Option(None, "--height", help="Input height (default: training)."),
     width: int = typer.Option(None, "--width", help="Input width (default: training)."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Export to ONNX (input 'images' in [0, 1], output 'tool_probability'), checked."""
     import numpy as np
@@ -90,14 +96,12 @@ def export_cmd(
     import torch
 
     from radioguide.depth.checkpoint import load_checkpoint, load_model
-    from radioguide.errors import DataError
     from radioguide.segmentation.inference import ToolProbability, export_segmenter
 
+    check_output(out, folder=False, overwrite=overwrite)
     cfg = load_checkpoint(checkpoint).get("train_config", {})
     h, w = height or int(cfg.get("height", 192)), width or int(cfg.get("width", 384))
-    model = load_model(checkpoint)
-    if not hasattr(model, "segment"):
-        raise DataError(f"{checkpoint} holds a {model.name} model, which does not segment")
+    model = load_model(checkpoint, kind="segmentation")
     export_segmenter(model, out, h, w)
     x = torch.rand(1, 3, h, w, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():

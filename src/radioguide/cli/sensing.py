@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar, read_frames
+from radioguide.cli.common import OVERWRITE, check_output, handle_errors, progress_bar, read_frames
 from radioguide.cli.depth import train_cmd
 from radioguide.cli.surface import intersect
 
@@ -30,12 +30,12 @@ def eval_cmd(
     mean_baseline: bool = typer.Option(True, "--mean-baseline/--no-mean-baseline",
                                        help="Add the mean training label as a predictor."),
     out: Path = typer.Option(None, "--out", help="Write the table as Markdown here."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """2D error mean / std / median (px), R2, 3D error (mm), failure rate and frames/s."""
     import numpy as np
 
     from radioguide.depth.checkpoint import load_checkpoint, load_model
-    from radioguide.errors import DataError
     from radioguide.sensing.evaluate import (
         SensingEvalRow,
         dataset_intrinsics,
@@ -48,6 +48,8 @@ def eval_cmd(
     from radioguide.sensing.spot import JerrySpotMasks, predict_spots
     from radioguide.utils.atomic import write_text_atomic
 
+    if out is not None:
+        check_output(out, folder=False, overwrite=overwrite)
     K = dataset_intrinsics(data, calib)
     rows: list[SensingEvalRow] = []
     problems: list[str] = []
@@ -56,7 +58,7 @@ def eval_cmd(
         cfg = load_checkpoint(ck).get("train_config", {})
         size = (int(cfg.get("height", 224)), int(cfg.get("width", 224)))
         fit = str(cfg.get("data", {}).get("fit", "resize"))
-        model = load_model(ck)
+        model = load_model(ck, kind="sensing")
         if model.name == "sensing":
             ds = JerryDataset(data, split, size, stereo=model.config.stereo, fit=fit)
             with progress_bar(f"evaluating {ck.name}", len(ds)) as update:
@@ -64,14 +66,12 @@ def eval_cmd(
             c = model.config
             label = (f"{c.backbone}+{c.points} {'stereo' if c.stereo else 'mono'}"
                      f"{' axis head' if c.head == 'axis' else ''}")
-        elif model.name == "unet":
+        else:  # the unet spot baseline
             spots = JerrySpotMasks(data, split, size, fit=fit)
             ds = spots.frames_dataset
             with progress_bar(f"evaluating {ck.name}", len(ds)) as update:
                 pred = predict_spots(model, spots, progress=update)
             fps, label = float("nan"), "U-Net spot segmentation"
-        else:
-            raise DataError(f"{ck} holds a {model.name} model, not a sensing-area detector")
         problems = ds.problems
         reference = ds
         rows.append(SensingEvalRow(f"{label} ({ck.parent.name})",
@@ -104,6 +104,7 @@ def predict_cmd(
     out: Path = typer.Option(..., "--out", help="Output folder: points.txt, points.jsonl."),
     overlay: bool = typer.Option(False, "--overlay", help="Also draw axis and point: "
                                  "OUT/overlay/NAME.png."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """The sensing point of every frame, in the split-file format (NAME.jpg, x, y)."""
     import cv2
@@ -115,6 +116,7 @@ def predict_cmd(
     from radioguide.utils.atomic import atomic_path, write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
 
+    check_output(out, folder=True, overwrite=overwrite)
     predictor = SensingPredictor(checkpoint, probe_segmenter=probe_model)
     lefts = read_frames(images)
     rights = read_frames(right) if right is not None else None

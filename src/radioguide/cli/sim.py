@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, progress_bar
+from radioguide.cli.common import check_output, handle_errors, progress_bar
 from radioguide.errors import DataError
 from radioguide.sim.scene import LaparoscopeConfig, PhantomConfig, RenderSettings, SceneConfig
 
@@ -60,6 +60,8 @@ def dataset(
     from radioguide.sim.dataset import DatasetRequest, write_dataset
     from radioguide.sim.motion import PoseRanges
 
+    # a folder of the same request resumes, so only what is never writable is checked here
+    check_output(out, folder=True, overwrite=True)
     cfg = _scene_config(width, height, baseline, fov, jpeg, motion_blur, exposure, texture,
                         marker)
     ranges = PoseRanges(probe_distance_mm=probe_distance, camera_distance_mm=camera_distance)
@@ -82,11 +84,12 @@ def video(
     width: int = typer.Option(1280, help="Image width, px."),
     height: int = typer.Option(1024, help="Image height, px."),
     camera_motion: float = typer.Option(0.0, help="Slow camera drift amplitude, mm."),
-    overwrite: bool = typer.Option(False, help="Replace an existing video in the folder."),
+    overwrite: bool = typer.Option(False, help="Replace the files of a non-empty folder."),
 ) -> None:
     """Render a scanning session as stereo mp4 (left.mp4, right.mp4) plus gt.jsonl."""
     from radioguide.sim.video import write_video
 
+    check_output(Path(out), folder=True, overwrite=overwrite)
     cfg = replace(_scene_config(width, height, 5.0, 70.0), probe_variant="marker", seed=seed)
     with progress_bar("sim video", frames) as update:
         path = write_video(cfg, Path(out), frames=frames, fps=fps, camera_motion_mm=camera_motion,

@@ -9,7 +9,7 @@ import numpy as np
 import typer
 from numpy.typing import NDArray
 
-from radioguide.cli.common import handle_errors, progress_bar
+from radioguide.cli.common import OVERWRITE, check_output, handle_errors, progress_bar
 
 
 class SurfaceMethod(StrEnum):
@@ -78,17 +78,20 @@ def surface(
     projector_height: int = typer.Option(768, min=2, help="Projector rows (sl)."),
     phase_period: float = typer.Option(32.0, min=2.0, help="Fringe period, projector px (sl)."),
     max_frames: int = typer.Option(20, min=3, help="Frames of the sweep used (sfm)."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Reconstruct the tissue surface in the left camera and write it to a folder."""
     from radioguide.errors import DataError
     from radioguide.geometry.stereo import load_stereo_calibration
+
+    check_output(out, folder=True, overwrite=overwrite)
 
     if method is SurfaceMethod.stereo:
         if right is None:
             raise DataError("--method stereo needs --right")
         rgb_l, rgb_r = _read_rgb(left, frame), _read_rgb(right, frame)
         if rgb_l.shape != rgb_r.shape:
-            raise DataError(f"left is {rgb_l.shape[1]}x{rgb_l.shape[0]} but right is "
+            raise DataError(f"{left} is {rgb_l.shape[1]}x{rgb_l.shape[0]} but {right} is "
                             f"{rgb_r.shape[1]}x{rgb_r.shape[0]}")
         from radioguide.surface import StereoDepth
 
@@ -152,6 +155,7 @@ def intersect(
     radius: float = typer.Option(1.0, min=0.05, help="Point-cloud method: points within this "
                                                      "distance of the axis count, mm (2-3 for "
                                                      "a sparse SfM cloud)."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Find where the probe axis meets the tissue for every tracked pose."""
     import json
@@ -163,6 +167,7 @@ def intersect(
     from radioguide.utils.atomic import atomic_path
     from radioguide.utils.jsonio import dumps_clean
 
+    check_output(out, folder=False, overwrite=overwrite)
     surf = load_surface(surface_dir)
     rig = load_stereo_calibration(calib, image_size=surf.camera.size) if calib else None
     cloud = surf.points() if method is SensingMethod.cloud else None
@@ -170,17 +175,25 @@ def intersect(
         lines = [ln for ln in poses.read_text(encoding="utf-8").splitlines() if ln.strip()]
     except OSError as exc:
         raise DataError(f"{poses}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise DataError(f"{poses}: not a text (JSON lines) file") from None
+    if not lines:
+        raise DataError(f"{poses}: no pose records (one JSON line per frame)")
+    records = []
+    for k, line in enumerate(lines):
+        try:
+            rec = json.loads(line)
+            T = np.array(rec["T_cam_probe"], dtype=np.float64)
+            records.append((rec.get("frame", k), rec.get("time_s"), bool(rec["detected"]), T))
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise DataError(f"{poses}: line {k + 1} is not a pose record ({exc})") from None
+        if T.shape != (4, 4):
+            raise DataError(f"{poses}: line {k + 1}: T_cam_probe must be 4x4, got shape "
+                            f"{T.shape}")
     n_found = 0
     with atomic_path(out) as tmp, open(tmp, "w", encoding="utf-8") as fh, \
             progress_bar("sensing", len(lines)) as update:
-        for k, line in enumerate(lines):
-            try:
-                rec = json.loads(line)
-                frame = rec.get("frame", k)
-                detected = bool(rec["detected"])
-                T = np.array(rec["T_cam_probe"], dtype=np.float64)
-            except (ValueError, KeyError, TypeError) as exc:
-                raise DataError(f"{poses}: line {k + 1} is not a pose record ({exc})") from None
+        for k, (frame, time_s, detected, T) in enumerate(records):
             tip, axis = T[:3, 3], T[:3, 2]
             if not detected or not np.all(np.isfinite(T)):
                 res = None
@@ -189,7 +202,7 @@ def intersect(
                                             surface=surf)
             else:
                 res = intersect_surface(surf, tip, axis, rig, max_distance_mm=max_distance)
-            row: dict[str, object] = {"frame": frame, "time_s": rec.get("time_s")}
+            row: dict[str, object] = {"frame": frame, "time_s": time_s}
             if res is None:
                 row.update({"found": False, "reason": "probe not detected"})
             else:

@@ -7,7 +7,14 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors, open_recording, progress_bar
+from radioguide.cli.common import (
+    OVERWRITE,
+    check_output,
+    decoding_notes,
+    handle_errors,
+    open_recording,
+    progress_bar,
+)
 
 
 @handle_errors
@@ -21,6 +28,7 @@ def track(
     fps: float = typer.Option(25.0, help="Frame rate of an image folder."),
     no_flow: bool = typer.Option(False, help="Disable the optical-flow fallback."),
     smooth: bool = typer.Option(False, help="One-Euro temporal smoothing of the pose."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Track the probe (6-DoF pose) in every frame; one JSON line per frame."""
     import cv2
@@ -33,6 +41,9 @@ def track(
     from radioguide.utils.atomic import atomic_path
     from radioguide.utils.jsonio import dumps_clean
 
+    for path in (out, overlay):
+        if path is not None:
+            check_output(path, folder=False, overwrite=overwrite)
     source, right_source, rig = open_recording(left, right, calib, fps)
     design = load_marker(marker).design
     if right_source is not None:
@@ -71,4 +82,9 @@ def track(
                     writer.write(np.ascontiguousarray(
                         draw_tracking(rgb, rig.left, res)[..., ::-1]))
                 update(i + 1, max(source.count, i + 1))
-    typer.echo(f"wrote {out}" + (f" and {overlay}" if overlay else ""))
+        if right_frames is not None and next(right_frames, None) is not None:
+            raise DataError(f"{left}: ends at frame {source.decoded}, before {right}")
+    for note in decoding_notes(left, source.count, source.decoded):
+        typer.echo(f"note: {note}", err=True)
+    typer.echo(f"wrote {out}" + (f" and {overlay}" if overlay else "")
+               + f" ({source.decoded} frames)")

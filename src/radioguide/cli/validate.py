@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from radioguide.cli.common import handle_errors
+from radioguide.cli.common import OVERWRITE, check_output, handle_errors
 
 validate_app = typer.Typer(no_args_is_help=True, help="Validation studies on the phantom.")
 
@@ -18,8 +18,10 @@ def tracking(
     out: Path = typer.Option(..., help="Output folder for report.md, results.json, plots."),
     seed: int = typer.Option(0, help="Random seed."),
     quick: bool = typer.Option(False, help="A small, fast study (smoke test)."),
+    overwrite: bool = OVERWRITE,
 ) -> None:
     """Reproduce the thesis's tracking validation (Tables 3.1-3.3) on the phantom."""
+    check_output(out, folder=True, overwrite=overwrite)
     from dataclasses import replace
 
     from rich.console import Console

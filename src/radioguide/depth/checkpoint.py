@@ -15,12 +15,12 @@ from typing import Any
 import torch
 from torch import nn
 
-from radioguide.depth.methods import build_method
+from radioguide.depth.methods import SelfSupervisedDepth, build_method
 from radioguide.depth.networks import safe_torch_load
 from radioguide.errors import DataError
 from radioguide.utils.atomic import atomic_path
 
-__all__ = ["CHECKPOINT_FORMAT", "load_checkpoint", "load_model", "save_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "KINDS", "load_checkpoint", "load_model", "save_checkpoint"]
 
 CHECKPOINT_FORMAT = "radioguide-depth"  # also the segmentation networks, which share it
 _VERSION = 1
@@ -49,11 +49,32 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return ckpt
 
 
-def load_model(path: str | Path, device: torch.device | str = "cpu") -> nn.Module:
+KINDS = {"depth": "gives depth (m3depth, sadepth, sdsnet)",
+         "segmentation": "segments tools (sdsnet, unet): it does not segment",
+         "sensing": "finds the sensing area (sensing, or the unet spot baseline): it is not a "
+                    "sensing-area detector"}
+
+
+def _is_kind(model: nn.Module, kind: str) -> bool:
+    if kind == "depth":
+        return isinstance(model, SelfSupervisedDepth)
+    if kind == "segmentation":
+        return hasattr(model, "segment")
+    return model.name in ("sensing", "unet")
+
+
+def load_model(path: str | Path, device: torch.device | str = "cpu", kind: str | None = None
+               ) -> nn.Module:
     """The trained method (depth or segmentation) from a checkpoint, in eval mode.
 
+    Args:
+        path: The checkpoint.
+        device: Where to put the model.
+        kind: What the caller needs (a key of :data:`KINDS`); None: any model.
+
     Raises:
-        DataError: On an unreadable checkpoint or weights that do not fit the model.
+        DataError: On an unreadable checkpoint, weights that do not fit the model, or a model
+            of another kind than asked for.
     """
     ckpt = load_checkpoint(path)
     config = dict(ckpt["model_config"])
@@ -65,4 +86,7 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> nn.Modul
     except RuntimeError as exc:
         raise DataError(f"{path}: weights do not fit a {ckpt['method']} model: "
                         f"{str(exc).splitlines()[0]}") from exc
+    if kind is not None and not _is_kind(model, kind):
+        raise DataError(f"{path} holds a {model.name} model; this needs one that "
+                        f"{KINDS[kind]}")
     return model.to(device).eval()

@@ -27,6 +27,7 @@ Example::
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ from radioguide.depth.data import (
 )
 from radioguide.depth.scared import ScaredStereo
 from radioguide.errors import ConfigError
+from radioguide.utils.checks import check_fields, yaml_numbers
 from radioguide.utils.yamlio import read_yaml_mapping
 
 __all__ = ["DataConfig", "TrainConfig", "build_dataset", "load_train_config"]
@@ -115,10 +117,17 @@ class DataConfig:
     spot_radius_px: float = 4.0
 
     def __post_init__(self) -> None:
+        check_fields(self, "data.")
         if self.kind not in _KINDS:
             raise ConfigError(f"unknown data kind {self.kind!r}; choose from {list(_KINDS)}")
         if self.kind != "phantom" and not self.path:
             raise ConfigError(f"data kind {self.kind!r} needs a 'path'")
+        if self.frames < 1:
+            raise ConfigError(f"data.frames must be at least 1, got {self.frames}")
+        if self.baseline_mm <= 0 or (self.focal_px is not None and self.focal_px <= 0):
+            raise ConfigError("data.baseline_mm and data.focal_px must be positive")
+        if self.spot_radius_px <= 0:
+            raise ConfigError(f"data.spot_radius_px must be positive, got {self.spot_radius_px}")
 
 
 @dataclass(frozen=True)
@@ -146,6 +155,7 @@ class TrainConfig:
     device: str = "auto"
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if self.method not in _THESIS:
             raise ConfigError(f"unknown depth method {self.method!r}; choose from "
                               f"{sorted(_THESIS)}")
@@ -157,6 +167,17 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.lr <= 0:
             raise ConfigError(f"lr must be positive, got {self.lr}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ConfigError(f"max_steps must be at least 1, got {self.max_steps}")
+        if self.max_seconds is not None and self.max_seconds <= 0:
+            raise ConfigError(f"max_seconds must be positive, got {self.max_seconds}")
+        if self.lr_drop_epoch < 0 or not 0 < self.lr_drop_factor <= 1:
+            raise ConfigError("lr_drop_epoch must not be negative and lr_drop_factor must be in "
+                              "(0, 1]")
+        if self.num_workers < 0:
+            raise ConfigError(f"num_workers must not be negative, got {self.num_workers}")
+        if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", self.device):
+            raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain values (for the checkpoint and the run folder)."""
@@ -176,14 +197,16 @@ class TrainConfig:
         if unknown:
             raise ConfigError(f"unknown training config key(s): {', '.join(unknown)}")
         method = raw.get("method", "m3depth")
-        values = {**_THESIS.get(method, {}), **raw}
+        values = {**_THESIS.get(method, {}), **yaml_numbers(raw, cls)}
         data = values.get("data", {})
+        if not isinstance(data, dict | DataConfig):
+            raise ConfigError(f"data must be a mapping, got {data!r:.40}")
         if isinstance(data, dict):
             data_known = {f.name for f in fields(DataConfig)}
             bad = sorted(set(data) - data_known)
             if bad:
                 raise ConfigError(f"unknown data config key(s): {', '.join(bad)}")
-            values["data"] = DataConfig(**data)
+            values["data"] = DataConfig(**yaml_numbers(data, DataConfig))
         try:
             return cls(**values)
         except TypeError as exc:
@@ -198,7 +221,10 @@ def load_train_config(path: str | Path, **overrides: Any) -> TrainConfig:
     """
     raw = read_yaml_mapping(path, "training config")
     raw.update({k: v for k, v in overrides.items() if v is not None})
-    return TrainConfig.from_dict(raw)
+    try:
+        return TrainConfig.from_dict(raw)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 def build_dataset(data: DataConfig, size: tuple[int, int], train: bool = True, seed: int = 0

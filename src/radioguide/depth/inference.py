@@ -105,9 +105,7 @@ class NetworkDepth:
         if self.size[0] % 32 or self.size[1] % 32:
             raise ConfigError(f"network size {self.size[1]} x {self.size[0]} must be multiples "
                               f"of 32")
-        self.method = load_model(checkpoint, device)
-        if not isinstance(self.method, SelfSupervisedDepth):
-            raise DataError(f"{checkpoint} holds a {self.method.name} model, which gives no depth")
+        self.method = load_model(checkpoint, device, kind="depth")
         self.focal_px, self.baseline_mm = float(focal_px), float(baseline_mm)
         self.backend = backend
         self.device = device

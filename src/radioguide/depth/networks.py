@@ -41,11 +41,18 @@ def safe_torch_load(path: str | Path, what: str) -> object:
     p = Path(path)
     if not p.is_file():
         raise DataError(f"{what} not found: {p}")
+    if p.suffix.lower() == ".onnx":
+        raise DataError(f"{p}: an ONNX export, not a {what}: give the .pt checkpoint it was "
+                        f"exported from (--backend onnx runs it with ONNX Runtime)")
     try:
         return torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds on a corrupt or foreign file
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise DataError(f"cannot read {what} {p}: {first}") from exc
+        if "weights only" in first.lower() or "weights_only" in first:
+            # torch's message goes on to advise weights_only=False, which would run the file's
+            # code: never pass that on
+            first = "it holds pickled objects beyond tensors and numbers, which are never loaded"
+        raise DataError(f"cannot read {what} {p}: {first}") from None
 
 
 def load_state_dict_file(path: str | Path) -> dict[str, torch.Tensor]:

@@ -33,6 +33,7 @@ from radioguide.depth.checkpoint import load_checkpoint, save_checkpoint
 from radioguide.depth.config import TrainConfig, build_dataset
 from radioguide.depth.methods import SADepth, build_method
 from radioguide.errors import ConfigError, TrainingError
+from radioguide.utils.atomic import atomic_path
 from radioguide.utils.jsonio import write_json_atomic
 
 __all__ = ["TrainResult", "pick_device", "train"]
@@ -161,7 +162,7 @@ def train(config: TrainConfig, resume: bool = False,
     steps_per_epoch = math.ceil(len(dataset) / world / config.batch_size)
     total = config.max_steps or steps_per_epoch * config.epochs
     total = min(total, steps_per_epoch * config.epochs)
-    logger = _Logger(out, config, resume) if rank == 0 else None
+    logger = _Logger(out, config, step if resume else None) if rank == 0 else None
     generator = torch.Generator(device=device).manual_seed(config.seed + 7919 * rank)
     if generator_state is not None and world == 1:
         generator.set_state(generator_state)
@@ -242,6 +243,14 @@ def train(config: TrainConfig, resume: bool = False,
                        time.perf_counter() - t0)
 
 
+def _step_of(row: dict[str, str]) -> int:
+    """A log row's step (unreadable: past every step)."""
+    try:
+        return int(row.get("step") or "")
+    except ValueError:
+        return 2**62
+
+
 def _save(path: Path, method: nn.Module, optimiser: torch.optim.Optimizer,
           d_optimiser: torch.optim.Optimizer | None, schedulers: list, step: int, epoch: int,
           batch_in_epoch: int, config: TrainConfig, generator: torch.Generator) -> None:
@@ -266,20 +275,31 @@ def _plain(value: Any) -> Any:
 
 
 class _Logger:
-    """``OUT/log.csv`` (appended on resume) and TensorBoard scalars under ``OUT/tensorboard``."""
+    """``OUT/log.csv`` and TensorBoard scalars under ``OUT/tensorboard``.
 
-    def __init__(self, out: Path, config: TrainConfig, resume: bool) -> None:
+    On resume from step S, rows and events after S (logged after the last checkpoint by a run
+    that was killed) are dropped first, so no step is logged twice.
+    """
+
+    def __init__(self, out: Path, config: TrainConfig, resume_step: int | None) -> None:
         out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(out / "config.json", _plain(config.to_dict()))
         path = out / "log.csv"
-        new = not (resume and path.is_file())
-        self.file = path.open("w" if new else "a", newline="")
+        kept: list[dict[str, str]] = []
+        if resume_step is not None and path.is_file():
+            with path.open(newline="") as fh:
+                kept = [r for r in csv.DictReader(fh)
+                        if None not in r.values() and _step_of(r) <= resume_step]
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=_LOG_FIELDS)
+            writer.writeheader()
+            writer.writerows(kept)
+        self.file = path.open("a", newline="")
         self.csv = csv.DictWriter(self.file, fieldnames=_LOG_FIELDS)
-        if new:
-            self.csv.writeheader()
         from torch.utils.tensorboard import SummaryWriter
 
-        self.tb = SummaryWriter(str(out / "tensorboard"))
+        self.tb = SummaryWriter(str(out / "tensorboard"),
+                                purge_step=None if resume_step is None else resume_step + 1)
 
     def log(self, step: int, epoch: int, lr: float, seconds: float, parts: dict[str, float]
             ) -> None:

@@ -4,6 +4,7 @@ from radioguide.gamma.counts import TC99M_HALF_LIFE_S, CountModel, SourceInCamer
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
 from radioguide.gamma.readings import (
     CountReading,
+    FrameCounts,
     align_to_frames,
     background_rate,
     parse_count_line,
@@ -15,6 +16,7 @@ __all__ = [
     "TC99M_HALF_LIFE_S",
     "CountModel",
     "CountReading",
+    "FrameCounts",
     "GammaMap",
     "HotSpot",
     "SourceInCamera",

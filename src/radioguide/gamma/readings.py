@@ -20,8 +20,12 @@ from numpy.typing import NDArray
 
 from radioguide.errors import DataError
 
-__all__ = ["CountReading", "align_to_frames", "background_rate", "parse_count_line",
-           "read_count_stream", "read_counts_csv"]
+__all__ = ["MAX_RATE_CPS", "CountReading", "FrameCounts", "align_to_frames", "background_rate",
+           "parse_count_line", "read_count_stream", "read_counts_csv"]
+
+
+MAX_RATE_CPS = 1e7
+"""The highest count rate accepted, cps: a gamma probe's counter saturates far below it."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +51,9 @@ def _reading(fields: list[str], where: str, default_dwell: float) -> CountReadin
         raise DataError(f"{where}: counts must be a non-negative integer, got {fields[1]!r}")
     if dwell <= 0:
         raise DataError(f"{where}: dwell_s must be positive")
+    if c > MAX_RATE_CPS * dwell:
+        raise DataError(f"{where}: {fields[1].strip()} counts in {dwell:g} s is beyond what a "
+                        f"gamma probe can count ({MAX_RATE_CPS:.0e} cps)")
     return CountReading(t, int(c), dwell)
 
 
@@ -70,9 +77,13 @@ def read_counts_csv(path: str | os.PathLike[str], default_dwell_s: float = 0.1
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # a spreadsheet's byte-order mark is no header
     except OSError as exc:
         raise DataError(f"{p}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise DataError(f"{p}: not a text (CSV) file") from None
+    if "\x00" in text:
+        raise DataError(f"{p}: not a text (CSV) file")
     rows = list(csv.reader(text.splitlines()))
     if not rows:
         raise DataError(f"{p}: empty counts file")
@@ -122,31 +133,56 @@ def read_count_stream(stream: TextIO | Iterable[str], default_dwell_s: float = 0
         yield r
 
 
+@dataclass(frozen=True)
+class FrameCounts:
+    """Readings summed per video frame.
+
+    Attributes:
+        counts: (F,) counts per frame.
+        dwell_s: (F,) dwell per frame, s (0: no reading in that frame).
+        frame_of: (N,) the frame each reading went to, -1 where it fell outside the video.
+    """
+
+    counts: NDArray[np.int64]
+    dwell_s: NDArray[np.float64]
+    frame_of: NDArray[np.int64]
+
+    def used(self, n_frames: int | None = None) -> int:
+        """Readings that landed on one of the first ``n_frames`` frames (default: any)."""
+        limit = len(self.counts) if n_frames is None else n_frames
+        return int(np.count_nonzero((self.frame_of >= 0) & (self.frame_of < limit)))
+
+
 def align_to_frames(readings: list[CountReading], frame_times_s: NDArray[np.float64]
-                    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+                    ) -> FrameCounts:
     """Counts and dwell per video frame: each reading goes to the frame nearest its time.
+
+    A reading more than half a frame interval before the first or after the last frame lies
+    outside the video and goes nowhere (``frame_of`` -1).
 
     Args:
         readings: Readings in time order.
         frame_times_s: (F,) frame times, increasing.
 
     Returns:
-        ``(counts, dwell_s)``: (F,) each (0 dwell: no reading in that frame).
+        The per-frame sums and where each reading went.
     """
     times = np.asarray(frame_times_s, dtype=np.float64)
     counts = np.zeros(len(times), np.int64)
     dwell = np.zeros(len(times), np.float64)
+    frame_of = np.full(len(readings), -1, np.int64)
     if len(times) == 0 or not readings:
-        return counts, dwell
+        return FrameCounts(counts, dwell, frame_of)
     half = 0.5 * float(np.median(np.diff(times))) if len(times) > 1 else math.inf
-    for r in readings:
+    for k, r in enumerate(readings):
         i = int(np.clip(np.searchsorted(times, r.time_s), 0, len(times) - 1))
         if i > 0 and abs(times[i - 1] - r.time_s) < abs(times[i] - r.time_s):
             i -= 1
         if abs(times[i] - r.time_s) <= half:
             counts[i] += r.counts
             dwell[i] += r.dwell_s
-    return counts, dwell
+            frame_of[k] = i
+    return FrameCounts(counts, dwell, frame_of)
 
 
 def background_rate(readings: list[CountReading], start_s: float, end_s: float) -> float:

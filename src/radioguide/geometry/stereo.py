@@ -191,9 +191,39 @@ def load_stereo_calibration(path: str | os.PathLike[str],
             raise CalibrationError(f"{p}: '{key}' must be 3x3, got {mats[key].shape}")
     if mats["T"].size != 3:
         raise CalibrationError(f"{p}: 'T' must have 3 elements, got {mats['T'].size}")
-    left = PinholeCamera(K=mats["M1"], width=size[0], height=size[1], dist=mats["D1"])
-    right = PinholeCamera(K=mats["M2"], width=size[0], height=size[1], dist=mats["D2"])
-    return StereoRig(left=left, right=right, R=mats["R"], T=mats["T"].reshape(3))
+    try:
+        left = PinholeCamera(K=mats["M1"], width=size[0], height=size[1], dist=mats["D1"])
+        right = PinholeCamera(K=mats["M2"], width=size[0], height=size[1], dist=mats["D2"])
+        rig = StereoRig(left=left, right=right, R=mats["R"], T=mats["T"].reshape(3))
+    except CalibrationError as exc:
+        raise CalibrationError(f"{p}: {exc}") from None
+    _check_plausible(rig, p)
+    return rig
+
+
+def _check_plausible(rig: StereoRig, path: Path) -> None:
+    """Refuse numbers no real camera has (a typo, other units, a corrupt file).
+
+    Focal lengths between 0.05 and 50 image widths (fields of view of about 170 to 1 degrees)
+    with near-square pixels, the principal point inside the image, distortion coefficients
+    below 1e4, an image at most 100k px wide, and a baseline of 0.1 mm to 2 m.
+    """
+    for name, cam in (("M1", rig.left), ("M2", rig.right)):
+        fx, fy, cx, cy = cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2]
+        if max(cam.width, cam.height) > 100_000:
+            raise CalibrationError(f"{path}: image size {cam.width}x{cam.height} is implausible")
+        if not 0.05 * cam.width <= fx <= 50 * cam.width or not 0.5 <= fy / fx <= 2.0:
+            raise CalibrationError(f"{path}: '{name}' focal lengths {fx:.4g}, {fy:.4g} px are "
+                                   f"implausible for a {cam.width} px wide image")
+        if not (0 <= cx <= cam.width and 0 <= cy <= cam.height):
+            raise CalibrationError(f"{path}: '{name}' principal point ({cx:.4g}, {cy:.4g}) lies "
+                                   f"outside the {cam.width}x{cam.height} image")
+        if np.max(np.abs(cam.dist)) >= 1e4:
+            raise CalibrationError(f"{path}: distortion coefficients of '{name}' are implausible")
+    b = rig.baseline_mm
+    if not 0.1 <= b <= 2000.0:
+        hint = " (T is in mm; is it in metres?)" if b < 0.1 else ""
+        raise CalibrationError(f"{path}: stereo baseline {b:.4g} mm is implausible{hint}")
 
 
 def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str]) -> None:

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError
+from radioguide.utils.checks import check_fields
 
 __all__ = ["FACE_KINDS", "Feature", "MarkerDesign"]
 
@@ -122,8 +123,11 @@ class MarkerDesign:
     cable_radius_mm: float = 1.75
 
     def __post_init__(self) -> None:
+        check_fields(self)  # a marker.json's design: numbers finite, counts integers
         if self.radius_mm <= 0 or self.square_mm <= 0 or self.dot_diameter_mm <= 0:
             raise ConfigError("marker radius and feature sizes must be positive")
+        if min(self.z_near_mm, self.stripe_mm, self.gap_mm, self.cable_radius_mm) < 0:
+            raise ConfigError("marker offsets, stripe, gap and cable radius must not be negative")
         if self.n_lines < 4 or self.n_lines % 2:
             raise ConfigError("n_lines must be even and at least 4 (dots and vertices alternate)")
         if self.rows < 2:

@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from radioguide.errors import DataError
-from radioguide.marker.design import FACE_KINDS, Feature, MarkerDesign
+from radioguide.errors import ConfigError, DataError
+from radioguide.marker.design import Feature, MarkerDesign
 from radioguide.utils.atomic import atomic_path, write_text_atomic
 from radioguide.utils.jsonio import write_json_atomic
 
@@ -173,27 +173,65 @@ def write_marker(design: MarkerDesign, out: str | os.PathLike[str], dpi: float =
 
 
 def load_marker(path: str | os.PathLike[str]) -> MarkerFile:
-    """Read ``marker.json``.
+    """Read ``marker.json`` and check that it agrees with itself.
+
+    The design parameters define the marker; the listed features, the top-level sizes and the
+    texture's size are derived from them, so a file whose derived values disagree with its
+    design (edited by hand, scaled, truncated) is refused rather than half used.
 
     Raises:
-        DataError: If the file is missing, not JSON, lacks keys, or its texture is missing.
+        DataError: If the file is missing, not JSON, lacks keys, has bad values, disagrees with
+            itself, or its texture is missing (each naming the file).
     """
     p = Path(path)
     if not p.is_file():
         raise DataError(f"{p}: marker file not found")
     try:
-        meta = json.loads(p.read_text())
+        meta = json.loads(p.read_text(encoding="utf-8"))
         # a marker.json written before the face code existed describes a marker without one
         design = MarkerDesign(**{"face_code": False, **meta["design"]})
         features = [Feature(int(f["id"]), str(f["kind"]), int(f["line"]), int(f["row"]),
                             tuple(float(c) for c in f["xyz"]))  # type: ignore[arg-type]
                     for f in meta["features"]]
-        texture = p.parent / meta["texture"]
+        texture = p.parent / str(meta["texture"])
         size = (int(meta["texture_size_px"][0]), int(meta["texture_size_px"][1]))
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise DataError(f"{p}: malformed marker.json ({exc.__class__.__name__}: {exc})") from exc
-    if any(f.kind not in ("dot", "vertex", *FACE_KINDS) or len(f.xyz) != 3 for f in features):
-        raise DataError(f"{p}: malformed marker.json (feature kind or xyz)")
+        sizes = {k: float(meta[k]) for k in ("radius_mm", "z_near_mm", "z_far_mm")}
+    except ConfigError as exc:
+        raise DataError(f"{p}: bad marker design: {exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, IndexError, TypeError,
+            ValueError, OverflowError) as exc:
+        raise DataError(f"{p}: malformed marker.json ({exc.__class__.__name__}: {exc})") from None
+    _check_consistent(p, design, features, sizes)
     if not texture.is_file():
         raise DataError(f"{p}: texture {texture.name} not found next to marker.json")
+    img = cv2.imread(str(texture), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError(f"{p}: texture {texture.name} is not a readable image")
+    if (img.shape[1], img.shape[0]) != size:
+        raise DataError(f"{p}: texture_size_px {size[0]}x{size[1]} but {texture.name} is "
+                        f"{img.shape[1]}x{img.shape[0]}")
+    ratio = size[0] / size[1] / (2 * np.pi * design.radius_mm / design.length_mm)
+    if not 0.98 < ratio < 1.02:
+        raise DataError(f"{p}: the texture's shape does not fit the design's circumference "
+                        f"and length")
     return MarkerFile(design=design, features=features, texture_path=texture, texture_size=size)
+
+
+def _check_consistent(p: Path, design: MarkerDesign, features: list[Feature],
+                      sizes: dict[str, float]) -> None:
+    """The listed features and sizes must be those the design generates (to 1e-6 mm)."""
+    derived = {"radius_mm": design.radius_mm, "z_near_mm": design.z_near_mm,
+               "z_far_mm": design.z_far_mm}
+    for key, value in sizes.items():
+        if not abs(value - derived[key]) <= 1e-6:
+            raise DataError(f"{p}: {key} is {value:g} but the design gives {derived[key]:g}")
+    expected = design.features()
+    if len(features) != len(expected):
+        raise DataError(f"{p}: lists {len(features)} features but the design has "
+                        f"{len(expected)}")
+    for got, want in zip(features, expected, strict=True):
+        same = ((got.id, got.kind, got.line, got.row) == (want.id, want.kind, want.line, want.row)
+                and len(got.xyz) == 3)
+        if not same or not np.allclose(got.xyz, want.xyz, rtol=0.0, atol=1e-6):
+            raise DataError(f"{p}: feature {got.id} does not match the design (edited or "
+                            f"scaled by hand?)")

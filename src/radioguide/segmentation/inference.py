@@ -58,9 +58,7 @@ class NetworkSegmenter:
             raise ConfigError(f"unknown backend {backend!r}; choose from {list(BACKENDS)}")
         cfg = load_checkpoint(checkpoint).get("train_config", {})
         self.size = size or (int(cfg.get("height", 192)), int(cfg.get("width", 384)))
-        model = load_model(checkpoint, device)
-        if not hasattr(model, "segment"):
-            raise DataError(f"{checkpoint} holds a {model.name} model, which does not segment")
+        model = load_model(checkpoint, device, kind="segmentation")
         self.module = ToolProbability(model).to(device)
         self.backend, self.threshold, self.device = backend, threshold, device
         self._session = None

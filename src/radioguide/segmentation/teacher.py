@@ -14,7 +14,6 @@ import torch
 from torch.utils.data import Dataset
 
 from radioguide.depth.checkpoint import load_model
-from radioguide.errors import DataError
 
 __all__ = ["SemiGroundTruth"]
 
@@ -30,10 +29,7 @@ class SemiGroundTruth(Dataset):
 
     def __init__(self, base: Dataset, teacher: str | Path, device: str = "cpu") -> None:
         self.base = base
-        self.teacher = load_model(teacher, device)
-        if not hasattr(self.teacher, "segment"):
-            raise DataError(f"{teacher} holds a {self.teacher.name} model, which does not "
-                            f"segment tools")
+        self.teacher = load_model(teacher, device, kind="segmentation")
         self.device = device
 
     def __len__(self) -> int:

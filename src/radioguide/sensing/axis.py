@@ -58,7 +58,10 @@ def dark_probe_mask(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: fl
     blob = _largest(dark, min_area_px)
     if blob is None:
         return np.zeros(value.shape, bool)
-    radius = float(cv2.distanceTransform(blob, cv2.DIST_L2, 5).max())
+    # the image border bounds the blob too (a blob filling the image has no zero pixel, and the
+    # distance transform then gives FLT_MAX)
+    bordered = cv2.copyMakeBorder(blob, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    radius = float(cv2.distanceTransform(bordered, cv2.DIST_L2, 5).max())
     size = max(3, int(round(1.2 * radius)) | 1)
     core = cv2.morphologyEx(blob, cv2.MORPH_OPEN,
                             cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))

@@ -56,10 +56,7 @@ class SensingPredictor:
     def __init__(self, checkpoint: str | Path, probe_segmenter: str | Path | None = None,
                  device: str = "cpu") -> None:
         cfg = load_checkpoint(checkpoint).get("train_config", {})
-        self.model = load_model(checkpoint, device)
-        if self.model.name not in ("sensing", "unet"):
-            raise DataError(f"{checkpoint} holds a {self.model.name} model, not a sensing-area "
-                            f"detector (sensing, or the unet spot baseline)")
+        self.model = load_model(checkpoint, device, kind="sensing")
         self.size = (int(cfg.get("height", 224)), int(cfg.get("width", 224)))
         self.fit = str(cfg.get("data", {}).get("fit", "resize"))
         self.stereo = bool(getattr(self.model.config, "stereo", False))

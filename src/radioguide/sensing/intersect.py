@@ -310,7 +310,9 @@ def intersect_point_cloud(points_mm: ArrayLike, tip_mm: ArrayLike, axis_dir: Arr
         tip_mm: (3,) probe tip.
         axis_dir: (3,) probe axis (towards the tissue).
         radius_mm: Points within this distance of the axis line count.
-        cluster_mm: The first cluster along the axis spans this much.
+        cluster_mm: The first cluster along the axis spans this much, or twice
+            ``radius_mm`` where that is more (a surface tilted 45 degrees to the axis spreads
+            the points within the radius over that much).
         min_points: Points the cluster needs (fewer, nearer ones are taken as noise).
         rig: Optional stereo rig (for the pixels).
         sigma: Errors behind the uncertainty.
@@ -337,8 +339,13 @@ def intersect_point_cloud(points_mm: ArrayLike, tip_mm: ArrayLike, axis_dir: Arr
     order = np.argsort(tn)
     tn, pn = tn[order], pn[order]
     # the first cluster along the axis with enough points (stray points in front are noise)
-    ends = np.searchsorted(tn, tn + cluster_mm, side="right")
+    span = max(cluster_mm, 2.0 * radius_mm)
+    ends = np.searchsorted(tn, tn + span, side="right")
     dense = np.nonzero(ends - np.arange(len(tn)) >= min(min_points, len(tn)))[0]
+    if len(dense) == 0:  # points near the axis, but spread along it: no surface crossing
+        return SensingResult(False, method="cloud",
+                             reason=f"the {len(tn)} points near the axis spread along it: no "
+                                    f"{min(min_points, len(tn))} of them within {span:g} mm")
     start = int(dense[0])
     first = slice(start, int(ends[start]))
     t_hit = float(np.median(tn[first]))

@@ -24,6 +24,11 @@ class FrameSource:
         path: A video file or a folder of images (sorted by name).
         fps: Frame rate for image folders (videos use their own).
 
+    Attributes:
+        count: Frames in the folder, or those a video's header announces (0: unknown).
+        count_is_exact: Whether ``count`` was counted (a folder), not announced (a video).
+        decoded: Frames read by the last complete or partial iteration.
+
     Raises:
         DataError: If the path is missing, unreadable, or holds no frames.
     """
@@ -31,6 +36,7 @@ class FrameSource:
     def __init__(self, path: str | os.PathLike[str], fps: float = 25.0) -> None:
         self.path = Path(path)
         self._files: list[Path] | None = None
+        self.decoded = 0
         if self.path.is_dir():
             self._files = sorted(p for p in self.path.iterdir()
                                  if p.suffix.lower() in IMAGE_SUFFIXES)
@@ -42,6 +48,7 @@ class FrameSource:
                 raise DataError(f"{self._files[0]}: unreadable image")
             self.size = (first.shape[1], first.shape[0])
             self.count = len(self._files)
+            self.count_is_exact = True
         elif self.path.is_file():
             cap = cv2.VideoCapture(str(self.path))
             ok, first = cap.read() if cap.isOpened() else (False, None)
@@ -51,18 +58,21 @@ class FrameSource:
             fps_v = cap.get(cv2.CAP_PROP_FPS)
             self.fps = float(fps_v) if fps_v and fps_v > 0 else float(fps)
             self.size = (first.shape[1], first.shape[0])
-            self.count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or 0
+            self.count = max(0, int(cap.get(cv2.CAP_PROP_FRAME_COUNT)))
+            self.count_is_exact = False
             cap.release()
         else:
             raise DataError(f"{self.path}: no such video or folder")
 
     def __iter__(self) -> Iterator[tuple[int, float, NDArray[np.uint8]]]:
         """Yield ``(index, time_s, rgb)``; a frame of another size raises DataError."""
+        self.decoded = 0
         if self._files is not None:
             for i, f in enumerate(self._files):
                 img = cv2.imread(str(f), cv2.IMREAD_COLOR)
                 if img is None:
                     raise DataError(f"{f}: unreadable image")
+                self.decoded = i + 1
                 yield i, i / self.fps, self._check(img, f"{f}")
             return
         cap = cv2.VideoCapture(str(self.path))
@@ -72,6 +82,7 @@ class FrameSource:
                 ok, img = cap.read()
                 if not ok:
                     break
+                self.decoded = i + 1
                 yield i, i / self.fps, self._check(img, f"{self.path} frame {i}")
                 i += 1
         finally:
