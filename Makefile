@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/radioguide demo
+	$(BIN)/radioguide demo --overwrite
 
 test: $(STAMP)
 	@$(BIN)/python -m pytest -q; status=$$?; \

@@ -31,7 +31,7 @@ def _log(path):
 def test_m3depth_memorises_two_pairs(tmp_path):
     """15 steps on the same two pairs: the loss falls to <= 0.85 x its first value.
 
-    Measured (5 seeds x default / ATEN_CPU_CAPABILITY=default / 1 thread): 0.53-0.70. Whether a
+    Measured (5 seeds x default / ATEN_CPU_CAPABILITY=default / 1 thread): 0.53-0.72. Whether a
     short run beats the untrained net on held-out pairs is bench/learning_checks.py's.
     """
     cfg = _config(tmp_path, max_steps=15, batch_size=2,

@@ -43,8 +43,8 @@ def test_unet_memorises_two_pairs(tmp_path):
 
 
 def test_sdsnet_memorises_two_pairs(tmp_path):
-    """Both heads learn: cross-entropy <= 0.5 x (measured 0.20-0.28), the depth branch's
-    loss <= 0.95 x its first value (measured 0.64-0.83)."""
+    """Both heads learn: cross-entropy <= 0.5 x (measured 0.19-0.28), the depth branch's
+    loss <= 0.95 x its first value (measured 0.57-0.83)."""
     log = _memorise(tmp_path, "sdsnet", model={"encoder": "resnet18"})
     assert np.mean(log["segmentation"][-3:]) < 0.5 * log["segmentation"][0], log
     assert np.mean(log["depth"][-3:]) < 0.95 * log["depth"][0], log

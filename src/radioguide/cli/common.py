@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from radioguide.utils.frames import FrameSource
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "OVERWRITE", "check_output", "decoding_notes",
-           "fail",
+           "fail", "interrupt_said", "interrupted",
            "handle_errors", "open_recording", "parse_window", "progress_bar", "read_frames"]
 
 EXIT_BAD_INPUT = 2
@@ -36,10 +36,19 @@ def fail(message: str) -> typer.Exit:
     return typer.Exit(EXIT_BAD_INPUT)
 
 
-def interrupted() -> typer.Exit:
+_INTERRUPT_SAID: list[bool] = []
+
+
+def interrupted(detail: str = "finished files are kept") -> typer.Exit:
     """Print the one line of a Ctrl-C and return the exit (130) to raise."""
-    print("radioguide: interrupted; finished files are kept", file=sys.stderr)
+    print(f"radioguide: interrupted; {detail}", file=sys.stderr)
+    _INTERRUPT_SAID.append(True)
     return typer.Exit(EXIT_INTERRUPTED)
+
+
+def interrupt_said() -> bool:
+    """Whether this process has printed the line of a Ctrl-C."""
+    return bool(_INTERRUPT_SAID)
 
 
 def _is_interrupt(exc: BaseException) -> bool:

@@ -17,7 +17,7 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
                     duration: float | None, display: bool | None, igtl: bool, igtl_port: int,
                     igtl_host: str, igtl_image_every: int, depth_model: Path | None = None,
                     seg_model: Path | None = None, backend: str = "torch",
-                    background_cps: float | None = None) -> None:
+                    background_cps: float | None = None, loop: bool = False) -> None:
     """Open the camera(s), run the live session, write ``summary.json``.
 
     Raises:
@@ -33,8 +33,8 @@ def run_live_camera(camera: str, camera_right: str | None, side_by_side: bool, c
     from radioguide.utils.jsonio import dumps_clean
 
     design = load_marker(marker).design
-    left = CameraSource(_device(camera))
-    right = CameraSource(_device(camera_right)) if camera_right is not None else None
+    left = CameraSource(_device(camera), loop=loop)
+    right = CameraSource(_device(camera_right), loop=loop) if camera_right is not None else None
     cams = StereoCamera(left, right, side_by_side)
     rig = load_stereo_calibration(calib, image_size=cams.size)
     if (rig.left.width, rig.left.height) != cams.size:

@@ -13,6 +13,7 @@ from radioguide.cli.common import (
     check_output,
     decoding_notes,
     handle_errors,
+    interrupted,
     open_recording,
     parse_window,
     progress_bar,
@@ -167,6 +168,8 @@ def run(
                                           help="Live: stop after this many seconds."),
     display: bool | None = typer.Option(None, "--display/--no-display",
                                         help="Live: show a window (default: when possible)."),
+    loop: bool = typer.Option(False, "--loop", help="Live: a video file as the camera starts "
+                              "again when it ends (soak tests)."),
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings or a live camera."""
@@ -189,7 +192,8 @@ def run(
 
         run_live_camera(camera, camera_right, side_by_side, calib, marker, out, tbr,
                         max_frames, duration, display, igtl, igtl_port, igtl_host,
-                        igtl_image_every, depth_model, seg_model, backend, background_cps)
+                        igtl_image_every, depth_model, seg_model, backend, background_cps,
+                        loop=loop)
         return
     assert left is not None
     src_l, src_r, rig = open_recording(left, right, calib, fps)
@@ -290,9 +294,9 @@ def run(
         + ([f"{len(readings) - used} of {len(readings)} readings fall outside the "
              f"{n_done} processed frames and were dropped"] if used < len(readings) else [])})
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
+    if "interrupted_at_frame" in summary:  # one line; the notes are in summary.json
+        raise interrupted(f"{out} holds the {n_done} frames before it")
     for note in summary["notes"]:
         typer.echo(f"note: {note}", err=True)
     typer.echo(f"wrote {', '.join(str(p) for p in written)} and {out / 'summary.json'} "
                f"({n_done} frames, probe detected in {detected}, {len(hot)} hot spots)")
-    if "interrupted_at_frame" in summary:
-        raise typer.Exit(130)

@@ -48,15 +48,18 @@ class CameraSource:
         fps: Pace of a video file (default: its own frame rate).
         width: Requested capture width (devices only; None = the device's default).
         height: Requested capture height.
+        loop: A video file starts again from its first frame when it ends (a camera that
+            never stops, for soak tests).
 
     Raises:
         DataError: If the camera does not open or gives no first frame.
     """
 
     def __init__(self, device: int | str, fps: float | None = None, width: int | None = None,
-                 height: int | None = None) -> None:
+                 height: int | None = None, loop: bool = False) -> None:
         self.device = device
         self.is_file = isinstance(device, str) and Path(device).is_file()
+        self.loop = loop and self.is_file
         self._cap = cv2.VideoCapture(device)
         if not self._cap.isOpened():
             raise DataError(f"camera {device!r} did not open")
@@ -93,6 +96,9 @@ class CameraSource:
         while not self._stop.is_set():
             if bgr is None:
                 ok, bgr = self._cap.read()
+                if (not ok or bgr is None) and self.loop:
+                    self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+                    ok, bgr = self._cap.read()
                 if not ok or bgr is None:
                     self.end_reason = ("end of the video" if self.is_file else
                                        "the camera stopped delivering frames")
