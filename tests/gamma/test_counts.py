@@ -100,3 +100,15 @@ def test_background_rate_over_a_window_of_readings():
         background_rate(readings, 0.4, 0.4)
     with pytest.raises(DataError, match="no counts within"):
         background_rate([CountReading(0.1, 0, 0.1)], 0.0, 0.1)
+
+
+def test_a_spreadsheets_byte_order_mark_and_padded_header_are_accepted(tmp_path):
+    path = tmp_path / "c.csv"
+    path.write_bytes("\ufeff Time_s , counts , dwell_s \n0.1, 5, 0.1\n".encode())
+    assert read_counts_csv(path) == [CountReading(0.1, 5, 0.1)]
+    path.write_bytes(b"\x00\x01binary")
+    with pytest.raises(DataError, match="not a text"):
+        read_counts_csv(path)
+    path.write_text("time_s,counts\n0.0,100000000\n")  # 1e8 counts in the default 0.1 s dwell
+    with pytest.raises(DataError, match="beyond what a gamma probe can count"):
+        read_counts_csv(path)

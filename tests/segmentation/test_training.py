@@ -30,8 +30,10 @@ def _memorise(tmp_path, method, **kw):
     result = train(_cfg(tmp_path, method, 15, batch_size=2,
                         data={"frames": 2, "augment": False}, **kw))
     assert result.steps == 15
+    header, first = (tmp_path / method / "log.csv").read_text().splitlines()[:2]
+    logged = [n for n, v in zip(header.split(","), first.split(","), strict=True) if v]
     return {name: _column(tmp_path / method / "log.csv", name)
-            for name in ("segmentation", "depth", "total")}
+            for name in ("segmentation", "depth", "total") if name in logged}
 
 
 def test_unet_memorises_two_pairs(tmp_path):

@@ -135,3 +135,17 @@ def test_footprint_of_a_perpendicular_plane_is_the_cone_circle():
     assert fp.area_mm2 == pytest.approx(math.pi * r * r, rel=0.01)  # 72-gon vs circle
     (cx, cy), (w, h), _ = fp.ellipse
     assert abs(w - h) / max(w, h) < 0.05
+
+
+def test_a_sparse_cloud_spread_along_the_axis_is_not_found_and_does_not_crash():
+    """Issue 20: six points 3 mm apart along the axis (an SfM cloud with --radius 2.5) raised
+    IndexError; a sparse crossing within twice the radius is still found."""
+    axis = np.array([0.0, 0.0, 1.0])
+    spread = np.array([[0.5, 0.0, 20.0 + 3.0 * k] for k in range(6)])
+    res = intersect_point_cloud(spread, np.zeros(3), axis, radius_mm=2.5)
+    assert not res.found and "spread along it" in res.reason
+    # a plane tilted 45 degrees: the points within 2.5 mm of the axis span 5 mm along it
+    u = np.linspace(-2.4, 2.4, 7)
+    tilted = np.array([[x, 0.0, 30.0 + x] for x in u])
+    res = intersect_point_cloud(tilted, np.zeros(3), axis, radius_mm=2.5)
+    assert res.found and abs(res.point_mm[2] - 30.0) < 0.5
