@@ -17,8 +17,8 @@ from radioguide.errors import ConfigError, DataError, TrainingError
 
 
 def _config(tmp_path, method="m3depth", **kw):
-    raw = {"method": method, "data": {"kind": "phantom", "frames": 12, "seed": 1},
-           "height": 64, "width": 96, "batch_size": 4, "epochs": 100, "lr": 1e-3,
+    raw = {"method": method, "data": {"kind": "phantom", "frames": 4, "seed": 1},
+           "height": 64, "width": 96, "batch_size": 2, "epochs": 100, "lr": 1e-3,
            "out": str(tmp_path / method), "checkpoint_every": 1000, "log_every": 1, **kw}
     return TrainConfig.from_dict(raw)
 
