@@ -19,8 +19,8 @@ if TYPE_CHECKING:
     from radioguide.utils.frames import FrameSource
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "OVERWRITE", "check_output", "decoding_notes",
-           "fail", "interrupt_said", "interrupted",
-           "handle_errors", "open_recording", "parse_window", "progress_bar", "read_frames"]
+           "fail", "handle_errors", "interrupt_said", "interrupted", "open_recording",
+           "parse_window", "progress_bar", "read_frames"]
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
@@ -183,7 +183,7 @@ def open_recording(left: Path, right: Path | None, calib: Path, fps: float
     return src_l, src_r, rig
 
 
-def decoding_notes(path: Path, announced: int, decoded: int, interrupted: bool = False
+def decoding_notes(path: Path, announced: int, decoded: int, stopped: bool = False
                    ) -> list[str]:
     """A note when a video decodes fewer frames than its header announces (a damaged file).
 
@@ -191,9 +191,9 @@ def decoding_notes(path: Path, announced: int, decoded: int, interrupted: bool =
         path: The video.
         announced: Frames its header gives (0: unknown).
         decoded: Frames that were read.
-        interrupted: The reading was stopped on purpose (no note).
+        stopped: The reading was stopped on purpose (no note).
     """
-    if interrupted or not announced or decoded >= announced:
+    if stopped or not announced or decoded >= announced:
         return []
     return [f"{path}: decoded {decoded} of the {announced} frames its header announces (a "
             f"damaged or truncated file?)"]
