@@ -17,9 +17,10 @@ import numpy as np
 import onnxruntime
 import torch
 
-from radioguide.depth import DepthInference, M3Depth, PhantomStereo, SADepth, export_onnx
+from radioguide.depth import DepthInference, M3Depth, SADepth, export_onnx
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.stereo import StereoRig
+from radioguide.phantom.stereo_data import PhantomStereo
 from radioguide.surface.stereo import StereoConfig, StereoDepth
 from timing import calls_per_second
 

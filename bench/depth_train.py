@@ -20,9 +20,8 @@ from pathlib import Path
 
 import torch
 
-from radioguide.depth import (
+from radioguide.learn import (
     EvalProtocol,
-    PhantomStereo,
     TrainConfig,
     build_method,
     evaluate,
@@ -31,6 +30,7 @@ from radioguide.depth import (
     load_model,
     train,
 )
+from radioguide.phantom.stereo_data import PhantomStereo
 
 THESIS_SCARED = [  # thesis Table 5.3 (SCARED, median-scaled)
     ("Mono1 (thesis, SCARED)", "no", "no", (0.257, 20.649, 33.796, 0.404, 0.696, 0.837, 0.877)),

@@ -38,8 +38,8 @@ import numpy as np
 
 from radioguide.gamma import CountModel, GammaMap
 from radioguide.gamma.gamma_map import _smoothed as smoothed
-from radioguide.pipeline.demo import DemoConfig, plan_session
-from radioguide.pipeline.scan import simulate_scan_map
+from radioguide.phantom.demo import DemoConfig, plan_session
+from radioguide.phantom.scan import simulate_scan_map
 
 TIP_NOISE_MM = 0.3
 AXIS_NOISE_RAD = math.radians(0.5)

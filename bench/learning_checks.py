@@ -26,9 +26,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from radioguide.depth import PhantomStereo, TrainConfig, build_method, load_model, train
-from radioguide.depth.config import DataConfig
-from radioguide.depth.evaluate import EvalProtocol, evaluate
+from radioguide.learn import TrainConfig, build_method, load_model, train
+from radioguide.learn.config import DataConfig
+from radioguide.learn.evaluate import EvalProtocol, evaluate
+from radioguide.phantom.stereo_data import PhantomStereo
 from radioguide.segmentation import evaluate_segmentation
 
 

@@ -27,8 +27,8 @@ import numpy as np
 
 from radioguide.gamma import CountModel
 from radioguide.marker import MarkerDesign
-from radioguide.pipeline import ArPipeline, PipelineConfig
-from radioguide.pipeline.session import STAGES
+from radioguide.runtime import ArPipeline, PipelineConfig
+from radioguide.runtime.pipeline import STAGES
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 from radioguide.surface.stereo import StereoConfig
 

@@ -21,7 +21,8 @@ from pathlib import Path
 import onnxruntime
 import torch
 
-from radioguide.depth import PhantomStereo, TrainConfig, build_method, load_model, train
+from radioguide.learn import TrainConfig, build_method, load_model, train
+from radioguide.phantom.stereo_data import PhantomStereo
 from radioguide.segmentation import evaluate_segmentation, format_segmentation_table
 from radioguide.segmentation.inference import ToolProbability, export_segmenter
 from timing import calls_per_second

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 import torch
 
-from radioguide.depth import TrainConfig, load_model, train
+from radioguide.learn import TrainConfig, load_model, train
 from radioguide.sensing.evaluate import (
     SensingEvalRow,
     dataset_intrinsics,

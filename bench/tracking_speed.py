@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 
 from radioguide.marker import MarkerDesign
+from radioguide.phantom.scenarios import camera_frame_pose, pose_in_view
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
 from radioguide.tracking import ProbeTracker
-from radioguide.validation.scenarios import camera_frame_pose, pose_in_view
 
 N_FRAMES = 12
 REPEATS = 3

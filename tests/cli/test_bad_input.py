@@ -30,9 +30,9 @@ UNWRITABLE = Path("/sys/radioguide-bad-input-test")  # EACCES even for root
 @pytest.fixture(scope="module")
 def good(tmp_path_factory) -> dict[str, Path]:
     """One valid file of every kind the commands read."""
-    from radioguide.depth.checkpoint import save_checkpoint
-    from radioguide.depth.methods import build_method
     from radioguide.geometry.stereo import save_stereo_calibration
+    from radioguide.learn.checkpoint import save_checkpoint
+    from radioguide.learn.registry import build_method
     from radioguide.marker import MarkerDesign, write_marker
     from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
     from radioguide.surface import StereoDepth

@@ -53,9 +53,9 @@ def test_depth_train_killed_then_resumed(tmp_path):
     from typer.testing import CliRunner
 
     from radioguide.cli.main import app
-    from radioguide.depth.checkpoint import load_checkpoint
-    from radioguide.depth.config import load_train_config
-    from radioguide.depth.training import train
+    from radioguide.learn.checkpoint import load_checkpoint
+    from radioguide.learn.config import load_train_config
+    from radioguide.learn.trainer import train
 
     cfg = tmp_path / "train.yaml"
     cfg.write_text("method: m3depth\ndata: {kind: phantom, frames: 2, augment: false}\n"
@@ -127,7 +127,7 @@ def test_acquire_killed_then_rerun(tmp_path):
 
 
 def test_run_killed_leaves_no_half_written_output(tmp_path):
-    from tests.pipeline.test_pipeline import _recording
+    from tests.runtime.test_pipeline import _recording
 
     root = _recording(tmp_path)
     out = root / "out"

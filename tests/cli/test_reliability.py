@@ -24,7 +24,7 @@ CLI = [sys.executable, "-c", "from radioguide.cli import main; main()"]
 @pytest.fixture(scope="module")
 def videos(tmp_path_factory) -> Path:
     """Twelve stereo phantom frames as mp4 (and avi), damaged copies, calibration, marker."""
-    from tests.pipeline.test_pipeline import _recording
+    from tests.runtime.test_pipeline import _recording
 
     root = _recording(tmp_path_factory.mktemp("videos"))
     for side in ("left", "right"):
@@ -164,8 +164,8 @@ def test_a_corrected_protocol_is_accepted_where_a_bad_one_failed_to_start(tmp_pa
 def test_a_checkpoint_message_never_advises_weights_only_false(tmp_path):
     import torch
 
-    from radioguide.depth.checkpoint import load_checkpoint
     from radioguide.errors import DataError
+    from radioguide.learn.checkpoint import load_checkpoint
 
     torch.save({"a": Path("x")}, tmp_path / "pickled.pt")
     with pytest.raises(DataError) as info:

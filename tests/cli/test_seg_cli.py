@@ -44,7 +44,8 @@ def test_bad_input(trained, tmp_path):
     result = runner.invoke(app, ["seg", "eval", "--checkpoint", str(tmp_path / "bad.pt"),
                                  "--config", str(cfg)])
     assert result.exit_code == 2 and "cannot read checkpoint" in result.output
-    from radioguide.depth import M3Depth, save_checkpoint
+    from radioguide.depth import M3Depth
+    from radioguide.learn import save_checkpoint
 
     save_checkpoint(tmp_path / "depth.pt", M3Depth())
     result = runner.invoke(app, ["seg", "export", "--checkpoint", str(tmp_path / "depth.pt"),

@@ -48,7 +48,7 @@ def test_eval_table(trained, tmp_path):
 
 
 def test_predict_matches_the_evaluation_path(trained, tmp_path):
-    from radioguide.depth.checkpoint import load_model
+    from radioguide.learn.checkpoint import load_model
     from radioguide.sensing.evaluate import predict_points
     from radioguide.sensing.jerry import JerryDataset
 
@@ -95,7 +95,8 @@ def test_bad_input(trained, tmp_path):
                                  "--images", str(data / "camera0" / "rgb"), "--out",
                                  str(tmp_path / "x")])
     assert result.exit_code == 2 and "stereo" in result.output
-    from radioguide.depth import M3Depth, save_checkpoint
+    from radioguide.depth import M3Depth
+    from radioguide.learn import save_checkpoint
 
     save_checkpoint(tmp_path / "depth.pt", M3Depth())
     result = runner.invoke(app, ["sensing", "eval", "--checkpoint", str(tmp_path / "depth.pt"),

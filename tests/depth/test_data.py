@@ -5,18 +5,13 @@ import numpy as np
 import pytest
 import torch
 
-from radioguide.depth.batch import collate_stereo
-from radioguide.depth.data import (
-    PhantomStereo,
-    RectifiedFolder,
-    StereoAugment,
-    dvpn,
-    make_sample,
-    phantom_folder,
-)
-from radioguide.depth.photometric import warp_horizontal
+from radioguide.depth.data import RectifiedFolder, dvpn, phantom_folder
 from radioguide.depth.scared import ScaredStereo, read_split_file
 from radioguide.errors import ConfigError, DataError
+from radioguide.learn.batch import collate_stereo
+from radioguide.learn.data import StereoAugment, make_sample
+from radioguide.learn.photometric import warp_horizontal
+from radioguide.phantom.stereo_data import PhantomStereo
 
 SIZE = (64, 96)
 

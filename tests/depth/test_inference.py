@@ -5,13 +5,13 @@ import onnxruntime
 import pytest
 import torch
 
-from radioguide.depth.checkpoint import save_checkpoint
-from radioguide.depth.data import PhantomStereo
-from radioguide.depth.evaluate import EvalProtocol, evaluate, evaluate_sgbm, format_table
 from radioguide.depth.inference import DepthInference, NetworkDepth, export_onnx
 from radioguide.depth.methods import M3Depth, SADepth
 from radioguide.errors import ConfigError, DataError
 from radioguide.geometry.camera import PinholeCamera
+from radioguide.learn.checkpoint import save_checkpoint
+from radioguide.learn.evaluate import EvalProtocol, evaluate, evaluate_sgbm, format_table
+from radioguide.phantom.stereo_data import PhantomStereo
 from radioguide.surface.learned import DepthPredictor, learned_surface
 
 

@@ -2,10 +2,11 @@ import pytest
 import torch
 import torchvision
 
-from radioguide.depth.batch import StereoBatch
-from radioguide.depth.methods import M3Depth, M3DepthConfig, SADepth, build_method
-from radioguide.depth.networks import DepthNet, ResNetEncoder
+from radioguide.depth.methods import M3Depth, M3DepthConfig, SADepth
 from radioguide.errors import ConfigError, DataError
+from radioguide.learn.batch import StereoBatch
+from radioguide.learn.networks import DepthNet, ResNetEncoder
+from radioguide.learn.registry import build_method
 
 
 def _batch(b=2, h=64, w=96, seed=0):
@@ -63,7 +64,7 @@ def test_gradients_reach_every_parameter(method):
     missing = [n for n, p in method.named_parameters() if p.grad is None or not p.grad.abs().sum()]
     assert missing == []
     if isinstance(method, SADepth):
-        d = method.discriminator_loss(_batch(), loss.reconstructions)
+        d = method.adversary_loss(_batch(), loss.reconstructions)
         assert torch.isfinite(d) and d > 0
 
 

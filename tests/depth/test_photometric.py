@@ -3,7 +3,8 @@ import pytest
 import torch
 from skimage.metrics import structural_similarity
 
-from radioguide.depth import (
+from radioguide.errors import DataError
+from radioguide.learn import (
     appearance_loss,
     depth_metrics,
     lr_consistency_loss,
@@ -11,7 +12,6 @@ from radioguide.depth import (
     ssim,
     warp_horizontal,
 )
-from radioguide.errors import DataError
 
 
 def test_ssim_matches_scikit_image():
@@ -99,7 +99,7 @@ def test_metrics_against_hand_computed_values():
 
 
 def test_disparity_depth_conversions():
-    from radioguide.depth import depth_to_disparity, disparity_to_depth, sigmoid_to_depth
+    from radioguide.learn import depth_to_disparity, disparity_to_depth, sigmoid_to_depth
 
     s = torch.linspace(0, 1, 11)
     d = sigmoid_to_depth(s, 10.0, 300.0)

@@ -9,11 +9,11 @@ import pytest
 import torch
 import torch.multiprocessing as mp
 
-from radioguide.depth.checkpoint import load_checkpoint, load_model
-from radioguide.depth.config import TrainConfig, load_train_config
-from radioguide.depth.methods import build_method
-from radioguide.depth.training import train
 from radioguide.errors import ConfigError, DataError, TrainingError
+from radioguide.learn.checkpoint import load_checkpoint, load_model
+from radioguide.learn.config import TrainConfig, load_train_config
+from radioguide.learn.registry import build_method
+from radioguide.learn.trainer import train
 
 
 def _config(tmp_path, method="m3depth", **kw):
@@ -121,7 +121,7 @@ def _ddp_train(rank, world, port, out, queue):
     os.environ.update({"RANK": str(rank), "WORLD_SIZE": str(world), "LOCAL_RANK": str(rank),
                        "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port)})
     torch.set_num_threads(1)
-    import radioguide.depth.training as train_mod
+    import radioguide.learn.trainer as train_mod
 
     cfg = TrainConfig.from_dict({"method": "m3depth", "data": {"kind": "phantom", "frames": 8},
                                  "height": 64, "width": 96, "batch_size": 2, "epochs": 5,

@@ -7,7 +7,7 @@ import numpy as np
 from radioguide.gamma import CountModel
 from radioguide.gamma import gamma_map as gamma_map_module
 from radioguide.geometry.se3 import invert_transform
-from radioguide.pipeline.scan import (
+from radioguide.phantom.scan import (
     measure_background,
     place_sources,
     simulate_scan_map,

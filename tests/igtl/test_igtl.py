@@ -10,7 +10,7 @@ import pytest
 from radioguide.errors import DataError
 from radioguide.geometry.se3 import make_transform, rotation_z
 from radioguide.igtl import IgtlNames, IgtlServer, PipelineStreamer, check_device_name
-from radioguide.pipeline.session import FrameOutput
+from radioguide.runtime.frame import FrameOutput
 from radioguide.sensing.intersect import SensingResult
 from radioguide.tracking import TrackResult
 

@@ -55,7 +55,7 @@ def test_virtual_camera_is_paced_and_keeps_only_the_newest_frame(side_by_side):
 def test_live_session_runs_records_and_measures_latency(side_by_side, tmp_path):
     from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.marker import load_marker
-    from radioguide.pipeline import ArPipeline
+    from radioguide.runtime import ArPipeline
 
     root, scene = side_by_side
     camera = StereoCamera(CameraSource(str(root / "sbs.avi")), side_by_side=True).start()
@@ -85,7 +85,7 @@ def test_live_session_runs_records_and_measures_latency(side_by_side, tmp_path):
 def test_max_frames_and_bad_pairs(side_by_side, tmp_path):
     from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.marker import load_marker
-    from radioguide.pipeline import ArPipeline
+    from radioguide.runtime import ArPipeline
 
     root, _ = side_by_side
     cam = CameraSource(str(root / "sbs.avi"))

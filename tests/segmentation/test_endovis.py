@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from radioguide.depth.data import PhantomStereo
 from radioguide.errors import DataError
+from radioguide.phantom.stereo_data import PhantomStereo
 from radioguide.segmentation import EndoVisTools
 
 SIZE = (64, 96)

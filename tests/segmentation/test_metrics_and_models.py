@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 import torch
 
-from radioguide.depth.batch import StereoBatch
-from radioguide.depth.methods import build_method
 from radioguide.errors import ConfigError, DataError
+from radioguide.learn.batch import StereoBatch
+from radioguide.learn.registry import build_method
 from radioguide.segmentation import SDSNet, SDSNetConfig, UNet, iou_dice, mean_scores
 
 

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from radioguide.depth.checkpoint import load_model, save_checkpoint
-from radioguide.depth.config import DataConfig, TrainConfig, build_dataset
-from radioguide.depth.training import train
 from radioguide.errors import DataError
+from radioguide.learn.checkpoint import load_model, save_checkpoint
+from radioguide.learn.config import DataConfig, TrainConfig, build_dataset
+from radioguide.learn.trainer import train
 from radioguide.segmentation import SemiGroundTruth, UNet
 
 

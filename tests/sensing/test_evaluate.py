@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from radioguide.depth.checkpoint import load_model
-from radioguide.depth.config import DataConfig, TrainConfig
-from radioguide.depth.training import train
+from radioguide.learn.checkpoint import load_model
+from radioguide.learn.config import DataConfig, TrainConfig
+from radioguide.learn.trainer import train
 from radioguide.sensing.evaluate import (
     SensingEvalRow,
     dataset_intrinsics,

@@ -5,8 +5,8 @@ import itertools
 import pytest
 import torch
 
-from radioguide.depth.methods import build_method
 from radioguide.errors import ConfigError
+from radioguide.learn.registry import build_method
 from radioguide.sensing.learned import SensingAreaNet, SensingBatch, SensingNetConfig
 
 

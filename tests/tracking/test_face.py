@@ -4,10 +4,10 @@ import pytest
 
 from radioguide.geometry.se3 import make_transform, rotation_x, rotation_y
 from radioguide.marker import MarkerDesign, write_marker
+from radioguide.phantom.scenarios import camera_frame_pose, pose_in_view
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
 from radioguide.tracking import ProbeTracker, StereoProbeTracker
 from radioguide.tracking.face import estimate_face_pose, face_rings
-from radioguide.validation.scenarios import camera_frame_pose, pose_in_view
 
 
 def _errors(T, T_true):

@@ -240,8 +240,8 @@ def test_a_followed_pose_that_slid_into_the_wrong_solution_is_dropped():
 def test_a_probe_seen_18_degrees_from_end_on_is_posed():
     """Nearly end-on the marker's lines foreshorten (the axial pitch ~5 px at 100 mm): the
     dots must still pass the white-ring test against their close neighbours."""
+    from radioguide.phantom.scenarios import camera_frame_pose, pose_in_view
     from radioguide.sim import LaparoscopeConfig
-    from radioguide.validation.scenarios import camera_frame_pose, pose_in_view
 
     scene = Scene(SceneConfig(seed=0, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=1280, height=1024)))

@@ -218,7 +218,7 @@ def test_protocol_is_valid_or_a_one_line_error(entries):
 @given(st.dictionaries(st.sampled_from(TRAIN_KEYS), values, min_size=1, max_size=4),
        st.sampled_from(["m3depth", "unet", "sensing", None]))
 def test_training_config_is_valid_or_a_one_line_error(entries, method):
-    from radioguide.depth.config import load_train_config
+    from radioguide.learn.config import load_train_config
 
     if method is not None:
         entries = {**entries, "method": method}
@@ -233,7 +233,7 @@ def test_training_config_is_valid_or_a_one_line_error(entries, method):
 @given(st.one_of(st.binary(max_size=60), st.text(max_size=60)))
 def test_yaml_configs_of_any_content(data):
     from radioguide.acquisition import load_protocol
-    from radioguide.depth.config import load_train_config
+    from radioguide.learn.config import load_train_config
 
     for parse in (load_protocol, load_train_config):
         _valid_or_one_line(parse, _file("any.yaml", data))

@@ -1,6 +1,9 @@
-"""The data-collection rig of thesis ch. 7: device interfaces, the simulated rig, the protocol."""
+"""The data-collection rig of thesis ch. 7: device interfaces and the protocol runner.
 
-from radioguide.acquisition.backends import open_devices
+The simulated rig is on the phantom side (:mod:`radioguide.phantom.rig`), opened by name.
+"""
+
+from radioguide.acquisition.backends import RIG_BACKENDS, open_devices
 from radioguide.acquisition.devices import (
     DEVICE_KINDS,
     DeviceTimeoutError,
@@ -20,9 +23,8 @@ from radioguide.acquisition.protocol import (
     load_protocol,
     run_protocol,
 )
-from radioguide.acquisition.simulated import SimulatedRig
 
-__all__ = ["CAPTURES", "DEVICE_KINDS", "AcquisitionProtocol", "AcquisitionResult",
+__all__ = ["RIG_BACKENDS", "CAPTURES", "DEVICE_KINDS", "AcquisitionProtocol", "AcquisitionResult",
            "DeviceTimeoutError", "LaserModule", "LightShutter", "Projector", "RigDevices",
-           "RotationStage", "SimulatedRig", "StereoCameraDevice", "build_jerry_layout",
+           "RotationStage", "StereoCameraDevice", "build_jerry_layout",
            "load_driver", "load_protocol", "open_devices", "run_protocol"]

@@ -1,7 +1,8 @@
-"""The devices a protocol names: the simulated rig, or hardware drivers."""
+"""The devices a protocol names: a rig backend (the simulated rig), or hardware drivers."""
 
 from __future__ import annotations
 
+import importlib
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -10,7 +11,11 @@ from radioguide.acquisition.devices import load_driver
 from radioguide.acquisition.protocol import AcquisitionProtocol, RigDevices
 from radioguide.errors import ConfigError, DataError
 
-__all__ = ["open_devices"]
+__all__ = ["RIG_BACKENDS", "open_devices"]
+
+#: Whole-rig backends by name, as ``module:function(protocol) -> RigDevices``. They are named by
+#: path so that the hardware package never loads the phantom (the simulated rig's ray tracer).
+RIG_BACKENDS = {"simulated": "radioguide.phantom.rig:open_simulated_rig"}
 
 
 def open_devices(protocol: AcquisitionProtocol,
@@ -26,21 +31,11 @@ def open_devices(protocol: AcquisitionProtocol,
         ConfigError: On a bad device entry or an unknown driver.
         DataError: If a device cannot be opened.
     """
-    if protocol.backend == "simulated":
-        from radioguide.acquisition.simulated import SimulatedRig
-        from radioguide.geometry.stereo import save_stereo_calibration
-
-        sim = protocol.simulation
-        rig = SimulatedRig(protocol.positions, protocol.step_deg, int(sim.get("width", 640)),
-                           int(sim.get("height", 512)), int(sim.get("seed", 0)))
-
-        def truth() -> dict:
-            t = rig.rendered().truth
-            return {"intersection_px": t.intersection_px, "T_cam_probe": t.T_cam_probe.tolist()}
-
-        return RigDevices(rig, rig, rig, rig, rig, new_setup=rig.new_setup,
-                          calibration=lambda p: save_stereo_calibration(rig.scene.rig, p),
-                          truth=truth)
+    if protocol.backend in RIG_BACKENDS:
+        module, name = RIG_BACKENDS[protocol.backend].split(":")
+        opener: Callable[[AcquisitionProtocol], RigDevices] = getattr(
+            importlib.import_module(module), name)
+        return opener(protocol)
     opened = {}
     try:
         for kind, entry in protocol.devices.items():

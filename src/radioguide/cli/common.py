@@ -26,6 +26,11 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 F = TypeVar("F", bound=Callable[..., Any])
 
+# The optional dependencies of radioguide's extras: a command that needs one says what to install.
+EXTRA_OF_MODULE = {"torch": "learn", "torchvision": "learn", "timm": "learn", "onnx": "learn",
+                   "onnxruntime": "learn", "onnxscript": "learn", "tensorboard": "learn",
+                   "pycolmap": "sfm"}
+
 OVERWRITE = typer.Option(False, "--overwrite",
                          help="Replace the files of an existing output (else: exit 2).")
 
@@ -59,7 +64,10 @@ def _is_interrupt(exc: BaseException) -> bool:
 
 
 def handle_errors(func: F) -> F:
-    """One line on stderr for bad input (exit 2), a file-system error (exit 2) or Ctrl-C (130).
+    """One line on stderr for bad input, a file-system error or a missing extra, or Ctrl-C.
+
+    Bad input, a file-system error and a missing extra (what to install) exit with 2, Ctrl-C
+    with 130.
 
     Bad input is radioguide's own :class:`~radioguide.errors.RadioguideError`; a path that
     cannot be read or written (``OSError``) is reported with its file name.
@@ -71,6 +79,12 @@ def handle_errors(func: F) -> F:
             return func(*args, **kwargs)
         except RadioguideError as exc:
             raise fail(str(exc)) from None
+        except ModuleNotFoundError as exc:
+            top = (exc.name or "").split(".")[0]
+            if top not in EXTRA_OF_MODULE:
+                raise
+            raise fail(f"this needs {top}, which is not installed: pip install "
+                       f"'radioguide[{EXTRA_OF_MODULE[top]}]'") from None
         except OSError as exc:
             where = f"{exc.filename}: " if exc.filename else ""
             raise fail(f"{where}{exc.strerror or exc}") from None

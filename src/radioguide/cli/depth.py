@@ -25,9 +25,9 @@ def train_cmd(
                                    "that holds a run (else --resume continues it)."),
 ) -> None:
     """Train SADepth or M3Depth; checkpoints OUT/last.pt, logs OUT/log.csv and TensorBoard."""
-    from radioguide.depth.config import load_train_config
-    from radioguide.depth.training import train
     from radioguide.errors import ConfigError
+    from radioguide.learn.config import load_train_config
+    from radioguide.learn.trainer import train
 
     cfg = load_train_config(config, out=out, max_steps=max_steps, device=device)
     if resume and overwrite:
@@ -60,9 +60,9 @@ def eval_cmd(
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Abs Rel, Sq Rel, RMSE, RMSE log, delta accuracies and reconstruction SSIM."""
-    from radioguide.depth.checkpoint import load_model
-    from radioguide.depth.config import build_dataset, load_train_config
-    from radioguide.depth.evaluate import EvalProtocol, evaluate, evaluate_sgbm, format_table
+    from radioguide.learn.checkpoint import load_model
+    from radioguide.learn.config import build_dataset, load_train_config
+    from radioguide.learn.evaluate import EvalProtocol, evaluate, evaluate_sgbm, format_table
     from radioguide.utils.atomic import write_text_atomic
 
     if out is not None:
@@ -107,9 +107,8 @@ def _rig_numbers(calib: Path | None, focal_px: float | None, baseline_mm: float 
 
     With ``frames`` (the images of ``size``), the calibration must be for that size.
     """
-    from radioguide.depth.data import rectified_view
     from radioguide.errors import CalibrationError, DataError
-    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.geometry.stereo import load_stereo_calibration, rectified_view
 
     if calib is not None:
         rig = load_stereo_calibration(calib, image_size=size)
@@ -190,11 +189,11 @@ def export_cmd(
 ) -> None:
     """Export to ONNX (input 'images' in [0, 1], output 'depth_mm') and check it against PyTorch."""
     import numpy as np
-    import onnxruntime
     import torch
 
-    from radioguide.depth.checkpoint import load_checkpoint, load_model
     from radioguide.depth.inference import DepthInference, export_onnx
+    from radioguide.learn.checkpoint import load_checkpoint, load_model
+    from radioguide.learn.export import onnx_session
 
     check_output(out, folder=False, overwrite=overwrite)
     cfg = load_checkpoint(checkpoint).get("train_config", {})
@@ -207,7 +206,7 @@ def export_cmd(
     x = torch.rand(1, model.in_channels, h, w, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
         ref = DepthInference(model, f, b)(x).numpy()
-    sess = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    sess = onnx_session(out)
     got = sess.run(["depth_mm"], {"images": x.numpy()})[0]
     rel = float(np.max(np.abs(got - ref) / np.abs(ref)))
     typer.echo(f"wrote {out}: {w} x {h}, {model.in_channels}-channel input; ONNX Runtime vs "

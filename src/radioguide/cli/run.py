@@ -18,31 +18,7 @@ from radioguide.cli.common import (
     parse_window,
     progress_bar,
 )
-
-
-def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, backend: str,
-                   stereo: bool) -> tuple[Any, Any]:
-    """The depth network and tool segmenter of a run (None where not asked for).
-
-    Raises:
-        DataError: On an unreadable checkpoint, or a stereo depth network without a right view.
-    """
-    from radioguide.errors import DataError
-
-    network = segmenter = None
-    if depth_model is not None:
-        from radioguide.depth import NetworkDepth
-        from radioguide.depth.data import rectified_view
-
-        K_rect, baseline, _ = rectified_view(rig)
-        network = NetworkDepth(depth_model, float(K_rect[0, 0]), baseline, backend=backend)
-        if network.stereo and not stereo:
-            raise DataError(f"{depth_model} is a stereo network: give the right view too")
-    if seg_model is not None:
-        from radioguide.segmentation.inference import NetworkSegmenter
-
-        segmenter = NetworkSegmenter(seg_model, backend=backend)
-    return network, segmenter
+from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer, igtl_summary
 
 
 def _print_summary(title: str, rows: list[tuple[str, str]]) -> None:
@@ -81,13 +57,11 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
 
     Writes ar.mp4 (the AR view), frames.jsonl, report.html and summary.json.
     """
-    import cv2
-    import numpy as np
-
-    from radioguide.pipeline.demo import DemoConfig, run_demo
-    from radioguide.pipeline.report import write_demo_report
-    from radioguide.utils.atomic import atomic_path, write_text_atomic
+    from radioguide.phantom.demo import DemoConfig, run_demo
+    from radioguide.phantom.report import write_demo_report
+    from radioguide.utils.atomic import write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
+    from radioguide.utils.video import Mp4Writer
 
     check_output(out, folder=True, overwrite=overwrite)
     cfg = DemoConfig(frames=frames, seed=seed, width=width, height=height,
@@ -95,13 +69,10 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
                      probe_tilt_deg=probe_tilt, revisits=revisits)
     with progress_bar("demo", frames) as update:
         res = run_demo(cfg, progress=update)
-    with atomic_path(out / "ar.mp4") as tmp:
-        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), cfg.fps,
-                                 (width, height))
+    with Mp4Writer(out / "ar.mp4", cfg.fps, (width, height)) as video:
         for o in res.outputs:
             assert o.image is not None
-            writer.write(np.ascontiguousarray(o.image[..., ::-1]))
-        writer.release()
+            video.write(o.image)
     write_text_atomic(out / "frames.jsonl",
                       "".join(dumps_clean(o.to_json()) + "\n" for o in res.outputs))
     summary = write_demo_report(res, out / "report.html")
@@ -173,42 +144,60 @@ def run(
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings or a live camera."""
-    import cv2
+    from radioguide.errors import DataError
+
+    if (left is None) == (camera is None):
+        raise DataError("give either --left (a recording) or --camera (live)")
+    check_output(out, folder=True, overwrite=overwrite)
+    options = SessionOptions(calib, marker, out, tbr, background_cps, depth_model, seg_model,
+                             backend, igtl, igtl_port, igtl_host, igtl_image_every)
+    if camera is not None:
+        from radioguide.cli.live import CameraOptions, run_live_camera
+
+        run_live_camera(CameraOptions(camera, camera_right, side_by_side, max_frames, duration,
+                                      display, loop), options)
+        return
+    assert left is not None
+    _run_recording(left, right, counts, surface_dir, fps, background_window, camera_moves,
+                   options)
+
+
+def _run_recording(left: Path, right: Path | None, counts: Path | None,
+                   surface_dir: Path | None, fps: float, background_window: str | None,
+                   camera_moves: bool, options: SessionOptions) -> None:
+    """The recording branch of :func:`run`: the session, then ``summary.json``."""
     import numpy as np
 
     from radioguide.errors import DataError
     from radioguide.gamma import align_to_frames, background_rate, read_counts_csv
     from radioguide.marker import load_marker
-    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.runtime import (
+        FrameCountsSource,
+        JsonLinesSink,
+        OutputSink,
+        PipelineConfig,
+        RecordingFrames,
+        VideoSink,
+        run_session,
+    )
     from radioguide.surface import load_surface
-    from radioguide.utils.atomic import atomic_path, write_text_atomic
+    from radioguide.utils.atomic import write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
 
-    if (left is None) == (camera is None):
-        raise DataError("give either --left (a recording) or --camera (live)")
-    check_output(out, folder=True, overwrite=overwrite)
-    if camera is not None:
-        from radioguide.cli.live import run_live_camera
-
-        run_live_camera(camera, camera_right, side_by_side, calib, marker, out, tbr,
-                        max_frames, duration, display, igtl, igtl_port, igtl_host,
-                        igtl_image_every, depth_model, seg_model, backend, background_cps,
-                        loop=loop)
-        return
-    assert left is not None
-    src_l, src_r, rig = open_recording(left, right, calib, fps)
-    design = load_marker(marker).design
+    out = options.out
+    src_l, src_r, rig = open_recording(left, right, options.calib, fps)
+    design = load_marker(options.marker).design
     readings = read_counts_csv(counts) if counts is not None else []
+    background_cps = options.background_cps
     if background_window is not None:
         if background_cps is not None or counts is None:
             raise DataError("--background-window needs --counts and excludes --background-cps")
         start_s, end_s = parse_window(background_window)
         background_cps = background_rate(readings, start_s, end_s)
     fixed = load_surface(surface_dir) if surface_dir is not None else None
-    if fixed is None and src_r is None and depth_model is None:
+    if fixed is None and src_r is None and options.depth_model is None:
         raise DataError("a mono recording needs --surface or --depth-model (or give --right "
                         "for stereo)")
-    network, segmenter = learned_models(rig, depth_model, seg_model, backend, src_r is not None)
     n = src_l.count or 0
     frame_times = np.arange(max(n, 1)) / src_l.fps
     aligned = align_to_frames(readings, frame_times)
@@ -216,72 +205,38 @@ def run(
         raise DataError(f"{counts}: none of its {len(readings)} readings "
                         f"({readings[0].time_s:g}-{readings[-1].time_s:g} s) falls within the "
                         f"video (0-{frame_times[-1]:g} s)")
-    pipe = ArPipeline(rig, design, PipelineConfig(tbr=tbr, camera_moves=camera_moves,
-                                                  background_cps=background_cps),
-                      surface=fixed, depth_network=network, segmenter=segmenter)
-    detected, n_done = 0, 0
-    right_frames = iter(src_r) if src_r is not None else None
+    config = PipelineConfig(tbr=options.tbr, camera_moves=camera_moves,
+                            background_cps=background_cps)
+    pipe, learned = build_pipeline(rig, design, options, config, src_r is not None, fixed)
+    frames = RecordingFrames(src_l, src_l.fps, src_l.size, src_r, (str(left), str(right)))
     summary: dict[str, Any] = {}
     with ExitStack() as stack:
-        streamer = None
-        if igtl:
-            import time
-
-            from radioguide.igtl import IgtlServer, PipelineStreamer
-
-            server = stack.enter_context(IgtlServer(igtl_port, igtl_host))
-            streamer = PipelineStreamer(server, image_every=igtl_image_every)
-            start_time = time.time()
-            typer.echo(f"OpenIGTLink server on {server.host}:{server.port}", err=True)
-        tmp_video = stack.enter_context(atomic_path(out / "ar.mp4"))
-        writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"mp4v"), src_l.fps,
-                                 src_l.size)
-        stack.callback(writer.release)
-        tmp_lines = stack.enter_context(atomic_path(out / "frames.jsonl"))
-        fh = stack.enter_context(open(tmp_lines, "w", encoding="utf-8"))  # noqa: SIM115
-        try:
-            with progress_bar("run", n or 1) as update:
-                for i, t, rgb in src_l:
-                    rgb_r = None
-                    if right_frames is not None:
-                        nxt = next(right_frames, None)
-                        if nxt is None:
-                            raise DataError(f"{right}: ends at frame {i}, before {left}")
-                        rgb_r = nxt[2]
-                    c, d = ((int(aligned.counts[i]), float(aligned.dwell_s[i]))
-                            if i < len(aligned.counts) else (0, 0.0))
-                    o = pipe.process(rgb, rgb_r, t, c, d)
-                    if streamer is not None:
-                        streamer.send(o, start_time + t)
-                    detected += o.track.detected
-                    fh.write(dumps_clean(o.to_json()) + "\n")
-                    assert o.image is not None
-                    writer.write(np.ascontiguousarray(o.image[..., ::-1]))
-                    n_done = i + 1
-                    update(n_done, max(n, n_done))
-        except KeyboardInterrupt:
-            summary["interrupted_at_frame"] = n_done
-        if right_frames is not None and "interrupted_at_frame" not in summary \
-                and next(right_frames, None) is not None:
-            raise DataError(f"{left}: ends at frame {n_done}, before {right}")
-        written = [out / "ar.mp4", out / "frames.jsonl"]
+        streamer = igtl_streamer(stack, options)
+        sinks: list[OutputSink] = [VideoSink(out / "ar.mp4", src_l.fps, src_l.size),
+                                   JsonLinesSink(out / "frames.jsonl")]
         if streamer is not None:
-            summary["igtl"] = {"host": igtl_host, "port": streamer.server.port,
-                               "frames_sent": streamer.sent,
-                               "messages_dropped": streamer.server.dropped}
-    hot = pipe.finish()
+            sinks.append(streamer)
+        with progress_bar("run", n or 1) as update:
+            stats = run_session(frames, pipe, sinks, FrameCountsSource(aligned.counts,
+                                                                       aligned.dwell_s),
+                                progress=lambda done: update(done, max(n, done)))
+        if stats.interrupted:
+            summary["interrupted_at_frame"] = stats.processed
+        if streamer is not None:
+            summary["igtl"] = igtl_summary(streamer, options)
+    written = [out / "ar.mp4", out / "frames.jsonl"]
+    n_done, detected, hot = stats.processed, stats.detected, stats.hot_spots
     used = aligned.used(n_done)
-    decoding = decoding_notes(left, src_l.count, n_done, "interrupted_at_frame" in summary)
+    decoding = decoding_notes(left, src_l.count, n_done, stats.interrupted)
+    models = options.model_summary(learned)
     summary.update({
         "frames": n_done, "frames_announced": src_l.count or None, "detected": detected,
         "readings": len(readings), "readings_used": used,
         "readings_dropped": len(readings) - used,
-        "backend": backend if (network is not None or segmenter is not None) else "none",
-        "surface_source": ("fixed" if fixed is not None else
-                           f"network {depth_model} ({backend})" if network is not None
-                           else "stereo SGBM + WLS"),
-        "tool_mask": (f"network {seg_model} ({backend}) + tracked probe" if segmenter is not None
-                      else "tracked probe silhouette"),
+        "backend": models["backend"],
+        "surface_source": "fixed" if fixed is not None else models["surface_source"],
+        "tool_mask": (f"network {options.seg_model} ({options.backend}) + tracked probe"
+                      if options.seg_model is not None else "tracked probe silhouette"),
         "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
                        "p_value": h.p_value, "source_mm": h.source_mm, "depth_mm": h.depth_mm}
                       for h in hot],
@@ -294,7 +249,7 @@ def run(
         + ([f"{len(readings) - used} of {len(readings)} readings fall outside the "
              f"{n_done} processed frames and were dropped"] if used < len(readings) else [])})
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
-    if "interrupted_at_frame" in summary:  # one line; the notes are in summary.json
+    if stats.interrupted:  # one line; the notes are in summary.json
         raise interrupted(f"{out} holds the {n_done} frames before it")
     for note in summary["notes"]:
         typer.echo(f"note: {note}", err=True)

@@ -25,8 +25,8 @@ def eval_cmd(
     overwrite: bool = OVERWRITE,
 ) -> None:
     """IoU and Dice (per image, averaged) and the depth branch's SSIM."""
-    from radioguide.depth.checkpoint import load_model
-    from radioguide.depth.config import build_dataset, load_train_config
+    from radioguide.learn.checkpoint import load_model
+    from radioguide.learn.config import build_dataset, load_train_config
     from radioguide.segmentation.evaluate import evaluate_segmentation, format_segmentation_table
     from radioguide.utils.atomic import write_text_atomic
 
@@ -92,10 +92,10 @@ def export_cmd(
 ) -> None:
     """Export to ONNX (input 'images' in [0, 1], output 'tool_probability'), checked."""
     import numpy as np
-    import onnxruntime
     import torch
 
-    from radioguide.depth.checkpoint import load_checkpoint, load_model
+    from radioguide.learn.checkpoint import load_checkpoint, load_model
+    from radioguide.learn.export import onnx_session
     from radioguide.segmentation.inference import ToolProbability, export_segmenter
 
     check_output(out, folder=False, overwrite=overwrite)
@@ -106,7 +106,7 @@ def export_cmd(
     x = torch.rand(1, 3, h, w, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
         ref = ToolProbability(model)(x).numpy()
-    sess = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    sess = onnx_session(out)
     got = sess.run(["tool_probability"], {"images": x.numpy()})[0]
     typer.echo(f"wrote {out}: {w} x {h}; ONNX Runtime vs PyTorch max probability difference "
                f"{float(np.max(np.abs(got - ref))):.2e}")

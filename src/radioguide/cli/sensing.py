@@ -35,7 +35,7 @@ def eval_cmd(
     """2D error mean / std / median (px), R2, 3D error (mm), failure rate and frames/s."""
     import numpy as np
 
-    from radioguide.depth.checkpoint import load_checkpoint, load_model
+    from radioguide.learn.checkpoint import load_checkpoint, load_model
     from radioguide.sensing.evaluate import (
         SensingEvalRow,
         dataset_intrinsics,

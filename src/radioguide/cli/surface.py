@@ -29,16 +29,11 @@ class SensingMethod(StrEnum):
 
 def _read_rgb(path: Path, frame: int) -> NDArray[np.uint8]:
     """One RGB image: an image file, or frame ``frame`` of a video or image folder."""
-    import cv2
-
     from radioguide.errors import DataError
-    from radioguide.utils.frames import IMAGE_SUFFIXES, FrameSource
+    from radioguide.utils.frames import IMAGE_SUFFIXES, FrameSource, read_rgb
 
     if path.is_file() and path.suffix.lower() in IMAGE_SUFFIXES:
-        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if img is None:
-            raise DataError(f"{path}: unreadable image")
-        return img[..., ::-1].copy()
+        return read_rgb(path)
     for i, _, rgb in FrameSource(path):
         if i == frame:
             return rgb

@@ -26,8 +26,8 @@ def tracking(
 
     from rich.console import Console
 
-    from radioguide.validation import TrackingStudy, TrackingStudyConfig
-    from radioguide.validation.tracking_report import write_tracking_report
+    from radioguide.phantom import TrackingStudy, TrackingStudyConfig
+    from radioguide.phantom.tracking_report import write_tracking_report
 
     cfg = replace(TrackingStudyConfig.quick() if quick else TrackingStudyConfig(), seed=seed)
     console = Console(stderr=True)

@@ -9,10 +9,7 @@ AR pipeline's :class:`~radioguide.surface.learned.DepthPredictor` protocol.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import tempfile
-import warnings
 from pathlib import Path
 
 import cv2
@@ -21,15 +18,12 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from radioguide.depth.checkpoint import load_checkpoint, load_model
-from radioguide.depth.methods import SelfSupervisedDepth
 from radioguide.errors import ConfigError, DataError
-from radioguide.utils.atomic import atomic_path
+from radioguide.learn.checkpoint import load_checkpoint, load_model
+from radioguide.learn.export import check_backend, export_module, onnx_session
+from radioguide.learn.method import SelfSupervisedDepth
 
-__all__ = ["BACKENDS", "DepthInference", "NetworkDepth", "export_module", "export_onnx"]
-
-BACKENDS = ("torch", "onnx")
-
+__all__ = ["DepthInference", "NetworkDepth", "export_onnx"]
 
 class DepthInference(nn.Module):
     """``(B, C, H, W)`` images in [0, 1] to ``(B, 1, H, W)`` left depth (mm).
@@ -50,23 +44,6 @@ class DepthInference(nn.Module):
         """Left depth in mm."""
         s = self.method(images)[0][:, :1]
         return self.method.depth_from_sigmoid(s, self.focal_px, self.baseline_mm)
-
-
-def export_module(module: nn.Module, example: torch.Tensor, path: str | Path,
-                  output_name: str) -> Path:
-    """Write ``module`` as ONNX (input ``images``, one output), atomically.
-
-    Returns:
-        The file written.
-    """
-    out = Path(path)
-    with (atomic_path(out) as tmp, warnings.catch_warnings(),
-          contextlib.redirect_stdout(io.StringIO())):  # the exporter prints its progress
-        warnings.simplefilter("ignore")
-        torch.onnx.export(module.eval(), (example,), str(tmp), input_names=["images"],
-                          output_names=[output_name], dynamo=True, verbose=False,
-                          optimize=True)
-    return out
 
 
 def export_onnx(method: SelfSupervisedDepth, path: str | Path, height: int, width: int,
@@ -97,8 +74,7 @@ class NetworkDepth:
     def __init__(self, checkpoint: str | Path, focal_px: float, baseline_mm: float,
                  size: tuple[int, int] | None = None, backend: str = "torch",
                  device: str = "cpu") -> None:
-        if backend not in BACKENDS:
-            raise ConfigError(f"unknown backend {backend!r}; choose from {list(BACKENDS)}")
+        check_backend(backend)
         ckpt = load_checkpoint(checkpoint)
         cfg = ckpt.get("train_config", {})
         self.size = size or (int(cfg.get("height", 256)), int(cfg.get("width", 320)))
@@ -131,12 +107,9 @@ class NetworkDepth:
                 out = module(torch.from_numpy(images).to(self.device))
             return out.cpu().numpy()
         if self._session is None or focal_net != self._session_focal:
-            import onnxruntime
-
             path = export_onnx(self.method, Path(self._onnx_dir.name) / "depth.onnx",
                                *self.size, focal_net, self.baseline_mm)
-            self._session = onnxruntime.InferenceSession(str(path),
-                                                         providers=["CPUExecutionProvider"])
+            self._session = onnx_session(path)
             self._session_focal = focal_net
         return self._session.run(["depth_mm"], {"images": images})[0]
 

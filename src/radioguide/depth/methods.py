@@ -1,6 +1,6 @@
 """SADepth (thesis ch. 4) and M3Depth (thesis ch. 5): networks with their training losses.
 
-Both map images to sigmoid disparities at four scales (:class:`~radioguide.depth.networks.
+Both map images to sigmoid disparities at four scales (:class:`~radioguide.learn.networks.
 DepthNet`); the losses are computed at full resolution (lower scales are up-sampled first,
 Godard et al., ICCV 2019) and averaged over the ``m = 4`` scales.
 
@@ -20,30 +20,20 @@ Godard et al., ICCV 2019) and averaged over the ``m = 4`` scales.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 from torch.nn import functional
 
-from radioguide.depth.batch import StereoBatch
-from radioguide.depth.convert import sigmoid_to_depth
 from radioguide.depth.geometric import backproject, blind_mask, icp_loss
-from radioguide.depth.networks import DepthNet
-from radioguide.depth.photometric import appearance_loss, smoothness_loss, warp_horizontal
-from radioguide.errors import ConfigError, DataError
+from radioguide.errors import DataError
+from radioguide.learn.batch import StereoBatch
+from radioguide.learn.method import BoundedDepth, LossTerms, SelfSupervisedDepth
+from radioguide.learn.networks import DepthNet
+from radioguide.learn.photometric import appearance_loss, smoothness_loss, warp_horizontal
 
-__all__ = ["METHODS", "BoundedDepth", "Discriminator", "LossTerms", "M3Depth", "M3DepthConfig",
-           "SADepth", "SADepthConfig", "SelfSupervisedDepth", "build_method"]
-
-
-@dataclass
-class LossTerms:
-    """A loss and its parts (the parts as floats for logging)."""
-
-    total: torch.Tensor
-    parts: dict[str, float] = field(default_factory=dict)
-    reconstructions: list[torch.Tensor] = field(default_factory=list)
+__all__ = ["Discriminator", "M3Depth", "M3DepthConfig", "SADepth", "SADepthConfig"]
 
 
 @dataclass(frozen=True)
@@ -81,55 +71,6 @@ def _masked_mean(values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tenso
     if mask is None:
         return values.mean()
     return (values * mask).sum() / mask.sum().clamp_min(1.0)
-
-
-def _full_res(s: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    if s.shape[-2:] == size:
-        return s
-    return functional.interpolate(s, size=size, mode="bilinear", align_corners=False)
-
-
-class SelfSupervisedDepth(nn.Module):
-    """Common interface of the stereo-trained depth methods."""
-
-    name = "base"
-    in_channels = 3
-    net: DepthNet
-
-    def network_input(self, left: torch.Tensor, right: torch.Tensor | None) -> torch.Tensor:
-        """The tensor the network takes: the left image (mono) or both stacked."""
-        return left
-
-    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        """Sigmoid disparities at four scales (finest first), channels (left, right)."""
-        return self.net(x)
-
-    def disparity_px(self, s: torch.Tensor, focal_px: torch.Tensor, baseline_mm: torch.Tensor
-                     ) -> torch.Tensor:
-        """Disparity in pixels of the sigmoid map's own width."""
-        raise NotImplementedError
-
-    def depth_from_sigmoid(self, s: torch.Tensor, focal_px: torch.Tensor,
-                           baseline_mm: torch.Tensor) -> torch.Tensor:
-        """Depth (mm) of a sigmoid map on its own grid."""
-        d = self.disparity_px(s, focal_px, baseline_mm).clamp_min(1e-3)
-        return focal_px.view(-1, 1, 1, 1) * baseline_mm.view(-1, 1, 1, 1) / d
-
-    def predict_depth(self, left: torch.Tensor, right: torch.Tensor | None,
-                      focal_px: torch.Tensor, baseline_mm: torch.Tensor) -> torch.Tensor:
-        """(B, 1, H, W) left depth in mm at the input resolution."""
-        s = self(self.network_input(left, right))[0][:, :1]
-        return self.depth_from_sigmoid(s, focal_px, baseline_mm)
-
-    def loss(self, batch: StereoBatch, generator: torch.Generator | None = None) -> LossTerms:
-        """The method's training loss on a batch."""
-        raise NotImplementedError
-
-    def _pyramid(self, batch: StereoBatch) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Full-resolution (left, right) sigmoid maps of the four scales."""
-        size = (batch.left.shape[-2], batch.left.shape[-1])
-        outs = self(self.network_input(batch.left, batch.right))
-        return [(_full_res(o[:, :1], size), _full_res(o[:, 1:2], size)) for o in outs]
 
 
 class M3Depth(SelfSupervisedDepth):
@@ -221,24 +162,6 @@ class Discriminator(nn.Module):
         return self.body(image * 2.0 - 1.0).mean(dim=(1, 2, 3))
 
 
-class BoundedDepth(SelfSupervisedDepth):
-    """A method whose sigmoid is a bounded depth ``1 / (a s + b)`` (SADepth, SDSNet).
-
-    Its config carries ``min_depth_mm`` and ``max_depth_mm``.
-    """
-
-    def depth_from_sigmoid(self, s: torch.Tensor, focal_px: torch.Tensor,
-                           baseline_mm: torch.Tensor) -> torch.Tensor:
-        """``1 / (a s + b)``, bounded to [min_depth_mm, max_depth_mm]."""
-        return sigmoid_to_depth(s, self.config.min_depth_mm, self.config.max_depth_mm)
-
-    def disparity_px(self, s: torch.Tensor, focal_px: torch.Tensor, baseline_mm: torch.Tensor
-                     ) -> torch.Tensor:
-        """``f b / D`` of the bounded depth."""
-        depth = self.depth_from_sigmoid(s, focal_px, baseline_mm)
-        return focal_px.view(-1, 1, 1, 1) * baseline_mm.view(-1, 1, 1, 1) / depth
-
-
 class SADepth(BoundedDepth):
     """Stereo input, left and right disparities, reprojection sampler and adversarial loss."""
 
@@ -283,38 +206,15 @@ class SADepth(BoundedDepth):
         parts["total"] = float(total.detach())
         return LossTerms(total, parts, recons)
 
-    def discriminator_loss(self, batch: StereoBatch, reconstructions: list[torch.Tensor]
-                           ) -> torch.Tensor:
+    @property
+    def adversary(self) -> nn.Module:
+        """The discriminator: the trainer updates it with an optimiser of its own."""
+        return self.discriminator
+
+    def adversary_loss(self, batch: StereoBatch, reconstructions: list[torch.Tensor]
+                       ) -> torch.Tensor:
         """Cross-entropy of the discriminator: input views real, reconstructions fake."""
         real = self.discriminator(torch.cat([batch.left, batch.right]))
         fake = self.discriminator(torch.cat(reconstructions))
         return (functional.binary_cross_entropy_with_logits(real, torch.ones_like(real))
                 + functional.binary_cross_entropy_with_logits(fake, torch.zeros_like(fake)))
-
-
-METHODS = ("m3depth", "sadepth", "sdsnet", "unet", "sensing")
-
-
-def build_method(name: str, **options: object) -> nn.Module:
-    """A trainable method (one of :data:`METHODS`) from its config fields.
-
-    Raises:
-        ConfigError: On an unknown method or option.
-    """
-    from radioguide.segmentation.sdsnet import SDSNet, SDSNetConfig  # these build on us
-    from radioguide.segmentation.unet import UNet, UNetConfig
-    from radioguide.sensing.learned import SensingAreaNet, SensingNetConfig
-
-    table: dict[str, tuple[type, type]] = {"m3depth": (M3Depth, M3DepthConfig),
-                                           "sadepth": (SADepth, SADepthConfig),
-                                           "sdsnet": (SDSNet, SDSNetConfig),
-                                           "unet": (UNet, UNetConfig),
-                                           "sensing": (SensingAreaNet, SensingNetConfig)}
-    if name not in table:
-        raise ConfigError(f"unknown depth method {name!r}; choose from {sorted(table)}")
-    cls, cfg_cls = table[name]
-    try:
-        cfg = cfg_cls(**options)
-    except TypeError as exc:
-        raise ConfigError(f"bad option for {name}: {exc}") from exc
-    return cls(cfg)

@@ -21,16 +21,20 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from radioguide.depth.data import StereoAugment, _StereoDataset, rectified_view
 from radioguide.errors import DataError
-from radioguide.geometry.stereo import load_stereo_calibration
+from radioguide.geometry.stereo import load_stereo_calibration, rectified_view
+from radioguide.learn.data import StereoAugment, StereoDataset
 
-__all__ = ["ScaredStereo", "read_split_file"]
+if TYPE_CHECKING:
+    from radioguide.learn.config import DataConfig
+
+__all__ = ["ScaredStereo", "read_split_file", "scared_dataset"]
 
 
 def read_split_file(path: str | Path) -> list[tuple[str, int, str]]:
@@ -71,7 +75,7 @@ def _read_points(path: Path) -> NDArray[np.float32]:
     return np.asarray(points, dtype=np.float32)
 
 
-class ScaredStereo(_StereoDataset):
+class ScaredStereo(StereoDataset):
     """SCARED stereo frames (see the module docstring).
 
     Args:
@@ -184,3 +188,10 @@ class ScaredStereo(_StereoDataset):
             K = K.copy()
             K[0, 2] = (w - 1) - K[0, 2]
         return left, right, K, baseline, depth
+
+
+def scared_dataset(data: DataConfig, size: tuple[int, int], augment: StereoAugment | None,
+                   seed: int) -> ScaredStereo:
+    """The ``scared`` data kind (see :data:`radioguide.learn.registry.DATA_KINDS`)."""
+    return ScaredStereo(Path(data.path or ""), size, split_file=data.split_file,
+                        keyframes_only=data.keyframes_only, augment=augment, seed=seed)

@@ -21,7 +21,8 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import invert_transform, make_transform
 from radioguide.utils.atomic import atomic_path
 
-__all__ = ["Rectification", "StereoRig", "load_stereo_calibration", "save_stereo_calibration"]
+__all__ = ["Rectification", "StereoRig", "load_stereo_calibration", "rectified_view",
+           "save_stereo_calibration"]
 
 REQUIRED_KEYS = ("M1", "D1", "M2", "D2", "R", "T")
 
@@ -245,3 +246,13 @@ def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str]) -> Non
         fs.write("image_height", rig.left.height)
         fs.release()
 
+
+def rectified_view(rig: StereoRig) -> tuple[NDArray[np.float64], float, bool]:
+    """Rectified K, baseline, and whether the rig needs remapping first."""
+    rectified = (np.allclose(rig.R, np.eye(3), atol=1e-9) and rig.T[0] < 0 and abs(rig.T[1]) < 1e-9
+                 and abs(rig.T[2]) < 1e-9 and not rig.left.has_distortion
+                 and not rig.right.has_distortion and np.allclose(rig.left.K, rig.right.K))
+    if rectified:
+        return rig.left.K, rig.baseline_mm, False
+    rect = rig.rectify()
+    return rect.P1[:, :3], rect.baseline_mm, True

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from pyigtl.messages import ImageMessage, MessageBase, PointMessage, StringMessage, TransformMessage
 
 from radioguide.igtl.server import IgtlServer, check_device_name
-from radioguide.pipeline.session import FrameOutput
+from radioguide.runtime.frame import Frame, FrameOutput
 
 __all__ = ["IgtlNames", "PipelineStreamer", "frame_messages"]
 
@@ -68,6 +68,9 @@ def frame_messages(out: FrameOutput, timestamp: float, names: IgtlNames | None =
 class PipelineStreamer:
     """Streams every frame of a run to an :class:`IgtlServer`.
 
+    A session's output sink (:class:`radioguide.runtime.OutputSink`); the server stays open
+    when the sink closes.
+
     Args:
         server: The server.
         names: Device names.
@@ -87,3 +90,13 @@ class PipelineStreamer:
         with_image = self.image_every > 0 and out.frame % self.image_every == 0
         self.server.send(frame_messages(out, timestamp, self.names, with_image))
         self.sent += 1
+
+    def __enter__(self) -> PipelineStreamer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def write(self, frame: Frame, output: FrameOutput) -> None:
+        """Queue the frame's messages, stamped with its wall-clock time."""
+        self.send(output, frame.wall_time_s)

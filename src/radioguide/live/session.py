@@ -1,16 +1,17 @@
 """The AR pipeline on a live camera: newest frame first, latency measured, drops shown.
 
-Each loop takes the newest captured frame (what arrived while the previous one was processed
-is dropped, counted, and shown in the overlay), runs the pipeline, stamps the AR view with the
-capture-to-overlay latency and the drop count, and writes the raw input and the AR view to
-disk. The latency is measured from the capture time stamp to the finished overlay.
+:class:`LiveFrames` is the session's frame source: each frame is the newest captured (what
+arrived while the previous one was processed is dropped, counted, and shown in the overlay);
+once processed, the AR view is stamped with the capture-to-overlay latency (from the capture
+time stamp to the finished overlay) and the drop count. :func:`run_live` runs it through
+:func:`radioguide.runtime.run_session`, writing the raw input and the AR view to disk.
 """
 
 from __future__ import annotations
 
+import itertools
 import time
-from collections.abc import Callable
-from contextlib import ExitStack
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,11 +20,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.live.capture import StereoCamera
-from radioguide.pipeline.session import ArPipeline, FrameOutput
-from radioguide.utils.atomic import atomic_path
-from radioguide.utils.jsonio import dumps_clean
+from radioguide.runtime import (
+    ArPipeline,
+    CallbackSink,
+    Frame,
+    FrameOutput,
+    JsonLinesSink,
+    OutputSink,
+    StopSession,
+    VideoSink,
+    run_session,
+)
 
-__all__ = ["LiveStats", "display_available", "run_live"]
+__all__ = ["DisplaySink", "LiveFrames", "LiveStats", "display_available", "run_live"]
 
 
 @dataclass
@@ -76,86 +85,122 @@ def _stamp(image: NDArray[np.uint8], latency_ms: float, dropped: int) -> None:
                 cv2.LINE_AA)
 
 
+class LiveFrames:
+    """A live camera as a session's frame source (newest frame first).
+
+    Each :class:`~radioguide.runtime.Frame` has ``time_s`` from the session's start,
+    ``wall_time_s`` the capture time, and the extra JSON fields ``capture_time``,
+    ``capture_index`` and ``dropped_before``; :meth:`annotate` adds the capture-to-overlay
+    latency (``latency_ms.capture_to_overlay``) and stamps it on the AR view.
+
+    Args:
+        camera: The started camera (stopped when the iteration ends).
+        frame_timeout_s: A camera silent this long has stopped.
+
+    Attributes:
+        dropped: Captured frames skipped because the pipeline was busy.
+        latency_ms: Capture-to-overlay latency of each processed frame.
+    """
+
+    def __init__(self, camera: StereoCamera, frame_timeout_s: float = 2.0) -> None:
+        self.camera = camera
+        self.fps = camera.left.fps
+        self.size = camera.size
+        self.frame_timeout_s = frame_timeout_s
+        self.end_reason = ""
+        self.dropped = 0
+        self.latency_ms: list[float] = []
+        self._last_capture = 0.0  # the last frame's capture time (monotonic clock)
+
+    def __iter__(self) -> Iterator[Frame]:
+        start_wall = time.time()
+        last = -1
+        try:
+            for index in itertools.count():
+                got = self.camera.newest(last, self.frame_timeout_s)
+                if got is None:
+                    self.end_reason = self.camera.end_reason or "the camera stopped"
+                    return
+                captured, right = got
+                skipped = max(0, captured.index - last - 1) if last >= 0 else 0
+                self.dropped += skipped
+                last = captured.index
+                self._last_capture = captured.capture_monotonic
+                yield Frame(index, captured.capture_time - start_wall, captured.rgb, right,
+                            captured.capture_time,
+                            {"capture_time": captured.capture_time,
+                             "capture_index": captured.index, "dropped_before": skipped})
+        finally:
+            self.camera.stop()
+
+    def annotate(self, frame: Frame, output: FrameOutput) -> None:
+        """Stamp the latency and drops on the AR view; add the latency to the JSON line."""
+        latency = time.perf_counter() - self._last_capture
+        image = output.image if output.image is not None else frame.left.copy()
+        _stamp(image, 1000.0 * latency, self.dropped)
+        output.image = image
+        output.latency_s["capture_to_overlay"] = latency
+        self.latency_ms.append(1000.0 * latency)
+
+
+class DisplaySink:
+    """Shows the AR view in a window; Esc or q ends the session ("closed by the user")."""
+
+    def __enter__(self) -> DisplaySink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        cv2.destroyAllWindows()
+
+    def write(self, frame: Frame, output: FrameOutput) -> None:
+        """Show the frame's view.
+
+        Raises:
+            StopSession: When the user closes the view.
+        """
+        cv2.imshow("radioguide", (output.image if output.image is not None
+                                  else frame.left)[..., ::-1])
+        if cv2.waitKey(1) & 0xFF in (27, ord("q")):
+            raise StopSession("closed by the user")
+
+
 def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
              max_frames: int | None = None, duration_s: float | None = None,
              on_frame: Callable[[FrameOutput, float], None] | None = None,
-             display: bool = False, frame_timeout_s: float = 2.0) -> LiveStats:
+             display: bool = False, frame_timeout_s: float = 2.0,
+             sinks: Sequence[OutputSink] = ()) -> LiveStats:
     """Run until the camera ends, ``max_frames`` are processed, time is up, or Ctrl-C.
 
     Args:
         camera: The started camera.
-        pipeline: The AR pipeline (``draw`` on).
+        pipeline: The AR pipeline (``draw`` on); finished when the session ends.
         out: Output folder: ``input_left.mp4`` (and ``input_right.mp4``), ``ar.mp4``,
             ``frames.jsonl``; each renamed into place when the session ends, however it ends.
         max_frames: Stop after this many processed frames.
         duration_s: Stop after this many seconds.
-        on_frame: Called with each output and its capture time (e.g. OpenIGTLink streaming).
+        on_frame: Called with each output and its capture time (Unix s).
         display: Show the AR view in a window.
         frame_timeout_s: A camera silent this long has stopped.
+        sinks: Further outputs (e.g. a :class:`radioguide.igtl.PipelineStreamer`).
 
     Returns:
         The session's statistics.
     """
-    stats = LiveStats()
-    w, h = camera.size
-    fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-    fps = camera.left.fps
-    start = time.perf_counter()
-    start_wall = time.time()
+    frames = LiveFrames(camera, frame_timeout_s)
     names = ["input_left.mp4", "ar.mp4", "frames.jsonl"] + (
         ["input_right.mp4"] if camera.stereo else [])
-    with ExitStack() as stack:
-        tmp = {n: stack.enter_context(atomic_path(out / n)) for n in names}
-        writers = {}
-        for n in names:
-            if n.endswith(".mp4"):
-                writers[n] = cv2.VideoWriter(str(tmp[n]), fourcc, fps, (w, h))
-                stack.callback(writers[n].release)
-        fh = stack.enter_context(open(tmp["frames.jsonl"], "w", encoding="utf-8"))  # noqa: SIM115
-        last = -1
-        try:
-            while max_frames is None or stats.processed < max_frames:
-                if duration_s is not None and time.perf_counter() - start > duration_s:
-                    stats.end_reason = f"duration of {duration_s:g} s reached"
-                    break
-                got = camera.newest(last, frame_timeout_s)
-                if got is None:
-                    stats.end_reason = camera.end_reason or "the camera stopped"
-                    break
-                frame, right = got
-                skipped = frame.index - last - 1 if last >= 0 else 0
-                stats.dropped += max(0, skipped)
-                last = frame.index
-                o = pipeline.process(frame.rgb, right, frame.capture_time - start_wall)
-                latency = 1000.0 * (time.perf_counter() - frame.capture_monotonic)
-                image = o.image if o.image is not None else frame.rgb.copy()
-                _stamp(image, latency, stats.dropped)
-                stats.latency_ms.append(latency)
-                stats.processed += 1
-                stats.detected += o.track.detected
-                writers["input_left.mp4"].write(np.ascontiguousarray(frame.rgb[..., ::-1]))
-                if right is not None:
-                    writers["input_right.mp4"].write(np.ascontiguousarray(right[..., ::-1]))
-                writers["ar.mp4"].write(np.ascontiguousarray(image[..., ::-1]))
-                line = o.to_json()
-                line.update({"capture_time": frame.capture_time, "capture_index": frame.index,
-                             "latency_ms": {**line["latency_ms"], "capture_to_overlay": latency},
-                             "dropped_before": max(0, skipped)})
-                fh.write(dumps_clean(line) + "\n")
-                if on_frame is not None:
-                    on_frame(o, frame.capture_time)
-                if display:
-                    cv2.imshow("radioguide", image[..., ::-1])
-                    if cv2.waitKey(1) & 0xFF in (27, ord("q")):
-                        stats.end_reason = "closed by the user"
-                        break
-            else:
-                stats.end_reason = f"{max_frames} frames processed"
-        except KeyboardInterrupt:
-            stats.end_reason = "interrupted (Ctrl-C)"
-        finally:
-            camera.stop()
-        stats.written = [out / n for n in names]
+    outputs: list[OutputSink] = [VideoSink(out / "input_left.mp4", frames.fps, frames.size,
+                                           "left")]
+    if camera.stereo:
+        outputs.append(VideoSink(out / "input_right.mp4", frames.fps, frames.size, "right"))
+    outputs += [VideoSink(out / "ar.mp4", frames.fps, frames.size), JsonLinesSink(
+        out / "frames.jsonl")]
+    if on_frame is not None:
+        outputs.append(CallbackSink(on_frame))
+    outputs += list(sinks)
     if display:
-        cv2.destroyAllWindows()
-    return stats
+        outputs.append(DisplaySink())
+    session = run_session(frames, pipeline, outputs, max_frames=max_frames,
+                          duration_s=duration_s)
+    return LiveStats(session.processed, frames.dropped, frames.latency_ms, session.detected,
+                     session.end_reason, [out / n for n in names])

@@ -1,7 +1,7 @@
 """Surgical tool segmentation: SDSNet (thesis ch. 6), its U-Net teacher and baseline, EndoVis.
 
 SDSNet shares the depth package's encoder, decoder, losses and training loop
-(:func:`radioguide.depth.train` with ``method: sdsnet`` or ``unet``); see ``docs/segmentation.md``.
+(:func:`radioguide.learn.train` with ``method: sdsnet`` or ``unet``); see ``docs/segmentation.md``.
 """
 
 from radioguide.segmentation.endovis import EndoVisTools, read_binary_mask

@@ -15,15 +15,20 @@ given.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from radioguide.depth.data import StereoAugment, _read_rgb, _StereoDataset
 from radioguide.errors import DataError
+from radioguide.learn.data import StereoAugment, StereoDataset
+from radioguide.utils.frames import read_rgb
 
-__all__ = ["EndoVisTools", "read_binary_mask"]
+if TYPE_CHECKING:
+    from radioguide.learn.config import DataConfig
+
+__all__ = ["EndoVisTools", "endovis_dataset", "read_binary_mask"]
 
 _SUFFIXES = (".png", ".jpg", ".jpeg")
 BINARY_VALUES = (0, 1, 255)
@@ -45,7 +50,7 @@ def read_binary_mask(path: Path) -> NDArray[np.uint8]:
     return (m > 0).astype(np.uint8)
 
 
-class EndoVisTools(_StereoDataset):
+class EndoVisTools(StereoDataset):
     """EndoVis sequences with binary tool masks (see the module docstring).
 
     Args:
@@ -92,8 +97,8 @@ class EndoVisTools(_StereoDataset):
     def raw(self, index: int) -> tuple[NDArray, NDArray, NDArray, float, NDArray | None]:
         """The pair (the left image twice without a partner) and a nominal intrinsics."""
         left_path, right_path, _ = self.items[index]
-        left = _read_rgb(left_path)
-        right = _read_rgb(right_path) if right_path is not None else left.copy()
+        left = read_rgb(left_path)
+        right = read_rgb(right_path) if right_path is not None else left.copy()
         h, w = left.shape[:2]
         f = float(self.focal_px) if self.focal_px is not None else float(w)
         K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
@@ -116,3 +121,10 @@ class EndoVisTools(_StereoDataset):
             union = (m > 0) if union is None else (union | (m > 0))
         assert union is not None
         return union.astype(np.uint8), None
+
+
+def endovis_dataset(data: DataConfig, size: tuple[int, int], augment: StereoAugment | None,
+                    seed: int) -> EndoVisTools:
+    """The ``endovis`` data kind (see :data:`radioguide.learn.registry.DATA_KINDS`)."""
+    return EndoVisTools(Path(data.path or ""), size, data.require_right, data.focal_px,
+                        data.baseline_mm, augment=augment, seed=seed)

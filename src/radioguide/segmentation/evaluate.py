@@ -14,10 +14,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from radioguide.depth.batch import collate_stereo
-from radioguide.depth.evaluate import evaluate
-from radioguide.depth.methods import SelfSupervisedDepth
 from radioguide.errors import DataError
+from radioguide.learn.batch import collate_stereo
+from radioguide.learn.evaluate import evaluate
+from radioguide.learn.method import SelfSupervisedDepth
 from radioguide.segmentation.metrics import SegmentationScores, iou_dice, mean_scores
 
 __all__ = ["SegEvalResult", "evaluate_segmentation", "format_segmentation_table"]

@@ -16,9 +16,9 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from radioguide.depth.checkpoint import load_checkpoint, load_model
-from radioguide.depth.inference import BACKENDS, export_module
-from radioguide.errors import ConfigError, DataError
+from radioguide.errors import DataError
+from radioguide.learn.checkpoint import load_checkpoint, load_model
+from radioguide.learn.export import check_backend, export_module, onnx_session
 
 __all__ = ["NetworkSegmenter", "ToolProbability", "export_segmenter"]
 
@@ -54,8 +54,7 @@ class NetworkSegmenter:
 
     def __init__(self, checkpoint: str | Path, size: tuple[int, int] | None = None,
                  backend: str = "torch", threshold: float = 0.5, device: str = "cpu") -> None:
-        if backend not in BACKENDS:
-            raise ConfigError(f"unknown backend {backend!r}; choose from {list(BACKENDS)}")
+        check_backend(backend)
         cfg = load_checkpoint(checkpoint).get("train_config", {})
         self.size = size or (int(cfg.get("height", 192)), int(cfg.get("width", 384)))
         model = load_model(checkpoint, device, kind="segmentation")
@@ -77,13 +76,10 @@ class NetworkSegmenter:
                 p = self.module(torch.from_numpy(x).to(self.device)).cpu().numpy()
         else:
             if self._session is None:
-                import onnxruntime
-
                 path = export_segmenter(self.module.model, Path(self._dir.name) / "seg.onnx",
                                         h, w)
                 self.module.to(self.device)
-                self._session = onnxruntime.InferenceSession(
-                    str(path), providers=["CPUExecutionProvider"])
+                self._session = onnx_session(path)
             p = self._session.run(["tool_probability"], {"images": x})[0]
         return cv2.resize(p[0, 0], (w0, h0), interpolation=cv2.INTER_LINEAR)
 

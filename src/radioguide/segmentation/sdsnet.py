@@ -2,7 +2,7 @@
 
 One ResNet50 encoder is shared by two branches:
 
-- depth: the five-block disparity decoder of :mod:`radioguide.depth.networks` (four sigmoid
+- depth: the five-block disparity decoder of :mod:`radioguide.learn.networks` (four sigmoid
   scales, left disparity), the sigmoid taken as a bounded depth ``1 / (p s + q)`` whose disparity
   ``f b / D`` rebuilds the left view from the right one; loss
   ``C_dp = sum_s (C_ap + alpha_ds C_ds)`` with alpha_ds = 0.001, at full resolution;
@@ -24,11 +24,11 @@ import torch
 from torch import nn
 from torch.nn import functional
 
-from radioguide.depth.batch import StereoBatch
-from radioguide.depth.methods import BoundedDepth, LossTerms
-from radioguide.depth.networks import DepthNet
-from radioguide.depth.photometric import appearance_loss, smoothness_loss, warp_horizontal
 from radioguide.errors import ConfigError, DataError
+from radioguide.learn.batch import StereoBatch
+from radioguide.learn.method import BoundedDepth, LossTerms
+from radioguide.learn.networks import DepthNet
+from radioguide.learn.photometric import appearance_loss, smoothness_loss, warp_horizontal
 from radioguide.segmentation.unet import mask_loss
 
 __all__ = ["SDSNet", "SDSNetConfig", "SegmentationBranch", "VARIANTS"]

@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 from torch.utils.data import Dataset
 
-from radioguide.depth.checkpoint import load_model
+from radioguide.learn.checkpoint import load_model
 
 __all__ = ["SemiGroundTruth"]
 

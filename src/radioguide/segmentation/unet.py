@@ -13,9 +13,9 @@ import torch
 from torch import nn
 from torch.nn import functional
 
-from radioguide.depth.batch import StereoBatch
-from radioguide.depth.methods import LossTerms
 from radioguide.errors import DataError
+from radioguide.learn.batch import StereoBatch
+from radioguide.learn.method import LossTerms
 
 __all__ = ["UNet", "UNetConfig", "mask_loss"]
 

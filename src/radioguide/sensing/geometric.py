@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -25,6 +24,7 @@ from radioguide.marker.design import MarkerDesign
 from radioguide.sensing.intersect import intersect_surface
 from radioguide.surface.stereo import StereoDepth
 from radioguide.tracking import StereoProbeTracker
+from radioguide.utils.frames import read_rgb
 
 __all__ = ["GeometricSensing", "geometric_sensing_points"]
 
@@ -42,13 +42,6 @@ class GeometricSensing:
     points_px: NDArray[np.float64]
     tracked: NDArray[np.bool_]
     frames_per_s: float
-
-
-def _read(path: Path) -> NDArray[np.uint8]:
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DataError(f"cannot read image {path}")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 def geometric_sensing_points(root: str | Path, frame_ids: Sequence[str],
@@ -79,8 +72,8 @@ def geometric_sensing_points(root: str | Path, frame_ids: Sequence[str],
     tracked = np.zeros(len(frame_ids), bool)
     seconds = 0.0
     for k, fid in enumerate(frame_ids):
-        left = _read(root / "camera0" / "rgb" / f"{fid}.jpg")
-        right = _read(root / "camera1" / "rgb" / f"{fid}.jpg")
+        left = read_rgb(root / "camera0" / "rgb" / f"{fid}.jpg")
+        right = read_rgb(root / "camera1" / "rgb" / f"{fid}.jpg")
         t0 = time.perf_counter()
         res = StereoProbeTracker(rig, design).process(left, right)
         if res.detected:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -26,10 +27,13 @@ from torch.utils.data import Dataset
 
 from radioguide.errors import ConfigError, DataError
 from radioguide.sensing.axis import read_axis_file
+from radioguide.utils.frames import read_rgb
+
+if TYPE_CHECKING:
+    from radioguide.learn.config import DataConfig
 
 __all__ = ["JerryDataset", "JerryFrame", "fit_geometry", "fit_image", "grouped_split",
-           "normalised_to_pixels",
-           "pixels_to_normalised", "read_label_file"]
+           "jerry_dataset", "normalised_to_pixels", "pixels_to_normalised", "read_label_file"]
 
 
 def pixels_to_normalised(px: NDArray[np.floating], scale: NDArray[np.floating],
@@ -194,7 +198,7 @@ class JerryDataset(Dataset):
         f = self.frames[index]
         h0, w0 = f.size
         scale, offset = fit_geometry((h0, w0), self.size, self.fit)
-        imgs = [fit_image(_read_rgb(p), self.size, self.fit)[0]
+        imgs = [fit_image(read_rgb(p), self.size, self.fit)[0]
                 for p in (f.image, f.partner) if p is not None]
 
         def norm(px: NDArray) -> torch.Tensor:
@@ -241,15 +245,17 @@ def fit_image(rgb: NDArray[np.uint8], size: tuple[int, int], fit: str = "resize"
     return out.astype(np.float32).transpose(2, 0, 1) / 255.0, scale, offset
 
 
-def _read_rgb(path: Path) -> NDArray[np.uint8]:
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DataError(f"cannot read image {path}")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
 def _image_size(path: Path) -> tuple[int, int]:
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise DataError(f"cannot read image {path}")
     return img.shape[0], img.shape[1]
+
+
+def jerry_dataset(data: DataConfig, size: tuple[int, int], augment: object, seed: int
+                  ) -> JerryDataset:
+    """The ``jerry`` data kind (see :data:`radioguide.learn.registry.DATA_KINDS`).
+
+    Jerry / Coffbee labels are pixel positions: the stereo augmentation does not apply.
+    """
+    return JerryDataset(Path(data.path or ""), data.split, size, stereo=data.stereo, fit=data.fit)

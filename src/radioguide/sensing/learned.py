@@ -24,8 +24,8 @@ import torchvision
 from torch import nn
 from torch.nn import functional
 
-from radioguide.depth.methods import LossTerms
 from radioguide.errors import ConfigError
+from radioguide.learn.method import LossTerms
 
 __all__ = ["BACKBONES", "HEADS", "POINT_BRANCHES", "SensingAreaNet", "SensingBatch",
            "SensingNetConfig", "collate_sensing"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -19,10 +20,13 @@ from numpy.typing import NDArray
 from torch import nn
 from torch.utils.data import Dataset
 
-from radioguide.depth.batch import collate_stereo
+from radioguide.learn.batch import collate_stereo
 from radioguide.sensing.jerry import JerryDataset, fit_geometry, normalised_to_pixels
 
-__all__ = ["JerrySpotMasks", "predict_spots", "spot_centre", "spot_pixel"]
+if TYPE_CHECKING:
+    from radioguide.learn.config import DataConfig
+
+__all__ = ["JerrySpotMasks", "jerry_spot_dataset", "predict_spots", "spot_centre", "spot_pixel"]
 
 
 class JerrySpotMasks(Dataset):
@@ -36,7 +40,7 @@ class JerrySpotMasks(Dataset):
         spot_radius_px: Radius of the target disc in network-input pixels.
         ids: Optional subset of frame ids.
 
-    Samples have the :class:`~radioguide.depth.batch.StereoBatch` fields (the right image is
+    Samples have the :class:`~radioguide.learn.batch.StereoBatch` fields (the right image is
     the left one: the baseline is mono; no depth), so the shared ``unet`` method trains on them.
     """
 
@@ -137,3 +141,10 @@ def predict_spots(model: nn.Module, dataset: JerrySpotMasks, batch_size: int = 8
         if progress is not None:
             progress(idx[-1] + 1, n)
     return out
+
+
+def jerry_spot_dataset(data: DataConfig, size: tuple[int, int], augment: object, seed: int
+                       ) -> JerrySpotMasks:
+    """The ``jerry_spot`` data kind (see :data:`radioguide.learn.registry.DATA_KINDS`)."""
+    return JerrySpotMasks(Path(data.path or ""), data.split, size, fit=data.fit,
+                          spot_radius_px=data.spot_radius_px)

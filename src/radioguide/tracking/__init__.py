@@ -3,12 +3,13 @@
 from radioguide.tracking.chess import chess_corners, chess_response
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
 from radioguide.tracking.smoothing import OneEuroPoseFilter
-from radioguide.tracking.stereo import StereoProbeTracker
+from radioguide.tracking.stereo import MarkerTracker, StereoProbeTracker
 from radioguide.tracking.tracker import ProbeTracker, TrackResult
 
 __all__ = [
     "Detections",
     "DetectorParams",
+    "MarkerTracker",
     "OneEuroPoseFilter",
     "ProbeTracker",
     "StereoProbeTracker",

@@ -26,7 +26,7 @@ from radioguide.tracking.detect import DetectorParams
 from radioguide.tracking.pose import pose_spread
 from radioguide.tracking.tracker import ProbeTracker, TrackResult
 
-__all__ = ["StereoProbeTracker"]
+__all__ = ["MarkerTracker", "StereoProbeTracker"]
 
 
 class StereoProbeTracker:
@@ -131,3 +131,28 @@ class StereoProbeTracker:
         x = np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
         r = self._residuals(x, ml, ql, mr, qr).reshape(-1, 2)
         return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
+
+
+class MarkerTracker:
+    """The marker-based tracker of a session.
+
+    Mono frames on the left view; stereo frames refined in both views
+    (:class:`StereoProbeTracker`) when ``use_right`` is set.
+
+    Args:
+        rig: The stereo calibration (its left camera for mono frames).
+        design: The marker on the probe.
+        use_right: Use the right image when a frame has one.
+    """
+
+    def __init__(self, rig: StereoRig, design: MarkerDesign, use_right: bool = True) -> None:
+        self.mono = ProbeTracker(rig.left, design)
+        self.stereo = StereoProbeTracker(rig, design)
+        self.use_right = use_right
+
+    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None
+                ) -> TrackResult:
+        """The probe in this frame."""
+        if right is not None and self.use_right:
+            return self.stereo.process(left, right)
+        return self.mono.process(left)

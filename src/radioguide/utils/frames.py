@@ -12,9 +12,21 @@ from numpy.typing import NDArray
 
 from radioguide.errors import DataError
 
-__all__ = ["IMAGE_SUFFIXES", "FrameSource"]
+__all__ = ["IMAGE_SUFFIXES", "FrameSource", "read_rgb"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def read_rgb(path: str | os.PathLike[str]) -> NDArray[np.uint8]:
+    """(H, W, 3) uint8 RGB of an image file.
+
+    Raises:
+        DataError: If the file is missing or not an image OpenCV reads.
+    """
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DataError(f"cannot read image {path}")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 class FrameSource:

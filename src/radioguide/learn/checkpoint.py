@@ -1,4 +1,4 @@
-"""Depth checkpoints: written atomically, read with ``torch.load(weights_only=True)``.
+"""Checkpoints of every registered method: written atomically, read ``weights_only``.
 
 A checkpoint is a dict of tensors and plain values: ``format``, ``version``, ``method``,
 ``model_config`` (the method's config fields), ``model`` (state dict), optimiser and scheduler
@@ -15,9 +15,9 @@ from typing import Any
 import torch
 from torch import nn
 
-from radioguide.depth.methods import SelfSupervisedDepth, build_method
-from radioguide.depth.networks import safe_torch_load
 from radioguide.errors import DataError
+from radioguide.learn.networks import safe_torch_load
+from radioguide.learn.registry import METHODS, build_method
 from radioguide.utils.atomic import atomic_path
 
 __all__ = ["CHECKPOINT_FORMAT", "KINDS", "load_checkpoint", "load_model", "save_checkpoint"]
@@ -49,18 +49,11 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return ckpt
 
 
-KINDS = {"depth": "gives depth (m3depth, sadepth, sdsnet)",
-         "segmentation": "segments tools (sdsnet, unet): it does not segment",
-         "sensing": "finds the sensing area (sensing, or the unet spot baseline): it is not a "
-                    "sensing-area detector"}
-
-
-def _is_kind(model: nn.Module, kind: str) -> bool:
-    if kind == "depth":
-        return isinstance(model, SelfSupervisedDepth)
-    if kind == "segmentation":
-        return hasattr(model, "segment")
-    return model.name in ("sensing", "unet")
+#: What a caller can need of a checkpoint: what such a model does, and what the error says of
+#: one that does not (the methods that serve each kind are their registry rows' ``serves``).
+KINDS = {"depth": ("gives depth", "it gives no depth"),
+         "segmentation": ("segments tools", "it does not segment"),
+         "sensing": ("finds the sensing area", "it is not a sensing-area detector")}
 
 
 def load_model(path: str | Path, device: torch.device | str = "cpu", kind: str | None = None
@@ -86,7 +79,9 @@ def load_model(path: str | Path, device: torch.device | str = "cpu", kind: str |
     except RuntimeError as exc:
         raise DataError(f"{path}: weights do not fit a {ckpt['method']} model: "
                         f"{str(exc).splitlines()[0]}") from exc
-    if kind is not None and not _is_kind(model, kind):
-        raise DataError(f"{path} holds a {model.name} model; this needs one that "
-                        f"{KINDS[kind]}")
+    if kind is not None and kind not in METHODS[ckpt["method"]].serves:
+        does, lacks = KINDS[kind]
+        serving = ", ".join(n for n, spec in METHODS.items() if kind in spec.serves)
+        raise DataError(f"{path} holds a {model.name} model; this needs one that {does} "
+                        f"({serving}): {lacks}")
     return model.to(device).eval()

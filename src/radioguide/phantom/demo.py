@@ -4,7 +4,7 @@ The phantom renders a stereo laparoscope (still, or drifting slowly) watching th
 probe sweep over the tissue; two 99mTc sources sit under the sweep, at different depths.
 Counts are simulated from the true probe pose with the count model (Poisson, one reading per
 frame). After the sweep the simulated surgeon returns to where the count rate was highest, as
-a probe's sound leads one to (:func:`~radioguide.pipeline.scan.count_guided_revisits`), and
+a probe's sound leads one to (:func:`~radioguide.phantom.scan.count_guided_revisits`), and
 circles each place (:func:`plan_session`). The pipeline only sees the images and the counts;
 the truth is used to score it afterwards.
 """
@@ -12,7 +12,7 @@ the truth is used to score it afterwards.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,14 +21,22 @@ from numpy.typing import NDArray
 from radioguide.gamma.counts import CountModel
 from radioguide.geometry.se3 import invert_transform
 from radioguide.marker.design import MarkerDesign
-from radioguide.pipeline.scan import (
+from radioguide.phantom.scan import (
     count_guided_revisits,
     measure_background,
     place_sources,
     scan_counts,
     sources_in_camera,
 )
-from radioguide.pipeline.session import ArPipeline, FrameOutput, PipelineConfig
+from radioguide.runtime import (
+    ArPipeline,
+    Frame,
+    FrameCountsSource,
+    FrameOutput,
+    OutputList,
+    PipelineConfig,
+    run_session,
+)
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 from radioguide.sim.render import FramePose
 
@@ -181,6 +189,50 @@ def plan_session(cfg: DemoConfig, model: CountModel | None = None) -> ScanSessio
     return ScanSession(scene, poses, counts, above, background)
 
 
+class RenderedFrames:
+    """The phantom's frames of a planned session, rendered one by one, with their truth.
+
+    A session's frame source (:class:`radioguide.runtime.FrameSource`).
+
+    Args:
+        renderer: The phantom's renderer.
+        poses: The probe (and camera) pose of each frame.
+        fps: Frame rate.
+
+    Attributes:
+        true_px: (F, 2) true sensing-point pixels, left image (NaN when not visible).
+        true_mm: (F, 3) true sensing points, camera frame, mm.
+        render_s: Seconds spent rendering.
+        first: The first left frame (None before it is rendered).
+    """
+
+    def __init__(self, renderer: Renderer, poses: list[FramePose], fps: float) -> None:
+        self.renderer, self.poses, self.fps = renderer, poses, fps
+        cam = renderer.scene.rig.left
+        self.size = (cam.width, cam.height)
+        self.end_reason = "the session ended"
+        self.true_px = np.full((len(poses), 2), np.nan)
+        self.true_mm = np.full((len(poses), 3), np.nan)
+        self.render_s = 0.0
+        self.first: NDArray[np.uint8] | None = None
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i, pose in enumerate(self.poses):
+            t0 = time.perf_counter()
+            frame = self.renderer.render_frame(pose, seed=i)
+            self.render_s += time.perf_counter() - t0
+            truth = frame.truth
+            if truth.intersection_visible["left"]:
+                self.true_px[i] = truth.intersection_px["left"]
+                self.true_mm[i] = truth.intersection_mm
+            if self.first is None:
+                self.first = frame.left.rgb
+            yield Frame(i, i * (1.0 / self.fps), frame.left.rgb, frame.right.rgb)
+
+    def annotate(self, frame: Frame, output: FrameOutput) -> None:
+        """Nothing to add."""
+
+
 def run_demo(config: DemoConfig | None = None,
              progress: Callable[[int, int], None] | None = None) -> DemoResult:
     """Simulate the session and run the pipeline on it.
@@ -196,34 +248,18 @@ def run_demo(config: DemoConfig | None = None,
     model = CountModel()
     session = plan_session(cfg, model)
     scene, poses, counts = session.scene, session.poses, session.counts
-    renderer = Renderer(scene)
     dwell = 1.0 / cfg.fps
     pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                           PipelineConfig(camera_moves=cfg.camera_motion_mm > 0,
                                          background_cps=session.background_cps), model)
-    outputs: list[FrameOutput] = []
-    true_px = np.full((len(poses), 2), np.nan)
-    true_mm = np.full((len(poses), 3), np.nan)
-    run_s = render_s = 0.0
-    first = None
-    for i, pose in enumerate(poses):
-        t0 = time.perf_counter()
-        frame = renderer.render_frame(pose, seed=i)
-        render_s += time.perf_counter() - t0
-        truth = frame.truth
-        if truth.intersection_visible["left"]:
-            true_px[i] = truth.intersection_px["left"]
-            true_mm[i] = truth.intersection_mm
-        t0 = time.perf_counter()
-        outputs.append(pipeline.process(frame.left.rgb, frame.right.rgb, i * dwell,
-                                        int(counts[i]), dwell))
-        run_s += time.perf_counter() - t0
-        if first is None:
-            first = frame.left.rgb
-        if progress is not None:
-            progress(i + 1, len(poses))
-    pipeline.finish()
-    assert first is not None
-    return DemoResult(outputs, first, true_px, true_mm, session.above_mm,
-                      np.array(cfg.source_depths_mm, dtype=np.float64), pipeline, run_s,
-                      render_s, session.background_cps, cfg.frames)
+    frames = RenderedFrames(Renderer(scene), poses, cfg.fps)
+    kept = OutputList()
+    stats = run_session(frames, pipeline, [kept],
+                        FrameCountsSource(counts, np.full(len(poses), dwell)),
+                        progress=None if progress is None
+                        else lambda done: progress(done, len(poses)))
+    assert frames.first is not None
+    return DemoResult(kept.outputs, frames.first, frames.true_px, frames.true_mm,
+                      session.above_mm, np.array(cfg.source_depths_mm, dtype=np.float64),
+                      pipeline, stats.process_s, frames.render_s, session.background_cps,
+                      cfg.frames)

@@ -35,12 +35,12 @@ from radioguide.geometry.se3 import (
     rotation_z,
 )
 from radioguide.marker.design import MarkerDesign
+from radioguide.phantom.scenarios import camera_frame_pose, pose_in_view, wobble_poses
 from radioguide.sim.motion import PoseRanges, random_poses
 from radioguide.sim.render import Renderer
 from radioguide.sim.scene import LaparoscopeConfig, Scene, SceneConfig
 from radioguide.tracking.detect import DetectorParams
 from radioguide.tracking.tracker import ProbeTracker, TrackResult
-from radioguide.validation.scenarios import camera_frame_pose, pose_in_view, wobble_poses
 
 __all__ = ["TrackingStudy", "TrackingStudyConfig", "align_roll", "pose_errors"]
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from radioguide.pipeline.scan import count_guided_revisits
+from radioguide.phantom.scan import count_guided_revisits
 
 
 def _sweep(peaks_cps, rng, background_cps=20.0):
@@ -40,8 +40,8 @@ def test_a_bump_under_twice_the_background_or_too_close_is_not_revisited():
 
 
 def test_the_demo_goes_back_to_the_hottest_place_after_its_sweep(tmp_path):
-    from radioguide.pipeline.demo import DemoConfig, run_demo
-    from radioguide.pipeline.report import write_demo_report
+    from radioguide.phantom.demo import DemoConfig, run_demo
+    from radioguide.phantom.report import write_demo_report
 
     cfg = DemoConfig(frames=40, width=320, height=256, seed=1, revisits=1, revisit_frames=15)
     res = run_demo(cfg)

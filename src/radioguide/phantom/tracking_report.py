@@ -93,7 +93,7 @@ def write_tracking_report(results: dict[str, Any], out: str | Path, config: dict
     """Write ``report.md``, ``results.json`` and ``limits.png`` into ``out``.
 
     Args:
-        results: :attr:`radioguide.validation.TrackingStudy.results`.
+        results: :attr:`radioguide.phantom.TrackingStudy.results`.
         out: Output folder.
         config: The study configuration (recorded in the report).
 

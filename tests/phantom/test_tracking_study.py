@@ -3,10 +3,10 @@ import json
 import numpy as np
 
 from radioguide.geometry import axis_angle_to_matrix, make_transform, rotation_z
-from radioguide.validation import TrackingStudy, TrackingStudyConfig
-from radioguide.validation.scenarios import camera_frame_pose, wobble_poses
-from radioguide.validation.tracking_report import write_tracking_report
-from radioguide.validation.tracking_study import align_roll, pose_errors
+from radioguide.phantom import TrackingStudy, TrackingStudyConfig
+from radioguide.phantom.scenarios import camera_frame_pose, wobble_poses
+from radioguide.phantom.tracking_report import write_tracking_report
+from radioguide.phantom.tracking_study import align_roll, pose_errors
 
 
 def test_camera_frame_pose_puts_the_marker_on_the_optical_axis():
@@ -59,7 +59,7 @@ def test_quick_study_writes_a_report(tmp_path):
 
 
 def test_end_on_rows_bound_the_blind_zone():
-    from radioguide.validation.tracking_report import _end_on_rows
+    from radioguide.phantom.tracking_report import _end_on_rows
 
     hit = [True, True, False, False, False, True, True]
     row = _end_on_rows({"270": {"angles_deg": [264.0, 266, 268, 270, 272, 274, 276],

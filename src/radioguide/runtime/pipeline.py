@@ -1,9 +1,11 @@
 """The main job, frame by frame: tracking, surface, sensing area, counts, gamma map, AR view.
 
-One :class:`ArPipeline` per recording. Each frame: track the probe (mono fast path; stereo
-refinement on request); update the surface (stereo SGBM + WLS on the first frame and then
-every ``surface_every`` frames, fused over time; or a trained depth network, which also serves
-mono recordings; or a fixed surface); find the sensing point
+One :class:`ArPipeline` per session, composed of injected stages
+(:mod:`radioguide.runtime.stages`): a tracker (default: the marker tracker, mono fast path and
+stereo refinement), a surface source (default: stereo SGBM + WLS; or a trained depth network,
+which also serves mono recordings; or none, with a fixed surface) and an optional tool
+segmenter. Each frame: track the probe; update the surface (on the first frame and then every
+``surface_every`` frames, fused over time); find the sensing point
 and footprint; deposit the frame's counts on the gamma map (anchored to the first surface's
 view; with ``camera_moves`` each frame is registered to it, and to keyframes once the view has
 drifted from it); refresh the hot spots; draw the
@@ -18,7 +20,6 @@ import time
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -32,13 +33,15 @@ from radioguide.gamma.gamma_map import GammaMap, HotSpot
 from radioguide.geometry.se3 import invert_transform
 from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import MarkerDesign
-from radioguide.sensing.footprint import Footprint, collimator_footprint
-from radioguide.sensing.intersect import SensingResult, intersect_surface
+from radioguide.runtime.frame import FrameOutput
+from radioguide.runtime.stages import SurfaceSource, ToolSegmenter, Tracker
+from radioguide.runtime.surfaces import StereoSurface
+from radioguide.sensing.footprint import collimator_footprint
+from radioguide.sensing.intersect import intersect_surface
 from radioguide.surface.depth_map import SurfaceEstimate
 from radioguide.surface.fusion import DepthFusion
-from radioguide.surface.learned import DepthPredictor
-from radioguide.surface.stereo import RectifiedGrid, StereoConfig, StereoDepth
-from radioguide.tracking import ProbeTracker, StereoProbeTracker, TrackResult
+from radioguide.surface.stereo import StereoConfig
+from radioguide.tracking import MarkerTracker, TrackResult
 
 __all__ = ["ArPipeline", "FrameOutput", "PipelineConfig"]
 
@@ -107,66 +110,6 @@ class PipelineConfig:
     update_band: float | None = 0.1
 
 
-@dataclass
-class FrameOutput:
-    """What the pipeline made of one frame.
-
-    Attributes:
-        frame: Index.
-        time_s: Time stamp.
-        track: The tracker's result.
-        sensing: The sensing point (None when the probe was not detected or no surface).
-        footprint: The footprint (None likewise).
-        counts: Counts of this frame's readings (0 with no reading).
-        dwell_s: Their dwell (0: no reading).
-        hot_spots: Current hot spots (reference frame).
-        latency_s: Seconds per stage.
-        image: The AR view (None when not drawn).
-        window_rate_cps: Count rate over the readings of the last ``rate_window_s`` (what
-            the overlay shows; None before the first reading).
-    """
-
-    frame: int
-    time_s: float
-    track: TrackResult
-    sensing: SensingResult | None
-    footprint: Footprint | None
-    counts: int
-    dwell_s: float
-    hot_spots: list[HotSpot]
-    latency_s: dict[str, float]
-    image: NDArray[np.uint8] | None
-    window_rate_cps: float | None = None
-
-    @property
-    def rate_cps(self) -> float | None:
-        """Count rate of this frame's readings (None without a reading)."""
-        return self.counts / self.dwell_s if self.dwell_s > 0 else None
-
-    def to_json(self) -> dict[str, object]:
-        """The JSON line of ``radioguide run``."""
-        s = self.sensing
-        found = s is not None and s.found
-        return {
-            "frame": self.frame, "time_s": self.time_s, "detected": self.track.detected,
-            "tracked_by": self.track.tracked_by, "T_cam_probe": self.track.T_cam_probe,
-            "point_px": s.pixel_left if found else [math.nan, math.nan],
-            "point_cam_mm": s.point_mm if found else [math.nan] * 3,
-            "distance_mm": s.distance_mm if found else math.nan,
-            "uncertainty_mm": s.uncertainty_mm if found else math.nan,
-            "source": s.method if found else "none",
-            "reason": "" if found else ("probe not visible" if not self.track.detected
-                                        else (s.reason if s is not None else "no surface")),
-            "counts": self.counts, "dwell_s": self.dwell_s, "rate_cps": self.rate_cps,
-            "window_rate_cps": self.window_rate_cps,
-            "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
-                           "peak_cps": h.peak_cps, "p_value": h.p_value,
-                           "source_mm": h.source_mm, "depth_mm": h.depth_mm}
-                          for h in self.hot_spots],
-            "latency_ms": {k: 1000 * v for k, v in self.latency_s.items()},
-        }
-
-
 def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: StereoRig,
                       radius_mm: float, length_mm: float = 60.0) -> NDArray[np.bool_]:
     """Image region of the tracked probe (body and the grasper/cable behind it), dilated."""
@@ -185,15 +128,6 @@ def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: Ster
     return cv2.dilate(mask, np.ones((15, 15), np.uint8)) > 0
 
 
-@runtime_checkable
-class ToolSegmenter(Protocol):
-    """Anything that masks the instruments in a frame."""
-
-    def predict_mask(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
-        """(H, W) True on instruments."""
-        ...
-
-
 class ArPipeline:
     """Tracking to AR view for one recording.
 
@@ -202,36 +136,41 @@ class ArPipeline:
         design: The marker on the probe.
         config: Settings.
         model: The probe's count model (angular response for the map).
-        surface: A fixed surface (e.g. from SfM or structured light) instead of stereo.
-        depth_network: A trained depth network (:class:`~radioguide.surface.learned.
-            DepthPredictor` giving mm on the rectified left grid, e.g.
-            :class:`radioguide.depth.NetworkDepth`) instead of stereo matching.
-        segmenter: A tool segmenter (``predict_mask(rgb) -> (H, W) bool``, e.g.
+        surface: A fixed surface (e.g. from SfM or structured light); the session then has no
+            surface source.
+        tracker: The probe tracker (default: :class:`~radioguide.tracking.MarkerTracker`,
+            using the right view as ``config.stereo_tracking`` says).
+        surface_source: Where the surface comes from (default without ``surface``:
+            :class:`~radioguide.runtime.surfaces.StereoSurface` with ``config``'s matcher
+            settings; e.g. :class:`~radioguide.runtime.surfaces.NetworkSurface` for a trained
+            depth network).
+        segmenter: A tool segmenter (e.g.
             :class:`radioguide.segmentation.inference.NetworkSegmenter`); the gamma map is
             never drawn over its instruments nor over the tracked probe's silhouette.
     """
 
     def __init__(self, rig: StereoRig, design: MarkerDesign, config: PipelineConfig | None = None,
                  model: CountModel | None = None, surface: SurfaceEstimate | None = None,
-                 depth_network: DepthPredictor | None = None,
+                 tracker: Tracker | None = None, surface_source: SurfaceSource | None = None,
                  segmenter: ToolSegmenter | None = None) -> None:
         self.rig = rig
         self.design = design
         self.config = config or PipelineConfig()
         self.model = model or CountModel()
-        self.mono = ProbeTracker(rig.left, design)
-        self.stereo = StereoProbeTracker(rig, design)
-        self.stereo_depth: StereoDepth | None = None
+        self.tracker: Tracker = tracker or MarkerTracker(rig, design,
+                                                         self.config.stereo_tracking)
+        if surface_source is None and surface is None:
+            surface_source = StereoSurface(rig, self.config.stereo,
+                                           self.config.update_depth_margin,
+                                           self.config.update_cross_check)
+        self.surface_source = surface_source
         self.fusion = DepthFusion()
         self.anchor: FrameAnchor | None = None
         self.T_ref_cam: NDArray[np.float64] | None = None
         self.surface = surface
         self.gamma_map: GammaMap | None = None
         self.hot_spots: list[HotSpot] = []
-        self._fixed_surface = surface is not None
-        self.depth_network = depth_network
         self.segmenter = segmenter
-        self._grid: RectifiedGrid | None = None
         self._n = 0
         self._worker: ThreadPoolExecutor | None = None
         self._keyframe_inliers = 0  # RANSAC inliers just after the last keyframe
@@ -241,64 +180,27 @@ class ArPipeline:
         self._pending: tuple[Future[SurfaceEstimate], NDArray[np.uint8],
                              NDArray[np.bool_]] | None = None
 
-    def _network_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None
-                         ) -> SurfaceEstimate:
-        """The network's depth, moved from the rectified grid to the left image's grid."""
-        assert self.depth_network is not None
-        if self._grid is None:
-            self._grid = RectifiedGrid(self.rig)
-        rect = self._grid.rect
-        if right is None:
-            rect_left = cv2.remap(left, *rect.map_left, cv2.INTER_LINEAR)
-            rect_right = None
-        else:
-            rect_left, rect_right = rect.remap(left, right)
-        z = np.asarray(self.depth_network.predict(rect_left, rect_right), dtype=np.float32)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            disparity = np.where(z > 0, rect.focal_px * rect.baseline_mm / z, np.nan)
-        depth = self._grid.left_depth(disparity.astype(np.float32))
-        return SurfaceEstimate(depth, self.rig.left, "learned")
-
     def _depth(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
                rows: tuple[int, int] | None = None) -> SurfaceEstimate:
-        """This frame's depth (network or stereo), fused with the earlier ones.
+        """This frame's surface from the source, fused with the earlier ones.
 
-        Stereo matches only ``rows`` of the left image when given. Not fused when the camera
-        moves (each surface is then on its own view).
+        Not fused when the camera moves (each surface is then on its own view).
         """
-        if self.depth_network is not None:
-            depth = self._network_surface(left, right)
-        else:
-            assert right is not None
-            if self.stereo_depth is None:
-                self.stereo_depth = StereoDepth(self.rig, self.config.stereo)
-            depth = self.stereo_depth.compute(left, right, self._update_range(),
-                                              self.surface is None
-                                              or self.config.update_cross_check, rows)
+        assert self.surface_source is not None
+        depth = self.surface_source.estimate(left, right, self.surface, rows)
         return depth if self.config.camera_moves else self.fusion.add(depth)
 
     def _update_rows(self) -> tuple[int, int] | None:
         """The rows a stereo update matches: those sensed last frame, widened (None: all)."""
         band = self.config.update_band
         if (band is None or self._sensed_rows is None or self.surface is None
-                or self.config.camera_moves or self.depth_network is not None):
+                or self.config.camera_moves or self.surface_source is None
+                or not self.surface_source.matches_rows):
             return None
         margin = band * self.rig.left.height
         top = max(0, math.floor(self._sensed_rows[0] - margin))
         bottom = min(self.rig.left.height, math.ceil(self._sensed_rows[1] + margin) + 1)
         return (top, bottom) if bottom > top else None
-
-    def _update_range(self) -> tuple[float, float] | None:
-        """The depths a stereo update searches: the current surface's, with the margin."""
-        margin = self.config.update_depth_margin
-        if self.surface is None or margin is None:
-            return None
-        z = self.surface.depth[::4, ::4]
-        z = z[np.isfinite(z) & (z > 0)]
-        if z.size == 0:
-            return None
-        near, far = np.percentile(z, [0.5, 99.5])
-        return float(near) / (1.0 + margin), float(far) * (1.0 + margin)
 
     def _install(self, surface: SurfaceEstimate, left: NDArray[np.uint8],
                  tissue: NDArray[np.bool_]) -> None:
@@ -337,7 +239,8 @@ class ArPipeline:
     def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
                         res: TrackResult) -> None:
         cfg = self.config
-        if self._fixed_surface or (right is None and self.depth_network is None):
+        source = self.surface_source
+        if source is None or (right is None and source.needs_right):
             return
         self._collect(wait=False)
         due = self.surface is None or cfg.camera_moves or (
@@ -381,12 +284,11 @@ class ArPipeline:
                             f"({cam.width}x{cam.height})")
         lat: dict[str, float] = {}
         t0 = time.perf_counter()
-        res = (self.stereo.process(left, right) if right is not None and self.config.stereo_tracking
-               else self.mono.process(left))
+        res = self.tracker.process(left, right)
         lat["track"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self._update_surface(left, right, res)
-        if self._fixed_surface and self.gamma_map is None and self.surface is not None:
+        if self.surface_source is None and self.gamma_map is None and self.surface is not None:
             self.gamma_map = GammaMap(self.surface, self.model, self.config.map_step,
                                       background_cps=self.config.background_cps)
         lat["surface"] = time.perf_counter() - t0
@@ -458,7 +360,7 @@ class ArPipeline:
             self._worker.shutdown()
             self._worker = None
         if self.gamma_map is not None:
-            if not self._fixed_surface:
+            if self.surface_source is not None:
                 self.gamma_map.rebuild()
             self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha)
         return self.hot_spots

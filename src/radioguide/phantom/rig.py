@@ -16,12 +16,14 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
+from radioguide.acquisition.protocol import AcquisitionProtocol, RigDevices
 from radioguide.errors import ConfigError
+from radioguide.geometry.stereo import save_stereo_calibration
 from radioguide.sim.motion import rotation_stage_poses
 from radioguide.sim.render import FramePose, RenderedFrame, Renderer
 from radioguide.sim.scene import LaparoscopeConfig, Scene, SceneConfig
 
-__all__ = ["SimulatedRig"]
+__all__ = ["SimulatedRig", "open_simulated_rig"]
 
 _NOMINAL_EXPOSURE_US = 10_000.0
 
@@ -156,3 +158,18 @@ class SimulatedRig:
 
     def close(self) -> None:
         """Nothing to release."""
+
+
+def open_simulated_rig(protocol: AcquisitionProtocol) -> RigDevices:
+    """Every device of a ``backend: simulated`` protocol, on one :class:`SimulatedRig`."""
+    sim = protocol.simulation
+    rig = SimulatedRig(protocol.positions, protocol.step_deg, int(sim.get("width", 640)),
+                       int(sim.get("height", 512)), int(sim.get("seed", 0)))
+
+    def truth() -> dict:
+        t = rig.rendered().truth
+        return {"intersection_px": t.intersection_px, "T_cam_probe": t.T_cam_probe.tolist()}
+
+    return RigDevices(rig, rig, rig, rig, rig, new_setup=rig.new_setup,
+                      calibration=lambda p: save_stereo_calibration(rig.scene.rig, p),
+                      truth=truth)

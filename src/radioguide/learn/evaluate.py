@@ -17,13 +17,13 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from radioguide.depth.batch import collate_stereo
-from radioguide.depth.methods import SelfSupervisedDepth
-from radioguide.depth.metrics import DepthMetrics, depth_metrics
-from radioguide.depth.photometric import ssim, warp_horizontal
 from radioguide.errors import DataError
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.stereo import StereoRig
+from radioguide.learn.batch import collate_stereo
+from radioguide.learn.method import SelfSupervisedDepth
+from radioguide.learn.metrics import DepthMetrics, depth_metrics
+from radioguide.learn.photometric import ssim, warp_horizontal
 from radioguide.surface.stereo import StereoConfig, StereoDepth
 
 __all__ = ["EvalProtocol", "EvalResult", "METRIC_NAMES", "evaluate", "evaluate_sgbm",

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from radioguide.pipeline.demo import DemoResult
-from radioguide.pipeline.session import STAGES
+from radioguide.phantom.demo import DemoResult
+from radioguide.runtime.pipeline import STAGES
 from radioguide.utils.atomic import write_text_atomic
 
 __all__ = ["demo_summary", "write_demo_report"]

@@ -9,8 +9,8 @@ from radioguide.ar import draw_ar
 from radioguide.cli.main import app
 from radioguide.gamma import CountModel
 from radioguide.geometry.camera import PinholeCamera
-from radioguide.pipeline.demo import DemoConfig, run_demo
-from radioguide.pipeline.report import write_demo_report
+from radioguide.phantom.demo import DemoConfig, run_demo
+from radioguide.phantom.report import write_demo_report
 from radioguide.sim import LaparoscopeConfig
 
 runner = CliRunner()
@@ -174,14 +174,15 @@ class _TrueDepth:
 
 def test_pipeline_takes_a_depth_network_as_its_surface():
     from radioguide.marker import MarkerDesign
-    from radioguide.pipeline import ArPipeline
+    from radioguide.runtime import ArPipeline, NetworkSurface
     from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 
     scene = Scene(SceneConfig(seed=1, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=640, height=512)))
     renderer = Renderer(scene)
     net = _TrueDepth()
-    pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(), depth_network=net)
+    pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
+                      surface_source=NetworkSurface(scene.rig, net))
     errors = []
     for i, pose in enumerate(sweep_trajectory(scene, 4, np.random.default_rng(0))):
         frame = renderer.render_frame(pose, seed=i)
@@ -208,7 +209,7 @@ class _GatedDepth(_TrueDepth):
 
 def test_background_surface_updates_do_not_hold_up_the_frames():
     from radioguide.marker import MarkerDesign
-    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.runtime import ArPipeline, NetworkSurface, PipelineConfig
     from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 
     scene = Scene(SceneConfig(seed=1, probe_variant="marker",
@@ -219,7 +220,7 @@ def test_background_surface_updates_do_not_hold_up_the_frames():
     net = _GatedDepth(frames[0].left.depth)
     pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                       PipelineConfig(surface_every=1, surface_async=True, draw=False),
-                      depth_network=net)
+                      surface_source=NetworkSurface(scene.rig, net))
     pipe.process(frames[0].left.rgb, None, 0.0)  # the first surface is computed in the frame
     first = pipe.surface
     assert first is not None and net.calls == 1
@@ -235,7 +236,8 @@ def test_background_surface_updates_do_not_hold_up_the_frames():
 def test_run_cli_with_a_depth_model(tmp_path):
     import torch
 
-    from radioguide.depth import M3Depth, SADepth, save_checkpoint
+    from radioguide.depth import M3Depth, SADepth
+    from radioguide.learn import save_checkpoint
 
     root = _recording(tmp_path)
     torch.manual_seed(0)
@@ -322,7 +324,7 @@ def test_the_map_is_painted_where_its_cells_project():
 def test_the_readout_integrates_the_last_second_of_counts():
     """A console shows counts over ~1 s, not one 40 ms frame's (0 or 25 cps at 20 cps)."""
     from radioguide.marker import MarkerDesign
-    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.runtime import ArPipeline, PipelineConfig
     from radioguide.sim import Scene, SceneConfig
     from radioguide.surface import SurfaceEstimate
 
@@ -353,7 +355,7 @@ def test_surface_updates_match_the_rows_the_probe_senses():
     a frame without a sensing point (here the first surface's hole under the probe) the
     update is of the whole frame."""
     from radioguide.marker import MarkerDesign
-    from radioguide.pipeline import ArPipeline, PipelineConfig
+    from radioguide.runtime import ArPipeline, PipelineConfig
     from radioguide.sim import Renderer, Scene, SceneConfig, sweep_trajectory
 
     scene = Scene(SceneConfig(seed=0, probe_variant="marker",

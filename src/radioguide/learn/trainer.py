@@ -1,4 +1,8 @@
-"""Training loop for SADepth, M3Depth, SDSNet and the U-Net: seeded, resumable, logged, DDP.
+"""The training loop of every registered method: seeded, resumable, logged, DDP.
+
+A method is any module of :data:`radioguide.learn.registry.METHODS` (the interface is in
+:mod:`radioguide.learn.method`); one with an ``adversary`` (SADepth) gets a second optimiser
+and a second phase per step.
 
 - ``max_steps`` and ``max_seconds`` (a wall-clock budget) end a run early.
 - Checkpoints (``OUT/last.pt``) are written atomically every ``checkpoint_every`` steps and at
@@ -28,18 +32,17 @@ from torch import distributed, nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
-from radioguide.depth.batch import StereoBatch, collate_stereo
-from radioguide.depth.checkpoint import load_checkpoint, save_checkpoint
-from radioguide.depth.config import TrainConfig, build_dataset
-from radioguide.depth.methods import SADepth, build_method
 from radioguide.errors import ConfigError, TrainingError
+from radioguide.learn.batch import StereoBatch, collate_stereo
+from radioguide.learn.checkpoint import load_checkpoint, save_checkpoint
+from radioguide.learn.config import TrainConfig, build_dataset
+from radioguide.learn.registry import LOG_COLUMNS, build_method, method_spec
 from radioguide.utils.atomic import atomic_path
 from radioguide.utils.jsonio import write_json_atomic
 
 __all__ = ["TrainResult", "pick_device", "train"]
 
-_LOG_FIELDS = ("step", "epoch", "lr", "seconds", "total", "appearance", "smoothness", "lr_loss",
-               "geometric", "adversarial", "discriminator", "depth", "segmentation", "mse")
+_LOG_FIELDS = ("step", "epoch", "lr", "seconds", *LOG_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -74,9 +77,8 @@ class _Step(nn.Module):
 
     def forward(self, batch: StereoBatch, phase: str, generator: torch.Generator | None
                 ) -> torch.Tensor:
-        if phase == "discriminator":
-            assert isinstance(self.method, SADepth)
-            return self.method.discriminator_loss(batch, self.reconstructions)
+        if phase == "adversary":
+            return self.method.adversary_loss(batch, self.reconstructions)
         terms = self.method.loss(batch, generator)
         self.parts, self.reconstructions = terms.parts, terms.reconstructions
         return terms.total
@@ -123,14 +125,16 @@ def train(config: TrainConfig, resume: bool = False,
     size = (config.height, config.width)
     dataset = build_dataset(config.data, size, train=True, seed=config.seed)
     options = dict(config.model)
-    if config.method == "sensing":  # the network's input size and views are the data's
+    if method_spec(config.method).sized_by_data:
         options.update(height=config.height, width=config.width, stereo=config.data.stereo)
     method = build_method(config.method, **options).to(device)
     collate = getattr(method, "collate", collate_stereo)
-    net_params = [p for n, p in method.named_parameters() if not n.startswith("discriminator.")]
+    adversary: nn.Module | None = getattr(method, "adversary", None)
+    adversary_ids = {id(p) for p in adversary.parameters()} if adversary is not None else set()
+    net_params = [p for p in method.parameters() if id(p) not in adversary_ids]
     optimiser = torch.optim.Adam(net_params, lr=config.lr)
-    d_optimiser = (torch.optim.Adam(method.discriminator.parameters(), lr=config.lr)
-                   if isinstance(method, SADepth) else None)
+    d_optimiser = (torch.optim.Adam(adversary.parameters(), lr=config.lr)
+                   if adversary is not None else None)
     schedulers = [torch.optim.lr_scheduler.MultiStepLR(o, [config.lr_drop_epoch],
                                                        config.lr_drop_factor)
                   for o in (optimiser, d_optimiser) if o is not None]
@@ -155,7 +159,7 @@ def train(config: TrainConfig, resume: bool = False,
     if world > 1:
         wrapper = DistributedDataParallel(
             wrapper, device_ids=[device.index] if device.type == "cuda" else None,
-            find_unused_parameters=isinstance(method, SADepth))
+            find_unused_parameters=adversary is not None)
     step_module = wrapper.module if isinstance(wrapper, DistributedDataParallel) else wrapper
     use_amp = config.amp and device.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
@@ -200,7 +204,7 @@ def train(config: TrainConfig, resume: bool = False,
             if d_optimiser is not None:
                 d_optimiser.zero_grad(set_to_none=True)
                 with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
-                    d_loss = wrapper(batch, "discriminator", None)
+                    d_loss = wrapper(batch, "adversary", None)
                 scaler.scale(d_loss).backward()
                 scaler.step(d_optimiser)
                 parts["discriminator"] = float(d_loss.detach())

@@ -1,6 +1,7 @@
-"""Training configuration for the depth methods (YAML), with the thesis's defaults.
+"""Training configuration of any registered method (YAML), with the thesis's defaults.
 
-Thesis defaults (used where the YAML is silent):
+Thesis defaults (used where the YAML is silent; each method's row in
+:data:`radioguide.learn.registry.METHODS` holds them):
 
 =========  =========  =====  ======  =============  ===========  ==========
 method     size       batch  epochs  learning rate  drop at      drop to
@@ -32,35 +33,19 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from radioguide.depth.data import (
-    PhantomStereo,
-    RectifiedFolder,
-    StereoAugment,
-    dvpn,
-    phantom_folder,
-)
-from radioguide.depth.scared import ScaredStereo
 from radioguide.errors import ConfigError
+from radioguide.learn.data import StereoAugment
+from radioguide.learn.registry import (
+    DATA_KINDS,
+    MASK_TEACHER,
+    METHODS,
+    data_builder,
+    load_attribute,
+)
 from radioguide.utils.checks import check_fields, yaml_numbers
 from radioguide.utils.yamlio import read_yaml_mapping
 
 __all__ = ["DataConfig", "TrainConfig", "build_dataset", "load_train_config"]
-
-_THESIS = {
-    "sadepth": {"height": 192, "width": 384, "batch_size": 16, "epochs": 20, "lr": 1e-4,
-                "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
-    "m3depth": {"height": 256, "width": 320, "batch_size": 18, "epochs": 50, "lr": 1e-5,
-                "lr_drop_epoch": 30, "lr_drop_factor": 0.5},
-    "sdsnet": {"height": 192, "width": 384, "batch_size": 16, "epochs": 20, "lr": 1e-4,
-               "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
-    "unet": {"height": 192, "width": 384, "batch_size": 16, "epochs": 20, "lr": 1e-4,
-             "lr_drop_epoch": 15, "lr_drop_factor": 0.1},
-    "sensing": {"height": 896, "width": 896, "batch_size": 12, "epochs": 700, "lr": 1e-5,
-                "lr_drop_epoch": 300, "lr_drop_factor": 0.5},
-}
-_KINDS = ("phantom", "phantom_folder", "folder", "dvpn", "scared", "endovis", "jerry",
-          "jerry_spot")
-
 
 @dataclass(frozen=True)
 class DataConfig:
@@ -118,8 +103,8 @@ class DataConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, "data.")
-        if self.kind not in _KINDS:
-            raise ConfigError(f"unknown data kind {self.kind!r}; choose from {list(_KINDS)}")
+        if self.kind not in DATA_KINDS:
+            raise ConfigError(f"unknown data kind {self.kind!r}; choose from {list(DATA_KINDS)}")
         if self.kind != "phantom" and not self.path:
             raise ConfigError(f"data kind {self.kind!r} needs a 'path'")
         if self.frames < 1:
@@ -156,9 +141,8 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        if self.method not in _THESIS:
-            raise ConfigError(f"unknown depth method {self.method!r}; choose from "
-                              f"{sorted(_THESIS)}")
+        if self.method not in METHODS:
+            raise ConfigError(f"unknown method {self.method!r}; choose from {sorted(METHODS)}")
         if self.height % 32 or self.width % 32 or self.height <= 0 or self.width <= 0:
             raise ConfigError(f"size {self.width} x {self.height} must be positive multiples "
                               f"of 32")
@@ -197,7 +181,8 @@ class TrainConfig:
         if unknown:
             raise ConfigError(f"unknown training config key(s): {', '.join(unknown)}")
         method = raw.get("method", "m3depth")
-        values = {**_THESIS.get(method, {}), **yaml_numbers(raw, cls)}
+        schedule = METHODS[method].schedule if method in METHODS else {}
+        values = {**schedule, **yaml_numbers(raw, cls)}
         data = values.get("data", {})
         if not isinstance(data, dict | DataConfig):
             raise ConfigError(f"data must be a mapping, got {data!r:.40}")
@@ -231,46 +216,11 @@ def build_dataset(data: DataConfig, size: tuple[int, int], train: bool = True, s
                   ) -> Any:
     """The torch dataset a :class:`DataConfig` describes, at ``size`` = (H, W).
 
-    With a ``teacher`` and ``train``, the masks are the teacher's (semi-ground truth).
+    Its builder is the data kind's row of :data:`~radioguide.learn.registry.DATA_KINDS`. With a
+    ``teacher`` and ``train``, the masks are the teacher's (semi-ground truth).
     """
-    dataset = _base_dataset(data, size, train, seed)
-    if train and data.teacher:
-        from radioguide.segmentation.teacher import SemiGroundTruth
-
-        return SemiGroundTruth(dataset, data.teacher)
-    return dataset
-
-
-def _base_dataset(data: DataConfig, size: tuple[int, int], train: bool, seed: int) -> Any:
     augment = StereoAugment() if (train and data.augment) else None
-    common = {"augment": augment, "seed": seed}
-    if data.kind == "phantom":
-        return PhantomStereo(data.frames, size, seed=data.seed, augment=augment)
-    root = Path(data.path or "")
-    if data.kind == "phantom_folder":
-        return phantom_folder(root, size, mask_name=data.mask_dir or "tool_mask", **common)
-    if data.kind == "scared":
-        return ScaredStereo(root, size, split_file=data.split_file,
-                            keyframes_only=data.keyframes_only, **common)
-    calib = {"calibration": data.calibration, "focal_px": data.focal_px,
-             "baseline_mm": data.baseline_mm}
-    if data.kind == "dvpn":
-        return dvpn(root, data.split, size, **calib, **common)
-    if data.kind == "jerry":
-        from radioguide.sensing.jerry import JerryDataset
-
-        return JerryDataset(root, data.split, size, stereo=data.stereo, fit=data.fit)
-    if data.kind == "jerry_spot":
-        from radioguide.sensing.spot import JerrySpotMasks
-
-        return JerrySpotMasks(root, data.split, size, fit=data.fit,
-                              spot_radius_px=data.spot_radius_px)
-    if data.kind == "endovis":
-        from radioguide.segmentation.endovis import EndoVisTools
-
-        return EndoVisTools(root, size, data.require_right, data.focal_px, data.baseline_mm,
-                            **common)
-    return RectifiedFolder(root / data.left_dir, root / data.right_dir, size,
-                           depth_dir=root / data.depth_dir if data.depth_dir else None,
-                           mask_dir=root / data.mask_dir if data.mask_dir else None,
-                           **calib, **common)
+    dataset = data_builder(data.kind)(data, size, augment, seed)
+    if train and data.teacher:
+        return load_attribute(MASK_TEACHER)(dataset, data.teacher)
+    return dataset

@@ -1,6 +1,6 @@
 """The simulated scanning session's pieces: sources, background reading, counts, revisits.
 
-Used by the demo (:mod:`radioguide.pipeline.demo`) and by ``bench/hot_spots.py``, which studies
+Used by the demo (:mod:`radioguide.phantom.demo`) and by ``bench/hot_spots.py``, which studies
 the gamma map on scans without rendering them (:func:`simulate_scan_map`).
 """
 

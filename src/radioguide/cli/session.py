@@ -1,0 +1,120 @@
+"""What ``radioguide run`` shares between recordings and live cameras.
+
+The session's options, its learned models, its pipeline and its OpenIGTLink stream.
+"""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import typer
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    """The options of a run that do not depend on where the frames come from.
+
+    Attributes:
+        calib: Calibration YAML.
+        marker: The probe's ``marker.json``.
+        out: Output folder.
+        tbr: Hot-spot target-to-background ratio.
+        background_cps: A measured background rate, cps (None: estimated from the map).
+        depth_model: A depth checkpoint as the surface source (None: stereo matching).
+        seg_model: A tool-segmenter checkpoint (None: the tracked probe's silhouette only).
+        backend: ``torch`` or ``onnx`` for the learned models.
+        igtl: Stream to OpenIGTLink.
+        igtl_port: Its port.
+        igtl_host: The address it binds.
+        igtl_image_every: Send the AR view every N frames (0: never).
+    """
+
+    calib: Path
+    marker: Path
+    out: Path
+    tbr: float = 2.0
+    background_cps: float | None = None
+    depth_model: Path | None = None
+    seg_model: Path | None = None
+    backend: str = "torch"
+    igtl: bool = False
+    igtl_port: int = 18944
+    igtl_host: str = "127.0.0.1"
+    igtl_image_every: int = 5
+
+    def model_summary(self, learned: bool) -> dict[str, str]:
+        """``backend`` and ``surface_source`` of ``summary.json`` (without a fixed surface)."""
+        return {"backend": self.backend if learned else "none",
+                "surface_source": (f"network {self.depth_model} ({self.backend})"
+                                   if self.depth_model is not None else "stereo SGBM + WLS")}
+
+
+def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, backend: str,
+                   stereo: bool) -> tuple[Any, Any]:
+    """The depth network and tool segmenter of a run (None where not asked for).
+
+    Raises:
+        DataError: On an unreadable checkpoint, or a stereo depth network without a right view.
+        ModuleNotFoundError: Without the ``learn`` extra (torch) installed.
+    """
+    from radioguide.errors import DataError
+
+    network = segmenter = None
+    if depth_model is not None:
+        from radioguide.depth import NetworkDepth
+        from radioguide.geometry.stereo import rectified_view
+
+        K_rect, baseline, _ = rectified_view(rig)
+        network = NetworkDepth(depth_model, float(K_rect[0, 0]), baseline, backend=backend)
+        if network.stereo and not stereo:
+            raise DataError(f"{depth_model} is a stereo network: give the right view too")
+    if seg_model is not None:
+        from radioguide.segmentation.inference import NetworkSegmenter
+
+        segmenter = NetworkSegmenter(seg_model, backend=backend)
+    return network, segmenter
+
+
+def build_pipeline(rig: Any, design: Any, options: SessionOptions, config: Any,
+                   stereo: bool, surface: Any = None) -> tuple[Any, bool]:
+    """The session's pipeline, with its learned stages where asked for.
+
+    Args:
+        rig: The calibration.
+        design: The probe's marker.
+        options: The run's options.
+        config: Its :class:`radioguide.runtime.PipelineConfig`.
+        stereo: Whether a right view comes.
+        surface: A fixed surface (no surface source then).
+
+    Returns:
+        The pipeline, and whether it runs a learned model.
+    """
+    from radioguide.runtime import ArPipeline, NetworkSurface
+
+    network, segmenter = learned_models(rig, options.depth_model, options.seg_model,
+                                        options.backend, stereo)
+    source = NetworkSurface(rig, network) if network is not None else None
+    pipe = ArPipeline(rig, design, config, surface=surface, surface_source=source,
+                      segmenter=segmenter)
+    return pipe, network is not None or segmenter is not None
+
+
+def igtl_streamer(stack: ExitStack, options: SessionOptions) -> Any:
+    """The OpenIGTLink sink of a run, its server open until ``stack`` closes (None: off)."""
+    if not options.igtl:
+        return None
+    from radioguide.igtl import IgtlServer, PipelineStreamer
+
+    server = stack.enter_context(IgtlServer(options.igtl_port, options.igtl_host))
+    typer.echo(f"OpenIGTLink server on {server.host}:{server.port}", err=True)
+    return PipelineStreamer(server, image_every=options.igtl_image_every)
+
+
+def igtl_summary(streamer: Any, options: SessionOptions) -> dict[str, object]:
+    """The ``igtl`` entry of ``summary.json``."""
+    return {"host": options.igtl_host, "port": streamer.server.port,
+            "frames_sent": streamer.sent, "messages_dropped": streamer.server.dropped}
