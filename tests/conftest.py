@@ -1,7 +1,15 @@
-"""Shared fixtures: small phantom scenes (rendered at low resolution to keep tests fast)."""
+"""Shared fixtures: small phantom scenes (rendered at low resolution to keep tests fast).
+
+Tests of the learned methods (they need the ``learn`` extra, torch) are marked ``learn``:
+every test under the folders and files of :data:`LEARN_TESTS`, and single tests marked by
+hand. ``make test`` runs the others in a torch-free environment (``-m "not learn"``), the
+``learn`` ones with everything installed; without torch, the files of :data:`LEARN_TESTS` are
+not collected (they import it).
+"""
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import replace
 from pathlib import Path
 
@@ -17,7 +25,22 @@ from radioguide.sim import (
     random_poses,
 )
 
-DATA = Path(__file__).parent / "data"
+TESTS = Path(__file__).parent
+DATA = TESTS / "data"
+# Test folders and files of the learned methods (relative to tests/).
+LEARN_TESTS = ("depth", "segmentation", "learn", "sensing/test_evaluate.py",
+               "sensing/test_jerry.py", "sensing/test_learned.py")
+HAS_TORCH = importlib.util.find_spec("torch") is not None
+collect_ignore_glob = [] if HAS_TORCH else [p if p.endswith(".py") else f"{p}/*"
+                                           for p in LEARN_TESTS]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark every test under :data:`LEARN_TESTS` ``learn``."""
+    for item in items:
+        where = Path(str(item.fspath)).relative_to(TESTS).as_posix()
+        if any(where == p or where.startswith(f"{p}/") for p in LEARN_TESTS):
+            item.add_marker(pytest.mark.learn)
 
 
 def small_config(seed: int = 0, variant: str = "plain", **lap: object) -> SceneConfig:

@@ -17,7 +17,7 @@ from radioguide.acquisition import (
     run_protocol,
 )
 from radioguide.errors import ConfigError, DataError
-from radioguide.sensing.jerry import JerryDataset, read_label_file
+from radioguide.sensing.jerry_folder import JerryFolder, read_label_file
 
 SMALL = {"width": 320, "height": 256, "seed": 3}
 
@@ -39,7 +39,7 @@ def test_simulated_session_writes_a_dataset_with_laser_labels(tmp_path):
         assert np.hypot(x - tx, y - ty) < 0.5  # laser subtraction vs the exact intersection
     assert (tmp_path / "calibration.yaml").is_file()
     assert res.labelled == 4 and res.problems == []
-    ds = JerryDataset(tmp_path, "all", (64, 64), stereo=True)
+    ds = JerryFolder(tmp_path, "all", stereo=True)
     assert len(ds) == 4 and ds.problems == []
     splits = [(tmp_path / f"{n}.txt").read_text().splitlines() for n in ("train", "val", "test")]
     setups = [{int(ln[:5]) // 2 for ln in lines} for lines in splits]

@@ -16,10 +16,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-import torch
 from typer.testing import CliRunner
 
 from radioguide.cli.main import app
+from tests.conftest import HAS_TORCH
 
 runner = CliRunner()
 UNWRITABLE = Path("/sys/radioguide-bad-input-test")  # EACCES even for root
@@ -31,8 +31,6 @@ UNWRITABLE = Path("/sys/radioguide-bad-input-test")  # EACCES even for root
 def good(tmp_path_factory) -> dict[str, Path]:
     """One valid file of every kind the commands read."""
     from radioguide.geometry.stereo import save_stereo_calibration
-    from radioguide.learn.checkpoint import save_checkpoint
-    from radioguide.learn.registry import build_method
     from radioguide.marker import MarkerDesign, write_marker
     from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
     from radioguide.surface import StereoDepth
@@ -58,12 +56,18 @@ def good(tmp_path_factory) -> dict[str, Path]:
     (root / "train.yaml").write_text(
         "method: m3depth\ndata: {kind: phantom, frames: 2, augment: false}\nheight: 64\n"
         "width: 96\nbatch_size: 2\nmax_steps: 1\n")
-    torch.manual_seed(0)
-    size = {"height": 64, "width": 96}
-    save_checkpoint(root / "depth.pt", build_method("m3depth"), train_config=size)
-    save_checkpoint(root / "seg.pt", build_method("unet"), train_config=size)
-    save_checkpoint(root / "sensing.pt", build_method("sensing", backbone="resnet18", **size),
-                    train_config=size)
+    if HAS_TORCH:  # the checkpoints of the learned commands (tests marked learn)
+        import torch
+
+        from radioguide.learn.checkpoint import save_checkpoint
+        from radioguide.learn.registry import build_method
+
+        torch.manual_seed(0)
+        size = {"height": 64, "width": 96}
+        save_checkpoint(root / "depth.pt", build_method("m3depth"), train_config=size)
+        save_checkpoint(root / "seg.pt", build_method("unet"), train_config=size)
+        save_checkpoint(root / "sensing.pt", build_method("sensing", backbone="resnet18",
+                                                          **size), train_config=size)
     (root / "protocol.yaml").write_text(
         "backend: simulated\nsetups: 1\npositions: 1\nsimulation: {width: 64, height: 64}\n")
     return {"left": root / "left", "right": root / "right", "calib": root / "rig.yaml",
@@ -114,6 +118,14 @@ def _marker_copy(good_marker: Path, path: Path, edit: Callable[[dict], None]) ->
 def _scale_features(meta: dict) -> None:
     for f in meta["features"]:
         f["xyz"] = [10 * c for c in f["xyz"]]
+
+
+def _torch_save(obj: dict, path: Path) -> Path:
+    """``torch.save`` an object (``"zeros(2)"`` values become tensors) and return the path."""
+    import torch
+
+    torch.save({k: torch.zeros(2) if v == "zeros(2)" else v for k, v in obj.items()}, path)
+    return path
 
 
 def _w(path: Path, data: str | bytes) -> Path:
@@ -212,8 +224,8 @@ BAD: dict[str, dict[str, Maker]] = {
     },
     "checkpoint": {
         "onnx": lambda d, g: _w(d / "m.onnx", b"\x08\x07\x12\x07pytorch"),
-        "foreign pickle": lambda d, g: torch.save({"a": Path("x")}, d / "f.pt") or d / "f.pt",
-        "plain weights": lambda d, g: torch.save({"w": torch.zeros(2)}, d / "w.pt") or d / "w.pt",
+        "foreign pickle": lambda d, g: _torch_save({"a": Path("x")}, d / "f.pt"),
+        "plain weights": lambda d, g: _torch_save({"w": "zeros(2)"}, d / "w.pt"),
     },
     "protocol": {
         "not yaml": lambda d, g: _w(d / "p.yaml", "a: [1, 2\n"),
@@ -266,6 +278,15 @@ COMMANDS: list[tuple[str, list[str], dict[str, str], dict[str, str]]] = [
 ]
 
 
+LEARNED = {"depth train", "depth eval", "depth predict", "depth export", "seg eval",
+           "seg predict", "seg export", "sensing predict"}
+
+
+def _marked(cases: list[tuple[str, ...]]) -> list[object]:
+    """The cases, those of a learned command marked ``learn`` (they need torch)."""
+    return [pytest.param(*c, marks=pytest.mark.learn) if c[0] in LEARNED else c for c in cases]
+
+
 def _input_cases() -> list[tuple[str, str, str, str]]:
     cases = []
     for command, _, inputs, _ in COMMANDS:
@@ -312,7 +333,7 @@ def _invoke_and_check(args: list[str], options: dict[str, str], roots: list[Path
     assert [_snapshot(root) for root in roots] == before, "something changed on disk"
 
 
-@pytest.mark.parametrize("command,option,good_kind,case", _input_cases(),
+@pytest.mark.parametrize("command,option,good_kind,case", _marked(_input_cases()),
                          ids=lambda x: str(x).replace(" ", "_"))
 def test_bad_input_file(command, option, good_kind, case, good, tmp_path):
     bad_dir = tmp_path / "bad"
@@ -327,7 +348,7 @@ def test_bad_input_file(command, option, good_kind, case, good, tmp_path):
     _invoke_and_check(args, options, [tmp_path, good["left"].parent], str(bad))
 
 
-@pytest.mark.parametrize("command,option,case", _output_cases(),
+@pytest.mark.parametrize("command,option,case", _marked(_output_cases()),
                          ids=lambda x: str(x).replace(" ", "_"))
 def test_bad_output(command, option, case, good, tmp_path):
     args, options = _args(command, good, tmp_path)

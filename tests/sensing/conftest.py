@@ -15,3 +15,13 @@ def vga_like():
     poses = random_poses(scene, 4, np.random.default_rng(3),
                          PoseRanges(camera_distance_mm=(60.0, 120.0)))
     return scene, [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]
+
+
+@pytest.fixture(scope="session")
+def coffbee(tmp_path_factory):
+    from radioguide.sim.dataset import DatasetRequest, write_dataset
+    from tests.conftest import small_config
+
+    root = tmp_path_factory.mktemp("coffbee") / "ds"
+    write_dataset(DatasetRequest("coffbee", 6, seed=5, scene=small_config(5)), root)
+    return root

@@ -5,7 +5,7 @@ import pytest
 
 from radioguide.errors import DataError
 from radioguide.sensing.geometric import geometric_sensing_points
-from radioguide.sensing.jerry import JerryDataset
+from radioguide.sensing.jerry_folder import JerryFolder
 
 
 def _dataset(root, probe):
@@ -22,7 +22,7 @@ def _dataset(root, probe):
 
 def test_marked_probe_gives_the_laser_point(tmp_path):
     root = _dataset(tmp_path / "marked", "marker")
-    ds = JerryDataset(root, "all", (64, 64))
+    ds = JerryFolder(root, "all")
     geo = geometric_sensing_points(root, [f.frame_id for f in ds.frames])
     truth = np.array([f.target_px for f in ds.frames])
     assert geo.tracked.all() and geo.frames_per_s > 0
@@ -32,7 +32,7 @@ def test_marked_probe_gives_the_laser_point(tmp_path):
 
 def test_plain_probe_is_not_tracked_and_nothing_breaks(tmp_path):
     root = _dataset(tmp_path / "plain", "plain")
-    ids = [f.frame_id for f in JerryDataset(root, "all", (64, 64)).frames][:2]
+    ids = [f.frame_id for f in JerryFolder(root, "all").frames][:2]
     geo = geometric_sensing_points(root, ids)
     assert not geo.tracked.any() and np.isnan(geo.points_px).all()
     (root / "calibration.yaml").unlink()

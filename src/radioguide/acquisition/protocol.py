@@ -245,7 +245,7 @@ def run_protocol(protocol: AcquisitionProtocol, devices: RigDevices, out: str | 
 def build_jerry_layout(out: Path, protocol: AcquisitionProtocol) -> tuple[int, list[str]]:
     """The Jerry / Coffbee layout from the captures; returns (labelled frames, problems)."""
     from radioguide.sensing.axis import axis_points, dark_probe_mask, write_axis_file
-    from radioguide.sensing.jerry import grouped_split
+    from radioguide.sensing.jerry_folder import grouped_split
     from radioguide.sensing.laser import find_laser_spot
 
     if not {"light_on", "laser_on", "laser_off"} <= set(protocol.captures):

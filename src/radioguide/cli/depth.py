@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
+
+if TYPE_CHECKING:
+    from radioguide.geometry.stereo import Rectification
 
 from radioguide.cli.common import OVERWRITE, check_output, handle_errors, progress_bar, read_frames
 
@@ -102,7 +106,7 @@ def eval_cmd(
 
 def _rig_numbers(calib: Path | None, focal_px: float | None, baseline_mm: float | None,
                  size: tuple[int, int], frames: Path | None = None
-                 ) -> tuple[float, float, object, int]:
+                 ) -> tuple[float, float, Rectification | None, int]:
     """Rectified focal (px), baseline (mm), the rectification if needed, and its image width.
 
     With ``frames`` (the images of ``size``), the calibration must be for that size.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from contextlib import ExitStack
 from dataclasses import dataclass
+from typing import Any
 
 import typer
 
@@ -77,9 +78,9 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
                    err=True)
         stats = run_live(cams.start(), pipe, options.out, cam.max_frames, cam.duration,
                          display=show, sinks=sinks)
-    summary = {"mode": "live", "camera": cam.camera, "camera_right": cam.camera_right,
-               "side_by_side": cam.side_by_side, **options.model_summary(learned),
-               **stats.summary()}
+    summary: dict[str, Any] = {
+        "mode": "live", "camera": cam.camera, "camera_right": cam.camera_right,
+        "side_by_side": cam.side_by_side, **options.model_summary(learned), **stats.summary()}
     write_text_atomic(options.out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     lat = summary["latency_ms"]
     typer.echo(f"wrote {', '.join(str(p) for p in stats.written)} and "

@@ -34,6 +34,9 @@ class DepthInference(nn.Module):
         baseline_mm: Stereo baseline, mm.
     """
 
+    focal_px: torch.Tensor  # buffers
+    baseline_mm: torch.Tensor
+
     def __init__(self, method: SelfSupervisedDepth, focal_px: float, baseline_mm: float) -> None:
         super().__init__()
         self.method = method.eval()
@@ -92,7 +95,7 @@ class NetworkDepth:
     @property
     def stereo(self) -> bool:
         """Whether the network takes both views."""
-        return self.method.in_channels == 6
+        return bool(self.method.in_channels == 6)
 
     def _tensor(self, image: NDArray[np.uint8]) -> NDArray[np.float32]:
         h, w = self.size

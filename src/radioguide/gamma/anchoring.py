@@ -126,10 +126,11 @@ class FrameAnchor:
         obj = self._xyz[[m.trainIdx for m in good]]
         img = np.array([kps[m.queryIdx].pt for m in good], dtype=np.float64)
         cam = self.camera
-        guess = self._rvec is not None
+        rvec0, tvec0 = self._rvec, self._tvec
+        guess = rvec0 is not None and tvec0 is not None
         ok, rvec, tvec, inl = cv2.solvePnPRansac(
             obj, img, cam.K, cam.dist,
-            None if not guess else self._rvec.copy(), None if not guess else self._tvec.copy(),
+            None if rvec0 is None else rvec0.copy(), None if tvec0 is None else tvec0.copy(),
             useExtrinsicGuess=guess, iterationsCount=200, reprojectionError=2.0,
             flags=cv2.SOLVEPNP_ITERATIVE)
         self.last_inliers = 0 if inl is None else len(inl)

@@ -27,9 +27,10 @@ _VERSION = 1
 
 
 def save_checkpoint(path: str | Path, model: nn.Module, **state: Any) -> None:
-    """Write ``model`` and the extra ``state`` entries atomically."""
-    payload = {"format": CHECKPOINT_FORMAT, "version": _VERSION, "method": model.name,
-               "model_config": asdict(model.config), "model": model.state_dict(), **state}
+    """Write ``model`` (a registry method: its ``name`` and ``config``) and ``state`` atomically."""
+    method: Any = model  # a method's name and config are plain attributes, not submodules
+    payload = {"format": CHECKPOINT_FORMAT, "version": _VERSION, "method": method.name,
+               "model_config": asdict(method.config), "model": model.state_dict(), **state}
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
 
@@ -57,7 +58,7 @@ KINDS = {"depth": ("gives depth", "it gives no depth"),
 
 
 def load_model(path: str | Path, device: torch.device | str = "cpu", kind: str | None = None
-               ) -> nn.Module:
+               ) -> Any:
     """The trained method (depth or segmentation) from a checkpoint, in eval mode.
 
     Args:

@@ -13,6 +13,7 @@ scales, depth from them); :class:`BoundedDepth` is the one whose sigmoid is a bo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 from torch import nn
@@ -47,6 +48,7 @@ class SelfSupervisedDepth(nn.Module):
     name = "base"
     in_channels = 3
     net: DepthNet
+    config: Any  # the method's settings (a dataclass of its own; BoundedDepth's has a range)
 
     def network_input(self, left: torch.Tensor, right: torch.Tensor | None) -> torch.Tensor:
         """The tensor the network takes: the left image (mono) or both stacked."""

@@ -71,7 +71,7 @@ class _Step(nn.Module):
 
     def __init__(self, method: nn.Module) -> None:
         super().__init__()
-        self.method = method
+        self.method: Any = method  # a registry method: its losses are its own
         self.parts: dict[str, float] = {}
         self.reconstructions: list[torch.Tensor] = []
 
@@ -155,12 +155,12 @@ def train(config: TrainConfig, resume: bool = False,
         generator_state = ckpt.get("generator")
     else:
         generator_state = None
-    wrapper: nn.Module = _Step(method)
+    step_module = _Step(method)
+    wrapper: nn.Module = step_module
     if world > 1:
         wrapper = DistributedDataParallel(
-            wrapper, device_ids=[device.index] if device.type == "cuda" else None,
+            step_module, device_ids=[device.index] if device.type == "cuda" else None,
             find_unused_parameters=adversary is not None)
-    step_module = wrapper.module if isinstance(wrapper, DistributedDataParallel) else wrapper
     use_amp = config.amp and device.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     steps_per_epoch = math.ceil(len(dataset) / world / config.batch_size)

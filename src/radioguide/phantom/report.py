@@ -98,11 +98,11 @@ def _figures(res: DemoResult, summary: dict[str, Any]) -> list[tuple[str, str]]:
     for k, p in enumerate(res.sources_surface_mm):
         q = cam.project(p)
         ax.plot(*q, "wx", ms=12, mew=3)
-        ax.annotate(f"source {k + 1} ({res.sources_depth_mm[k]:.0f} mm deep)", q,
+        ax.annotate(f"source {k + 1} ({res.sources_depth_mm[k]:.0f} mm deep)", (q[0], q[1]),
                     xytext=(8, -8), textcoords="offset points", color="w")
     for k, h in enumerate(res.pipeline.hot_spots):
         ax.plot(*h.pixel, "o", mfc="none", mec="#ff40ff", ms=16, mew=2)
-        ax.annotate(f"H{k + 1} {h.tbr:.1f}x", h.pixel, xytext=(10, 10),
+        ax.annotate(f"H{k + 1} {h.tbr:.1f}x", (h.pixel[0], h.pixel[1]), xytext=(10, 10),
                     textcoords="offset points", color="#ff40ff")
     ax.set_axis_off()
     figs.append(("Gamma map (normalised count rate, inferno) over the first frame; white "

@@ -46,7 +46,8 @@ class SimulatedRig:
         self.scene = Scene(cfg)
         self.renderer = Renderer(self.scene)
         self.positions, self.step_deg, self.seed = positions, step_deg, seed
-        self.light_open, self.laser_on, self.pattern = True, False, None
+        self.light_open, self.laser_on = True, False
+        self.pattern: str | None = None
         self.angle_deg = 0.0
         self.exposure_gain, self.white_balance = 1.0, (1.0, 1.0)
         self._poses: list[FramePose] = []

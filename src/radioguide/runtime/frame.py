@@ -84,18 +84,19 @@ class FrameOutput:
 
     def to_json(self) -> dict[str, object]:
         """The JSON line of ``radioguide run``."""
-        s = self.sensing
-        found = s is not None and s.found
+        found = self.sensing is not None and self.sensing.found
+        s = self.sensing if found else None
         return {
             "frame": self.frame, "time_s": self.time_s, "detected": self.track.detected,
             "tracked_by": self.track.tracked_by, "T_cam_probe": self.track.T_cam_probe,
-            "point_px": s.pixel_left if found else [math.nan, math.nan],
-            "point_cam_mm": s.point_mm if found else [math.nan] * 3,
-            "distance_mm": s.distance_mm if found else math.nan,
-            "uncertainty_mm": s.uncertainty_mm if found else math.nan,
-            "source": s.method if found else "none",
+            "point_px": s.pixel_left if s is not None else [math.nan, math.nan],
+            "point_cam_mm": s.point_mm if s is not None else [math.nan] * 3,
+            "distance_mm": s.distance_mm if s is not None else math.nan,
+            "uncertainty_mm": s.uncertainty_mm if s is not None else math.nan,
+            "source": s.method if s is not None else "none",
             "reason": "" if found else ("probe not visible" if not self.track.detected
-                                        else (s.reason if s is not None else "no surface")),
+                                        else (self.sensing.reason if self.sensing is not None
+                                              else "no surface")),
             "counts": self.counts, "dwell_s": self.dwell_s, "rate_cps": self.rate_cps,
             "window_rate_cps": self.window_rate_cps,
             "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -47,13 +48,13 @@ def evaluate_segmentation(model: nn.Module, dataset: Sequence, batch_size: int =
     if not hasattr(model, "segment"):
         raise DataError(f"a {getattr(model, 'name', type(model).__name__)} model does not "
                         f"segment tools")
-    model = model.to(device).eval()
+    net: Any = model.to(device).eval()  # a segmenter: ``segment``
     pairs: list[tuple[float, float]] = []
     trivial: dict[bool, list[float]] = {True: [], False: []}
     n = len(dataset)
     for start in range(0, n, batch_size):
         batch = collate_stereo([dataset[i] for i in range(start, min(n, start + batch_size))])
-        pred = model.segment(batch.left.to(device)).argmax(dim=1).cpu().numpy()
+        pred = net.segment(batch.left.to(device)).argmax(dim=1).cpu().numpy()
         for k in range(pred.shape[0]):
             if not bool(batch.has_mask[k]):
                 continue

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -28,7 +29,7 @@ class ToolProbability(nn.Module):
 
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
-        self.model = model.eval()
+        self.model: Any = model.eval()  # a segmenting method (``segment``)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """Softmax probability of every class but the background, summed."""

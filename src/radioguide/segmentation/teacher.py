@@ -29,7 +29,7 @@ class SemiGroundTruth(Dataset):
 
     def __init__(self, base: Dataset, teacher: str | Path, device: str = "cpu") -> None:
         self.base = base
-        self.teacher = load_model(teacher, device, kind="segmentation")
+        self.teacher = load_model(teacher, device, kind="segmentation")  # has ``segment``
         self.device = device
 
     def __len__(self) -> int:

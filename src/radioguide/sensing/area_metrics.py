@@ -39,7 +39,8 @@ class SensingAreaScores:
 
 def r2_score(y_true: ArrayLike, y_pred: ArrayLike) -> float:
     """Coefficient of determination of (N, D) predictions, true values first, averaged over D."""
-    t = np.asarray(y_true, dtype=np.float64).reshape(len(y_true), -1)
+    t = np.asarray(y_true, dtype=np.float64)
+    t = t.reshape(len(t), -1)
     p = np.asarray(y_pred, dtype=np.float64).reshape(t.shape)
     ss_res = ((t - p) ** 2).sum(axis=0)
     ss_tot = ((t - t.mean(axis=0)) ** 2).sum(axis=0)
@@ -108,7 +109,7 @@ def sensing_area_scores(pred_px: ArrayLike, true_px: ArrayLike,
             raise DataError("3D scores need the intrinsics and one depth map (or None) per frame")
         Km = np.asarray(K, dtype=np.float64)
         for k in np.flatnonzero(ok):
-            d = depths[k]
+            d = depths[int(k)]
             if d is None:
                 continue
             zp, zt = depth_at(d, p[k]), depth_at(d, t[k])

@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 from torch import nn
 
 from radioguide.sensing.area_metrics import SensingAreaScores, sensing_area_scores
-from radioguide.sensing.jerry import JerryDataset, normalised_to_pixels
+from radioguide.sensing.jerry import JerryDataset
+from radioguide.sensing.jerry_folder import normalised_to_pixels
 from radioguide.sensing.learned import collate_sensing
 
 __all__ = ["SensingEvalRow", "dataset_intrinsics", "format_sensing_table", "mean_point",

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from radioguide.errors import DataError
 from radioguide.learn.checkpoint import load_checkpoint, load_model
 from radioguide.sensing.axis import axis_points, dark_probe_mask
-from radioguide.sensing.jerry import fit_image, normalised_to_pixels, pixels_to_normalised
+from radioguide.sensing.jerry_folder import fit_image, normalised_to_pixels, pixels_to_normalised
 from radioguide.sensing.spot import spot_pixel
 
 __all__ = ["SensingPrediction", "SensingPredictor"]

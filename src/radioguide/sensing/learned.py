@@ -89,7 +89,7 @@ def _image_branch(cfg: SensingNetConfig) -> tuple[nn.Module, int]:
 
         net = timm.create_model(_VIT[cfg.backbone], pretrained=False, num_classes=0,
                                 img_size=(cfg.height, cfg.width), in_chans=channels)
-        return net, int(net.num_features)
+        return net, int(getattr(net, "num_features"))  # noqa: B009 (timm's attribute)
     net = getattr(torchvision.models, cfg.backbone)(weights=None)
     if channels != 3:
         net.conv1 = nn.Conv2d(channels, 64, 7, 2, 3, bias=False)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -21,7 +21,8 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from radioguide.learn.batch import collate_stereo
-from radioguide.sensing.jerry import JerryDataset, fit_geometry, normalised_to_pixels
+from radioguide.sensing.jerry import JerryDataset
+from radioguide.sensing.jerry_folder import fit_geometry, normalised_to_pixels
 
 if TYPE_CHECKING:
     from radioguide.learn.config import DataConfig
@@ -127,14 +128,14 @@ def predict_spots(model: nn.Module, dataset: JerrySpotMasks, batch_size: int = 8
     Returns:
         (N, 2) (x, y) per frame of ``dataset``.
     """
-    model = model.to(device).eval()
+    net: Any = model.to(device).eval()  # a segmenter: ``segment``
     frames = dataset.frames_dataset
     n = len(dataset)
     out = np.full((n, 2), np.nan)
     for start in range(0, n, batch_size):
         idx = list(range(start, min(n, start + batch_size)))
         batch = collate_stereo([dataset[i] for i in idx])
-        prob = torch.softmax(model.segment(batch.left.to(device)), dim=1)[:, 1].cpu().numpy()
+        prob = torch.softmax(net.segment(batch.left.to(device)), dim=1)[:, 1].cpu().numpy()
         for k, i in enumerate(idx):
             scale, offset = fit_geometry(frames.frames[i].size, dataset.size, frames.fit)
             out[i] = spot_pixel(prob[k], scale, offset, threshold)

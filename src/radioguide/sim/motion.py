@@ -284,7 +284,8 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
     path = [(cx + 35.0 * np.sin(w1 * i / fps), cy + 25.0 * np.sin(w2 * i / fps + ph))
             for i in range(count)]
     for centre_xy in revisit_xy:
-        path += _revisit_path(path[-1] if path else tuple(centre_xy), centre_xy, revisit_frames,
+        start = path[-1] if path else (float(centre_xy[0]), float(centre_xy[1]))
+        path += _revisit_path(start, centre_xy, revisit_frames,
                               revisit_radius_mm, fps)
     poses = []
     for i, (x, y) in enumerate(path):

@@ -114,7 +114,7 @@ def _draw_vessels(rng: np.random.Generator, shape: tuple[int, int], px_per_mm: f
         cv2.polylines(masks[kind], [poly], False, 1.0, thickness=thick, lineType=cv2.LINE_AA,
                       shift=shift)
     blur = max(0.6, 0.15 * px_per_mm)
-    return tuple(cv2.GaussianBlur(m, (0, 0), blur) for m in masks)  # type: ignore[return-value]
+    return tuple(cv2.GaussianBlur(m, (0, 0), blur) for m in masks)
 
 
 def procedural_tissue_texture(size_mm: tuple[float, float], mm_per_texel: float = 0.12,

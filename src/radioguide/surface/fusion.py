@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from radioguide.geometry.camera import PinholeCamera
 from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["DepthFusion"]
@@ -28,7 +29,7 @@ class DepthFusion:
         self._sum: NDArray[np.float64] | None = None
         self._n: NDArray[np.float64] | None = None
         self._mean: NDArray[np.float32] | None = None  # _sum / _n, 0 where never seen
-        self._camera = None
+        self._camera: PinholeCamera | None = None
         self.frames = 0
 
     def add(self, surface: SurfaceEstimate) -> SurfaceEstimate:
@@ -38,7 +39,7 @@ class DepthFusion:
         costs in proportion to the band).
         """
         seen_rows = np.nonzero((surface.depth > 0).any(axis=1))[0]
-        if self._sum is None or self._n is None:
+        if self._sum is None or self._n is None or self._mean is None:
             self._sum = np.zeros(surface.depth.shape)
             self._n = np.zeros(surface.depth.shape)
             self._mean = np.zeros(surface.depth.shape, np.float32)

@@ -164,8 +164,8 @@ class ProbeTracker:
         (A face the pose does not rest on would only widen the search window.)
         """
         kinds = ["dot", "vertex", *sorted(set(est.kinds.tolist()) & set(FACE_KINDS))]
-        model = np.vstack([*(self.design.points(k) for k in kinds),
-                           [[0, 0, 0], [0, 0, -self.design.z_far_mm]]])
+        ends = np.array([[0, 0, 0], [0, 0, -self.design.z_far_mm]], np.float64)
+        model = np.vstack([*(self.design.points(k) for k in kinds), ends])
         proj, _ = cv2.projectPoints(model, est.rvec, est.tvec, self.camera.K, self.camera.dist)
         return proj.reshape(-1, 2)
 
