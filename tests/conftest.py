@@ -29,7 +29,8 @@ TESTS = Path(__file__).parent
 DATA = TESTS / "data"
 # Test folders and files of the learned methods (relative to tests/).
 LEARN_TESTS = ("depth", "segmentation", "learn", "sensing/test_evaluate.py",
-               "sensing/test_jerry.py", "sensing/test_learned.py")
+               "sensing/test_jerry.py", "sensing/test_learned.py", "cli/test_depth_cli.py",
+               "cli/test_seg_cli.py", "cli/test_sensing_cli.py")
 HAS_TORCH = importlib.util.find_spec("torch") is not None
 collect_ignore_glob = [] if HAS_TORCH else [p if p.endswith(".py") else f"{p}/*"
                                            for p in LEARN_TESTS]

@@ -48,6 +48,7 @@ def _stamps(paths: list[Path]) -> dict[str, tuple[int, int]]:
     return {str(p): (p.stat().st_ino, p.stat().st_mtime_ns) for p in paths}
 
 
+@pytest.mark.learn
 def test_depth_train_killed_then_resumed(tmp_path):
     import torch
     from typer.testing import CliRunner

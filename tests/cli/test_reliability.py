@@ -161,6 +161,7 @@ def test_a_corrected_protocol_is_accepted_where_a_bad_one_failed_to_start(tmp_pa
         run_protocol(first, open_devices(first), out)
 
 
+@pytest.mark.learn
 def test_a_checkpoint_message_never_advises_weights_only_false(tmp_path):
     import torch
 

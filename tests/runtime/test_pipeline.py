@@ -233,6 +233,7 @@ def test_background_surface_updates_do_not_hold_up_the_frames():
     assert net.calls == 2  # an update that fell due while one was running was skipped
 
 
+@pytest.mark.learn
 def test_run_cli_with_a_depth_model(tmp_path):
     import torch
 

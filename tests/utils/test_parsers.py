@@ -214,6 +214,7 @@ def test_protocol_is_valid_or_a_one_line_error(entries):
         assert proto.white_balance is None or len(proto.white_balance) == 2
 
 
+@pytest.mark.learn
 @SETTINGS
 @given(st.dictionaries(st.sampled_from(TRAIN_KEYS), values, min_size=1, max_size=4),
        st.sampled_from(["m3depth", "unet", "sensing", None]))
@@ -229,11 +230,12 @@ def test_training_config_is_valid_or_a_one_line_error(entries, method):
         assert all(isinstance(getattr(cfg, k), int) for k in ("height", "width", "epochs"))
 
 
+@pytest.mark.parametrize("parser", ["protocol", pytest.param("train", marks=pytest.mark.learn)])
 @SETTINGS
 @given(st.one_of(st.binary(max_size=60), st.text(max_size=60)))
-def test_yaml_configs_of_any_content(data):
-    from radioguide.acquisition import load_protocol
-    from radioguide.learn.config import load_train_config
-
-    for parse in (load_protocol, load_train_config):
-        _valid_or_one_line(parse, _file("any.yaml", data))
+def test_yaml_configs_of_any_content(parser, data):
+    if parser == "protocol":
+        from radioguide.acquisition import load_protocol as parse
+    else:
+        from radioguide.learn.config import load_train_config as parse
+    _valid_or_one_line(parse, _file("any.yaml", data))

@@ -130,39 +130,18 @@ def train(config: TrainConfig, resume: bool = False,
     method = build_method(config.method, **options).to(device)
     collate = getattr(method, "collate", collate_stereo)
     adversary: nn.Module | None = getattr(method, "adversary", None)
-    adversary_ids = {id(p) for p in adversary.parameters()} if adversary is not None else set()
-    net_params = [p for p in method.parameters() if id(p) not in adversary_ids]
-    optimiser = torch.optim.Adam(net_params, lr=config.lr)
-    d_optimiser = (torch.optim.Adam(adversary.parameters(), lr=config.lr)
-                   if adversary is not None else None)
-    schedulers = [torch.optim.lr_scheduler.MultiStepLR(o, [config.lr_drop_epoch],
-                                                       config.lr_drop_factor)
-                  for o in (optimiser, d_optimiser) if o is not None]
+    use_amp = config.amp and device.type == "cuda"
+    optims = _Optimisers.for_method(method, adversary, config, use_amp, device.type)
     step, epoch, batch_in_epoch = 0, 0, 0
+    generator_state = None
     if resume:
-        if not ckpt_path.is_file():
-            raise ConfigError(f"--resume: no checkpoint at {ckpt_path}")
-        ckpt = load_checkpoint(ckpt_path)
-        if ckpt["method"] != method.name:
-            raise ConfigError(f"{ckpt_path} holds a {ckpt['method']} run, not {method.name}")
-        method.load_state_dict(ckpt["model"])
-        optimiser.load_state_dict(ckpt["optimiser"])
-        if d_optimiser is not None:
-            d_optimiser.load_state_dict(ckpt["d_optimiser"])
-        for sch, state in zip(schedulers, ckpt["schedulers"], strict=True):
-            sch.load_state_dict(state)
-        step, epoch, batch_in_epoch = ckpt["step"], ckpt["epoch"], ckpt["batch_in_epoch"]
-        generator_state = ckpt.get("generator")
-    else:
-        generator_state = None
+        step, epoch, batch_in_epoch, generator_state = _resume(ckpt_path, method, optims)
     step_module = _Step(method)
     wrapper: nn.Module = step_module
     if world > 1:
         wrapper = DistributedDataParallel(
             step_module, device_ids=[device.index] if device.type == "cuda" else None,
             find_unused_parameters=adversary is not None)
-    use_amp = config.amp and device.type == "cuda"
-    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     steps_per_epoch = math.ceil(len(dataset) / world / config.batch_size)
     total = config.max_steps or steps_per_epoch * config.epochs
     total = min(total, steps_per_epoch * config.epochs)
@@ -189,56 +168,35 @@ def train(config: TrainConfig, resume: bool = False,
                             num_workers=config.num_workers, collate_fn=collate,
                             pin_memory=device.type == "cuda")
         for i, batch in enumerate(loader, start=batch_in_epoch):
-            batch = batch.to(device)
-            with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
-                loss = wrapper(batch, "generator", generator)
-            if not torch.isfinite(loss.detach()).all():
-                raise TrainingError(f"the loss became {float(loss.detach()):.4g} at step "
-                                    f"{step + 1}; "
-                                    f"training stopped, the last good checkpoint is kept"
-                                    f"{f' ({ckpt_path})' if ckpt_path.is_file() else ''}")
-            optimiser.zero_grad(set_to_none=True)
-            scaler.scale(loss).backward()
-            scaler.step(optimiser)
-            parts = dict(step_module.parts)
-            if d_optimiser is not None:
-                d_optimiser.zero_grad(set_to_none=True)
-                with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
-                    d_loss = wrapper(batch, "adversary", None)
-                scaler.scale(d_loss).backward()
-                scaler.step(d_optimiser)
-                parts["discriminator"] = float(d_loss.detach())
-            scaler.update()
+            try:
+                parts = optims.update(wrapper, step_module, batch.to(device), generator)
+            except TrainingError as exc:
+                raise TrainingError(f"{exc} at step {step + 1}; training stopped, the last "
+                                    f"good checkpoint is kept"
+                                    f"{f' ({ckpt_path})' if ckpt_path.is_file() else ''}"
+                                    ) from None
             step += 1
             batch_in_epoch = i + 1
             last_loss = parts["total"]
             first_loss = last_loss if step == 1 or math.isnan(first_loss) else first_loss
             if logger is not None:
                 if step % config.log_every == 0 or step == total:
-                    logger.log(step, epoch, optimiser.param_groups[0]["lr"],
+                    logger.log(step, epoch, optims.net.param_groups[0]["lr"],
                                time.perf_counter() - t0, parts)
                 if progress is not None:
                     progress(step, total, parts)
             if rank == 0 and (step % config.checkpoint_every == 0 or step == total):
-                _save(ckpt_path, method, optimiser, d_optimiser, schedulers, step, epoch,
-                      batch_in_epoch, config, generator)
-            out_of_time = (config.max_seconds is not None
-                           and time.perf_counter() - t0 >= config.max_seconds)
-            if world > 1:  # every rank stops at the same step
-                flag = torch.tensor([float(out_of_time)], device=device)
-                distributed.all_reduce(flag)
-                out_of_time = bool(flag.item() > 0)
-            if step >= total or out_of_time:
+                _save(ckpt_path, method, optims, step, epoch, batch_in_epoch, config, generator)
+            if step >= total or _out_of_time(config, t0, world, device):
                 total = step
                 break
         if batch_in_epoch >= n_batches:
             epoch += 1
             batch_in_epoch = 0
-            for sch in schedulers:
+            for sch in optims.schedulers:
                 sch.step()
     if rank == 0:
-        _save(ckpt_path, method, optimiser, d_optimiser, schedulers, step, epoch,
-              batch_in_epoch, config, generator)
+        _save(ckpt_path, method, optims, step, epoch, batch_in_epoch, config, generator)
         if logger is not None:
             logger.close()
     if world > 1:
@@ -255,17 +213,112 @@ def _step_of(row: dict[str, str]) -> int:
         return 2**62
 
 
-def _save(path: Path, method: nn.Module, optimiser: torch.optim.Optimizer,
-          d_optimiser: torch.optim.Optimizer | None, schedulers: list, step: int, epoch: int,
+@dataclass
+class _Optimisers:
+    """The optimisers of a run.
+
+    Adam for the network (and one for an adversary), their learning-rate schedules and the AMP
+    loss scaler.
+    """
+
+    net: torch.optim.Optimizer
+    adversary: torch.optim.Optimizer | None
+    schedulers: list[torch.optim.lr_scheduler.MultiStepLR]
+    scaler: torch.amp.GradScaler
+    use_amp: bool
+    device_type: str
+
+    @classmethod
+    def for_method(cls, method: nn.Module, adversary: nn.Module | None, config: TrainConfig,
+                   use_amp: bool, device_type: str) -> _Optimisers:
+        adversary_ids = ({id(p) for p in adversary.parameters()} if adversary is not None
+                         else set())
+        net = torch.optim.Adam([p for p in method.parameters() if id(p) not in adversary_ids],
+                               lr=config.lr)
+        d_net = (torch.optim.Adam(adversary.parameters(), lr=config.lr)
+                 if adversary is not None else None)
+        schedulers = [torch.optim.lr_scheduler.MultiStepLR(o, [config.lr_drop_epoch],
+                                                           config.lr_drop_factor)
+                      for o in (net, d_net) if o is not None]
+        return cls(net, d_net, schedulers, torch.amp.GradScaler("cuda", enabled=use_amp),
+                   use_amp, device_type)
+
+    def update(self, wrapper: nn.Module, step_module: _Step, batch: StereoBatch,
+               generator: torch.Generator) -> dict[str, float]:
+        """One training step on a batch (and the adversary's); the loss terms.
+
+        Raises:
+            TrainingError: On a non-finite loss (nothing updated).
+        """
+        with torch.autocast(self.device_type, dtype=torch.float16, enabled=self.use_amp):
+            loss = wrapper(batch, "generator", generator)
+        if not torch.isfinite(loss.detach()).all():
+            raise TrainingError(f"the loss became {float(loss.detach()):.4g}")
+        self.net.zero_grad(set_to_none=True)
+        self.scaler.scale(loss).backward()
+        self.scaler.step(self.net)
+        parts = dict(step_module.parts)
+        if self.adversary is not None:
+            self.adversary.zero_grad(set_to_none=True)
+            with torch.autocast(self.device_type, dtype=torch.float16, enabled=self.use_amp):
+                d_loss = wrapper(batch, "adversary", None)
+            self.scaler.scale(d_loss).backward()
+            self.scaler.step(self.adversary)
+            parts["discriminator"] = float(d_loss.detach())
+        self.scaler.update()
+        return parts
+
+    def state(self) -> dict[str, Any]:
+        """What a checkpoint keeps of them."""
+        state: dict[str, Any] = {"optimiser": self.net.state_dict(),
+                                 "schedulers": [s.state_dict() for s in self.schedulers]}
+        if self.adversary is not None:
+            state["d_optimiser"] = self.adversary.state_dict()
+        return state
+
+    def load(self, ckpt: dict[str, Any]) -> None:
+        """Their state from a checkpoint."""
+        self.net.load_state_dict(ckpt["optimiser"])
+        if self.adversary is not None:
+            self.adversary.load_state_dict(ckpt["d_optimiser"])
+        for sch, state in zip(self.schedulers, ckpt["schedulers"], strict=True):
+            sch.load_state_dict(state)
+
+
+def _resume(ckpt_path: Path, method: nn.Module, optims: _Optimisers
+            ) -> tuple[int, int, int, torch.Tensor | None]:
+    """Load a run's last checkpoint: its step, epoch, batch in the epoch and generator state.
+
+    Raises:
+        ConfigError: Without a checkpoint, or with one of another method.
+    """
+    if not ckpt_path.is_file():
+        raise ConfigError(f"--resume: no checkpoint at {ckpt_path}")
+    ckpt = load_checkpoint(ckpt_path)
+    name = getattr(method, "name", "")
+    if ckpt["method"] != name:
+        raise ConfigError(f"{ckpt_path} holds a {ckpt['method']} run, not {name}")
+    method.load_state_dict(ckpt["model"])
+    optims.load(ckpt)
+    return ckpt["step"], ckpt["epoch"], ckpt["batch_in_epoch"], ckpt.get("generator")
+
+
+def _out_of_time(config: TrainConfig, t0: float, world: int, device: torch.device) -> bool:
+    """Whether the time budget is spent (on any rank: every rank stops at the same step)."""
+    out_of_time = config.max_seconds is not None and time.perf_counter() - t0 >= config.max_seconds
+    if world > 1:
+        flag = torch.tensor([float(out_of_time)], device=device)
+        distributed.all_reduce(flag)
+        out_of_time = bool(flag.item() > 0)
+    return out_of_time
+
+
+def _save(path: Path, method: nn.Module, optims: _Optimisers, step: int, epoch: int,
           batch_in_epoch: int, config: TrainConfig, generator: torch.Generator) -> None:
     extra: dict[str, Any] = {
-        "generator": generator.get_state(),
-        "optimiser": optimiser.state_dict(),
-        "schedulers": [s.state_dict() for s in schedulers],
+        "generator": generator.get_state(), **optims.state(),
         "step": step, "epoch": epoch, "batch_in_epoch": batch_in_epoch,
         "train_config": _plain(config.to_dict())}
-    if d_optimiser is not None:
-        extra["d_optimiser"] = d_optimiser.state_dict()
     save_checkpoint(path, method, **extra)
 
 
