@@ -27,7 +27,7 @@ class SensingMethod(StrEnum):
     cloud = "cloud"
 
 
-def _read_rgb(path: Path, frame: int) -> NDArray[np.uint8]:
+def _read_frame(path: Path, frame: int) -> NDArray[np.uint8]:
     """One RGB image: an image file, or frame ``frame`` of a video or image folder."""
     from radioguide.errors import DataError
     from radioguide.utils.frames import IMAGE_SUFFIXES, FrameSource, read_rgb
@@ -84,7 +84,7 @@ def surface(
     if method is SurfaceMethod.stereo:
         if right is None:
             raise DataError("--method stereo needs --right")
-        rgb_l, rgb_r = _read_rgb(left, frame), _read_rgb(right, frame)
+        rgb_l, rgb_r = _read_frame(left, frame), _read_frame(right, frame)
         if rgb_l.shape != rgb_r.shape:
             raise DataError(f"{left} is {rgb_l.shape[1]}x{rgb_l.shape[0]} but {right} is "
                             f"{rgb_r.shape[1]}x{rgb_r.shape[0]}")
