@@ -31,7 +31,6 @@ def track(
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Track the probe (6-DoF pose) in every frame; one JSON line per frame."""
-    import cv2
     import numpy as np
 
     from radioguide.errors import DataError
@@ -40,6 +39,7 @@ def track(
     from radioguide.tracking.overlay import draw_tracking
     from radioguide.utils.atomic import atomic_path
     from radioguide.utils.jsonio import dumps_clean
+    from radioguide.utils.video import Mp4Writer
 
     for path in (out, overlay):
         if path is not None:
@@ -56,10 +56,7 @@ def track(
         stack.callback(fh.close)
         writer = None
         if overlay is not None:
-            tmp_video = stack.enter_context(atomic_path(overlay))
-            writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"mp4v"),
-                                     source.fps, source.size)
-            stack.callback(writer.release)
+            writer = stack.enter_context(Mp4Writer(overlay, source.fps, source.size))
         with progress_bar("track", source.count or 1) as update:
             for i, t, rgb in source:
                 if right_frames is not None:
@@ -79,8 +76,7 @@ def track(
                     "reproj_err_px": res.reproj_err_px, "pattern": res.pattern,
                     "n_features": res.n_features, "quality": res.quality}) + "\n")
                 if writer is not None:
-                    writer.write(np.ascontiguousarray(
-                        draw_tracking(rgb, rig.left, res)[..., ::-1]))
+                    writer.write(draw_tracking(rgb, rig.left, res))
                 update(i + 1, max(source.count, i + 1))
         if right_frames is not None and next(right_frames, None) is not None:
             raise DataError(f"{left}: ends at frame {source.decoded}, before {right}")

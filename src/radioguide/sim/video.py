@@ -11,7 +11,6 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 import radioguide
@@ -22,6 +21,7 @@ from radioguide.sim.render import FramePose, Renderer
 from radioguide.sim.scene import Scene, SceneConfig
 from radioguide.utils.atomic import atomic_path
 from radioguide.utils.jsonio import dumps_clean, write_json_atomic
+from radioguide.utils.video import Mp4Writer
 
 __all__ = ["write_video"]
 
@@ -60,27 +60,21 @@ def write_video(config: SceneConfig, out: Path, frames: int, fps: float = 25.0,
     size = (config.laparoscope.width, config.laparoscope.height)
     out.mkdir(parents=True, exist_ok=True)
     with ExitStack() as stack:
-        paths = {name: stack.enter_context(atomic_path(out / name)) for name in VIDEO_FILES}
-        fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-        writers = {v: cv2.VideoWriter(str(paths[f"{v}.mp4"]), fourcc, fps, size)
+        writers = {v: stack.enter_context(Mp4Writer(out / f"{v}.mp4", fps, size))
                    for v in ("left", "right")}
-        for v, w in writers.items():
-            if not w.isOpened():
-                raise DataError(f"cannot open a video writer for {v}.mp4 (mp4v)")
+        gt_path = stack.enter_context(atomic_path(out / "gt.jsonl"))
         previous: FramePose | None = None
-        with open(paths["gt.jsonl"], "w", encoding="utf-8") as gt:
+        with open(gt_path, "w", encoding="utf-8") as gt:
             for i, pose in enumerate(poses):
                 frame = renderer.render_frame(pose, seed=int(np.random.SeedSequence(
                     [config.seed, 4, i]).generate_state(1)[0]), previous=previous)
-                writers["left"].write(np.ascontiguousarray(frame.left.rgb[..., ::-1]))
-                writers["right"].write(np.ascontiguousarray(frame.right.rgb[..., ::-1]))
+                writers["left"].write(frame.left.rgb)
+                writers["right"].write(frame.right.rgb)
                 gt.write(dumps_clean({"frame": i, "time_s": pose.time_s,
                                       **frame.truth.to_dict()}) + "\n")
                 previous = pose
                 if progress is not None:
                     progress(i + 1, frames)
-        for w in writers.values():
-            w.release()
     save_stereo_calibration(scene.rig, out / "calibration.yaml")
     write_json_atomic(out / "scene.json", {
         "radioguide_version": radioguide.__version__, "frames": frames, "fps": fps,
