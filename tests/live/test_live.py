@@ -122,3 +122,66 @@ def test_run_cli_live_with_a_virtual_camera(side_by_side, tmp_path):
     assert res.exit_code == 2 and "calibration" in res.stderr
     res = runner.invoke(app, [*base, "--out", str(tmp_path / "z")])
     assert res.exit_code == 2 and "--left" in res.stderr
+
+
+def test_run_cli_live_with_counts_over_tcp(side_by_side, tmp_path):
+    import socket
+    import threading
+
+    from typer.testing import CliRunner
+
+    from radioguide.cli.main import app
+    from radioguide.probe import RECORD_COLUMNS
+
+    root, _ = side_by_side
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+    stop = threading.Event()
+
+    def serve():  # a probe bridge: a reading of 5 counts every 20 ms
+        conn, _ = server.accept()
+        with conn:
+            while not stop.is_set():
+                try:
+                    conn.sendall(b"5\n")
+                except OSError:
+                    return
+                time.sleep(0.02)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    base = ["run", "--calib", str(root / "rig.yaml"), "--marker",
+            str(root / "marker" / "marker.json"), "--no-display", "--camera",
+            str(root / "sbs.avi"), "--side-by-side", "--max-frames", "8"]
+    runner = CliRunner()
+    res = runner.invoke(app, [*base, "--counts", f"tcp://127.0.0.1:{port}?format=counts",
+                              "--out", str(tmp_path / "o")])
+    stop.set()
+    thread.join(timeout=5)
+    server.close()
+    assert res.exit_code == 0, res.stderr
+    out = tmp_path / "o"
+    summary = json.loads((out / "summary.json").read_text())["counts"]
+    rows = [ln.split(",") for ln in (out / "counts.csv").read_text().splitlines()]
+    assert tuple(rows[0]) == RECORD_COLUMNS and len(rows) - 1 == summary["readings_used"] > 0
+    assert summary["readings"] >= summary["readings_used"] and summary["malformed_lines"] == 0
+    frames = [json.loads(ln) for ln in (out / "frames.jsonl").read_text().splitlines()]
+    per_frame = {f["frame"]: f["counts"] for f in frames}
+    recorded: dict[int, int] = {}
+    for r in rows[1:]:
+        recorded[int(r[-1])] = recorded.get(int(r[-1]), 0) + int(r[1])
+    # every reading handed to a frame is in counts.csv, under that frame
+    assert {k: v for k, v in per_frame.items() if v} == recorded
+    assert any(f["rate_cps"] for f in frames)
+    # a source that cannot be opened, an unknown scheme, a URI for a recording: exit 2
+    for counts, message in ((f"tcp://127.0.0.1:{port}", "cannot open"),
+                            ("carrier-pigeon://x", "unknown count source")):
+        res = runner.invoke(app, [*base, "--counts", counts, "--out", str(tmp_path / "x")])
+        assert res.exit_code == 2 and message in res.stderr, res.stderr
+    res = runner.invoke(app, ["run", "--left", str(root / "sbs.avi"), "--calib",
+                              str(root / "rig.yaml"), "--marker",
+                              str(root / "marker" / "marker.json"), "--counts",
+                              "udp://127.0.0.1:9", "--out", str(tmp_path / "r")])
+    assert res.exit_code == 2 and "needs --camera" in res.stderr

@@ -118,3 +118,17 @@ def test_a_short_right_stream_is_an_error_and_leaves_no_file(recording, tmp_path
         run_session(frames, pipeline, [JsonLinesSink(tmp_path / "f.jsonl")])
     assert not (tmp_path / "f.jsonl").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["right"]  # no temporary file either
+
+
+def test_a_count_offset_moves_the_readings_to_earlier_frames(recording, tmp_path):
+    res = CliRunner().invoke(app, [
+        "run", "--left", str(recording / "left"), "--right", str(recording / "right"),
+        "--calib", str(recording / "rig.yaml"), "--marker",
+        str(recording / "marker" / "marker.json"), "--counts", str(recording / "counts.csv"),
+        "--count-offset-ms", "40", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 0, res.stderr
+    lines = (tmp_path / "o" / "frames.jsonl").read_text().splitlines()
+    # readings at 0, 40, 80, 120 ms counted 40 ms earlier: the first falls before the video
+    assert [json.loads(line)["counts"] for line in lines] == [4, 2, 5, 0]
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["readings_dropped"] == 1

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import typer
@@ -23,6 +25,8 @@ class CameraOptions:
         duration: Stop after this many seconds.
         display: Show a window (None: when possible).
         loop: A video file as the camera starts again when it ends.
+        counts: A count source URI or a counts CSV (None: no counts).
+        count_offset_s: How late the readings come relative to the video, s.
     """
 
     camera: str
@@ -32,6 +36,41 @@ class CameraOptions:
     duration: float | None = None
     display: bool | None = None
     loop: bool = False
+    counts: str | None = None
+    count_offset_s: float = 0.0
+
+
+def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
+                  ) -> tuple[Any, Callable[[], dict[str, Any] | None]]:
+    """The live session's count source (entered on ``stack``) and its summary.
+
+    A URI is read live, every reading recorded in ``OUT/counts.csv``; a CSV file is handed out
+    by its times on the session's clock.
+
+    Raises:
+        DataError: If the source cannot be opened (at start-up), or the file does not parse.
+    """
+    if cam.counts is None:
+        return None, lambda: None
+    from radioguide.probe import is_stream_uri, open_count_source
+
+    if not is_stream_uri(cam.counts):
+        from radioguide.gamma import read_counts_csv
+        from radioguide.runtime import TimedReadings
+
+        readings = read_counts_csv(cam.counts)
+        return TimedReadings(readings, cam.count_offset_s), lambda: {
+            "source": cam.counts, "readings": len(readings),
+            "offset_ms": 1000.0 * cam.count_offset_s}
+    from radioguide.probe import StreamCounts
+
+    stream = open_count_source(cam.counts).start()
+    counts = stack.enter_context(StreamCounts(stream, cam.count_offset_s, out / "counts.csv"))
+    typer.echo(f"counts: reading {stream.name}", err=True)
+    return counts, lambda: {
+        "source": stream.name, "readings": stream.received, "readings_used": counts.handed,
+        "malformed_lines": stream.malformed, "offset_ms": 1000.0 * cam.count_offset_s,
+        "link_events": [e.message for e in stream.events]}
 
 
 def _device(spec: str) -> int | str:
@@ -72,15 +111,18 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     if show and not display_available():
         raise DataError("no display (or OpenCV without GUI support): use --no-display")
     with ExitStack() as stack:
+        counts, count_summary = _count_source(stack, cam, options.out)
         streamer = igtl_streamer(stack, options)
         sinks: list[OutputSink] = [streamer] if streamer is not None else []
         typer.echo(f"live: {cams.size[0]}x{cams.size[1]} at {left.fps:g} f/s; Ctrl-C stops",
                    err=True)
         stats = run_live(cams.start(), pipe, options.out, cam.max_frames, cam.duration,
-                         display=show, sinks=sinks)
+                         display=show, sinks=sinks, counts=counts)
+        counts_info = count_summary()
     summary: dict[str, Any] = {
         "mode": "live", "camera": cam.camera, "camera_right": cam.camera_right,
-        "side_by_side": cam.side_by_side, **options.model_summary(learned), **stats.summary()}
+        "side_by_side": cam.side_by_side, **options.model_summary(learned), **stats.summary(),
+        "counts": counts_info}
     write_text_atomic(options.out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     lat = summary["latency_ms"]
     typer.echo(f"wrote {', '.join(str(p) for p in stats.written)} and "

@@ -97,7 +97,15 @@ def run(
     right: Path | None = typer.Option(None, help="Right video or folder (stereo surface)."),
     calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
     marker: Path = typer.Option(..., help="marker.json of the probe's marker."),
-    counts: Path | None = typer.Option(None, help="Counts CSV: time_s, counts[, dwell_s]."),
+    counts: str | None = typer.Option(
+        None, help="Counts CSV (time_s, counts[, dwell_s]) or, live, a count source URI: "
+                   "serial:///dev/ttyUSB0?baud=115200, tcp://HOST:PORT, "
+                   "tcp-listen://127.0.0.1:PORT, udp://127.0.0.1:PORT, follow:FILE "
+                   "(option format=auto|counts|time,counts|time,counts,dwell|REGEX)."),
+    count_offset_ms: float = typer.Option(
+        0.0, "--count-offset-ms",
+        help="How late the probe's readings come relative to the video, ms (probe unit and "
+             "capture latency)."),
     surface_dir: Path | None = typer.Option(None, "--surface",
                                             help="A fixed surface (from `radioguide surface`);"
                                                  " needed for mono recordings."),
@@ -155,17 +163,24 @@ def run(
         from radioguide.cli.live import CameraOptions, run_live_camera
 
         run_live_camera(CameraOptions(camera, camera_right, side_by_side, max_frames, duration,
-                                      display, loop), options)
+                                      display, loop, counts, count_offset_ms / 1000.0), options)
         return
     assert left is not None
-    _run_recording(left, right, counts, surface_dir, fps, background_window, camera_moves,
-                   options)
+    from radioguide.probe import is_stream_uri
+
+    if counts is not None and is_stream_uri(counts):
+        raise DataError(f"--counts {counts}: a live count source needs --camera (a recording "
+                        f"takes a counts CSV)")
+    _run_recording(left, right, Path(counts) if counts is not None else None, surface_dir, fps,
+                   background_window, camera_moves, options, count_offset_ms / 1000.0)
 
 
 def _run_recording(left: Path, right: Path | None, counts: Path | None,
                    surface_dir: Path | None, fps: float, background_window: str | None,
-                   camera_moves: bool, options: SessionOptions) -> None:
+                   camera_moves: bool, options: SessionOptions, offset_s: float = 0.0) -> None:
     """The recording branch of :func:`run`: the session, then ``summary.json``."""
+    from dataclasses import replace
+
     import numpy as np
 
     from radioguide.errors import DataError
@@ -188,6 +203,8 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     src_l, src_r, rig = open_recording(left, right, options.calib, fps)
     design = load_marker(options.marker).design
     readings = read_counts_csv(counts) if counts is not None else []
+    if offset_s:  # a reading stamped t counted at t - offset on the video's clock
+        readings = [replace(r, time_s=r.time_s - offset_s) for r in readings]
     background_cps = options.background_cps
     if background_window is not None:
         if background_cps is not None or counts is None:

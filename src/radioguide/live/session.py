@@ -23,6 +23,7 @@ from radioguide.live.capture import StereoCamera
 from radioguide.runtime import (
     ArPipeline,
     CallbackSink,
+    CountSource,
     Frame,
     FrameOutput,
     JsonLinesSink,
@@ -129,7 +130,8 @@ class LiveFrames:
                 yield Frame(index, captured.capture_time - start_wall, captured.rgb, right,
                             captured.capture_time,
                             {"capture_time": captured.capture_time,
-                             "capture_index": captured.index, "dropped_before": skipped})
+                             "capture_index": captured.index, "dropped_before": skipped},
+                            captured.capture_monotonic)
         finally:
             self.camera.stop()
 
@@ -168,7 +170,7 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
              max_frames: int | None = None, duration_s: float | None = None,
              on_frame: Callable[[FrameOutput, float], None] | None = None,
              display: bool = False, frame_timeout_s: float = 2.0,
-             sinks: Sequence[OutputSink] = ()) -> LiveStats:
+             sinks: Sequence[OutputSink] = (), counts: CountSource | None = None) -> LiveStats:
     """Run until the camera ends, ``max_frames`` are processed, time is up, or Ctrl-C.
 
     Args:
@@ -182,6 +184,7 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
         display: Show the AR view in a window.
         frame_timeout_s: A camera silent this long has stopped.
         sinks: Further outputs (e.g. a :class:`radioguide.igtl.PipelineStreamer`).
+        counts: The probe's readings (e.g. :class:`radioguide.probe.StreamCounts`).
 
     Returns:
         The session's statistics.
@@ -200,7 +203,7 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
     outputs += list(sinks)
     if display:
         outputs.append(DisplaySink())
-    session = run_session(frames, pipeline, outputs, max_frames=max_frames,
+    session = run_session(frames, pipeline, outputs, counts, max_frames=max_frames,
                           duration_s=duration_s)
     return LiveStats(session.processed, frames.dropped, frames.latency_ms, session.detected,
                      session.end_reason, [out / n for n in names])

@@ -11,7 +11,7 @@ from radioguide.runtime.frame import Frame, FrameOutput, StopSession
 from radioguide.runtime.pipeline import ArPipeline, PipelineConfig
 from radioguide.runtime.session import SessionStats, run_session
 from radioguide.runtime.sinks import CallbackSink, JsonLinesSink, OutputList, VideoSink
-from radioguide.runtime.sources import FrameCountsSource, RecordingFrames
+from radioguide.runtime.sources import FrameCountsSource, RecordingFrames, TimedReadings
 from radioguide.runtime.stages import (
     CountSource,
     FrameSource,
@@ -25,4 +25,5 @@ from radioguide.runtime.surfaces import NetworkSurface, StereoSurface
 __all__ = ["ArPipeline", "CallbackSink", "CountSource", "Frame", "FrameCountsSource",
            "FrameOutput", "FrameSource", "JsonLinesSink", "NetworkSurface", "OutputList",
            "OutputSink", "PipelineConfig", "RecordingFrames", "SessionStats", "StereoSurface",
-           "StopSession", "SurfaceSource", "ToolSegmenter", "Tracker", "VideoSink", "run_session"]
+           "StopSession", "SurfaceSource", "TimedReadings", "ToolSegmenter", "Tracker", "VideoSink",
+           "run_session"]

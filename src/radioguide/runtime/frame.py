@@ -32,6 +32,8 @@ class Frame:
         right: The right image of a stereo pair, or None.
         wall_time_s: Wall-clock time of the frame (Unix seconds), for streamed time stamps.
         extra: Fields the source adds to the frame's JSON line (capture time, drops, ...).
+        host_time_s: Capture on the host's monotonic clock (``time.perf_counter``), s, for
+            live readings stamped on the same clock (None: a recorded frame).
     """
 
     index: int
@@ -40,6 +42,7 @@ class Frame:
     right: NDArray[np.uint8] | None
     wall_time_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
+    host_time_s: float | None = None
 
 
 class StopSession(Exception):  # noqa: N818 (a signal, not an error)

@@ -9,9 +9,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.errors import DataError
+from radioguide.gamma.readings import CountReading
 from radioguide.runtime.frame import Frame, FrameOutput
 
-__all__ = ["FrameCountsSource", "RecordingFrames"]
+__all__ = ["FrameCountsSource", "RecordingFrames", "TimedReadings"]
 
 # What a recording's video or folder gives per frame: (index, time in s, RGB image).
 RecordedFrame = tuple[int, float, NDArray[np.uint8]]
@@ -80,3 +81,28 @@ class FrameCountsSource:
         if frame.index >= len(self.counts):
             return 0, 0.0
         return int(self.counts[frame.index]), float(self.dwell_s[frame.index])
+
+
+class TimedReadings:
+    """Recorded readings handed to frames by time (a counts file beside a live camera).
+
+    Each frame gets the readings not yet handed on whose time, less ``offset_s``, is at most
+    the frame's ``time_s`` (both on the session's clock).
+
+    Args:
+        readings: Readings in time order.
+        offset_s: Probe-to-video offset, s (positive: the readings are stamped late).
+    """
+
+    def __init__(self, readings: list[CountReading], offset_s: float = 0.0) -> None:
+        self.readings, self.offset_s = readings, offset_s
+        self._next = 0
+
+    def reading(self, frame: Frame) -> tuple[int, float]:
+        """The sums of the readings due by this frame."""
+        start = self._next
+        while (self._next < len(self.readings)
+               and self.readings[self._next].time_s - self.offset_s <= frame.time_s):
+            self._next += 1
+        due = self.readings[start:self._next]
+        return sum(r.counts for r in due), float(sum(r.dwell_s for r in due))

@@ -1,0 +1,91 @@
+"""A live count stream as a session's count source, every reading recorded.
+
+:class:`StreamCounts` gives each frame the readings that arrived since the previous frame,
+up to the frame's capture, once shifted by the offset between the probe and the video
+(``offset_s``: a reading that arrives at host time ``h`` counted at ``h - offset_s``). Every
+reading is written to a CSV as it is handed on (``counts.csv``: host and source time, the
+offset applied, the frame it went to), renamed into place when the session ends.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from contextlib import ExitStack
+from typing import TextIO
+
+from radioguide.probe.stream import CountStream, ProbeReading
+from radioguide.runtime.frame import Frame
+from radioguide.utils.atomic import atomic_path
+
+__all__ = ["RECORD_COLUMNS", "StreamCounts"]
+
+RECORD_COLUMNS = ("time_s", "counts", "dwell_s", "host_time_s", "source_time_s", "offset_s",
+                  "frame")
+"""Columns of the recorded ``counts.csv``: ``time_s`` is the reading's time on the session's
+clock (s from its first frame, offset applied), the others as :class:`ProbeReading`'s."""
+
+
+class StreamCounts:
+    """Hands a session's frames the readings of a :class:`CountStream`.
+
+    Args:
+        stream: The started stream (closed when the session ends).
+        offset_s: Probe-to-video offset, s (positive: the readings arrive late).
+        record: Where to write every reading (None: not recorded).
+
+    Attributes:
+        handed: Readings given to frames.
+        silent_s: Seconds since the last reading arrived, at the last frame (None: none yet).
+    """
+
+    def __init__(self, stream: CountStream, offset_s: float = 0.0,
+                 record: str | os.PathLike[str] | None = None) -> None:
+        self.stream, self.offset_s, self.record = stream, offset_s, record
+        self.handed = 0
+        self.silent_s: float | None = None
+        self._pending: list[ProbeReading] = []  # arrived, not yet due (arrival order)
+        self._last_arrival: float | None = None
+        self._start: tuple[float, float] | None = None  # (host, session) time of frame 0
+        self._stack = ExitStack()
+        self._file: TextIO | None = None
+
+    def __enter__(self) -> StreamCounts:
+        if self.record is not None:
+            tmp = self._stack.enter_context(atomic_path(self.record))
+            self._file = self._stack.enter_context(open(tmp, "w", encoding="utf-8"))  # noqa: SIM115
+            self._file.write(",".join(RECORD_COLUMNS) + "\n")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stream.close()
+        self._file = None
+        self._stack.__exit__(*exc)  # type: ignore[arg-type]
+
+    def reading(self, frame: Frame) -> tuple[int, float]:
+        """The counts and dwell of the readings that arrived for this frame."""
+        host = frame.host_time_s if frame.host_time_s is not None else time.perf_counter()
+        if self._start is None:
+            self._start = (host, frame.time_s)
+        new = self.stream.take()
+        if new:
+            self._last_arrival = new[-1].host_time_s
+            self._pending += new
+        if self._last_arrival is not None:
+            self.silent_s = max(0.0, host - self._last_arrival)
+        n_due = sum(1 for r in self._pending if r.host_time_s - self.offset_s <= host)
+        due, self._pending = self._pending[:n_due], self._pending[n_due:]
+        for r in due:
+            self._write(r, frame.index)
+        self.handed += len(due)
+        return sum(r.counts for r in due), float(sum(r.dwell_s for r in due))
+
+    def _write(self, r: ProbeReading, frame: int) -> None:
+        if self._file is None or self._start is None:
+            return
+        host0, session0 = self._start
+        time_s = session0 + (r.host_time_s - self.offset_s - host0)
+        source = "" if r.source_time_s is None else repr(r.source_time_s)
+        self._file.write(f"{time_s!r},{r.counts},{r.dwell_s!r},{r.host_time_s!r},{source},"
+                         f"{self.offset_s!r},{frame}\n")
+        self._file.flush()
