@@ -119,6 +119,10 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
         stats = run_live(cams.start(), pipe, options.out, cam.max_frames, cam.duration,
                          display=show, sinks=sinks, counts=counts)
         counts_info = count_summary()
+    if pipe.gamma_map is not None:
+        from radioguide.gamma.export import save_gamma_map
+
+        stats.written += save_gamma_map(pipe.gamma_map, options.out)
     summary: dict[str, Any] = {
         "mode": "live", "camera": cam.camera, "camera_right": cam.camera_right,
         "side_by_side": cam.side_by_side, **options.model_summary(learned), **stats.summary(),

@@ -57,6 +57,7 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
 
     Writes ar.mp4 (the AR view), frames.jsonl, report.html and summary.json.
     """
+    from radioguide.gamma.export import save_gamma_map
     from radioguide.phantom.demo import DemoConfig, run_demo
     from radioguide.phantom.report import write_demo_report
     from radioguide.utils.atomic import write_text_atomic
@@ -76,6 +77,8 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
     write_text_atomic(out / "frames.jsonl",
                       "".join(dumps_clean(o.to_json()) + "\n" for o in res.outputs))
     summary = write_demo_report(res, out / "report.html")
+    if res.pipeline.gamma_map is not None:
+        save_gamma_map(res.pipeline.gamma_map, out)
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     rows = [("frames", str(summary["frames"])),
             ("probe detected", f"{summary['detection_rate']:.1%}"),
@@ -88,7 +91,7 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
               f"{s['nearest_hot_spot_mm']:.1f} mm") for s in summary["sources"]]
     rows.append(("pipeline", f"{summary['pipeline_fps']:.1f} frames/s"))
     _print_summary("radioguide demo", rows)
-    typer.echo(f"wrote {out}/ar.mp4, report.html, frames.jsonl, summary.json")
+    typer.echo(f"wrote {out}/ar.mp4, report.html, frames.jsonl, summary.json, gamma_map.*")
 
 
 @handle_errors
@@ -242,6 +245,10 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
         if streamer is not None:
             summary["igtl"] = igtl_summary(streamer, options)
     written = [out / "ar.mp4", out / "frames.jsonl"]
+    if pipe.gamma_map is not None:
+        from radioguide.gamma.export import save_gamma_map
+
+        written += save_gamma_map(pipe.gamma_map, out)
     n_done, detected, hot = stats.processed, stats.detected, stats.hot_spots
     used = aligned.used(n_done)
     decoding = decoding_notes(left, src_l.count, n_done, stats.interrupted)

@@ -1,6 +1,7 @@
 """Gamma counts: the probe's count model, readings, and the gamma map on the tissue."""
 
 from radioguide.gamma.counts import TC99M_HALF_LIFE_S, CountModel, SourceInCamera, decay_factor
+from radioguide.gamma.export import save_gamma_map
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
 from radioguide.gamma.readings import (
     CountReading,
@@ -26,4 +27,5 @@ __all__ = [
     "parse_count_line",
     "read_count_stream",
     "read_counts_csv",
+    "save_gamma_map",
 ]
