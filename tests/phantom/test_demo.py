@@ -1,6 +1,7 @@
 """The demo's simulated surgeon: where the probe is taken back after the sweep."""
 
 import numpy as np
+import pytest
 
 from radioguide.phantom.scan import count_guided_revisits
 
@@ -58,3 +59,41 @@ def test_the_demo_goes_back_to_the_hottest_place_after_its_sweep(tmp_path):
     centre = rose.mean(axis=0)
     # (the 0.5 s the rate is heard over blur a 1.6 s sweep's place by several mm: 8.3 here)
     assert min(np.linalg.norm(centre - p) for p in res.sources_surface_mm) < 12.0
+
+
+def test_the_demo_writes_inputs_that_radioguide_run_redoes(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from radioguide.cli.main import app
+
+    runner = CliRunner()
+    demo = tmp_path / "demo"
+    res = runner.invoke(app, ["demo", "--out", str(demo), "--frames", "30", "--width", "320",
+                              "--height", "256", "--revisits", "0", "--background-s", "0"])
+    assert res.exit_code == 0, res.stderr
+    for name in ("left.mp4", "right.mp4", "calibration.yaml", "marker/marker.json",
+                 "counts.csv", "truth.json", "gamma_map.npz", "gamma_map.ply", "gamma_map.png"):
+        assert (demo / name).stat().st_size > 0, name
+    truth = json.loads((demo / "truth.json").read_text())
+    assert len(truth["sources"]) == 2
+    for s in truth["sources"]:  # a source lies its depth under the surface point above it
+        gap = np.linalg.norm(np.subtract(s["position_mm"], s["surface_above_mm"]))
+        assert gap == pytest.approx(s["depth_mm"], abs=1.0)
+    res = runner.invoke(app, ["run", "--left", str(demo / "left.mp4"), "--right",
+                              str(demo / "right.mp4"), "--calib", str(demo / "calibration.yaml"),
+                              "--marker", str(demo / "marker" / "marker.json"), "--counts",
+                              str(demo / "counts.csv"), "--out", str(tmp_path / "again")])
+    assert res.exit_code == 0, res.stderr
+
+    def frames(folder):
+        return [json.loads(ln) for ln in (folder / "frames.jsonl").read_text().splitlines()]
+
+    first, again = frames(demo), frames(tmp_path / "again")
+    assert [f["counts"] for f in again] == [f["counts"] for f in first]  # every reading
+    both = [(a, b) for a, b in zip(first, again, strict=True)
+            if a["point_cam_mm"][0] is not None and b["point_cam_mm"][0] is not None]
+    assert len(both) >= 0.8 * len(first)
+    gaps = [np.linalg.norm(np.subtract(a["point_cam_mm"], b["point_cam_mm"])) for a, b in both]
+    assert np.median(gaps) < 1.5  # the same session, through lossy mp4

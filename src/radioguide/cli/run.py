@@ -55,10 +55,17 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
          ) -> None:
     """Simulate a scanning session with hidden sources and run the whole pipeline on it.
 
-    Writes ar.mp4 (the AR view), frames.jsonl, report.html and summary.json.
+    Writes ar.mp4 (the AR view), frames.jsonl, report.html, summary.json and gamma_map.*, and
+    the session's inputs: left.mp4, right.mp4, calibration.yaml, marker/marker.json,
+    counts.csv and truth.json (the sources), from which `radioguide run` can redo it.
     """
     from radioguide.gamma.export import save_gamma_map
-    from radioguide.phantom.demo import DemoConfig, run_demo
+    from radioguide.phantom.demo import (
+        DemoConfig,
+        input_video_sinks,
+        run_demo,
+        write_session_inputs,
+    )
     from radioguide.phantom.report import write_demo_report
     from radioguide.utils.atomic import write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
@@ -69,7 +76,8 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
                      camera_motion_mm=camera_motion, background_s=background_s,
                      probe_tilt_deg=probe_tilt, revisits=revisits)
     with progress_bar("demo", frames) as update:
-        res = run_demo(cfg, progress=update)
+        res = run_demo(cfg, progress=update, sinks=input_video_sinks(cfg, out))
+    write_session_inputs(res, out)
     with Mp4Writer(out / "ar.mp4", cfg.fps, (width, height)) as video:
         for o in res.outputs:
             assert o.image is not None
@@ -91,7 +99,9 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
               f"{s['nearest_hot_spot_mm']:.1f} mm") for s in summary["sources"]]
     rows.append(("pipeline", f"{summary['pipeline_fps']:.1f} frames/s"))
     _print_summary("radioguide demo", rows)
-    typer.echo(f"wrote {out}/ar.mp4, report.html, frames.jsonl, summary.json, gamma_map.*")
+    typer.echo(f"wrote {out}/ar.mp4, report.html, frames.jsonl, summary.json, gamma_map.*; "
+               f"the inputs: left.mp4, right.mp4, calibration.yaml, marker/, counts.csv, "
+               f"truth.json")
 
 
 @handle_errors

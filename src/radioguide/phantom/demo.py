@@ -12,8 +12,9 @@ the truth is used to score it afterwards.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,13 +35,16 @@ from radioguide.runtime import (
     FrameCountsSource,
     FrameOutput,
     OutputList,
+    OutputSink,
     PipelineConfig,
+    VideoSink,
     run_session,
 )
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 from radioguide.sim.render import FramePose
 
-__all__ = ["DemoConfig", "DemoResult", "ScanSession", "plan_session", "run_demo"]
+__all__ = ["DemoConfig", "DemoResult", "RenderedFrames", "ScanSession", "input_video_sinks",
+           "plan_session", "run_demo", "write_session_inputs"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +111,7 @@ class DemoResult:
         render_seconds: Wall time of the rendering.
         background_cps: The background reading before the scan, cps (None: not taken).
         sweep_frames: Frames of the sweep; the ones after it are the revisits'.
+        session: The planned session (scene, poses, counts, sources).
     """
 
     outputs: list[FrameOutput]
@@ -120,6 +125,7 @@ class DemoResult:
     render_seconds: float
     background_cps: float | None = None
     sweep_frames: int = 0
+    session: ScanSession | None = None
 
 
 @dataclass(frozen=True)
@@ -133,6 +139,7 @@ class ScanSession:
         above_mm: (S, 3) the surface points straight above the sources, first camera's
             frame, mm.
         background_cps: The background reading before the scan, cps (None: not taken).
+        sources_mm: (S, 3) the sources, first camera's frame, mm.
     """
 
     scene: Scene
@@ -140,6 +147,7 @@ class ScanSession:
     counts: NDArray[np.int64]
     above_mm: NDArray[np.float64]
     background_cps: float | None
+    sources_mm: NDArray[np.float64] | None = None
 
 
 def plan_session(cfg: DemoConfig, model: CountModel | None = None) -> ScanSession:
@@ -186,7 +194,8 @@ def plan_session(cfg: DemoConfig, model: CountModel | None = None) -> ScanSessio
         counts = np.concatenate([counts, scan_counts(poses[len(counts):], T_cam_tissue,
                                                      sources_cam, model, dwell, rng,
                                                      first=len(counts))])
-    return ScanSession(scene, poses, counts, above, background)
+    return ScanSession(scene, poses, counts, above, background,
+                       np.array([s.position_mm for s in sources_cam]).reshape(-1, 3))
 
 
 class RenderedFrames:
@@ -234,12 +243,15 @@ class RenderedFrames:
 
 
 def run_demo(config: DemoConfig | None = None,
-             progress: Callable[[int, int], None] | None = None) -> DemoResult:
+             progress: Callable[[int, int], None] | None = None,
+             sinks: Sequence[OutputSink] = ()) -> DemoResult:
     """Simulate the session and run the pipeline on it.
 
     Args:
         config: Demo settings.
         progress: Called with ``(done, total)`` after each frame.
+        sinks: Further outputs of the session (e.g. the input videos, as
+            :func:`write_session_inputs` wants them).
 
     Returns:
         The outputs and the truth.
@@ -254,7 +266,7 @@ def run_demo(config: DemoConfig | None = None,
                                          background_cps=session.background_cps), model)
     frames = RenderedFrames(Renderer(scene), poses, cfg.fps)
     kept = OutputList()
-    stats = run_session(frames, pipeline, [kept],
+    stats = run_session(frames, pipeline, [kept, *sinks],
                         FrameCountsSource(counts, np.full(len(poses), dwell)),
                         progress=None if progress is None
                         else lambda done: progress(done, len(poses)))
@@ -262,4 +274,45 @@ def run_demo(config: DemoConfig | None = None,
     return DemoResult(kept.outputs, frames.first, frames.true_px, frames.true_mm,
                       session.above_mm, np.array(cfg.source_depths_mm, dtype=np.float64),
                       pipeline, stats.process_s, frames.render_s, session.background_cps,
-                      cfg.frames)
+                      cfg.frames, session)
+
+
+def input_video_sinks(cfg: DemoConfig, out: str | Path) -> list[OutputSink]:
+    """The sinks that write the session's raw ``left.mp4`` and ``right.mp4`` into ``out``."""
+    size, folder = (cfg.width, cfg.height), Path(out)
+    return [VideoSink(folder / "left.mp4", cfg.fps, size, "left"),
+            VideoSink(folder / "right.mp4", cfg.fps, size, "right")]
+
+
+def write_session_inputs(result: DemoResult, out: str | Path) -> list[Path]:
+    """What ``radioguide run`` needs to redo the demo from files, beside its videos.
+
+    ``calibration.yaml``, ``marker/marker.json`` (and the marker's printable files),
+    ``counts.csv`` (``time_s, counts, dwell_s``: one reading a frame, at the frame's time) and
+    ``truth.json`` (the sources and the surface points above them, left camera frame of the
+    first frame, mm; the background reading).
+
+    Returns:
+        The files written.
+    """
+    from radioguide.geometry.stereo import save_stereo_calibration
+    from radioguide.marker.files import write_marker
+    from radioguide.utils.atomic import write_text_atomic
+    from radioguide.utils.jsonio import dumps_clean
+
+    assert result.session is not None, "a DemoResult of run_demo"
+    folder = Path(out)
+    session = result.session
+    save_stereo_calibration(session.scene.rig, folder / "calibration.yaml")
+    marker = write_marker(MarkerDesign.for_working_range(), folder / "marker")
+    rows = "".join(f"{o.time_s!r},{o.counts},{o.dwell_s!r}\n" for o in result.outputs)
+    write_text_atomic(folder / "counts.csv", "time_s,counts,dwell_s\n" + rows)
+    sources = session.sources_mm if session.sources_mm is not None else np.zeros((0, 3))
+    truth = {"frame": "left camera of the first frame, mm",
+             "sources": [{"position_mm": p, "depth_mm": float(d), "surface_above_mm": a}
+                         for p, d, a in zip(sources, result.sources_depth_mm,
+                                            result.sources_surface_mm, strict=True)],
+             "background_cps": result.background_cps}
+    write_text_atomic(folder / "truth.json", dumps_clean(truth, indent=2) + "\n")
+    return [folder / "calibration.yaml", marker, folder / "counts.csv", folder / "truth.json"]
+
