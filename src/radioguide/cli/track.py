@@ -33,11 +33,11 @@ def track(
     """Track the probe (6-DoF pose) in every frame; one JSON line per frame."""
     import numpy as np
 
-    from radioguide.errors import DataError
     from radioguide.marker import load_marker
+    from radioguide.runtime import RecordingFrames
     from radioguide.tracking import OneEuroPoseFilter, ProbeTracker, StereoProbeTracker
     from radioguide.tracking.overlay import draw_tracking
-    from radioguide.utils.atomic import atomic_path
+    from radioguide.utils.atomic import atomic_text_file
     from radioguide.utils.jsonio import dumps_clean
     from radioguide.utils.video import Mp4Writer
 
@@ -50,22 +50,18 @@ def track(
         stereo = StereoProbeTracker(rig, design, use_optical_flow=not no_flow)
     tracker = ProbeTracker(rig.left, design, use_optical_flow=not no_flow)
     smoother = OneEuroPoseFilter() if smooth else None
-    right_frames = iter(right_source) if right_source is not None else None
+    frames = RecordingFrames(source, source.fps, source.size, right_source,
+                             (str(left), str(right)))
     with ExitStack() as stack:
-        fh = open(stack.enter_context(atomic_path(out)), "w", encoding="utf-8")  # noqa: SIM115
-        stack.callback(fh.close)
+        fh = stack.enter_context(atomic_text_file(out))
         writer = None
         if overlay is not None:
             writer = stack.enter_context(Mp4Writer(overlay, source.fps, source.size))
         with progress_bar("track", source.count or 1) as update:
-            for i, t, rgb in source:
-                if right_frames is not None:
-                    nxt = next(right_frames, None)
-                    if nxt is None:
-                        raise DataError(f"{right}: ends at frame {i}, before {left}")
-                    res = stereo.process(rgb, nxt[2])
-                else:
-                    res = tracker.process(rgb)
+            for frame in frames:  # DataError when one stream ends before the other
+                i, t, rgb = frame.index, frame.time_s, frame.left
+                res = (stereo.process(rgb, frame.right) if frame.right is not None
+                       else tracker.process(rgb))
                 if smoother is not None:
                     res.T_cam_probe = smoother(res.T_cam_probe, t)
                 tip_px = rig.left.project(res.tip_mm) if res.detected else np.full(2, np.nan)
@@ -78,8 +74,6 @@ def track(
                 if writer is not None:
                     writer.write(draw_tracking(rgb, rig.left, res))
                 update(i + 1, max(source.count, i + 1))
-        if right_frames is not None and next(right_frames, None) is not None:
-            raise DataError(f"{left}: ends at frame {source.decoded}, before {right}")
     for note in decoding_notes(left, source.count, source.decoded):
         typer.echo(f"note: {note}", err=True)
     typer.echo(f"wrote {out}" + (f" and {overlay}" if overlay else "")

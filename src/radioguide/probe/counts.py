@@ -16,7 +16,7 @@ from typing import TextIO
 
 from radioguide.probe.stream import CountStream, ProbeReading
 from radioguide.runtime.frame import Frame
-from radioguide.utils.atomic import atomic_path
+from radioguide.utils.atomic import atomic_text_file
 
 __all__ = ["RECORD_COLUMNS", "StreamCounts"]
 
@@ -52,8 +52,7 @@ class StreamCounts:
 
     def __enter__(self) -> StreamCounts:
         if self.record is not None:
-            tmp = self._stack.enter_context(atomic_path(self.record))
-            self._file = self._stack.enter_context(open(tmp, "w", encoding="utf-8"))  # noqa: SIM115
+            self._file = self._stack.enter_context(atomic_text_file(self.record))
             self._file.write(",".join(RECORD_COLUMNS) + "\n")
         return self
 

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.runtime.frame import Frame, FrameOutput
-from radioguide.utils.atomic import atomic_path
+from radioguide.utils.atomic import atomic_text_file
 from radioguide.utils.jsonio import dumps_clean
 from radioguide.utils.video import Mp4Writer
 
@@ -67,8 +67,7 @@ class JsonLinesSink:
         self._file: TextIO | None = None
 
     def __enter__(self) -> JsonLinesSink:
-        tmp = self._stack.enter_context(atomic_path(self.path))
-        self._file = self._stack.enter_context(open(tmp, "w", encoding="utf-8"))  # noqa: SIM115
+        self._file = self._stack.enter_context(atomic_text_file(self.path))
         return self
 
     def __exit__(self, *exc: object) -> None:

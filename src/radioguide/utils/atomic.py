@@ -10,9 +10,10 @@ import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TextIO
 
-__all__ = ["atomic_path", "link_or_copy", "write_bytes_atomic", "write_jpeg_atomic",
-           "write_text_atomic"]
+__all__ = ["atomic_path", "atomic_text_file", "link_or_copy", "write_bytes_atomic",
+           "write_jpeg_atomic", "write_text_atomic"]
 
 
 @contextlib.contextmanager
@@ -59,6 +60,16 @@ def write_bytes_atomic(final_path: str | os.PathLike[str], data: bytes) -> None:
     """
     with atomic_path(final_path) as tmp:
         tmp.write_bytes(data)
+
+
+@contextlib.contextmanager
+def atomic_text_file(final_path: str | os.PathLike[str]) -> Iterator[TextIO]:
+    """A UTF-8 text file open for writing, renamed into place when the block ends normally.
+
+    Written under a temporary name; nothing is left when the block raises.
+    """
+    with atomic_path(final_path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        yield fh
 
 
 def write_text_atomic(final_path: str | os.PathLike[str], text: str) -> None:
