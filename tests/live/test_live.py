@@ -74,7 +74,7 @@ def test_live_session_runs_records_and_measures_latency(side_by_side, tmp_path):
               for ln in lines]
     assert all(a >= b for a, b in zip(lat, stages, strict=True))  # capture-to-overlay >= work
     assert sum(ln["dropped_before"] for ln in lines) == stats.dropped
-    for name in ("input_left.mp4", "input_right.mp4", "ar.mp4"):
+    for name in ("input_left.avi", "input_right.avi", "ar.mp4"):
         cap = cv2.VideoCapture(str(tmp_path / "out" / name))
         assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == stats.processed, name
         cap.release()
@@ -185,3 +185,27 @@ def test_run_cli_live_with_counts_over_tcp(side_by_side, tmp_path):
                               str(root / "marker" / "marker.json"), "--counts",
                               "udp://127.0.0.1:9", "--out", str(tmp_path / "r")])
     assert res.exit_code == 2 and "needs --camera" in res.stderr
+    # the recording replays to the same frames.jsonl: poses, sensing points, counts, surfaces
+    assert (out / "session.json").is_file() and (out / "marker" / "marker.json").is_file()
+    res = runner.invoke(app, ["run", "--replay", str(out), "--out", str(tmp_path / "rep")])
+    assert res.exit_code == 0, res.stderr
+    again = [json.loads(ln) for ln in (tmp_path / "rep" / "frames.jsonl").read_text()
+             .splitlines()]
+    assert len(again) == len(frames)
+    for a, b in zip(frames, again, strict=True):
+        assert a["time_s"] == b["time_s"] and a["counts"] == b["counts"]
+        assert a["detected"] == b["detected"] and a["reason"] == b["reason"]
+        assert a["surface_update_from"] == b["surface_update_from"]
+        for key in ("T_cam_probe", "point_cam_mm", "point_px"):
+            np.testing.assert_allclose(np.array(a[key], float), np.array(b[key], float),
+                                       atol=1e-6, err_msg=key)
+    assert frames[0]["surface_update_from"] == 0
+    # a session folder missing a file: one line, exit 2
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(out, broken)
+    (broken / "calibration.yaml").unlink()
+    res = runner.invoke(app, ["run", "--replay", str(broken), "--out", str(tmp_path / "b")])
+    assert res.exit_code == 2 and "calibration.yaml" in res.stderr
+    assert "Traceback" not in res.output

@@ -51,7 +51,7 @@ def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
         DataError: If the source cannot be opened (at start-up), or the file does not parse.
     """
     if cam.counts is None:
-        return None, lambda: None
+        return None, lambda: {"source": None, "recorded": False}
     from radioguide.probe import is_stream_uri, open_count_source
 
     if not is_stream_uri(cam.counts):
@@ -61,7 +61,7 @@ def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
         readings = read_counts_csv(cam.counts)
         return TimedReadings(readings, cam.count_offset_s), lambda: {
             "source": cam.counts, "readings": len(readings),
-            "offset_ms": 1000.0 * cam.count_offset_s}
+            "offset_ms": 1000.0 * cam.count_offset_s, "recorded": False}
     from radioguide.probe import StreamCounts
 
     stream = open_count_source(cam.counts).start()
@@ -70,7 +70,8 @@ def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
     return counts, lambda: {
         "source": stream.name, "readings": stream.received, "readings_used": counts.handed,
         "malformed_lines": stream.malformed, "offset_ms": 1000.0 * cam.count_offset_s,
-        "link_events": [e.message for e in stream.events]}
+        "link_events": [{"host_time_s": e.host_time_s, "message": e.message}
+                        for e in stream.events], "recorded": True}
 
 
 def _device(spec: str) -> int | str:
@@ -87,11 +88,13 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.live import CameraSource, StereoCamera, display_available, run_live
     from radioguide.marker import load_marker
-    from radioguide.runtime import OutputSink, PipelineConfig
+    from radioguide.runtime import OutputSink, PipelineConfig, SessionControls
+    from radioguide.runtime.replay import write_session_record
     from radioguide.utils.atomic import write_text_atomic
     from radioguide.utils.jsonio import dumps_clean
 
-    design = load_marker(options.marker).design
+    marker_file = load_marker(options.marker)
+    design = marker_file.design
     left = CameraSource(_device(cam.camera), loop=cam.loop)
     right = (CameraSource(_device(cam.camera_right), loop=cam.loop)
              if cam.camera_right is not None else None)
@@ -110,6 +113,7 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     show = display_available() if cam.display is None else cam.display
     if show and not display_available():
         raise DataError("no display (or OpenCV without GUI support): use --no-display")
+    controls = SessionControls()
     with ExitStack() as stack:
         counts, count_summary = _count_source(stack, cam, options.out)
         streamer = igtl_streamer(stack, options)
@@ -117,8 +121,20 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
         typer.echo(f"live: {cams.size[0]}x{cams.size[1]} at {left.fps:g} f/s; Ctrl-C stops",
                    err=True)
         stats = run_live(cams.start(), pipe, options.out, cam.max_frames, cam.duration,
-                         display=show, sinks=sinks, counts=counts)
+                         display=show, sinks=sinks, counts=counts, controls=controls)
         counts_info = count_summary()
+    paused = any(e["action"] == "pause_recording" for e in controls.events)
+    stats.written += write_session_record(
+        options.out, options.calib, options.marker, marker_file.texture_path, {
+            "inputs": {"left": "input_left.avi",
+                       "right": "input_right.avi" if cams.stereo else None},
+            "fps": left.fps, "size": list(cams.size),
+            "pipeline": {"tbr": options.tbr, "background_cps": options.background_cps,
+                         "surface_async": True},
+            "models": {"depth_model": options.depth_model, "seg_model": options.seg_model,
+                       "backend": options.backend},
+            "counts": counts_info, "events": controls.events, "recording_paused": paused,
+            "frames": stats.processed, "end_reason": stats.end_reason})
     if pipe.gamma_map is not None:
         from radioguide.gamma.export import save_gamma_map
 

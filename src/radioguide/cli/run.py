@@ -108,8 +108,10 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
 def run(
     left: Path | None = typer.Option(None, help="Left (or only) video or image folder."),
     right: Path | None = typer.Option(None, help="Right video or folder (stereo surface)."),
-    calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
-    marker: Path = typer.Option(..., help="marker.json of the probe's marker."),
+    calib: Path | None = typer.Option(None, help="Calibration YAML (OpenCV FileStorage, M1 D1 "
+                                                 "...); needed but with --replay."),
+    marker: Path | None = typer.Option(None, help="marker.json of the probe's marker; needed "
+                                                  "but with --replay."),
     counts: str | None = typer.Option(
         None, help="Counts CSV (time_s, counts[, dwell_s]) or, live, a count source URI: "
                    "serial:///dev/ttyUSB0?baud=115200, tcp://HOST:PORT, "
@@ -162,14 +164,27 @@ def run(
                                         help="Live: show a window (default: when possible)."),
     loop: bool = typer.Option(False, "--loop", help="Live: a video file as the camera starts "
                               "again when it ends (soak tests)."),
+    replay: Path | None = typer.Option(None, "--replay", metavar="SESSION_DIR",
+                                       help="Redo a recorded live session (its --out folder):"
+                                            " the same frames.jsonl."),
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Run tracking, sensing area, gamma map and AR view on recordings or a live camera."""
     from radioguide.errors import DataError
 
-    if (left is None) == (camera is None):
-        raise DataError("give either --left (a recording) or --camera (live)")
+    if sum(x is not None for x in (left, camera, replay)) != 1:
+        raise DataError("give one of --left (a recording), --camera (live) or --replay "
+                        "(a recorded live session)")
     check_output(out, folder=True, overwrite=overwrite)
+    if replay is not None:
+        from radioguide.cli.replay import run_replay
+
+        run_replay(replay, out, SessionOptions(Path(), Path(), out, igtl=igtl,
+                                               igtl_port=igtl_port, igtl_host=igtl_host,
+                                               igtl_image_every=igtl_image_every))
+        return
+    if calib is None or marker is None:
+        raise DataError("give --calib and --marker")
     options = SessionOptions(calib, marker, out, tbr, background_cps, depth_model, seg_model,
                              backend, igtl, igtl_port, igtl_host, igtl_image_every)
     if camera is not None:

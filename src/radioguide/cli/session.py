@@ -79,7 +79,8 @@ def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, b
 
 
 def build_pipeline(rig: Any, design: Any, options: SessionOptions, config: Any,
-                   stereo: bool, surface: Any = None) -> tuple[Any, bool]:
+                   stereo: bool, surface: Any = None,
+                   surface_schedule: dict[int, int] | None = None) -> tuple[Any, bool]:
     """The session's pipeline, with its learned stages where asked for.
 
     Args:
@@ -89,6 +90,7 @@ def build_pipeline(rig: Any, design: Any, options: SessionOptions, config: Any,
         config: Its :class:`radioguide.runtime.PipelineConfig`.
         stereo: Whether a right view comes.
         surface: A fixed surface (no surface source then).
+        surface_schedule: A replayed session's surface updates (see ``ArPipeline``).
 
     Returns:
         The pipeline, and whether it runs a learned model.
@@ -99,7 +101,7 @@ def build_pipeline(rig: Any, design: Any, options: SessionOptions, config: Any,
                                         options.backend, stereo)
     source = NetworkSurface(rig, network) if network is not None else None
     pipe = ArPipeline(rig, design, config, surface=surface, surface_source=source,
-                      segmenter=segmenter)
+                      segmenter=segmenter, surface_schedule=surface_schedule)
     return pipe, network is not None or segmenter is not None
 
 

@@ -292,6 +292,12 @@ class GammaMap:
         for k, r in enumerate(self._readings):
             self._deposit(r, r[0] if counts is None else float(counts[k]))
 
+    def clear(self) -> None:
+        """Forget every reading (the cells and the surface stay)."""
+        self._readings.clear()
+        self._sensing_mm.clear()
+        self.rebuild()
+
     @property
     def n_readings(self) -> int:
         """Readings deposited."""

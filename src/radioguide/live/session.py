@@ -4,7 +4,8 @@
 arrived while the previous one was processed is dropped, counted, and shown in the overlay);
 once processed, the AR view is stamped with the capture-to-overlay latency (from the capture
 time stamp to the finished overlay) and the drop count. :func:`run_live` runs it through
-:func:`radioguide.runtime.run_session`, writing the raw input and the AR view to disk.
+:func:`radioguide.runtime.run_session`, writing the raw input (lossless, so the session can be
+replayed: :mod:`radioguide.runtime.replay`) and the AR view to disk, each encoded in a thread.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from radioguide.live.capture import StereoCamera
 from radioguide.runtime import (
     ArPipeline,
     CallbackSink,
+    Controls,
     CountSource,
     Frame,
     FrameOutput,
@@ -30,6 +32,7 @@ from radioguide.runtime import (
     OutputSink,
     StopSession,
     VideoSink,
+    WhileRecording,
     run_session,
 )
 
@@ -170,13 +173,14 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
              max_frames: int | None = None, duration_s: float | None = None,
              on_frame: Callable[[FrameOutput, float], None] | None = None,
              display: bool = False, frame_timeout_s: float = 2.0,
-             sinks: Sequence[OutputSink] = (), counts: CountSource | None = None) -> LiveStats:
+             sinks: Sequence[OutputSink] = (), counts: CountSource | None = None,
+             controls: Controls | None = None) -> LiveStats:
     """Run until the camera ends, ``max_frames`` are processed, time is up, or Ctrl-C.
 
     Args:
         camera: The started camera.
         pipeline: The AR pipeline (``draw`` on); finished when the session ends.
-        out: Output folder: ``input_left.mp4`` (and ``input_right.mp4``), ``ar.mp4``,
+        out: Output folder: ``input_left.avi`` (and ``input_right.avi``; lossless), ``ar.mp4``,
             ``frames.jsonl``; each renamed into place when the session ends, however it ends.
         max_frames: Stop after this many processed frames.
         duration_s: Stop after this many seconds.
@@ -185,25 +189,30 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
         frame_timeout_s: A camera silent this long has stopped.
         sinks: Further outputs (e.g. a :class:`radioguide.igtl.PipelineStreamer`).
         counts: The probe's readings (e.g. :class:`radioguide.probe.StreamCounts`).
+        controls: Requests during the session (e.g. from the web view); while its recording
+            is paused, the files above skip the frames.
 
     Returns:
         The session's statistics.
     """
     frames = LiveFrames(camera, frame_timeout_s)
-    names = ["input_left.mp4", "ar.mp4", "frames.jsonl"] + (
-        ["input_right.mp4"] if camera.stereo else [])
-    outputs: list[OutputSink] = [VideoSink(out / "input_left.mp4", frames.fps, frames.size,
-                                           "left")]
+    names = ["input_left.avi", "ar.mp4", "frames.jsonl"] + (
+        ["input_right.avi"] if camera.stereo else [])
+    files: list[OutputSink] = [VideoSink(out / "input_left.avi", frames.fps, frames.size,
+                                         "left", background=True)]
     if camera.stereo:
-        outputs.append(VideoSink(out / "input_right.mp4", frames.fps, frames.size, "right"))
-    outputs += [VideoSink(out / "ar.mp4", frames.fps, frames.size), JsonLinesSink(
-        out / "frames.jsonl")]
+        files.append(VideoSink(out / "input_right.avi", frames.fps, frames.size, "right",
+                               background=True))
+    files += [VideoSink(out / "ar.mp4", frames.fps, frames.size, background=True),
+              JsonLinesSink(out / "frames.jsonl")]
+    outputs: list[OutputSink] = ([WhileRecording(f, controls) for f in files]
+                                 if controls is not None else files)
     if on_frame is not None:
         outputs.append(CallbackSink(on_frame))
     outputs += list(sinks)
     if display:
         outputs.append(DisplaySink())
     session = run_session(frames, pipeline, outputs, counts, max_frames=max_frames,
-                          duration_s=duration_s)
+                          duration_s=duration_s, controls=controls)
     return LiveStats(session.processed, frames.dropped, frames.latency_ms, session.detected,
                      session.end_reason, [out / n for n in names])

@@ -66,6 +66,8 @@ class FrameOutput:
         image: The AR view (None when not drawn).
         window_rate_cps: Count rate over the readings of the last ``rate_window_s`` (what
             the overlay shows; None before the first reading).
+        surface_update_from: The frame whose images the surface installed on this frame
+            came from (None: no new surface on this frame).
     """
 
     frame: int
@@ -79,6 +81,7 @@ class FrameOutput:
     latency_s: dict[str, float]
     image: NDArray[np.uint8] | None
     window_rate_cps: float | None = None
+    surface_update_from: int | None = None
 
     @property
     def rate_cps(self) -> float | None:
@@ -102,6 +105,7 @@ class FrameOutput:
                                               else "no surface")),
             "counts": self.counts, "dwell_s": self.dwell_s, "rate_cps": self.rate_cps,
             "window_rate_cps": self.window_rate_cps,
+            "surface_update_from": self.surface_update_from,
             "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
                            "peak_cps": h.peak_cps, "p_value": h.p_value,
                            "source_mm": h.source_mm, "depth_mm": h.depth_mm}

@@ -18,8 +18,9 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -90,6 +91,8 @@ class PipelineConfig:
             their depth (None: the whole frame every time; so is an update after a frame
             without a sensing point). SGBM's cost is about proportional to the rows: about a
             third at 1280 x 720.
+        background_window_s: A background reading taken during a session
+            (:meth:`ArPipeline.take_background`) is the rate of this many seconds' readings.
     """
 
     surface_every: int = 5
@@ -108,6 +111,7 @@ class PipelineConfig:
     update_cross_check: bool = True
     rate_window_s: float = 1.0
     update_band: float | None = 0.1
+    background_window_s: float = 5.0
 
 
 def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: StereoRig,
@@ -147,12 +151,18 @@ class ArPipeline:
         segmenter: A tool segmenter (e.g.
             :class:`radioguide.segmentation.inference.NetworkSegmenter`); the gamma map is
             never drawn over its instruments nor over the tracked probe's silhouette.
+        surface_schedule: Replays the surface updates of a session that ran them in the
+            background (``config.surface_async``): ``{computed_from_frame: installed_at_frame}``
+            as its ``frames.jsonl`` gives them (``surface_update_from``). Each is computed on
+            its frame and installed on the frame the session installed it, so the replay sees
+            the surfaces the session saw, whatever the timing.
     """
 
     def __init__(self, rig: StereoRig, design: MarkerDesign, config: PipelineConfig | None = None,
                  model: CountModel | None = None, surface: SurfaceEstimate | None = None,
                  tracker: Tracker | None = None, surface_source: SurfaceSource | None = None,
-                 segmenter: ToolSegmenter | None = None) -> None:
+                 segmenter: ToolSegmenter | None = None,
+                 surface_schedule: Mapping[int, int] | None = None) -> None:
         self.rig = rig
         self.design = design
         self.config = config or PipelineConfig()
@@ -175,10 +185,14 @@ class ArPipeline:
         self._worker: ThreadPoolExecutor | None = None
         self._keyframe_inliers = 0  # RANSAC inliers just after the last keyframe
         self._recent: deque[tuple[float, int, float]] = deque()  # (time, counts, dwell)
+        self._schedule = dict(surface_schedule) if surface_schedule is not None else None
+        self._installed_from: int | None = None  # the frame this frame's new surface is from
         self._sensed_rows: tuple[float, float] | None = None  # image rows sensed last frame
-        # a background surface update: (its future, its left frame, its tissue mask)
-        self._pending: tuple[Future[SurfaceEstimate], NDArray[np.uint8],
-                             NDArray[np.bool_]] | None = None
+        self._time_s = 0.0  # the last frame's time
+        # a background surface update: (its future, its left frame, its tissue mask, the
+        # frame it is computed from, the frame a replay installs it at or None)
+        self._pending: tuple[Future[SurfaceEstimate], NDArray[np.uint8], NDArray[np.bool_],
+                             int, int | None] | None = None
 
     def _depth(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
                rows: tuple[int, int] | None = None) -> SurfaceEstimate:
@@ -203,9 +217,10 @@ class ArPipeline:
         return (top, bottom) if bottom > top else None
 
     def _install(self, surface: SurfaceEstimate, left: NDArray[np.uint8],
-                 tissue: NDArray[np.bool_]) -> None:
+                 tissue: NDArray[np.bool_], from_frame: int) -> None:
         cfg = self.config
         self.surface = surface
+        self._installed_from = from_frame
         if self.gamma_map is None:
             self.gamma_map = GammaMap(self.surface, self.model, cfg.map_step, tissue,
                                       background_cps=cfg.background_cps)
@@ -218,10 +233,11 @@ class ArPipeline:
         """Install the background surface when it is ready (or once it is, with ``wait``)."""
         if self._pending is None:
             return
-        future, left, tissue = self._pending
-        if wait or future.done():
+        future, left, tissue, from_frame, install_at = self._pending
+        ready = future.done() if install_at is None else install_at <= self._n
+        if wait or ready:
             self._pending = None
-            self._install(future.result(), left, tissue)
+            self._install(future.result(), left, tissue, from_frame)
 
     def _keyframe(self, left: NDArray[np.uint8], res: TrackResult,
                   T_ref_cam: NDArray[np.float64] | None) -> None:
@@ -256,9 +272,29 @@ class ArPipeline:
                 self._worker = ThreadPoolExecutor(1, thread_name_prefix="surface")
             left_copy, right_copy = left.copy(), None if right is None else right.copy()
             self._pending = (self._worker.submit(self._depth, left_copy, right_copy,
-                                                 self._update_rows()), left_copy, tissue)
+                                                 self._update_rows()), left_copy, tissue,
+                             self._n, None)
             return
-        self._install(self._depth(left, right, self._update_rows()), left, tissue)
+        self._install(self._depth(left, right, self._update_rows()), left, tissue, self._n)
+
+    def _replay_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
+                        res: TrackResult, schedule: dict[int, int]) -> None:
+        """The surface updates of ``surface_schedule``: computed now, installed when due."""
+        source = self.surface_source
+        if source is None or (right is None and source.needs_right):
+            return
+        self._collect(wait=False)
+        install_at = schedule.get(self._n)
+        if install_at is None and self.surface is not None:
+            return
+        tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+        surface = self._depth(left, right, self._update_rows())
+        if install_at is None or install_at <= self._n:
+            self._install(surface, left, tissue, self._n)
+            return
+        done: Future[SurfaceEstimate] = Future()
+        done.set_result(surface)
+        self._pending = (done, left.copy(), tissue, self._n, install_at)
 
     def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
                 time_s: float = 0.0, counts: int = 0, dwell_s: float = 0.0) -> FrameOutput:
@@ -287,7 +323,11 @@ class ArPipeline:
         res = self.tracker.process(left, right)
         lat["track"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        self._update_surface(left, right, res)
+        self._installed_from = None
+        if self._schedule is not None:
+            self._replay_surface(left, right, res, self._schedule)
+        else:
+            self._update_surface(left, right, res)
         if self.surface_source is None and self.gamma_map is None and self.surface is not None:
             self.gamma_map = GammaMap(self.surface, self.model, self.config.map_step,
                                       background_cps=self.config.background_cps)
@@ -318,15 +358,15 @@ class ArPipeline:
                 and dwell_s > 0 and anchored):
             self.gamma_map.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir,
                                        sensing.distance_mm, self.T_ref_cam)
-        if self.gamma_map is not None and self._n % self.config.hot_every == 0:
+        if self._n % self.config.hot_every == 0:
             # the subtraction pass is kept for the end of the session: it costs ~0.3 s
-            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha,
-                                                      second_pass=False)
+            self._refresh_hot_spots()
         lat["gamma"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         out = FrameOutput(self._n, time_s, res, sensing, footprint, counts, dwell_s,
                           list(self.hot_spots), lat, None, self._window_rate(time_s, counts,
-                                                                             dwell_s))
+                                                                             dwell_s),
+                          self._installed_from)
         if self.config.draw:
             T_cam_ref = None if self.T_ref_cam is None else invert_transform(self.T_ref_cam)
             tools = None  # only the gamma map is kept off the instruments
@@ -347,11 +387,52 @@ class ArPipeline:
         """Counts over dwell of the readings within ``rate_window_s`` up to this one."""
         if dwell_s > 0:
             self._recent.append((time_s, counts, dwell_s))
-        start = time_s - self.config.rate_window_s + 1e-9  # frame times carry rounding
-        while self._recent and self._recent[0][0] <= start:
+        self._time_s = time_s
+        kept = max(self.config.rate_window_s, self.config.background_window_s)
+        while self._recent and self._recent[0][0] <= time_s - kept + 1e-9:
             self._recent.popleft()
-        dwell = sum(r[2] for r in self._recent)
-        return sum(r[1] for r in self._recent) / dwell if dwell > 0 else None
+        return self._rate_since(time_s - self.config.rate_window_s)
+
+    def _rate_since(self, start_s: float) -> float | None:
+        """Counts over dwell of the kept readings after ``start_s`` (None: none)."""
+        recent = [r for r in self._recent if r[0] > start_s + 1e-9]  # frame times carry rounding
+        dwell = sum(r[2] for r in recent)
+        return sum(r[1] for r in recent) / dwell if dwell > 0 else None
+
+    def take_background(self) -> float | None:
+        """Take a background reading now: the rate of the last ``background_window_s``.
+
+        For the probe held over normal tissue; the map and the hot spots are then relative to
+        it (:meth:`set_background`). Nothing changes without a reading in the window.
+
+        Returns:
+            The background, cps (None: no reading in the window).
+        """
+        if not self._recent:
+            return None
+        rate = self._rate_since(self._time_s - self.config.background_window_s)
+        if rate is not None and rate > 0:
+            self.set_background(rate)
+            return rate
+        return None
+
+    def set_background(self, cps: float | None) -> None:
+        """Use a measured background rate from now on (None: estimated from the map)."""
+        self.config = replace(self.config, background_cps=cps)
+        if self.gamma_map is not None:
+            self.gamma_map.background_cps = cps
+        self._refresh_hot_spots()
+
+    def clear_map(self) -> None:
+        """Forget every reading deposited so far (the map starts again on this surface)."""
+        if self.gamma_map is not None:
+            self.gamma_map.clear()
+        self.hot_spots = []
+
+    def _refresh_hot_spots(self) -> None:
+        if self.gamma_map is not None:
+            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha,
+                                                      second_pass=False)
 
     def finish(self) -> list[HotSpot]:
         """Final hot spots over everything read (all readings spread on the final surface)."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from radioguide.gamma.gamma_map import HotSpot
 from radioguide.runtime.frame import StopSession
 from radioguide.runtime.pipeline import ArPipeline
-from radioguide.runtime.stages import CountSource, FrameSource, OutputSink
+from radioguide.runtime.stages import Controls, CountSource, FrameSource, OutputSink
 
 __all__ = ["SessionStats", "run_session"]
 
@@ -43,10 +43,12 @@ class SessionStats:
 def run_session(frames: FrameSource, pipeline: ArPipeline, sinks: Sequence[OutputSink] = (),
                 counts: CountSource | None = None, max_frames: int | None = None,
                 duration_s: float | None = None,
-                progress: Callable[[int], None] | None = None) -> SessionStats:
+                progress: Callable[[int], None] | None = None,
+                controls: Controls | None = None) -> SessionStats:
     """Run a session until the source ends, ``max_frames`` are done, time is up, or Ctrl-C.
 
-    Each frame: its reading from ``counts``, :meth:`ArPipeline.process`, the source's
+    Each frame: the requests of ``controls`` (a background reading, clearing the map), its
+    reading from ``counts``, :meth:`ArPipeline.process`, the source's
     :meth:`~radioguide.runtime.stages.FrameSource.annotate`, then every sink in order. A
     :class:`~radioguide.runtime.frame.StopSession` from the source or a sink ends the session
     with its message as the reason; Ctrl-C ends it as interrupted. Either way the sinks close
@@ -61,6 +63,8 @@ def run_session(frames: FrameSource, pipeline: ArPipeline, sinks: Sequence[Outpu
         max_frames: Stop after this many frames.
         duration_s: Stop once this many seconds have passed (checked before each frame).
         progress: Called with the number of frames done after each.
+        controls: Requests applied between frames (e.g.
+            :class:`~radioguide.runtime.controls.SessionControls`).
 
     Returns:
         The session's statistics.
@@ -84,6 +88,8 @@ def run_session(frames: FrameSource, pipeline: ArPipeline, sinks: Sequence[Outpu
                     if frame is None:
                         stats.end_reason = frames.end_reason
                         break
+                    if controls is not None:
+                        controls.apply(pipeline, frame.index, frame.time_s)
                     c, d = counts.reading(frame) if counts is not None else (0, 0.0)
                     t0 = time.perf_counter()
                     output = pipeline.process(frame.left, frame.right, frame.time_s, c, d)

@@ -11,28 +11,30 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.runtime.frame import Frame, FrameOutput
+from radioguide.runtime.stages import Controls, OutputSink
 from radioguide.utils.atomic import atomic_text_file
 from radioguide.utils.jsonio import dumps_clean
 from radioguide.utils.video import Mp4Writer
 
-__all__ = ["CallbackSink", "JsonLinesSink", "OutputList", "VideoSink"]
+__all__ = ["CallbackSink", "JsonLinesSink", "OutputList", "VideoSink", "WhileRecording"]
 
 
 class VideoSink:
-    """An mp4 of the AR view, or of an input stream (renamed into place when the session ends).
+    """A video of the AR view, or of an input stream (renamed into place when the session ends).
 
     Args:
-        path: The ``.mp4``.
+        path: The ``.mp4`` (lossy) or ``.avi`` (lossless: a replay sees the same pixels).
         fps: Frame rate, frames/s.
         size: (width, height), px.
         view: ``ar`` (the AR view; the input frame where none was drawn), ``left`` or ``right``
             (the input; a frame without a right image adds nothing).
+        background: Encode in a thread (a live session does not wait on the encoder).
     """
 
     def __init__(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
-                 view: Literal["ar", "left", "right"] = "ar") -> None:
+                 view: Literal["ar", "left", "right"] = "ar", background: bool = False) -> None:
         self.path, self.view = path, view
-        self._writer = Mp4Writer(path, fps, size)
+        self._writer = Mp4Writer(path, fps, size, background)
 
     def __enter__(self) -> VideoSink:
         self._writer.__enter__()
@@ -118,3 +120,33 @@ class CallbackSink:
     def write(self, frame: Frame, output: FrameOutput) -> None:
         """Pass the output on."""
         self.on_frame(output, frame.wall_time_s)
+
+
+class WhileRecording:
+    """Passes frames on to ``sink`` only while ``controls.recording`` (a paused recording).
+
+    Args:
+        sink: The file output.
+        controls: The session's controls.
+
+    Attributes:
+        skipped: Frames not passed on.
+    """
+
+    def __init__(self, sink: OutputSink, controls: Controls) -> None:
+        self.sink, self.controls = sink, controls
+        self.skipped = 0
+
+    def __enter__(self) -> WhileRecording:
+        self.sink.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.sink.__exit__(*exc)
+
+    def write(self, frame: Frame, output: FrameOutput) -> None:
+        """Pass the frame on, or skip it."""
+        if self.controls.recording:
+            self.sink.write(frame, output)
+        else:
+            self.skipped += 1

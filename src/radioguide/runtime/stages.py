@@ -7,6 +7,7 @@
 - :class:`CountSource`: the gamma counts read during a frame.
 - :class:`ToolSegmenter`: the instruments in a frame (the gamma map is not drawn over them).
 - :class:`OutputSink`: takes every processed frame (a video, JSON lines, OpenIGTLink, a window).
+- :class:`Controls`: requests applied between frames (a background reading, clearing the map).
 
 :class:`~radioguide.runtime.pipeline.ArPipeline` takes a tracker, a surface source and a
 segmenter; :func:`~radioguide.runtime.session.run_session` takes a frame source, a count source
@@ -16,7 +17,7 @@ and sinks.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,8 +26,8 @@ from radioguide.runtime.frame import Frame, FrameOutput
 from radioguide.surface.depth_map import SurfaceEstimate
 from radioguide.tracking import TrackResult
 
-__all__ = ["CountSource", "FrameSource", "OutputSink", "SurfaceSource", "ToolSegmenter",
-           "Tracker"]
+__all__ = ["Controls", "CountSource", "FrameSource", "OutputSink", "SurfaceSource",
+           "ToolSegmenter", "Tracker"]
 
 
 @runtime_checkable
@@ -120,4 +121,22 @@ class OutputSink(Protocol):
 
     def write(self, frame: Frame, output: FrameOutput) -> None:
         """One frame and what the pipeline made of it (may raise ``StopSession``)."""
+        ...
+
+
+@runtime_checkable
+class Controls(Protocol):
+    """Requests to a running session, applied between frames.
+
+    Attributes:
+        recording: Whether the session's files take the current frame.
+    """
+
+    recording: bool
+
+    def apply(self, pipeline: Any, frame: int, time_s: float) -> list[dict[str, Any]]:
+        """Apply what is due before frame ``frame`` (at ``time_s``); returns the events.
+
+        ``pipeline`` is the session's :class:`~radioguide.runtime.pipeline.ArPipeline`.
+        """
         ...
