@@ -6,6 +6,7 @@ import typer
 
 import radioguide
 from radioguide.cli.acquire import acquire
+from radioguide.cli.calibrate import calibrate_app
 from radioguide.cli.depth import depth_app
 from radioguide.cli.marker import marker_app
 from radioguide.cli.run import demo, run
@@ -30,6 +31,7 @@ app.add_typer(validate_app, name="validate")
 app.add_typer(depth_app, name="depth")
 app.add_typer(seg_app, name="seg")
 app.command()(acquire)
+app.add_typer(calibrate_app, name="calibrate")
 
 
 def _version(value: bool) -> None:

@@ -27,7 +27,7 @@ from radioguide.errors import DataError
 from radioguide.runtime.frame import Frame, FrameOutput
 from radioguide.utils.atomic import write_text_atomic
 from radioguide.utils.frames import FrameSource
-from radioguide.utils.jsonio import dumps_clean
+from radioguide.utils.jsonio import dumps_clean, read_json_lines
 
 __all__ = ["SESSION_FILE", "ReplayFrames", "ReplaySession", "load_replay",
            "write_session_record"]
@@ -116,20 +116,14 @@ def _need(path: Path, what: str) -> Path:
 
 
 def _frames_jsonl(path: Path) -> list[dict[str, Any]]:
-    lines: list[dict[str, Any]] = []
-    for k, text in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if not text.strip():
-            continue
+    lines = read_json_lines(path)
+    for k, line in enumerate(lines):
         try:
-            line = json.loads(text)
-            float(line["time_s"]), int(line["frame"])
+            float(line["time_s"])
         except (ValueError, KeyError, TypeError):
-            raise DataError(f"{path}: line {k}: not a frame record") from None
-        if line["frame"] != len(lines):
-            raise DataError(f"{path}: line {k}: frame {line['frame']}, expected {len(lines)}")
-        lines.append(line)
-    if not lines:
-        raise DataError(f"{path}: no frames")
+            raise DataError(f"{path}: frame {k}: no time_s") from None
+        if line.get("frame") != k:
+            raise DataError(f"{path}: frame {line.get('frame')} where {k} was expected")
     return lines
 
 
