@@ -27,6 +27,9 @@ class CameraOptions:
         loop: A video file as the camera starts again when it ends.
         counts: A count source URI or a counts CSV (None: no counts).
         count_offset_s: How late the readings come relative to the video, s.
+        web: Serve the live view to a browser (:class:`radioguide.live.WebView`).
+        web_port: Its port.
+        web_host: The address it binds.
     """
 
     camera: str
@@ -38,6 +41,9 @@ class CameraOptions:
     loop: bool = False
     counts: str | None = None
     count_offset_s: float = 0.0
+    web: bool = False
+    web_port: int = 8765
+    web_host: str = "127.0.0.1"
 
 
 def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
@@ -71,7 +77,7 @@ def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
         "source": stream.name, "readings": stream.received, "readings_used": counts.handed,
         "malformed_lines": stream.malformed, "offset_ms": 1000.0 * cam.count_offset_s,
         "link_events": [{"host_time_s": e.host_time_s, "message": e.message}
-                        for e in stream.events], "recorded": True}
+                        for e in stream.events], "notes": counts.notes, "recorded": True}
 
 
 def _device(spec: str) -> int | str:
@@ -118,10 +124,19 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
         counts, count_summary = _count_source(stack, cam, options.out)
         streamer = igtl_streamer(stack, options)
         sinks: list[OutputSink] = [streamer] if streamer is not None else []
+        if cam.web:
+            from radioguide.live import WebView
+
+            web = WebView(cam.web_port, cam.web_host, controls,
+                          lambda: {"background_cps": pipe.config.background_cps})
+            sinks.append(web)
+            typer.echo(f"live view: {web.url}", err=True)
         typer.echo(f"live: {cams.size[0]}x{cams.size[1]} at {left.fps:g} f/s; Ctrl-C stops",
                    err=True)
+        status = getattr(counts, "status", None)
         stats = run_live(cams.start(), pipe, options.out, cam.max_frames, cam.duration,
-                         display=show, sinks=sinks, counts=counts, controls=controls)
+                         display=show, sinks=sinks, counts=counts, controls=controls,
+                         count_status=status)
         counts_info = count_summary()
     paused = any(e["action"] == "pause_recording" for e in controls.events)
     stats.written += write_session_record(

@@ -164,6 +164,13 @@ def run(
                                         help="Live: show a window (default: when possible)."),
     loop: bool = typer.Option(False, "--loop", help="Live: a video file as the camera starts "
                               "again when it ends (soak tests)."),
+    web: bool = typer.Option(False, "--web", help="Live: serve the view to a browser (AR "
+                             "video, count rate, tracking, controls)."),
+    web_port: int = typer.Option(8765, "--web-port", min=0, max=65535,
+                                 help="Live: the web view's port."),
+    web_host: str = typer.Option("127.0.0.1", "--web-host",
+                                 help="Live: the web view's address (0.0.0.0: every "
+                                      "interface)."),
     replay: Path | None = typer.Option(None, "--replay", metavar="SESSION_DIR",
                                        help="Redo a recorded live session (its --out folder):"
                                             " the same frames.jsonl."),
@@ -191,7 +198,8 @@ def run(
         from radioguide.cli.live import CameraOptions, run_live_camera
 
         run_live_camera(CameraOptions(camera, camera_right, side_by_side, max_frames, duration,
-                                      display, loop, counts, count_offset_ms / 1000.0), options)
+                                      display, loop, counts, count_offset_ms / 1000.0, web,
+                                      web_port, web_host), options)
         return
     assert left is not None
     from radioguide.probe import is_stream_uri

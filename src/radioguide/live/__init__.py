@@ -1,7 +1,8 @@
-"""Live input: capture threads with time stamps, newest-frame policy, the live AR session."""
+"""Live input: capture, newest-frame policy, the live AR session and its web view."""
 
 from radioguide.live.capture import CameraSource, CapturedFrame, StereoCamera
 from radioguide.live.session import DisplaySink, LiveFrames, LiveStats, display_available, run_live
+from radioguide.live.web import WebView
 
 __all__ = ["CameraSource", "CapturedFrame", "DisplaySink", "LiveFrames", "LiveStats",
-           "StereoCamera", "display_available", "run_live"]
+           "StereoCamera", "WebView", "display_available", "run_live"]

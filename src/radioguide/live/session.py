@@ -79,14 +79,19 @@ def display_available() -> bool:
     return "GUI: NONE" not in cv2.getBuildInformation().replace("  ", " ")
 
 
-def _stamp(image: NDArray[np.uint8], latency_ms: float, dropped: int) -> None:
-    text = f"LIVE  {latency_ms:5.0f} ms  dropped {dropped}"
-    colour = (255, 255, 255) if dropped == 0 else (255, 190, 0)
+def _stamp(image: NDArray[np.uint8], latency_ms: float, dropped: int,
+           count_status: str | None = None) -> None:
+    lines = [(f"LIVE  {latency_ms:5.0f} ms  dropped {dropped}",
+              (255, 255, 255) if dropped == 0 else (255, 190, 0))]
+    if count_status is not None:  # a silent or lost count source: not zero counts
+        lines.append((count_status.upper(), (255, 80, 60)))
     h = image.shape[0]
-    cv2.putText(image, text, (10, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3,
-                cv2.LINE_AA)
-    cv2.putText(image, text, (10, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
-                cv2.LINE_AA)
+    for k, (text, colour) in enumerate(lines):
+        y = h - 12 - 22 * k
+        cv2.putText(image, text, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3,
+                    cv2.LINE_AA)
+        cv2.putText(image, text, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
+                    cv2.LINE_AA)
 
 
 class LiveFrames:
@@ -100,14 +105,18 @@ class LiveFrames:
     Args:
         camera: The started camera (stopped when the iteration ends).
         frame_timeout_s: A camera silent this long has stopped.
+        count_status: What to show about the count source (e.g.
+            :meth:`radioguide.probe.StreamCounts.status`: "probe silent 4 s"; None: fine).
 
     Attributes:
         dropped: Captured frames skipped because the pipeline was busy.
         latency_ms: Capture-to-overlay latency of each processed frame.
     """
 
-    def __init__(self, camera: StereoCamera, frame_timeout_s: float = 2.0) -> None:
+    def __init__(self, camera: StereoCamera, frame_timeout_s: float = 2.0,
+                 count_status: Callable[[], str | None] | None = None) -> None:
         self.camera = camera
+        self.count_status = count_status
         self.fps = camera.left.fps
         self.size = camera.size
         self.frame_timeout_s = frame_timeout_s
@@ -142,7 +151,10 @@ class LiveFrames:
         """Stamp the latency and drops on the AR view; add the latency to the JSON line."""
         latency = time.perf_counter() - self._last_capture
         image = output.image if output.image is not None else frame.left.copy()
-        _stamp(image, 1000.0 * latency, self.dropped)
+        status = self.count_status() if self.count_status is not None else None
+        _stamp(image, 1000.0 * latency, self.dropped, status)
+        if status is not None:
+            frame.extra["count_status"] = status
         output.image = image
         output.latency_s["capture_to_overlay"] = latency
         self.latency_ms.append(1000.0 * latency)
@@ -174,7 +186,8 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
              on_frame: Callable[[FrameOutput, float], None] | None = None,
              display: bool = False, frame_timeout_s: float = 2.0,
              sinks: Sequence[OutputSink] = (), counts: CountSource | None = None,
-             controls: Controls | None = None) -> LiveStats:
+             controls: Controls | None = None,
+             count_status: Callable[[], str | None] | None = None) -> LiveStats:
     """Run until the camera ends, ``max_frames`` are processed, time is up, or Ctrl-C.
 
     Args:
@@ -191,11 +204,12 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
         counts: The probe's readings (e.g. :class:`radioguide.probe.StreamCounts`).
         controls: Requests during the session (e.g. from the web view); while its recording
             is paused, the files above skip the frames.
+        count_status: What to stamp on the view about the count source (None: fine).
 
     Returns:
         The session's statistics.
     """
-    frames = LiveFrames(camera, frame_timeout_s)
+    frames = LiveFrames(camera, frame_timeout_s, count_status)
     names = ["input_left.avi", "ar.mp4", "frames.jsonl"] + (
         ["input_right.avi"] if camera.stereo else [])
     files: list[OutputSink] = [VideoSink(out / "input_left.avi", frames.fps, frames.size,

@@ -34,16 +34,25 @@ class StreamCounts:
         offset_s: Probe-to-video offset, s (positive: the readings arrive late).
         record: Where to write every reading (None: not recorded).
 
+        silent_after_s: A source without a reading this long is shown and noted as silent.
+
     Attributes:
         handed: Readings given to frames.
         silent_s: Seconds since the last reading arrived, at the last frame (None: none yet).
+        notes: When the source fell silent or was lost, and when it came back, on the
+            session's clock: ``{"time_s", "message"}`` (for ``summary.json``).
     """
 
     def __init__(self, stream: CountStream, offset_s: float = 0.0,
-                 record: str | os.PathLike[str] | None = None) -> None:
+                 record: str | os.PathLike[str] | None = None,
+                 silent_after_s: float = 2.0) -> None:
         self.stream, self.offset_s, self.record = stream, offset_s, record
+        self.silent_after_s = silent_after_s
         self.handed = 0
         self.silent_s: float | None = None
+        self.notes: list[dict[str, object]] = []
+        self._state: str | None = None  # the last status shown
+        self._waited_s = 0.0  # since the first frame
         self._pending: list[ProbeReading] = []  # arrived, not yet due (arrival order)
         self._last_arrival: float | None = None
         self._start: tuple[float, float] | None = None  # (host, session) time of frame 0
@@ -72,12 +81,33 @@ class StreamCounts:
             self._pending += new
         if self._last_arrival is not None:
             self.silent_s = max(0.0, host - self._last_arrival)
+        self._note(frame.time_s, host)
         n_due = sum(1 for r in self._pending if r.host_time_s - self.offset_s <= host)
         due, self._pending = self._pending[:n_due], self._pending[n_due:]
         for r in due:
             self._write(r, frame.index)
         self.handed += len(due)
         return sum(r.counts for r in due), float(sum(r.dwell_s for r in due))
+
+    def status(self) -> str | None:
+        """What the view shows about the source: None while readings come, else why not."""
+        if not self.stream.connected:
+            return "count source lost: reconnecting"
+        if self.silent_s is None:
+            return "no readings yet" if self._waited_s > self.silent_after_s else None
+        if self.silent_s > self.silent_after_s:
+            return f"probe silent {self.silent_s:.0f} s"
+        return None
+
+    def _note(self, time_s: float, host: float) -> None:
+        assert self._start is not None
+        self._waited_s = host - self._start[0]
+        status = self.status()
+        state = None if status is None else status.split(" ")[0:2]
+        key = None if state is None else " ".join(state)
+        if key != self._state:
+            self.notes.append({"time_s": time_s, "message": status or "readings again"})
+            self._state = key
 
     def _write(self, r: ProbeReading, frame: int) -> None:
         if self._file is None or self._start is None:

@@ -9,7 +9,7 @@
   pause the recording), recorded so a replay repeats them (:class:`RecordedControls`).
 """
 
-from radioguide.runtime.controls import RecordedControls, SessionControls
+from radioguide.runtime.controls import ACTIONS, RecordedControls, SessionControls
 from radioguide.runtime.frame import Frame, FrameOutput, StopSession
 from radioguide.runtime.pipeline import ArPipeline, PipelineConfig
 from radioguide.runtime.session import SessionStats, run_session
@@ -32,9 +32,9 @@ from radioguide.runtime.stages import (
 )
 from radioguide.runtime.surfaces import NetworkSurface, StereoSurface
 
-__all__ = ["ArPipeline", "CallbackSink", "Controls", "CountSource", "Frame", "FrameCountsSource",
-           "FrameOutput", "FrameSource", "JsonLinesSink", "NetworkSurface", "OutputList",
-           "OutputSink", "PipelineConfig", "RecordedControls", "RecordingFrames", "SessionControls",
-           "SessionStats", "StereoSurface",
-           "StopSession", "SurfaceSource", "TimedReadings", "ToolSegmenter", "Tracker", "VideoSink",
-           "WhileRecording", "run_session"]
+__all__ = ["ACTIONS", "ArPipeline", "CallbackSink", "Controls", "CountSource", "Frame",
+           "FrameCountsSource", "FrameOutput", "FrameSource", "JsonLinesSink", "NetworkSurface",
+           "OutputList", "OutputSink", "PipelineConfig", "RecordedControls", "RecordingFrames",
+           "SessionControls", "SessionStats", "StereoSurface", "StopSession", "SurfaceSource",
+           "TimedReadings", "ToolSegmenter", "Tracker", "VideoSink", "WhileRecording",
+           "run_session"]
