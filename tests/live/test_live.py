@@ -165,13 +165,16 @@ def test_run_cli_live_with_counts_over_tcp(side_by_side, tmp_path):
     out = tmp_path / "o"
     summary = json.loads((out / "summary.json").read_text())["counts"]
     rows = [ln.split(",") for ln in (out / "counts.csv").read_text().splitlines()]
-    assert tuple(rows[0]) == RECORD_COLUMNS and len(rows) - 1 == summary["readings_used"] > 0
-    assert summary["readings"] >= summary["readings_used"] and summary["malformed_lines"] == 0
+    assert tuple(rows[0]) == RECORD_COLUMNS and summary["readings_used"] > 0
+    # every reading received is recorded; those no frame came for have no frame
+    assert len(rows) - 1 == summary["readings"] and summary["malformed_lines"] == 0
+    assert sum(1 for r in rows[1:] if r[-1]) == summary["readings_used"]
     frames = [json.loads(ln) for ln in (out / "frames.jsonl").read_text().splitlines()]
     per_frame = {f["frame"]: f["counts"] for f in frames}
     recorded: dict[int, int] = {}
     for r in rows[1:]:
-        recorded[int(r[-1])] = recorded.get(int(r[-1]), 0) + int(r[1])
+        if r[-1]:
+            recorded[int(r[-1])] = recorded.get(int(r[-1]), 0) + int(r[1])
     # every reading handed to a frame is in counts.csv, under that frame
     assert {k: v for k, v in per_frame.items() if v} == recorded
     assert any(f["rate_cps"] for f in frames)

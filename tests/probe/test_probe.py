@@ -201,6 +201,7 @@ class _Scripted(CountStream):
     def __init__(self):
         super().__init__(TcpListener("127.0.0.1", 0))
         self.queue = []
+        self.connected = True
 
     def take(self):
         out, self.queue = self.queue, []
@@ -226,11 +227,21 @@ def test_readings_go_to_the_frame_they_arrived_for_with_the_offset(tmp_path):
         assert counts.reading(_frame(2, 100.08)) == (4, pytest.approx(0.1))
         assert counts.silent_s == pytest.approx(0.0)  # the newest reading arrived after it
         assert counts.reading(_frame(3, 101.0)) == (0, 0.0)
-        assert counts.silent_s == pytest.approx(0.8)
+        assert counts.silent_s == pytest.approx(0.8) and counts.status() is None
+        # 3.3 s without a reading: shown as silent, not as zero counts, and noted
+        assert counts.reading(_frame(4, 103.5)) == (0, 0.0)
+        assert counts.status() == "probe silent 3 s"
+        stream.connected = False
+        assert counts.status() == "count source lost: reconnecting"
+        stream.connected = True
+        stream.queue = [ProbeReading(5, 0.1, 3.6, 103.6)]  # after the last frame
         assert not (tmp_path / "counts.csv").exists()  # renamed into place at the end
     assert stream.closed and counts.handed == 2
+    assert [n["message"] for n in counts.notes] == ["probe silent 3 s"]
+    assert counts.notes[0]["time_s"] == pytest.approx(0.16)
     rows = [ln.split(",") for ln in (tmp_path / "counts.csv").read_text().splitlines()]
     assert tuple(rows[0]) == RECORD_COLUMNS
-    assert [(float(r[0]), int(r[1]), int(r[-1])) for r in rows[1:]] == [
-        (pytest.approx(-0.05), 3, 0), (pytest.approx(0.05), 4, 2)]
-    assert [float(r[5]) for r in rows[1:]] == [0.15, 0.15]
+    assert [(float(r[0]), int(r[1]), r[-1]) for r in rows[1:]] == [
+        (pytest.approx(-0.05), 3, "0"), (pytest.approx(0.05), 4, "2"),
+        (pytest.approx(3.45), 5, "")]  # every reading recorded; the last went to no frame
+    assert [float(r[5]) for r in rows[1:]] == [0.15, 0.15, 0.15]

@@ -47,17 +47,18 @@ class CameraOptions:
 
 
 def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
-                  ) -> tuple[Any, Callable[[], dict[str, Any] | None]]:
-    """The live session's count source (entered on ``stack``) and its summary.
+                  ) -> tuple[Any, Callable[[], dict[str, Any] | None], list[Any]]:
+    """The live session's count source (entered on ``stack``), its summary, and its sinks.
 
     A URI is read live, every reading recorded in ``OUT/counts.csv``; a CSV file is handed out
-    by its times on the session's clock.
+    by its times on the session's clock. A source whose transport has ``observe`` (the
+    phantom's ``sim://``) watches the session's outputs through a sink.
 
     Raises:
         DataError: If the source cannot be opened (at start-up), or the file does not parse.
     """
     if cam.counts is None:
-        return None, lambda: {"source": None, "recorded": False}
+        return None, lambda: {"source": None, "recorded": False}, []
     from radioguide.probe import is_stream_uri, open_count_source
 
     if not is_stream_uri(cam.counts):
@@ -67,17 +68,20 @@ def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
         readings = read_counts_csv(cam.counts)
         return TimedReadings(readings, cam.count_offset_s), lambda: {
             "source": cam.counts, "readings": len(readings),
-            "offset_ms": 1000.0 * cam.count_offset_s, "recorded": False}
+            "offset_ms": 1000.0 * cam.count_offset_s, "recorded": False}, []
     from radioguide.probe import StreamCounts
+    from radioguide.runtime import CallbackSink
 
     stream = open_count_source(cam.counts).start()
+    observe = getattr(stream.transport, "observe", None)
     counts = stack.enter_context(StreamCounts(stream, cam.count_offset_s, out / "counts.csv"))
     typer.echo(f"counts: reading {stream.name}", err=True)
     return counts, lambda: {
         "source": stream.name, "readings": stream.received, "readings_used": counts.handed,
         "malformed_lines": stream.malformed, "offset_ms": 1000.0 * cam.count_offset_s,
         "link_events": [{"host_time_s": e.host_time_s, "message": e.message}
-                        for e in stream.events], "notes": counts.notes, "recorded": True}
+                        for e in stream.events], "notes": counts.notes, "recorded": True}, (
+        [CallbackSink(observe)] if callable(observe) else [])
 
 
 def _device(spec: str) -> int | str:
@@ -121,9 +125,10 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
         raise DataError("no display (or OpenCV without GUI support): use --no-display")
     controls = SessionControls()
     with ExitStack() as stack:
-        counts, count_summary = _count_source(stack, cam, options.out)
-        streamer = igtl_streamer(stack, options)
+        counts, count_summary, watchers = _count_source(stack, cam, options.out)
+        streamer = igtl_streamer(stack, options, pipe)
         sinks: list[OutputSink] = [streamer] if streamer is not None else []
+        sinks += watchers
         if cam.web:
             from radioguide.live import WebView
 
@@ -137,7 +142,7 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
         stats = run_live(cams.start(), pipe, options.out, cam.max_frames, cam.duration,
                          display=show, sinks=sinks, counts=counts, controls=controls,
                          count_status=status)
-        counts_info = count_summary()
+    counts_info = count_summary()  # after the source closed: every reading it gave
     paused = any(e["action"] == "pause_recording" for e in controls.events)
     stats.written += write_session_record(
         options.out, options.calib, options.marker, marker_file.texture_path, {

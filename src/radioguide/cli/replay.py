@@ -61,7 +61,7 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
                                    surface_schedule=session.surface_schedule)
     n = len(session.times_s)
     with ExitStack() as stack:
-        streamer = igtl_streamer(stack, options)
+        streamer = igtl_streamer(stack, options, pipe)
         sinks: list[OutputSink] = [VideoSink(out / "ar.mp4", frames.fps, frames.size),
                                    JsonLinesSink(out / "frames.jsonl")]
         if streamer is not None:
@@ -80,8 +80,7 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
         "mode": "replay", "replay_of": str(folder), "frames": stats.processed,
         "detected": stats.detected, "readings_counts": int(session.counts.sum()),
         **options.model_summary(learned), "events": session.events,
-        "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
-                       "p_value": h.p_value} for h in stats.hot_spots]}
+        "hot_spots": [h.to_json() for h in stats.hot_spots]}
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     typer.echo(f"wrote {', '.join(str(p) for p in written)} and {out / 'summary.json'} "
                f"(replay of {folder}: {stats.processed} frames, probe detected in "

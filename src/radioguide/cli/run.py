@@ -264,7 +264,7 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     frames = RecordingFrames(src_l, src_l.fps, src_l.size, src_r, (str(left), str(right)))
     summary: dict[str, Any] = {}
     with ExitStack() as stack:
-        streamer = igtl_streamer(stack, options)
+        streamer = igtl_streamer(stack, options, pipe)
         sinks: list[OutputSink] = [VideoSink(out / "ar.mp4", src_l.fps, src_l.size),
                                    JsonLinesSink(out / "frames.jsonl")]
         if streamer is not None:
@@ -294,9 +294,7 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
         "surface_source": "fixed" if fixed is not None else models["surface_source"],
         "tool_mask": (f"network {options.seg_model} ({options.backend}) + tracked probe"
                       if options.seg_model is not None else "tracked probe silhouette"),
-        "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
-                       "p_value": h.p_value, "source_mm": h.source_mm, "depth_mm": h.depth_mm}
-                      for h in hot],
+        "hot_spots": [h.to_json() for h in hot],
         "background": {"measured_cps": background_cps, "window_s": background_window,
                        "map_cps": (pipe.gamma_map.background() if pipe.gamma_map is not None
                                    else None)},

@@ -105,18 +105,24 @@ def build_pipeline(rig: Any, design: Any, options: SessionOptions, config: Any,
     return pipe, network is not None or segmenter is not None
 
 
-def igtl_streamer(stack: ExitStack, options: SessionOptions) -> Any:
-    """The OpenIGTLink sink of a run, its server open until ``stack`` closes (None: off)."""
+def igtl_streamer(stack: ExitStack, options: SessionOptions, pipeline: Any = None) -> Any:
+    """The OpenIGTLink sink of a run, its server open until ``stack`` closes (None: off).
+
+    With ``pipeline``, its gamma map goes too (POLYDATA ``GammaMap``).
+    """
     if not options.igtl:
         return None
     from radioguide.igtl import IgtlServer, PipelineStreamer
 
     server = stack.enter_context(IgtlServer(options.igtl_port, options.igtl_host))
     typer.echo(f"OpenIGTLink server on {server.host}:{server.port}", err=True)
-    return PipelineStreamer(server, image_every=options.igtl_image_every)
+    return PipelineStreamer(server, image_every=options.igtl_image_every,
+                            gamma_map=(lambda: pipeline.gamma_map) if pipeline is not None
+                            else None)
 
 
 def igtl_summary(streamer: Any, options: SessionOptions) -> dict[str, object]:
     """The ``igtl`` entry of ``summary.json``."""
     return {"host": options.igtl_host, "port": streamer.server.port,
-            "frames_sent": streamer.sent, "messages_dropped": streamer.server.dropped}
+            "frames_sent": streamer.sent, "maps_sent": streamer.maps_sent,
+            "messages_dropped": streamer.server.dropped}

@@ -23,7 +23,7 @@ from radioguide.gamma.gamma_map import GammaMap
 from radioguide.surface.depth_map import write_ply
 from radioguide.utils.atomic import atomic_path, write_bytes_atomic
 
-__all__ = ["MAP_FILES", "rate_colours", "save_gamma_map"]
+__all__ = ["MAP_FILES", "map_colours", "rate_colours", "save_gamma_map"]
 
 MAP_FILES = ("gamma_map.npz", "gamma_map.ply", "gamma_map.png")
 
@@ -36,14 +36,25 @@ def rate_colours(rates: NDArray[np.float64], low: float, high: float) -> NDArray
     return lut[(255 * level).astype(np.uint8).ravel(), 0, ::-1].reshape(*rates.shape, 3)
 
 
-def save_gamma_map(gamma_map: GammaMap, folder: str | os.PathLike[str]) -> list[Path]:
-    """Write :data:`MAP_FILES` into ``folder`` (each atomically); the paths written."""
-    out = Path(folder)
+def map_colours(gamma_map: GammaMap) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
+    """The map's rates (rows, cols; NaN unread) and their colours (rows, cols, 3 RGB).
+
+    From the background (blue) to the highest rate (red); without a background from the lowest.
+    """
     rates = gamma_map.values()
     background = gamma_map.background()
     read = np.isfinite(rates)
     low = background if np.isfinite(background) else float(np.nanmin(rates)) if read.any() else 0
     high = float(np.nanmax(rates)) if read.any() else low + 1.0
+    return rates, rate_colours(rates, low, high)
+
+
+def save_gamma_map(gamma_map: GammaMap, folder: str | os.PathLike[str]) -> list[Path]:
+    """Write :data:`MAP_FILES` into ``folder`` (each atomically); the paths written."""
+    out = Path(folder)
+    rates, colours = map_colours(gamma_map)
+    background = gamma_map.background()
+    read = np.isfinite(rates)
     buffer = io.BytesIO()
     np.savez_compressed(
         buffer, points_mm=gamma_map.points.reshape(*gamma_map.grid_shape, 3),
@@ -53,7 +64,6 @@ def save_gamma_map(gamma_map: GammaMap, folder: str | os.PathLike[str]) -> list[
         background_cps=np.float64(background), step_px=np.int64(gamma_map.step),
         K=np.asarray(gamma_map.camera.K, np.float64))
     write_bytes_atomic(out / "gamma_map.npz", buffer.getvalue())
-    colours = rate_colours(rates, low, high)
     write_ply(out / "gamma_map.ply", gamma_map.points.reshape(*gamma_map.grid_shape, 3)[read],
               colours[read])
     picture = np.where(read[..., None], colours, 0).astype(np.uint8)

@@ -83,6 +83,12 @@ class HotSpot:
     source_mm: NDArray[np.float64]
     depth_mm: float
 
+    def to_json(self) -> dict[str, object]:
+        """Its fields for a JSON file (frames.jsonl, summary.json)."""
+        return {"position_mm": self.position_mm, "pixel": self.pixel, "tbr": self.tbr,
+                "peak_cps": self.peak_cps, "p_value": self.p_value,
+                "source_mm": self.source_mm, "depth_mm": self.depth_mm}
+
 
 def _grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Unit normals of a grid of surface points (central differences), towards the camera.

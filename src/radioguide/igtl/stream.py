@@ -5,17 +5,22 @@ detected, as PLUS sends no transform for an invalid tool), POINT ``SensingPoint`
 point, mm, camera frame; none when there is none), STRING ``CountRate`` (``"123.4 cps"``, or
 ``"no reading"``) and, every ``image_every`` frames, IMAGE ``ArView`` (the AR frame, RGB, one
 slice, 1 mm per pixel, identity IJK-to-world). TRANSFORM ``ProbeTipToProbe`` is sent once, and
-again to every client that connects later. Timestamps are the frames' capture times.
+again to every client that connects later. Every ``map_every`` frames and at the end, POLYDATA
+``GammaMap``: the tissue surface with the gamma map as colours (:mod:`radioguide.igtl.polydata`).
+Timestamps are the frames' capture times.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
 from pyigtl.messages import ImageMessage, MessageBase, PointMessage, StringMessage, TransformMessage
 
+from radioguide.gamma.gamma_map import GammaMap
+from radioguide.igtl.polydata import GammaMapMessage
 from radioguide.igtl.server import IgtlServer, check_device_name
 from radioguide.runtime.frame import Frame, FrameOutput
 
@@ -31,6 +36,7 @@ class IgtlNames:
     point: str = "SensingPoint"
     rate: str = "CountRate"
     image: str = "ArView"
+    gamma_map: str = "GammaMap"
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -76,11 +82,19 @@ class PipelineStreamer:
         names: Device names.
         image_every: Send the AR view every this many frames (0: never).
         T_probe_tip: (4, 4) the tip in the probe frame (identity: frame P's origin is the tip).
+        gamma_map: Gives the session's gamma map (e.g. ``lambda: pipeline.gamma_map``; None:
+            no map is sent).
+        map_every: Send the map every this many frames (and when the session ends).
     """
 
     def __init__(self, server: IgtlServer, names: IgtlNames | None = None, image_every: int = 5,
-                 T_probe_tip: NDArray[np.float64] | None = None) -> None:
+                 T_probe_tip: NDArray[np.float64] | None = None,
+                 gamma_map: Callable[[], GammaMap | None] | None = None,
+                 map_every: int = 25) -> None:
         self.server, self.names, self.image_every = server, names or IgtlNames(), image_every
+        self.gamma_map, self.map_every = gamma_map, map_every
+        self.maps_sent = 0
+        self._last_timestamp = 0.0
         tip = np.eye(4) if T_probe_tip is None else np.asarray(T_probe_tip, np.float64)
         server.send([TransformMessage(tip, device_name=self.names.tip)], on_connect=True)
         self.sent = 0
@@ -90,12 +104,24 @@ class PipelineStreamer:
         with_image = self.image_every > 0 and out.frame % self.image_every == 0
         self.server.send(frame_messages(out, timestamp, self.names, with_image))
         self.sent += 1
+        self._last_timestamp = timestamp
+        if self.map_every > 0 and out.frame % self.map_every == self.map_every - 1:
+            self.send_map(timestamp)
+
+    def send_map(self, timestamp: float | None = None) -> bool:
+        """Queue the gamma map as POLYDATA now; whether there was one to send."""
+        gamma_map = self.gamma_map() if self.gamma_map is not None else None
+        if gamma_map is None:
+            return False
+        self.server.send([GammaMapMessage(gamma_map, timestamp, self.names.gamma_map)])
+        self.maps_sent += 1
+        return True
 
     def __enter__(self) -> PipelineStreamer:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        return None
+        self.send_map(self._last_timestamp or None)  # the map as the session left it
 
     def write(self, frame: Frame, output: FrameOutput) -> None:
         """Queue the frame's messages, stamped with its wall-clock time."""

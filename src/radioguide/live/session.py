@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from radioguide.gamma.gamma_map import HotSpot
 from radioguide.live.capture import StereoCamera
 from radioguide.runtime import (
     ArPipeline,
@@ -50,6 +51,7 @@ class LiveStats:
         detected: Frames with the probe detected.
         end_reason: Why the session ended.
         written: Files written.
+        hot_spots: The final hot spots.
     """
 
     processed: int = 0
@@ -58,6 +60,7 @@ class LiveStats:
     detected: int = 0
     end_reason: str = ""
     written: list[Path] = field(default_factory=list)
+    hot_spots: list[HotSpot] = field(default_factory=list)
 
     def summary(self) -> dict[str, object]:
         """Plain values for ``summary.json``."""
@@ -67,7 +70,8 @@ class LiveStats:
                 "drop_rate": self.dropped / total if total else 0.0,
                 "latency_ms": {"median": float(np.median(lat)),
                                "p95": float(np.percentile(lat, 95)), "max": float(np.max(lat))},
-                "detected": self.detected, "end_reason": self.end_reason}
+                "detected": self.detected, "end_reason": self.end_reason,
+                "hot_spots": [h.to_json() for h in self.hot_spots]}
 
 
 def display_available() -> bool:
@@ -229,4 +233,4 @@ def run_live(camera: StereoCamera, pipeline: ArPipeline, out: Path,
     session = run_session(frames, pipeline, outputs, counts, max_frames=max_frames,
                           duration_s=duration_s, controls=controls)
     return LiveStats(session.processed, frames.dropped, frames.latency_ms, session.detected,
-                     session.end_reason, [out / n for n in names])
+                     session.end_reason, [out / n for n in names], session.hot_spots)

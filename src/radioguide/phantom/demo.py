@@ -309,9 +309,11 @@ def write_session_inputs(result: DemoResult, out: str | Path) -> list[Path]:
     write_text_atomic(folder / "counts.csv", "time_s,counts,dwell_s\n" + rows)
     sources = session.sources_mm if session.sources_mm is not None else np.zeros((0, 3))
     truth = {"frame": "left camera of the first frame, mm",
-             "sources": [{"position_mm": p, "depth_mm": float(d), "surface_above_mm": a}
-                         for p, d, a in zip(sources, result.sources_depth_mm,
-                                            result.sources_surface_mm, strict=True)],
+             "sources": [{"position_mm": p, "depth_mm": float(d), "surface_above_mm": a,
+                          "activity_mbq": g.activity_mbq}
+                         for p, d, a, g in zip(sources, result.sources_depth_mm,
+                                               result.sources_surface_mm, session.scene.sources,
+                                               strict=True)],
              "background_cps": result.background_cps}
     write_text_atomic(folder / "truth.json", dumps_clean(truth, indent=2) + "\n")
     return [folder / "calibration.yaml", marker, folder / "counts.csv", folder / "truth.json"]

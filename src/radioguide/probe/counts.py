@@ -23,7 +23,8 @@ __all__ = ["RECORD_COLUMNS", "StreamCounts"]
 RECORD_COLUMNS = ("time_s", "counts", "dwell_s", "host_time_s", "source_time_s", "offset_s",
                   "frame")
 """Columns of the recorded ``counts.csv``: ``time_s`` is the reading's time on the session's
-clock (s from its first frame, offset applied), the others as :class:`ProbeReading`'s."""
+clock (s from its first frame, offset applied), the others as :class:`ProbeReading`'s;
+``frame`` is empty for a reading that arrived after the last frame (or before the first)."""
 
 
 class StreamCounts:
@@ -67,6 +68,10 @@ class StreamCounts:
 
     def __exit__(self, *exc: object) -> None:
         self.stream.close()
+        # what arrived but no frame came for: recorded too, without a frame
+        for r in self._pending + self.stream.take():
+            self._write(r, None)
+        self._pending = []
         self._file = None
         self._stack.__exit__(*exc)  # type: ignore[arg-type]
 
@@ -109,12 +114,12 @@ class StreamCounts:
             self.notes.append({"time_s": time_s, "message": status or "readings again"})
             self._state = key
 
-    def _write(self, r: ProbeReading, frame: int) -> None:
+    def _write(self, r: ProbeReading, frame: int | None) -> None:
         if self._file is None or self._start is None:
             return
         host0, session0 = self._start
         time_s = session0 + (r.host_time_s - self.offset_s - host0)
         source = "" if r.source_time_s is None else repr(r.source_time_s)
         self._file.write(f"{time_s!r},{r.counts},{r.dwell_s!r},{r.host_time_s!r},{source},"
-                         f"{self.offset_s!r},{frame}\n")
+                         f"{self.offset_s!r},{'' if frame is None else frame}\n")
         self._file.flush()

@@ -106,9 +106,6 @@ class FrameOutput:
             "counts": self.counts, "dwell_s": self.dwell_s, "rate_cps": self.rate_cps,
             "window_rate_cps": self.window_rate_cps,
             "surface_update_from": self.surface_update_from,
-            "hot_spots": [{"position_mm": h.position_mm, "pixel": h.pixel, "tbr": h.tbr,
-                           "peak_cps": h.peak_cps, "p_value": h.p_value,
-                           "source_mm": h.source_mm, "depth_mm": h.depth_mm}
-                          for h in self.hot_spots],
+            "hot_spots": [h.to_json() for h in self.hot_spots],
             "latency_ms": {k: 1000 * v for k, v in self.latency_s.items()},
         }

@@ -136,6 +136,8 @@ def _frame_counts(path: Path, n: int) -> tuple[NDArray[np.int64], NDArray[np.flo
     c, d, f = (header.index(k) for k in ("counts", "dwell_s", "frame"))
     for k, row in enumerate(rows[1:], start=2):
         cells = row.split(",")
+        if len(cells) > f and not cells[f].strip():
+            continue  # arrived when no frame came (after the last)
         try:
             frame = int(cells[f])
             if not 0 <= frame < n:
