@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
 import urllib.error
 import urllib.request
 
@@ -18,22 +15,8 @@ from radioguide.live import WebView
 from radioguide.marker import load_marker
 from radioguide.runtime import ArPipeline, Frame, SessionControls
 from radioguide.utils.frames import FrameSource
+from tests.browser import chromium as _chromium
 from tests.runtime.test_pipeline import _recording
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
-
-def _chromium(tmp_path, url, *args):
-    """Run headless Chromium on ``url`` (as root: no sandbox; no network but loopback)."""
-    if CHROMIUM is None:
-        if os.environ.get("CI"):
-            pytest.fail("CI needs Debian's chromium (.ci/run installs it)")
-        pytest.skip("no chromium here (apt-get install chromium)")
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", "--hide-scrollbars", f"--user-data-dir={tmp_path / 'profile'}",
-           "--window-size=1100,600", "--virtual-time-budget=4000", *args, url]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=90, check=True)
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from typing import Any
 
 import typer
 
-from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer
+from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer, write_report
 
 
 @dataclass(frozen=True)
@@ -164,6 +164,9 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
         "side_by_side": cam.side_by_side, **options.model_summary(learned), **stats.summary(),
         "counts": counts_info}
     write_text_atomic(options.out / "summary.json", dumps_clean(summary, indent=2) + "\n")
+    if stats.processed:
+        stats.written.append(write_report(options.out, options.out / "input_left.avi",
+                                          "radioguide live session"))
     lat = summary["latency_ms"]
     typer.echo(f"wrote {', '.join(str(p) for p in stats.written)} and "
                f"{options.out / 'summary.json'}: {stats.processed} frames, {stats.dropped} "

@@ -9,7 +9,7 @@ from typing import Any
 import typer
 
 from radioguide.cli.common import progress_bar
-from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer
+from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer, write_report
 
 
 def _path(value: object) -> Path | None:
@@ -82,6 +82,8 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
         **options.model_summary(learned), "events": session.events,
         "hot_spots": [h.to_json() for h in stats.hot_spots]}
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
+    if stats.processed:
+        written.append(write_report(out, session.left, f"radioguide replay of {folder}"))
     typer.echo(f"wrote {', '.join(str(p) for p in written)} and {out / 'summary.json'} "
                f"(replay of {folder}: {stats.processed} frames, probe detected in "
                f"{stats.detected}, {len(stats.hot_spots)} hot spots)")

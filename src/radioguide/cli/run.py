@@ -18,7 +18,13 @@ from radioguide.cli.common import (
     parse_window,
     progress_bar,
 )
-from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer, igtl_summary
+from radioguide.cli.session import (
+    SessionOptions,
+    build_pipeline,
+    igtl_streamer,
+    igtl_summary,
+    write_report,
+)
 
 
 def _print_summary(title: str, rows: list[tuple[str, str]]) -> None:
@@ -304,6 +310,8 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
         + ([f"{len(readings) - used} of {len(readings)} readings fall outside the "
              f"{n_done} processed frames and were dropped"] if used < len(readings) else [])})
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
+    if n_done:
+        written.append(write_report(out, left, "radioguide run: a recording"))
     if stats.interrupted:  # one line; the notes are in summary.json
         raise interrupted(f"{out} holds the {n_done} frames before it")
     for note in summary["notes"]:

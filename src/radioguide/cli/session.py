@@ -126,3 +126,18 @@ def igtl_summary(streamer: Any, options: SessionOptions) -> dict[str, object]:
     return {"host": options.igtl_host, "port": streamer.server.port,
             "frames_sent": streamer.sent, "maps_sent": streamer.maps_sent,
             "messages_dropped": streamer.server.dropped}
+
+
+def write_report(out: Path, first_frame_of: Path | None, title: str) -> Path:
+    """Write the run's ``report.html`` (:func:`radioguide.ar.report.write_run_report`).
+
+    The map is drawn over the first frame of ``first_frame_of`` (a video or image folder;
+    None: the map alone).
+    """
+    from radioguide.ar.report import write_run_report
+    from radioguide.utils.frames import FrameSource
+
+    image = None
+    if first_frame_of is not None:
+        image = next(iter(FrameSource(first_frame_of)))[2]
+    return write_run_report(out, image, title)
