@@ -139,7 +139,7 @@ class LiveFrames:
                     self.end_reason = self.camera.end_reason or "the camera stopped"
                     return
                 captured, right = got
-                skipped = max(0, captured.index - last - 1) if last >= 0 else 0
+                skipped = max(0, captured.index - last - 1)  # also those before the first
                 self.dropped += skipped
                 last = captured.index
                 self._last_capture = captured.capture_monotonic
