@@ -162,7 +162,10 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     summary: dict[str, Any] = {
         "mode": "live", "camera": cam.camera, "camera_right": cam.camera_right,
         "side_by_side": cam.side_by_side, **options.model_summary(learned), **stats.summary(),
-        "counts": counts_info}
+        "counts": counts_info, "events": controls.events,
+        "background": {"measured_cps": pipe.config.background_cps,
+                       "map_cps": (pipe.gamma_map.background() if pipe.gamma_map is not None
+                                   else None)}}
     write_text_atomic(options.out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     if stats.processed:
         stats.written.append(write_report(options.out, options.out / "input_left.avi",

@@ -80,6 +80,7 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
         "mode": "replay", "replay_of": str(folder), "frames": stats.processed,
         "detected": stats.detected, "readings_counts": int(session.counts.sum()),
         **options.model_summary(learned), "events": session.events,
+        "background": {"measured_cps": pipe.config.background_cps},
         "hot_spots": [h.to_json() for h in stats.hot_spots]}
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     if stats.processed:
