@@ -34,7 +34,6 @@ class StreamCounts:
         stream: The started stream (closed when the session ends).
         offset_s: Probe-to-video offset, s (positive: the readings arrive late).
         record: Where to write every reading (None: not recorded).
-
         silent_after_s: A source without a reading this long is shown and noted as silent.
 
     Attributes:
@@ -52,7 +51,7 @@ class StreamCounts:
         self.handed = 0
         self.silent_s: float | None = None
         self.notes: list[dict[str, object]] = []
-        self._state: str | None = None  # the last status shown
+        self._state = "reading"  # the kind of the last status
         self._waited_s = 0.0  # since the first frame
         self._pending: list[ProbeReading] = []  # arrived, not yet due (arrival order)
         self._last_arrival: float | None = None
@@ -96,23 +95,27 @@ class StreamCounts:
 
     def status(self) -> str | None:
         """What the view shows about the source: None while readings come, else why not."""
+        return self._status()[1]
+
+    def _status(self) -> tuple[str, str | None]:
+        """(kind, text): ``reading``, ``lost``, ``waiting`` or ``silent``, and what to show."""
         if not self.stream.connected:
-            return "count source lost: reconnecting"
+            return "lost", "count source lost: reconnecting"
         if self.silent_s is None:
-            return "no readings yet" if self._waited_s > self.silent_after_s else None
+            return (("waiting", "no readings yet") if self._waited_s > self.silent_after_s
+                    else ("reading", None))
         if self.silent_s > self.silent_after_s:
-            return f"probe silent {self.silent_s:.0f} s"
-        return None
+            return "silent", f"probe silent {self.silent_s:.0f} s"
+        return "reading", None
 
     def _note(self, time_s: float, host: float) -> None:
+        """Note on the session's clock when the source's kind of state changes."""
         assert self._start is not None
         self._waited_s = host - self._start[0]
-        status = self.status()
-        state = None if status is None else status.split(" ")[0:2]
-        key = None if state is None else " ".join(state)
-        if key != self._state:
-            self.notes.append({"time_s": time_s, "message": status or "readings again"})
-            self._state = key
+        kind, text = self._status()
+        if kind != self._state:
+            self.notes.append({"time_s": time_s, "message": text or "readings again"})
+            self._state = kind
 
     def _write(self, r: ProbeReading, frame: int | None) -> None:
         if self._file is None or self._start is None:
