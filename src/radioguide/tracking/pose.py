@@ -78,17 +78,20 @@ def facing_cosines(model: NDArray, rvec: NDArray, tvec: NDArray) -> NDArray[np.f
         (N,) cosines: 1 faces the camera squarely, 0 is on the silhouette, < 0 faces away.
     """
     R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
+    return _facing(model, R, np.asarray(tvec, dtype=np.float64))
+
+
+def _facing(model: NDArray, R: NDArray, tvec: NDArray) -> NDArray[np.float64]:
+    """:func:`facing_cosines` with the rotation as a (3, 3) matrix."""
     p = model @ R.T + tvec
     normal = (model * [1.0, 1.0, 0.0]) @ R.T
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     return np.einsum("ij,ij->i", normal, -p) / np.maximum(np.linalg.norm(p, axis=1), 1e-12)
 
 
-def _faces_camera(rvec: NDArray, tvec: NDArray, obj: NDArray) -> bool:
+def _faces_camera(R: NDArray, tvec: NDArray, obj: NDArray) -> bool:
     """All features in front of the camera with their outward normals towards it."""
-    R, _ = cv2.Rodrigues(rvec)
-    in_front = np.all((obj @ R.T + tvec)[:, 2] > 0)
-    return bool(in_front and np.all(facing_cosines(obj, rvec, tvec) > 0))
+    return bool(np.all((obj @ R.T + tvec)[:, 2] > 0) and np.all(_facing(obj, R, tvec) > 0))
 
 
 def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: NDArray,
@@ -229,40 +232,50 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     candidates: list[PoseEstimate] = []
     rows_a, rows_b = _common_rows(line_a, line_b)
     span = int(max(rows_a.max(), rows_b.max()))
+    kinds_ab = np.array([line_a.kind] * len(rows_a) + [line_b.kind] * len(rows_b))
+    img_ab = np.vstack([line_a.points, line_b.points]).astype(np.float64)
+    # every labelling: row of the unit's first feature (o_a) and of line b's (o_b); features
+    # whose row falls off the marker are dropped (a line can carry a spurious point at its
+    # end); line b may sit rows off (in an oblique view same-row features are not side by side)
+    labellings = []
     for tip_first in (True, False):
-        seq = [(ln.points, r if tip_first else span - r, ln.kind)
-               for ln, r in ((line_a, rows_a), (line_b, rows_b))]
+        steps = np.concatenate([rows_a, rows_b] if tip_first else [span - rows_a, span - rows_b])
         for idx_b in ((idx_a + gap) % n, (idx_a - gap) % n):
-            th_a, th_b = design.line_angle(idx_a), design.line_angle(idx_b)
-            # row of the unit's first feature; features whose row falls off the marker are
-            # dropped (a line can carry a spurious point at its end); line b may sit rows off
-            # (in an oblique view same-row features are not side by side)
             for o_a in range(min(0, design.rows - 1 - span) - 2, design.rows - min(span, 2)):
                 for o_b in range(o_a - 4, o_a + 5):
-                    obj, img, kinds = [], [], []
-                    for (pts, steps, kind), th, o in ((seq[0], th_a, o_a), (seq[1], th_b, o_b)):
-                        for pt, st in zip(pts, steps, strict=True):
-                            row = int(o + st)
-                            if not 0 <= row < design.rows:
-                                continue
-                            obj.append((design.radius_mm * np.cos(th),
-                                        design.radius_mm * np.sin(th), -design.row_depth(row)))
-                            img.append(pt)
-                            kinds.append(kind)
-                    if len(obj) < 6:
-                        continue
-                    obj_a, img_a = np.array(obj), np.array(img)
-                    k, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj_a, img_a, cam.K, cam.dist,
-                                                             flags=cv2.SOLVEPNP_IPPE)
-                    for rv, tv in zip(rvecs[:k], tvecs[:k], strict=True):
-                        rv, tv = rv.reshape(3), tv.reshape(3)
-                        if not (np.all(np.isfinite(rv)) and np.all(np.isfinite(tv))):
-                            continue
-                        if not _faces_camera(rv, tv, obj_a):
-                            continue
-                        err = _rms(cam, rv, tv, obj_a, img_a)
-                        candidates.append(PoseEstimate(rv, tv, img_a, obj_a, np.array(kinds),
-                                                       err, 0.0))
+                    rows = steps + np.repeat([o_a, o_b], [len(rows_a), len(rows_b)])
+                    keep = (rows >= 0) & (rows < design.rows)
+                    if keep.sum() >= 6:
+                        labellings.append((int(keep.sum()), tip_first, idx_b, rows, keep))
+    # Only labellings that keep at least 0.8 times the features of the best valid one can win
+    # (below): they are posed in order of how many they keep, and the rest never. Labellings
+    # that keep the same features with the same rows relative to each other differ by whole
+    # rows along the axis, which the repeating pattern does not show: the model points move by
+    # a multiple of the row pitch along z, so the pose moves by as much along its axis and fits
+    # exactly as well. Each such class is posed once (IPPE) and shifted.
+    labellings.sort(key=lambda lab: -lab[0])
+    solved: dict[tuple, tuple[list[tuple[NDArray, NDArray, float]], int]] = {}
+    n_valid = 0
+    for n_kept, tip_first, idx_b, rows, keep in labellings:
+        if n_kept < 0.8 * n_valid:
+            break
+        th = np.where(np.arange(len(rows)) < len(rows_a), design.line_angle(idx_a),
+                      design.line_angle(idx_b))[keep]
+        kept_rows = rows[keep]
+        base = int(kept_rows.min())
+        key = (tip_first, idx_b, keep.tobytes(), (kept_rows - base).tobytes())
+        if key not in solved:
+            xy = design.radius_mm * np.column_stack([np.cos(th), np.sin(th)])
+            solved[key] = (_ippe(cam, design, xy, kept_rows, img_ab[keep]), base)
+        poses, base0 = solved[key]
+        if poses:
+            n_valid = max(n_valid, n_kept)
+        shift = (base - base0) * design.square_mm
+        for R, tv, err in poses:
+            obj = np.column_stack([design.radius_mm * np.cos(th), design.radius_mm * np.sin(th),
+                                   -_depths(design, kept_rows)])
+            candidates.append(PoseEstimate(cv2.Rodrigues(R)[0].reshape(3), tv + shift * R[:, 2],
+                                           img_ab[keep], obj, kinds_ab[keep], err, 0.0))
     if not candidates:
         return None
     # the reprojection error fixes the relative row shift of the two lines; among the labellings
@@ -276,6 +289,27 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     for c in close:
         c.stripe = stripe_score(cam, design, c.rvec, c.tvec, green_mask)
     return max(close, key=lambda c: (round(c.stripe, 1), len(c.image_points), -c.reproj_err_px))
+
+
+def _depths(design: MarkerDesign, rows: NDArray[np.intp]) -> NDArray[np.float64]:
+    """:meth:`MarkerDesign.row_depth` of each row, mm."""
+    return design.row_depth(0) + rows * design.square_mm
+
+
+def _ippe(cam: PinholeCamera, design: MarkerDesign, xy: NDArray, rows: NDArray[np.intp],
+          img: NDArray) -> list[tuple[NDArray, NDArray, float]]:
+    """IPPE's solutions for one labelling that face the camera: ``(R, tvec, rms_px)`` each."""
+    obj = np.column_stack([xy, -_depths(design, rows)])
+    k, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, cam.K, cam.dist, flags=cv2.SOLVEPNP_IPPE)
+    out = []
+    for rv, tv in zip(rvecs[:k], tvecs[:k], strict=True):
+        rv, tv = rv.reshape(3), tv.reshape(3)
+        if not (np.all(np.isfinite(rv)) and np.all(np.isfinite(tv))):
+            continue
+        R, _ = cv2.Rodrigues(rv)
+        if _faces_camera(R, tv, obj):
+            out.append((R, tv, _rms(cam, rv, tv, obj, img)))
+    return out
 
 
 def refine_pose(cam: PinholeCamera, design: MarkerDesign, est: PoseEstimate,
