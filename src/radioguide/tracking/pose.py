@@ -89,9 +89,8 @@ def _facing(model: NDArray, R: NDArray, tvec: NDArray) -> NDArray[np.float64]:
     return np.einsum("ij,ij->i", normal, -p) / np.maximum(np.linalg.norm(p, axis=1), 1e-12)
 
 
-def _faces_camera(R: NDArray, tvec: NDArray, obj: NDArray) -> bool:
-    """All features in front of the camera with their outward normals towards it."""
-    return bool(np.all((obj @ R.T + tvec)[:, 2] > 0) and np.all(_facing(obj, R, tvec) > 0))
+_STRIPE_DPHI = np.linspace(-1.0, 1.0, 15)  # stripe samples about the side facing the camera, rad
+_STRIPE_STEPS = np.linspace(0.0, 1.0, 3)  # and across each band
 
 
 def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: NDArray,
@@ -101,27 +100,33 @@ def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: 
     Samples the camera-facing half of the cylinder in three bands (in front of the stripe, on
     it, behind it): the score is the green fraction on the stripe minus that around it.
     """
-    R, _ = cv2.Rodrigues(rvec)
-    centre = tvec
-    toward = -(centre + R @ np.array([0, 0, -design.z_near_mm]))
-    toward_p = R.T @ toward
-    phi0 = np.arctan2(toward_p[1], toward_p[0])
-    phis = phi0 + np.linspace(-1.0, 1.0, 15)
-    r = design.radius_mm
-    z_edge = design.z_near_mm
-    bands = {"before": (z_edge - 1.2, z_edge - 0.4),
-             "on": (z_edge + 0.25 * design.stripe_mm, z_edge + 0.75 * design.stripe_mm),
-             "after": (z_edge + design.stripe_mm + 0.3, z_edge + design.stripe_mm + 0.8)}
+    R, _ = cv2.Rodrigues(np.asarray(rvec, np.float64))
+    return float(_stripe_scores(cam, design, R[None], np.asarray(tvec, np.float64)[None],
+                                green_mask)[0])
+
+
+def _stripe_scores(cam: PinholeCamera, design: MarkerDesign, R: NDArray, tvec: NDArray,
+                   green_mask: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """:func:`stripe_score` of K poses at once: R (K, 3, 3), tvec (K, 3); returns (K,)."""
+    toward_p = -np.einsum("kji,kj->ki", R, tvec) + [0.0, 0.0, design.z_near_mm]
+    phis = np.arctan2(toward_p[:, 1], toward_p[:, 0])[:, None] + _STRIPE_DPHI  # (K, A)
+    n_k = len(R)
+    pts = np.empty((n_k, 3, len(_STRIPE_DPHI), len(_STRIPE_STEPS), 3))  # pose, band, angle, depth
+    pts[..., 0] = design.radius_mm * np.cos(phis)[:, None, :, None]
+    pts[..., 1] = design.radius_mm * np.sin(phis)[:, None, :, None]
+    z_edge, stripe = design.z_near_mm, design.stripe_mm
+    bands = np.array([(z_edge - 1.2, z_edge - 0.4),  # before the stripe, on it, behind it
+                      (z_edge + 0.25 * stripe, z_edge + 0.75 * stripe),
+                      (z_edge + stripe + 0.3, z_edge + stripe + 0.8)])
+    pts[..., 2] = -(bands[:, :1] + (bands[:, 1:] - bands[:, :1]) * _STRIPE_STEPS)[None, :, None]
+    pts = pts.reshape(n_k, -1, 3)
+    uv = cam.project(np.einsum("kij,knj->kni", R, pts) + tvec[:, None])
+    uv = np.round(np.nan_to_num(uv, nan=-1.0)).astype(int).reshape(n_k, 3, -1, 2)
     h, w = green_mask.shape
-    frac = {}
-    for name, (a, b) in bands.items():
-        zs = -np.linspace(a, b, 3)
-        pts = np.array([[r * np.cos(p), r * np.sin(p), z] for p in phis for z in zs])
-        proj, _ = cv2.projectPoints(pts, rvec, tvec, cam.K, cam.dist)
-        uv = np.round(proj.reshape(-1, 2)).astype(int)
-        ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-        frac[name] = float(green_mask[uv[ok, 1], uv[ok, 0]].mean()) if ok.any() else 0.0
-    return frac["on"] - max(frac["before"], frac["after"])
+    ok = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
+    green = green_mask[np.where(ok, uv[..., 1], 0), np.where(ok, uv[..., 0], 0)] & ok
+    frac = green.sum(-1) / np.maximum(ok.sum(-1), 1)  # (K, 3)
+    return frac[:, 1] - np.maximum(frac[:, 0], frac[:, 2])
 
 
 def dot_centroid_offsets(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray,
@@ -234,71 +239,102 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     span = int(max(rows_a.max(), rows_b.max()))
     kinds_ab = np.array([line_a.kind] * len(rows_a) + [line_b.kind] * len(rows_b))
     img_ab = np.vstack([line_a.points, line_b.points]).astype(np.float64)
-    # every labelling: row of the unit's first feature (o_a) and of line b's (o_b); features
-    # whose row falls off the marker are dropped (a line can carry a spurious point at its
-    # end); line b may sit rows off (in an oblique view same-row features are not side by side)
-    labellings = []
+    th_a = design.line_angle(idx_a)
+    n_a = len(rows_a)
+    # A labelling gives each feature a row: the unit's first feature sits at row o_a, line b's
+    # first at o_b; features whose row falls off the marker are dropped (a line can carry a
+    # spurious point at its end); line b may sit rows off (in an oblique view same-row features
+    # are not side by side). Labellings with the same o_b - o_a differ by whole rows along the
+    # axis, which the repeating pattern does not show: the model points move by a multiple of
+    # the row pitch along z, so the pose moves by as much along its axis and each feature's
+    # residual stays the same. So each class (axis direction, side of line b, o_b - o_a) is
+    # posed once on all its features (IPPE), every o_a is scored from the residuals of the
+    # features it keeps, and only the labellings that fit best are posed again on those alone.
+    scored: list[tuple[NDArray, ...]] = []
+    o_a = np.arange(min(0, design.rows - 1 - span) - 2, design.rows - min(span, 2))
     for tip_first in (True, False):
         steps = np.concatenate([rows_a, rows_b] if tip_first else [span - rows_a, span - rows_b])
         for idx_b in ((idx_a + gap) % n, (idx_a - gap) % n):
-            for o_a in range(min(0, design.rows - 1 - span) - 2, design.rows - min(span, 2)):
-                for o_b in range(o_a - 4, o_a + 5):
-                    rows = steps + np.repeat([o_a, o_b], [len(rows_a), len(rows_b)])
-                    keep = (rows >= 0) & (rows < design.rows)
-                    if keep.sum() >= 6:
-                        labellings.append((int(keep.sum()), tip_first, idx_b, rows, keep))
-    # Only labellings that keep at least 0.8 times the features of the best valid one can win
-    # (below): they are posed in order of how many they keep, and the rest never. Labellings
-    # that keep the same features with the same rows relative to each other differ by whole
-    # rows along the axis, which the repeating pattern does not show: the model points move by
-    # a multiple of the row pitch along z, so the pose moves by as much along its axis and fits
-    # exactly as well. Each such class is posed once (IPPE) and shifted.
-    labellings.sort(key=lambda lab: -lab[0])
-    solved: dict[tuple, tuple[list[tuple[NDArray, NDArray, float]], int]] = {}
-    n_valid = 0
-    for n_kept, tip_first, idx_b, rows, keep in labellings:
-        if n_kept < 0.8 * n_valid:
-            break
-        th = np.where(np.arange(len(rows)) < len(rows_a), design.line_angle(idx_a),
-                      design.line_angle(idx_b))[keep]
-        kept_rows = rows[keep]
-        base = int(kept_rows.min())
-        key = (tip_first, idx_b, keep.tobytes(), (kept_rows - base).tobytes())
-        if key not in solved:
+            th = np.where(np.arange(len(steps)) < n_a, th_a, design.line_angle(idx_b))
             xy = design.radius_mm * np.column_stack([np.cos(th), np.sin(th)])
-            solved[key] = (_ippe(cam, design, xy, kept_rows, img_ab[keep]), base)
-        poses, base0 = solved[key]
-        if poses:
-            n_valid = max(n_valid, n_kept)
-        shift = (base - base0) * design.square_mm
-        for R, tv, err in poses:
-            obj = np.column_stack([design.radius_mm * np.cos(th), design.radius_mm * np.sin(th),
-                                   -_depths(design, kept_rows)])
-            candidates.append(PoseEstimate(cv2.Rodrigues(R)[0].reshape(3), tv + shift * R[:, 2],
-                                           img_ab[keep], obj, kinds_ab[keep], err, 0.0))
+            for d in range(-4, 5):
+                rows0 = steps + np.repeat([0, d], [n_a, len(rows_b)])
+                rows = rows0[None] + o_a[:, None]  # (labellings, features)
+                keep = (rows >= 0) & (rows < design.rows)
+                n_kept = keep.sum(1)
+                for R, tv, sq_res, valid in _ippe(cam, design, xy, rows0, img_ab):
+                    ok = (n_kept >= 6) & np.all(valid | ~keep, axis=1)
+                    err = np.sqrt((keep * sq_res).sum(1) / np.maximum(n_kept, 1))
+                    shifted = tv + (o_a * design.square_mm)[:, None] * R[:, 2]
+                    scored += [(n_kept[i], err[i], R, shifted[i], xy, rows[i], keep[i], sq_res)
+                               for i in np.nonzero(ok)[0]]
+    if not scored:
+        return None
+    best = _competing(np.array([lab[0] for lab in scored]), np.array([lab[1] for lab in scored]))
+    rotations: list[NDArray] = []
+    for i in np.nonzero(best)[0]:
+        _, err, R, tv, xy, rows, keep, sq_res = scored[i]
+        poses = [(R, tv, float(err))]
+        # features dropped off the marker that did not fit: the class's pose leaned on them
+        if not keep.all() and sq_res[~keep].max() > max(9.0 * np.median(sq_res[keep]), 1.0):
+            poses = [(R_s, tv_s, float(np.sqrt(sq.mean()))) for R_s, tv_s, sq, valid
+                     in _ippe(cam, design, xy[keep], rows[keep], img_ab[keep]) if valid.all()]
+        obj = np.column_stack([xy[keep], -_depths(design, rows[keep])])
+        rotations += [R_s for R_s, _, _ in poses]
+        candidates += [PoseEstimate(cv2.Rodrigues(R_s)[0].reshape(3), tv_s, img_ab[keep], obj,
+                                    kinds_ab[keep], e, 0.0) for R_s, tv_s, e in poses]
     if not candidates:
         return None
     # the reprojection error fixes the relative row shift of the two lines; among the labellings
     # that fit about equally well (they differ by a shift along the axis, or by the direction
     # of the axis) the green stripe decides
-    # labellings that drop many points fit fewer points, hence better: compare like with like
-    n_max = max(len(c.image_points) for c in candidates)
-    candidates = [c for c in candidates if len(c.image_points) >= 0.8 * n_max]
-    e_min = min(c.reproj_err_px for c in candidates)
-    close = [c for c in candidates if c.reproj_err_px <= 1.5 * e_min + 0.5]
-    for c in close:
-        c.stripe = stripe_score(cam, design, c.rvec, c.tvec, green_mask)
+    competing = np.nonzero(_competing(np.array([len(c.image_points) for c in candidates]),
+                                      np.array([c.reproj_err_px for c in candidates])))[0]
+    stripes = _stripe_scores(cam, design, np.array([rotations[i] for i in competing]),
+                             np.array([candidates[i].tvec for i in competing]), green_mask)
+    close = [candidates[i] for i in competing]
+    for c, stripe in zip(close, stripes, strict=True):
+        c.stripe = float(stripe)
     return max(close, key=lambda c: (round(c.stripe, 1), len(c.image_points), -c.reproj_err_px))
 
 
+def _competing(n_points: NDArray[np.intp], errors: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Which fits compete: at least 0.8 times the most features, and near the best error.
+
+    Fits that drop many points fit fewer points, hence better: like is compared with like.
+
+    Args:
+        n_points: (K,) features each fit rests on.
+        errors: (K,) their RMS reprojection errors, px.
+
+    Returns:
+        (K,) mask of the fits kept.
+    """
+    enough = n_points >= 0.8 * n_points.max()
+    e_min = errors[enough].min()
+    return enough & (errors <= 1.5 * e_min + 0.5)
+
+
 def _depths(design: MarkerDesign, rows: NDArray[np.intp]) -> NDArray[np.float64]:
-    """:meth:`MarkerDesign.row_depth` of each row, mm."""
+    """:meth:`MarkerDesign.row_depth` of each row, mm (any integer row, on or off the marker)."""
     return design.row_depth(0) + rows * design.square_mm
 
 
 def _ippe(cam: PinholeCamera, design: MarkerDesign, xy: NDArray, rows: NDArray[np.intp],
-          img: NDArray) -> list[tuple[NDArray, NDArray, float]]:
-    """IPPE's solutions for one labelling that face the camera: ``(R, tvec, rms_px)`` each."""
+          img: NDArray) -> list[tuple[NDArray, NDArray, NDArray, NDArray]]:
+    """IPPE's solutions for one labelling of coplanar features.
+
+    Args:
+        cam: The camera.
+        design: The marker.
+        xy: (N, 2) the features' x, y in frame P, mm.
+        rows: (N,) their rows.
+        img: (N, 2) their detections, px.
+
+    Returns:
+        Per solution ``(R, tvec, squared residual (N,) px^2, valid (N,))``: valid where the
+        feature lies in front of the camera with its outward normal towards it.
+    """
     obj = np.column_stack([xy, -_depths(design, rows)])
     k, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, cam.K, cam.dist, flags=cv2.SOLVEPNP_IPPE)
     out = []
@@ -307,8 +343,9 @@ def _ippe(cam: PinholeCamera, design: MarkerDesign, xy: NDArray, rows: NDArray[n
         if not (np.all(np.isfinite(rv)) and np.all(np.isfinite(tv))):
             continue
         R, _ = cv2.Rodrigues(rv)
-        if _faces_camera(R, tv, obj):
-            out.append((R, tv, _rms(cam, rv, tv, obj, img)))
+        valid = ((obj @ R.T + tv)[:, 2] > 0) & (_facing(obj, R, tv) > 0)
+        proj, _ = cv2.projectPoints(obj, rv, tv, cam.K, cam.dist)
+        out.append((R, tv, np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1), valid))
     return out
 
 
