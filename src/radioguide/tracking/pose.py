@@ -119,8 +119,8 @@ def _stripe_scores(cam: PinholeCamera, design: MarkerDesign, R: NDArray, tvec: N
                       (z_edge + 0.25 * stripe, z_edge + 0.75 * stripe),
                       (z_edge + stripe + 0.3, z_edge + stripe + 0.8)])
     pts[..., 2] = -(bands[:, :1] + (bands[:, 1:] - bands[:, :1]) * _STRIPE_STEPS)[None, :, None]
-    pts = pts.reshape(n_k, -1, 3)
-    uv = cam.project(np.einsum("kij,knj->kni", R, pts) + tvec[:, None])
+    flat = pts.reshape(n_k, -1, 3)
+    uv = cam.project(np.einsum("kij,knj->kni", R, flat) + tvec[:, None])
     uv = np.round(np.nan_to_num(uv, nan=-1.0)).astype(int).reshape(n_k, 3, -1, 2)
     h, w = green_mask.shape
     ok = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
