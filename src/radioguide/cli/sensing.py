@@ -108,7 +108,6 @@ def predict_cmd(
 ) -> None:
     """The sensing point of every frame, in the split-file format (NAME.jpg, x, y)."""
     import cv2
-    import numpy as np
 
     from radioguide.errors import DataError
     from radioguide.sensing.axis import read_axis_file
@@ -138,7 +137,7 @@ def predict_cmd(
                                         "point_px": res.point_px.tolist(),
                                         "axis_source": res.axis_source, "reason": res.reason}))
             if overlay:
-                bgr = np.ascontiguousarray(rgb[..., ::-1])
+                bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
                 if res.axis_px is not None:
                     a, b = res.axis_px[0], res.axis_px[-1]
                     cv2.line(bgr, (round(a[0]), round(a[1])), (round(b[0]), round(b[1])),

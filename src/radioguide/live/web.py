@@ -138,7 +138,7 @@ class WebView:
     def _jpeg_now(self) -> tuple[int, bytes | None]:
         with self._lock:
             if self._jpeg is None and self._image is not None:
-                ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(self._image[..., ::-1]),
+                ok, buf = cv2.imencode(".jpg", cv2.cvtColor(self._image, cv2.COLOR_RGB2BGR),
                                        [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
                 self._jpeg = buf.tobytes() if ok else None
             return self._seq, self._jpeg

@@ -43,16 +43,14 @@ class Footprint:
 
 def _polygon_area(points: NDArray[np.float64]) -> float:
     """Area of a closed 3D polygon (vertices in order), by the cross-product sum."""
-    c = points.mean(0)
-    acc = np.zeros(3)
-    for a, b in zip(points, np.roll(points, -1, axis=0), strict=True):
-        acc += np.cross(a - c, b - c)
-    return 0.5 * float(np.linalg.norm(acc))
+    c = points - points.mean(0)
+    return 0.5 * float(np.linalg.norm(np.cross(c, np.roll(c, -1, axis=0)).sum(0)))
 
 
 def collimator_footprint(surface: SurfaceEstimate, tip_mm: ArrayLike, axis_dir: ArrayLike,
                          fwhm_deg: float = 40.0, n_rays: int = 36,
-                         max_distance_mm: float = 200.0) -> Footprint | None:
+                         max_distance_mm: float = 200.0, step_mm: float = 1.0
+                         ) -> Footprint | None:
     """Intersect the collimator's half-response cone with the tissue.
 
     Args:
@@ -62,6 +60,8 @@ def collimator_footprint(surface: SurfaceEstimate, tip_mm: ArrayLike, axis_dir: 
         fwhm_deg: Full width at half maximum of the angular response, degrees.
         n_rays: Rays on the cone.
         max_distance_mm: Farthest distance searched along each ray.
+        step_mm: Sampling step along the rays (each crossing is then narrowed by bisection;
+            a drawn outline needs no finer search than the central ray's).
 
     Returns:
         The footprint, or None when fewer than 5 rays meet the tissue.
@@ -78,7 +78,7 @@ def collimator_footprint(surface: SurfaceEstimate, tip_mm: ArrayLike, axis_dir: 
     phi = np.linspace(0.0, 2.0 * np.pi, n_rays, endpoint=False)
     dirs = (math.cos(half) * a + math.sin(half) * (np.cos(phi)[:, None] * e1
                                                    + np.sin(phi)[:, None] * e2))
-    t = march_rays(surface, tip, dirs, max_distance_mm)
+    t = march_rays(surface, tip, dirs, max_distance_mm, step_mm)
     hit = np.isfinite(t)
     if hit.sum() < 5:
         return None

@@ -110,8 +110,7 @@ def _bilinear(depth: NDArray[np.float32], px: NDArray[np.float64]) -> NDArray[np
     return out
 
 
-# bisections of a crossing's bracket: a 0.25 mm step is narrowed to 1 um
-_BISECTIONS = 8
+_ROOT_TOL_MM = 1e-3  # a crossing's bracket is bisected to this width (0.25 mm: 8 times)
 
 
 def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLike,
@@ -140,6 +139,15 @@ def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLik
     d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
     k = len(d)
     t = np.arange(start_mm, max_distance_mm + step_mm, step_mm)
+    # beyond the surface's farthest depth no sample is below it, so no crossing starts there:
+    # those samples are not looked up (the sample after the last one below still is)
+    deepest = float(surface.depth.max())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lim = np.where(d[:, 2] > 0, (deepest - o[2]) / d[:, 2],
+                         np.where(o[2] < deepest, np.inf, -np.inf))
+    near = t[None] <= t_lim[:, None] + step_mm  # (K, T)
+    t = t[:max(int(near.any(axis=0).nonzero()[0].max(initial=0)) + 1, 2)]
+    near = near[:, :len(t)]
     cam = surface.camera
 
     def f_at(tt: NDArray[np.float64], rays: NDArray[np.intp]) -> NDArray[np.float64]:
@@ -147,7 +155,9 @@ def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLik
         return (p[..., 2] - _bilinear(surface.depth, cam.project(p.reshape(-1, 3)))
                 .reshape(p.shape[:-1]))
 
-    f = f_at(np.broadcast_to(t, (k, len(t))), np.arange(k))
+    f = np.full((k, len(t)), np.nan)
+    ray_of, sample_of = np.nonzero(near)
+    f[ray_of, sample_of] = f_at(t[sample_of], ray_of)
     crossing = np.isfinite(f[:, :-1]) & np.isfinite(f[:, 1:]) & (f[:, :-1] < 0) & (f[:, 1:] >= 0)
     out = np.full(k, np.nan)
     start = np.zeros(k, np.intp)
@@ -160,7 +170,7 @@ def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLik
         idx = np.argmax(masked[rays], axis=1)
         lo, hi = t[idx].copy(), t[idx + 1].copy()
         live = np.ones(len(rays), bool)
-        for _ in range(_BISECTIONS):
+        for _ in range(math.ceil(math.log2(step_mm / _ROOT_TOL_MM))):
             mid = 0.5 * (lo + hi)
             fm = f_at(mid, rays)
             live &= np.isfinite(fm)

@@ -104,4 +104,4 @@ class FrameSource:
         if (bgr.shape[1], bgr.shape[0]) != self.size:
             raise DataError(f"{where}: frame size {bgr.shape[1]}x{bgr.shape[0]} differs from "
                             f"{self.size[0]}x{self.size[1]}")
-        return np.ascontiguousarray(bgr[..., ::-1])
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)  # a contiguous copy, ~10x numpy's

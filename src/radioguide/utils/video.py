@@ -95,7 +95,7 @@ class Mp4Writer:
     def write(self, rgb: NDArray[np.uint8]) -> None:
         """Append one (H, W, 3) uint8 RGB frame."""
         assert self._writer is not None, "Mp4Writer.write outside its with block"
-        bgr = np.ascontiguousarray(rgb[..., ::-1])  # a copy: the caller may reuse ``rgb``
+        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)  # a copy: the caller may reuse ``rgb``
         if self._thread is not None:
             self._queue.put(bgr)
         else:
