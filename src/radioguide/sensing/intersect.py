@@ -146,7 +146,7 @@ def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLik
         t_lim = np.where(d[:, 2] > 0, (deepest - o[2]) / d[:, 2],
                          np.where(o[2] < deepest, np.inf, -np.inf))
     near = t[None] <= t_lim[:, None] + step_mm  # (K, T)
-    t = t[:max(int(near.any(axis=0).nonzero()[0].max(initial=0)) + 1, 2)]
+    t = t[:max(int(np.flatnonzero(near.any(axis=0)).max(initial=0)) + 1, 2)]
     near = near[:, :len(t)]
     cam = surface.camera
 
