@@ -254,3 +254,32 @@ def test_a_probe_seen_18_degrees_from_end_on_is_posed():
         assert res.detected and res.pattern == "both"
         tip, ang = _errors(res, frame.truth)
         assert tip < 1.0 and ang < 1.0
+
+
+def test_frames_dropped_by_a_live_session_keep_the_fast_path(monkeypatch):
+    """Every 4th frame of a sweep (a session that fell behind): followed, not searched anew."""
+    import radioguide.tracking.tracker as tracker_module
+    from radioguide.sim import LaparoscopeConfig, sweep_trajectory
+
+    scene = Scene(SceneConfig(seed=3, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer, design = Renderer(scene), MarkerDesign.for_working_range()
+    poses = sweep_trajectory(scene, 100, np.random.default_rng(4))[::4]
+    frames = [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]
+    searches = []
+    identify = tracker_module.estimate_unit_pose
+    monkeypatch.setattr(tracker_module, "estimate_unit_pose",
+                        lambda *a: searches.append(1) or identify(*a))
+    for flow in (True, False):
+        tracker = ProbeTracker(scene.rig.left, design, use_optical_flow=flow)
+        tips = []
+        for i, frame in enumerate(frames):
+            res = tracker.process(frame.left.rgb, time_s=4 * i / 25.0)
+            tips.append(_errors(res, frame.truth)[0] if res.detected else np.inf)
+            if i == 0:
+                searches.clear()
+        if flow:  # the features followed by optical flow start the fast path
+            assert not searches
+            assert max(tips) < 2.5 and np.median(tips) < 1.0
+        else:  # the prediction alone falls behind: labellings searched again and again
+            assert len(searches) > len(frames) // 2

@@ -255,7 +255,7 @@ class ArPipeline:
                             f"({cam.width}x{cam.height})")
         lat: dict[str, float] = {}
         t0 = time.perf_counter()
-        res = self.tracker.process(left, right)
+        res = self.tracker.process(left, right, time_s)
         lat["track"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self._installed_from = None

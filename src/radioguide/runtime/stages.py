@@ -51,9 +51,13 @@ class FrameSource(Protocol):
 class Tracker(Protocol):
     """Anything that finds the probe's pose in a frame; it never raises on a lost probe."""
 
-    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None
-                ) -> TrackResult:
-        """The probe in this frame (``detected`` False and a NaN pose when it is not seen)."""
+    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
+                time_s: float | None = None) -> TrackResult:
+        """The probe in this frame (``detected`` False and a NaN pose when it is not seen).
+
+        ``time_s`` is the frame's time, s: a tracker may use it to carry its motion model
+        across frames a live session dropped.
+        """
         ...
 
 

@@ -249,7 +249,8 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     # the row pitch along z, so the pose moves by as much along its axis and each feature's
     # residual stays the same. So each class (axis direction, side of line b, o_b - o_a) is
     # posed once on all its features (IPPE), every o_a is scored from the residuals of the
-    # features it keeps, and only the labellings that fit best are posed again on those alone.
+    # features it keeps, and the labellings that fit best and drop features are posed again on
+    # the features they keep.
     scored: list[tuple[NDArray, ...]] = []
     o_a = np.arange(min(0, design.rows - 1 - span) - 2, design.rows - min(span, 2))
     for tip_first in (True, False):
@@ -266,17 +267,16 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
                     ok = (n_kept >= 6) & np.all(valid | ~keep, axis=1)
                     err = np.sqrt((keep * sq_res).sum(1) / np.maximum(n_kept, 1))
                     shifted = tv + (o_a * design.square_mm)[:, None] * R[:, 2]
-                    scored += [(n_kept[i], err[i], R, shifted[i], xy, rows[i], keep[i], sq_res)
+                    scored += [(n_kept[i], err[i], R, shifted[i], xy, rows[i], keep[i])
                                for i in np.nonzero(ok)[0]]
     if not scored:
         return None
     best = _competing(np.array([lab[0] for lab in scored]), np.array([lab[1] for lab in scored]))
     rotations: list[NDArray] = []
     for i in np.nonzero(best)[0]:
-        _, err, R, tv, xy, rows, keep, sq_res = scored[i]
+        _, err, R, tv, xy, rows, keep = scored[i]
         poses = [(R, tv, float(err))]
-        # features dropped off the marker that did not fit: the class's pose leaned on them
-        if not keep.all() and sq_res[~keep].max() > max(9.0 * np.median(sq_res[keep]), 1.0):
+        if not keep.all():  # the class's pose leaned on the features this labelling drops
             poses = [(R_s, tv_s, float(np.sqrt(sq.mean()))) for R_s, tv_s, sq, valid
                      in _ippe(cam, design, xy[keep], rows[keep], img_ab[keep]) if valid.all()]
         obj = np.column_stack([xy[keep], -_depths(design, rows[keep])])

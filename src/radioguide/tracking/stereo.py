@@ -52,22 +52,24 @@ class StereoProbeTracker:
         self.right = ProbeTracker(rig.right, design, params, use_optical_flow)
         self.symmetry = design.n_lines // 2
 
-    def process(self, left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8]) -> TrackResult:
-        """Track one stereo frame.
+    def process(self, left_rgb: NDArray[np.uint8], right_rgb: NDArray[np.uint8],
+                time_s: float | None = None) -> TrackResult:
+        """Track one stereo frame (``time_s``: its time, s, as :meth:`ProbeTracker.process`).
 
         Returns:
             The left-frame result; ``n_features`` counts both views' features when both are used.
         """
-        res_l = self.left.process(left_rgb)
+        res_l = self.left.process(left_rgb, time_s=time_s)
         est_l = self.left.last_estimate
         if res_l.detected and est_l is not None:
             axis_sd, tip_sd = pose_spread(self.rig.left, est_l)
             if axis_sd <= self.axis_spread_deg and tip_sd <= self.tip_spread_mm:
                 self.right.reset()  # its last pose would be stale when next needed
                 return res_l
-            res_r = self.right.process(right_rgb, self.rig.T_right_left @ res_l.T_cam_probe)
+            res_r = self.right.process(right_rgb, self.rig.T_right_left @ res_l.T_cam_probe,
+                                       time_s)
         else:
-            res_r = self.right.process(right_rgb)
+            res_r = self.right.process(right_rgb, time_s=time_s)
         if not res_r.detected:
             return res_l
         T_l_r = self.rig.T_left_right
@@ -150,9 +152,9 @@ class MarkerTracker:
         self.stereo = StereoProbeTracker(rig, design)
         self.use_right = use_right
 
-    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None
-                ) -> TrackResult:
-        """The probe in this frame."""
+    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
+                time_s: float | None = None) -> TrackResult:
+        """The probe in this frame (``time_s``: its time, s, for motion across dropped frames)."""
         if right is not None and self.use_right:
-            return self.stereo.process(left, right)
-        return self.mono.process(left)
+            return self.stereo.process(left, right, time_s)
+        return self.mono.process(left, time_s=time_s)

@@ -108,6 +108,14 @@ def _choose(posed: list[PoseEstimate]) -> PoseEstimate | None:
     return best
 
 
+def _green_mask(det: Detections, shape: tuple[int, int]) -> NDArray[np.bool_]:
+    """(H, W) the detected stripe pixels."""
+    mask = np.zeros(shape, bool)
+    g = det.green.astype(int)
+    mask[g[:, 1], g[:, 0]] = True
+    return mask
+
+
 def _to_T(est: PoseEstimate) -> NDArray[np.float64]:
     R, _ = cv2.Rodrigues(est.rvec)
     T = np.eye(4)
@@ -135,6 +143,7 @@ class ProbeTracker:
         self._last: PoseEstimate | None = None
         self._prev: PoseEstimate | None = None
         self._last_gray: NDArray[np.uint8] | None = None
+        self._times: tuple[float | None, float | None, float | None] = (None, None, None)
 
     @property
     def last_estimate(self) -> PoseEstimate | None:
@@ -146,11 +155,14 @@ class ProbeTracker:
         self._last = None
         self._prev = None
         self._last_gray = None
+        self._times = (None, None, None)
 
-    def _roi(self, around: PoseEstimate | None) -> tuple[int, int, int, int] | None:
-        if around is None:
+    def _roi(self, *around: PoseEstimate | None) -> tuple[int, int, int, int] | None:
+        """The search window: the marker's image at the given poses, with a margin."""
+        poses = [e for e in around if e is not None]
+        if not poses:
             return None
-        pts = self._project_all(around)
+        pts = np.vstack([self._project_all(e) for e in poses])
         if len(pts) == 0:
             return None
         x0, y0 = pts.min(0)
@@ -200,9 +212,7 @@ class ProbeTracker:
         if len(lines) < 2:
             return None
         lines.sort(key=lambda ln: ln.offset)
-        green_mask = np.zeros(shape, bool)
-        g = det.green.astype(int)
-        green_mask[g[:, 1], g[:, 0]] = True
+        green_mask = _green_mask(det, shape)
         units = sorted(zip(lines[:-1], lines[1:], strict=True),
                        key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
         posed: list[PoseEstimate] = []
@@ -226,14 +236,23 @@ class ProbeTracker:
         return _choose(posed)
 
     def _predicted(self) -> PoseEstimate | None:
-        """The last pose moved on by the last frame's motion (constant velocity)."""
+        """The last pose moved on by the last frame's motion (constant velocity).
+
+        With frame times (``process(time_s=...)``) the motion is scaled to the time since the
+        last pose (frames dropped by a live session that fell behind), at most five steps.
+        """
         last, prev = self._last, self._prev
         if last is None or prev is None:
             return None
+        steps = 1.0
+        t_prev, t_last, t_now = self._times
+        if t_prev is not None and t_last is not None and t_now is not None and t_last > t_prev:
+            steps = float(np.clip((t_now - t_last) / (t_last - t_prev), 0.0, 5.0))
         R_l, _ = cv2.Rodrigues(last.rvec)
         R_p, _ = cv2.Rodrigues(prev.rvec)
-        rvec, _ = cv2.Rodrigues(R_l @ R_p.T @ R_l)
-        tvec = 2.0 * last.tvec - prev.tvec
+        step, _ = cv2.Rodrigues(R_l @ R_p.T)
+        rvec, _ = cv2.Rodrigues(cv2.Rodrigues(steps * step)[0] @ R_l)
+        tvec = last.tvec + steps * (last.tvec - prev.tvec)
         return PoseEstimate(rvec.reshape(3), tvec, last.image_points, last.model_points,
                             last.kinds, last.reproj_err_px, last.stripe)
 
@@ -334,13 +353,32 @@ class ProbeTracker:
         err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
         return PoseEstimate(rv, tv, img, obj, kinds[good], err, last.stripe)
 
+    def _from_flow_start(self, gray: NDArray[np.uint8], det: Detections) -> PoseEstimate | None:
+        """The last features followed by optical flow, as the start of the fast path.
+
+        The probe moved farther than the prediction foresaw (it sped up, or frames were
+        dropped): the followed pose is refined on the detections and its stripe checked anew
+        (a feature followed onto its neighbour would shift the labels by a row).
+        """
+        flow = self._from_flow(gray)
+        if flow is None:
+            return None
+        est = self._from_last_pose(det, (flow,))
+        if est is None:
+            return None
+        est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec,
+                                  _green_mask(det, gray.shape[:2]))
+        return est if est.stripe > _MIN_STRIPE else None
+
     def _estimate(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8],
                   guide: PoseEstimate | None = None) -> tuple[PoseEstimate | None, str]:
         """Detection (fast path, then full frame), else optical flow; ``(pose, how)``."""
         starts = (guide,) if guide is not None else (self._predicted(), self._last)
-        roi = self._roi(starts[-1])
+        roi = self._roi(*starts)
         det = detect_features(rgb, roi, self.params)
         est = self._from_last_pose(det, starts) if starts[-1] is not None else None
+        if est is None and guide is None and self.use_optical_flow:
+            est = self._from_flow_start(gray, det)
         if est is None or est.reproj_err_px > _SUSPECT_ERR_PX:
             fresh = self._from_detections(det, rgb)
             if fresh is not None and (est is None or fresh.reproj_err_px < est.reproj_err_px):
@@ -355,8 +393,8 @@ class ProbeTracker:
                 return flow, "optical_flow"
         return None, "none"
 
-    def process(self, rgb: NDArray[np.uint8], guide_T: NDArray[np.float64] | None = None
-                ) -> TrackResult:
+    def process(self, rgb: NDArray[np.uint8], guide_T: NDArray[np.float64] | None = None,
+                time_s: float | None = None) -> TrackResult:
         """Track the probe in one frame.
 
         Args:
@@ -364,11 +402,14 @@ class ProbeTracker:
             guide_T: Optional (4, 4) pose of the probe in this camera to search around in
                 place of the tracker's own last pose (e.g. the other camera's pose of the same
                 instant, carried into this one).
+            time_s: The frame's time, s: the motion from the last frames is then predicted
+                over the time since (frames dropped in between); None: one frame.
 
         Returns:
             The result; never raises on image content (blur, glare, no probe).
         """
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        self._times = (*self._times[:2], time_s)
         guide = None
         if guide_T is not None and np.all(np.isfinite(guide_T)):
             rvec, _ = cv2.Rodrigues(np.ascontiguousarray(guide_T[:3, :3]))
@@ -383,6 +424,7 @@ class ProbeTracker:
             self.reset()
             return TrackResult(detected=False, tracked_by="none")
         self._prev, self._last, self._last_gray = self._last, est, gray
+        self._times = (self._times[1], time_s, None)
         n = len(est.image_points)
         quality = float(np.clip(n / 20.0, 0, 1) * np.exp(-est.reproj_err_px / 1.5)
                         * (0.5 + 0.5 * np.clip(est.stripe, 0, 1)))
