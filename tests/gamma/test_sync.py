@@ -96,6 +96,20 @@ def test_calibrate_sync_cli_and_flat_counts(session, tmp_path):
                               str(tmp_path / "flat.json")])
     assert got.exit_code == 2 and "do not constrain" in got.stderr
     assert not (tmp_path / "flat.json").exists()
+    # a live session's counts.csv: its applied offset is added back; a broken one is refused
+    live = "".join(f"{r.time_s - 0.1!r},{r.counts},{r.dwell_s!r},,,0.1,{i}\n"
+                   for i, r in enumerate(late))
+    header = "time_s,counts,dwell_s,host_time_s,source_time_s,offset_s,frame\n"
+    (tmp_path / "live.csv").write_text(header + live)
+    got = runner.invoke(app, [*base, "--counts", str(tmp_path / "live.csv"), "--out",
+                              str(tmp_path / "live.json")])
+    assert got.exit_code == 0, got.stderr
+    assert json.loads((tmp_path / "live.json").read_text())["count_offset_ms"] == pytest.approx(
+        ms, abs=1.0)
+    (tmp_path / "broken.csv").write_text(header + live.replace(",0.1,0\n", ",x,0\n", 1))
+    got = runner.invoke(app, [*base, "--counts", str(tmp_path / "broken.csv"), "--out",
+                              str(tmp_path / "broken.json")])
+    assert got.exit_code == 2 and "offset_s" in got.stderr and "Traceback" not in got.stderr
     got = runner.invoke(app, [*base.copy()[:3], str(tmp_path), "--counts",
                               str(tmp_path / "counts.csv"), "--out", str(tmp_path / "x.json")])
     assert got.exit_code == 2 and "frames.jsonl" in got.stderr

@@ -16,14 +16,20 @@ def _without_offset(path: Path, readings: list[Any]) -> list[Any]:
     """A live session's recorded readings with the offset it applied added back."""
     from dataclasses import replace
 
-    header = path.read_text(encoding="utf-8-sig").partition("\n")[0].split(",")
+    from radioguide.errors import DataError
+
+    lines = [ln for ln in path.read_text(encoding="utf-8-sig").splitlines() if ln.strip()]
+    header = lines[0].split(",") if lines else []
     if "offset_s" not in header:
         return readings
     col = header.index("offset_s")
-    rows = [r.split(",") for r in path.read_text(encoding="utf-8-sig").splitlines()[1:]
-            if r.strip()]
-    return [replace(r, time_s=r.time_s + float(row[col])) for r, row in
-            zip(readings, rows, strict=True)]
+    try:
+        offsets = [float(ln.split(",")[col]) for ln in lines[1:]]
+    except (IndexError, ValueError) as err:
+        raise DataError(f"{path}: an unreadable offset_s value ({err})") from None
+    if len(offsets) != len(readings):
+        raise DataError(f"{path}: {len(offsets)} offset_s values for {len(readings)} readings")
+    return [replace(r, time_s=r.time_s + off) for r, off in zip(readings, offsets, strict=True)]
 
 
 @calibrate_app.command("sync")

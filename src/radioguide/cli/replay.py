@@ -9,7 +9,7 @@ from typing import Any
 import typer
 
 from radioguide.cli.common import progress_bar
-from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer, write_report
+from radioguide.cli.session import SessionOptions, build_pipeline, output_sinks, write_report
 
 
 def _path(value: object) -> Path | None:
@@ -33,11 +33,8 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
     from radioguide.marker import load_marker
     from radioguide.runtime import (
         FrameCountsSource,
-        JsonLinesSink,
-        OutputSink,
         PipelineConfig,
         RecordedControls,
-        VideoSink,
         run_session,
     )
     from radioguide.runtime.replay import ReplayFrames, load_replay
@@ -61,11 +58,7 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
                                    surface_schedule=session.surface_schedule)
     n = len(session.times_s)
     with ExitStack() as stack:
-        streamer = igtl_streamer(stack, options, pipe)
-        sinks: list[OutputSink] = [VideoSink(out / "ar.mp4", frames.fps, frames.size),
-                                   JsonLinesSink(out / "frames.jsonl")]
-        if streamer is not None:
-            sinks.append(streamer)
+        sinks, streamer = output_sinks(stack, options, pipe, frames.fps, frames.size)
         with progress_bar("replay", n) as update:
             stats = run_session(frames, pipe, sinks,
                                 FrameCountsSource(session.counts, session.dwell_s),

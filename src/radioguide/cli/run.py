@@ -21,8 +21,8 @@ from radioguide.cli.common import (
 from radioguide.cli.session import (
     SessionOptions,
     build_pipeline,
-    igtl_streamer,
     igtl_summary,
+    output_sinks,
     write_report,
 )
 
@@ -230,11 +230,8 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     from radioguide.marker import load_marker
     from radioguide.runtime import (
         FrameCountsSource,
-        JsonLinesSink,
-        OutputSink,
         PipelineConfig,
         RecordingFrames,
-        VideoSink,
         run_session,
     )
     from radioguide.surface import load_surface
@@ -270,11 +267,7 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     frames = RecordingFrames(src_l, src_l.fps, src_l.size, src_r, (str(left), str(right)))
     summary: dict[str, Any] = {}
     with ExitStack() as stack:
-        streamer = igtl_streamer(stack, options, pipe)
-        sinks: list[OutputSink] = [VideoSink(out / "ar.mp4", src_l.fps, src_l.size),
-                                   JsonLinesSink(out / "frames.jsonl")]
-        if streamer is not None:
-            sinks.append(streamer)
+        sinks, streamer = output_sinks(stack, options, pipe, src_l.fps, src_l.size)
         with progress_bar("run", n or 1) as update:
             stats = run_session(frames, pipe, sinks, FrameCountsSource(aligned.counts,
                                                                        aligned.dwell_s),

@@ -121,6 +121,23 @@ def igtl_streamer(stack: ExitStack, options: SessionOptions, pipeline: Any = Non
                             else None)
 
 
+def output_sinks(stack: ExitStack, options: SessionOptions, pipeline: Any, fps: float,
+                 size: tuple[int, int]) -> tuple[list[Any], Any]:
+    """The sinks of a run on recorded frames: ar.mp4, frames.jsonl and OpenIGTLink if asked.
+
+    Returns:
+        The sinks, and the OpenIGTLink streamer among them (None when off).
+    """
+    from radioguide.runtime import JsonLinesSink, VideoSink
+
+    streamer = igtl_streamer(stack, options, pipeline)
+    sinks: list[Any] = [VideoSink(options.out / "ar.mp4", fps, size),
+                        JsonLinesSink(options.out / "frames.jsonl")]
+    if streamer is not None:
+        sinks.append(streamer)
+    return sinks, streamer
+
+
 def igtl_summary(streamer: Any, options: SessionOptions) -> dict[str, object]:
     """The ``igtl`` entry of ``summary.json``."""
     return {"host": options.igtl_host, "port": streamer.server.port,
