@@ -143,7 +143,7 @@ class ProbeTracker:
         self._last: PoseEstimate | None = None
         self._prev: PoseEstimate | None = None
         self._last_gray: NDArray[np.uint8] | None = None
-        self._times: tuple[float | None, float | None, float | None] = (None, None, None)
+        self._pose_times: tuple[float | None, float | None] = (None, None)  # prev, last
 
     @property
     def last_estimate(self) -> PoseEstimate | None:
@@ -155,7 +155,7 @@ class ProbeTracker:
         self._last = None
         self._prev = None
         self._last_gray = None
-        self._times = (None, None, None)
+        self._pose_times = (None, None)
 
     def _roi(self, *around: PoseEstimate | None) -> tuple[int, int, int, int] | None:
         """The search window: the marker's image at the given poses, with a margin."""
@@ -235,7 +235,7 @@ class ProbeTracker:
             posed.append(est)
         return _choose(posed)
 
-    def _predicted(self) -> PoseEstimate | None:
+    def _predicted(self, time_s: float | None) -> PoseEstimate | None:
         """The last pose moved on by the last frame's motion (constant velocity).
 
         With frame times (``process(time_s=...)``) the motion is scaled to the time since the
@@ -245,9 +245,9 @@ class ProbeTracker:
         if last is None or prev is None:
             return None
         steps = 1.0
-        t_prev, t_last, t_now = self._times
-        if t_prev is not None and t_last is not None and t_now is not None and t_last > t_prev:
-            steps = float(np.clip((t_now - t_last) / (t_last - t_prev), 0.0, 5.0))
+        t_prev, t_last = self._pose_times
+        if t_prev is not None and t_last is not None and time_s is not None and t_last > t_prev:
+            steps = float(np.clip((time_s - t_last) / (t_last - t_prev), 0.0, 5.0))
         R_l, _ = cv2.Rodrigues(last.rvec)
         R_p, _ = cv2.Rodrigues(prev.rvec)
         step, _ = cv2.Rodrigues(R_l @ R_p.T)
@@ -371,9 +371,10 @@ class ProbeTracker:
         return est if est.stripe > _MIN_STRIPE else None
 
     def _estimate(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8],
-                  guide: PoseEstimate | None = None) -> tuple[PoseEstimate | None, str]:
+                  guide: PoseEstimate | None = None, time_s: float | None = None
+                  ) -> tuple[PoseEstimate | None, str]:
         """Detection (fast path, then full frame), else optical flow; ``(pose, how)``."""
-        starts = (guide,) if guide is not None else (self._predicted(), self._last)
+        starts = (guide,) if guide is not None else (self._predicted(time_s), self._last)
         roi = self._roi(*starts)
         det = detect_features(rgb, roi, self.params)
         est = self._from_last_pose(det, starts) if starts[-1] is not None else None
@@ -409,7 +410,6 @@ class ProbeTracker:
             The result; never raises on image content (blur, glare, no probe).
         """
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        self._times = (*self._times[:2], time_s)
         guide = None
         if guide_T is not None and np.all(np.isfinite(guide_T)):
             rvec, _ = cv2.Rodrigues(np.ascontiguousarray(guide_T[:3, :3]))
@@ -417,14 +417,14 @@ class ProbeTracker:
                                  np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0, dtype="<U6"),
                                  0.0, 1.0)
         try:
-            est, how = self._estimate(rgb, gray, guide)
+            est, how = self._estimate(rgb, gray, guide, time_s)
         except (cv2.error, np.linalg.LinAlgError):  # degenerate geometry: report a lost probe
             est, how = None, "none"
         if est is None:
             self.reset()
             return TrackResult(detected=False, tracked_by="none")
         self._prev, self._last, self._last_gray = self._last, est, gray
-        self._times = (self._times[1], time_s, None)
+        self._pose_times = (self._pose_times[1], time_s)
         n = len(est.image_points)
         quality = float(np.clip(n / 20.0, 0, 1) * np.exp(-est.reproj_err_px / 1.5)
                         * (0.5 + 0.5 * np.clip(est.stripe, 0, 1)))
