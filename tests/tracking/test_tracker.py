@@ -1,5 +1,6 @@
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -283,3 +284,34 @@ def test_frames_dropped_by_a_live_session_keep_the_fast_path(monkeypatch):
             assert max(tips) < 2.5 and np.median(tips) < 1.0
         else:  # the prediction alone falls behind: labellings searched again and again
             assert len(searches) > len(frames) // 2
+
+
+def test_a_pose_slid_by_a_row_along_the_axis_is_not_kept(marker_scene, monkeypatch):
+    """After dropped frames the predicted pose can be a whole row off along the axis: every
+    feature then matches its neighbour and the pose fits as well, but the green stripe is not
+    where that pose puts it, and the features are labelled anew."""
+    import radioguide.tracking.tracker as tracker_module
+
+    scene, renderer, design = marker_scene
+    poses = random_poses(scene, 6, np.random.default_rng(21),
+                         PoseRanges(camera_distance_mm=(90.0, 110.0)))
+    for stripe_checked in (True, False):
+        if not stripe_checked:  # without the check the slid labels are kept
+            monkeypatch.setattr(tracker_module, "stripe_score", lambda *a: 1.0)
+        errors = []
+        for i, pose in enumerate(poses):
+            frame = renderer.render_frame(pose, seed=i)
+            tracker = ProbeTracker(scene.rig.left, design)
+            if not tracker.process(frame.left.rgb).detected:
+                continue
+            last = tracker.last_estimate
+            R, _ = cv2.Rodrigues(last.rvec)
+            slid = replace(last, tvec=last.tvec + design.square_mm * R[:, 2])  # one row
+            tracker._last, tracker._prev = slid, slid
+            res = tracker.process(renderer.render_frame(pose, seed=i + 10).left.rgb)
+            errors.append(_errors(res, frame.truth)[0] if res.detected else np.inf)
+        assert len(errors) >= 3
+        if stripe_checked:
+            assert max(errors) < 1.0
+        else:
+            assert np.median(errors) > 1.0

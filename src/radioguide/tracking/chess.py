@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["chess_corners", "chess_response"]
+__all__ = ["chess_corners", "chess_response", "x_junctions"]
 
 
 def _ring_offsets(radius: float) -> list[tuple[int, int]]:
@@ -62,7 +62,7 @@ def chess_response(gray: NDArray, radius: float = 5.0, blur_sigma: float = 0.8) 
     return out
 
 
-def _x_junctions(img: NDArray[np.float32], xs: NDArray, ys: NDArray, radius: float
+def x_junctions(img: NDArray[np.float32], xs: NDArray, ys: NDArray, radius: float
                  ) -> NDArray[np.bool_]:
     """Check the ring around candidates: exactly two dark and two bright arcs.
 
@@ -112,7 +112,7 @@ def chess_corners(gray: NDArray, radius: float = 5.0, threshold: float | None = 
     ys, xs = np.nonzero((resp >= local_max) & (resp > thr))
     img = np.asarray(gray, dtype=np.float32)
     smooth = cv2.GaussianBlur(img, (0, 0), blur_sigma) if blur_sigma > 0 else img
-    ok = _x_junctions(smooth, xs, ys, radius)
+    ok = x_junctions(smooth, xs, ys, radius)
     ys, xs = ys[ok], xs[ok]
     vals = resp[ys, xs]
     order = np.argsort(-vals)

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from radioguide.tracking.chess import chess_corners
 from radioguide.tracking.lines import axis_direction
 
-__all__ = ["Detections", "DetectorParams", "detect_features"]
+__all__ = ["Detections", "DetectorParams", "detect_features", "green_mask"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,31 @@ def _green_pixels(hsv: NDArray[np.uint8], rgb: NDArray[np.int16], p: DetectorPar
             & (rgb[..., 1] - np.maximum(rgb[..., 0], rgb[..., 2]) >= p.green_min_chroma))
     ys, xs = np.nonzero(mask)
     return np.column_stack([xs, ys]).astype(np.float64)
+
+
+def green_mask(rgb: NDArray[np.uint8], box: tuple[int, int, int, int],
+               params: DetectorParams | None = None) -> NDArray[np.bool_]:
+    """The green stripe's pixels within a box of the image.
+
+    Args:
+        rgb: (H, W, 3) uint8 RGB image.
+        box: ``(x0, y0, x1, y1)`` the pixels classified (clipped to the image).
+        params: Detector settings.
+
+    Returns:
+        (H, W) mask, True on the stripe's pixels in the box.
+    """
+    p = params or DetectorParams()
+    h, w = rgb.shape[:2]
+    x0, y0 = max(0, int(box[0])), max(0, int(box[1]))
+    x1, y1 = min(w, int(box[2])), min(h, int(box[3]))
+    mask = np.zeros((h, w), bool)
+    if x1 > x0 and y1 > y0:
+        crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
+        g = _green_pixels(cv2.cvtColor(crop, cv2.COLOR_RGB2HSV), crop.astype(np.int16),
+                          p).astype(np.intp)
+        mask[g[:, 1] + y0, g[:, 0] + x0] = True
+    return mask
 
 
 def _blob_detector(p: DetectorParams) -> cv2.SimpleBlobDetector:

@@ -20,20 +20,27 @@ from numpy.typing import NDArray
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import rotation_angle
 from radioguide.marker.design import FACE_KINDS, MarkerDesign
-from radioguide.tracking.detect import Detections, DetectorParams, detect_features
+from radioguide.tracking.detect import Detections, DetectorParams, detect_features, green_mask
 from radioguide.tracking.face import estimate_face_pose, face_rings
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
 from radioguide.tracking.pose import (
     PoseEstimate,
     estimate_unit_pose,
     facing_cosines,
+    pose_spread,
     refine_pose,
     stripe_score,
 )
+from radioguide.tracking.refine import MIN_FACING, features_near
 
 __all__ = ["ProbeTracker", "TrackResult"]
 
 _NAN_T = np.full((4, 4), np.nan)
+# the quickest path (_from_prediction) keeps a pose only if it has most of the last frame's
+# features and they fix it well (first-order spread: a pose on two lines of features can tilt)
+_QUICK_KEEPS = 0.9
+_QUICK_AXIS_SD_DEG = 0.5
+_QUICK_TIP_SD_MM = 0.3
 _MIN_STRIPE = 0.2  # stripe score a detected pose needs (see pose.stripe_score)
 # a pose followed from the last frame that fits worse than this is checked against a fresh
 # identification (good fits are 0.2-0.4 px; a followed pose that slid into the wrong one of two
@@ -132,14 +139,19 @@ class ProbeTracker:
         design: The marker on the probe.
         params: Detector settings.
         use_optical_flow: Follow the marker by optical flow when detection fails.
+        use_prediction: First look for each feature where the predicted pose puts it
+            (:func:`~radioguide.tracking.refine.features_near`), and detect only when that
+            does not give a well-fitting pose.
     """
 
     def __init__(self, camera: PinholeCamera, design: MarkerDesign,
-                 params: DetectorParams | None = None, use_optical_flow: bool = True) -> None:
+                 params: DetectorParams | None = None, use_optical_flow: bool = True,
+                 use_prediction: bool = True) -> None:
         self.camera = camera
         self.design = design
         self.params = params or DetectorParams()
         self.use_optical_flow = use_optical_flow
+        self.use_prediction = use_prediction
         self._last: PoseEstimate | None = None
         self._prev: PoseEstimate | None = None
         self._last_gray: NDArray[np.uint8] | None = None
@@ -274,6 +286,52 @@ class ProbeTracker:
             return est
         return None
 
+    def _from_prediction(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8],
+                         start: PoseEstimate | None) -> PoseEstimate | None:
+        """The features refined where a start pose puts them, posed; None unless it fits well.
+
+        The quickest path (:func:`~radioguide.tracking.refine.features_near`): no detection.
+        A pose from it that fits worse than ``_SUSPECT_ERR_PX``, that keeps fewer than
+        ``_QUICK_KEEPS`` of the last frame's features (of the features expected, after a
+        guide), that they fix loosely (a first-order spread above ``_QUICK_AXIS_SD_DEG`` or
+        ``_QUICK_TIP_SD_MM``: a pose on two lines of features can tilt), or whose green
+        stripe is not where the image has it (a pose slid by a row along the axis fits the
+        features as well and, carried on by the predicted motion, would slide on), is left to
+        the detector.
+        """
+        if not self.use_prediction or start is None:
+            return None
+        det = features_near(gray, self.camera, self.design, start.rvec, start.tvec,
+                            self.params.use_dots, self.params.use_vertices)
+        est = self._from_last_pose(det, (start,))
+        if est is None or est.reproj_err_px > _SUSPECT_ERR_PX:
+            return None
+        # those of the last frame's features that it looks for (a guide from the other camera
+        # has none of this one: those expected)
+        last = self._last
+        kept = (int(np.sum(facing_cosines(last.model_points, est.rvec, est.tvec) > MIN_FACING))
+                if last is not None else self._expected_visible(est))
+        if len(est.image_points) < _QUICK_KEEPS * kept:
+            return None
+        axis_sd, tip_sd = pose_spread(self.camera, est)
+        if axis_sd > _QUICK_AXIS_SD_DEG or tip_sd > _QUICK_TIP_SD_MM:
+            return None
+        est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec,
+                                  green_mask(rgb, self._stripe_box(est), self.params))
+        return est if est.stripe > _MIN_STRIPE else None
+
+    def _stripe_box(self, est: PoseEstimate) -> tuple[int, int, int, int]:
+        """The image box of the green stripe and the bands around it that score it."""
+        ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+        z = [self.design.z_near_mm - 1.5, self.design.z_near_mm + self.design.stripe_mm + 1.0]
+        r = self.design.radius_mm
+        ring = np.array([[r * np.cos(a), r * np.sin(a), -zz] for zz in z for a in ang])
+        proj, _ = cv2.projectPoints(ring, est.rvec, est.tvec, self.camera.K, self.camera.dist)
+        pts = proj.reshape(-1, 2)
+        x0, y0 = np.floor(pts.min(0)).astype(int) - 3
+        x1, y1 = np.ceil(pts.max(0)).astype(int) + 4
+        return int(x0), int(y0), int(x1), int(y1)
+
     def _expected_visible(self, est: PoseEstimate) -> int:
         """Features the pose says face the camera well, in the image.
 
@@ -300,8 +358,7 @@ class ProbeTracker:
         model, img, kinds = [last.model_points], [last.image_points], [last.kinds]
         for kind in ("dot", "vertex"):
             pts = self.design.points(kind)
-            known = np.array([np.any(np.all(np.isclose(last.model_points, q), axis=1))
-                              for q in pts])
+            known = np.all(np.isclose(pts[:, None], last.model_points[None]), axis=2).any(axis=1)
             new = ~known & (facing_cosines(pts, last.rvec, last.tvec) > 0.5)
             if np.any(new):
                 proj, _ = cv2.projectPoints(pts[new], last.rvec, last.tvec, self.camera.K,
@@ -353,21 +410,21 @@ class ProbeTracker:
         err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
         return PoseEstimate(rv, tv, img, obj, kinds[good], err, last.stripe)
 
-    def _from_flow_start(self, gray: NDArray[np.uint8], det: Detections) -> PoseEstimate | None:
+    def _from_flow_start(self, flow: PoseEstimate | None, det: Detections,
+                         shape: tuple[int, int]) -> PoseEstimate | None:
         """The last features followed by optical flow, as the start of the fast path.
 
         The probe moved farther than the prediction foresaw (it sped up, or frames were
         dropped): the followed pose is refined on the detections and its stripe checked anew
         (a feature followed onto its neighbour would shift the labels by a row).
         """
-        flow = self._from_flow(gray)
         if flow is None:
             return None
         est = self._from_last_pose(det, (flow,))
         if est is None:
             return None
         est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec,
-                                  _green_mask(det, gray.shape[:2]))
+                                  _green_mask(det, shape))
         return est if est.stripe > _MIN_STRIPE else None
 
     def _estimate(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8],
@@ -375,23 +432,39 @@ class ProbeTracker:
                   ) -> tuple[PoseEstimate | None, str]:
         """Detection (fast path, then full frame), else optical flow; ``(pose, how)``."""
         starts = (guide,) if guide is not None else (self._predicted(time_s), self._last)
+        est = self._from_prediction(rgb, gray, starts[0])
+        if est is not None:
+            return est, "detection"
+        # the last features followed by optical flow (once a frame: the fallbacks reuse it)
+        flow = (self._from_flow(gray) if guide is None and self.use_optical_flow else None)
+        est = self._from_prediction(rgb, gray, flow)
+        if est is not None:
+            return est, "detection"
         roi = self._roi(*starts)
         det = detect_features(rgb, roi, self.params)
         est = self._from_last_pose(det, starts) if starts[-1] is not None else None
-        if est is None and guide is None and self.use_optical_flow:
-            est = self._from_flow_start(gray, det)
+        unconfirmed = None  # a pose the stripe does not confirm: kept if nothing else fits
+        if est is not None:
+            stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec,
+                                  _green_mask(det, gray.shape[:2]))
+            if stripe <= _MIN_STRIPE:  # slid by rows along the axis, or the stripe hidden
+                unconfirmed, est = est, None
+        if est is None:
+            est = self._from_flow_start(flow, det, gray.shape[:2])
         if est is None or est.reproj_err_px > _SUSPECT_ERR_PX:
             fresh = self._from_detections(det, rgb)
             if fresh is not None and (est is None or fresh.reproj_err_px < est.reproj_err_px):
                 est = fresh
-        if est is None and roi is not None:  # fast path missed: search the whole frame
+        if est is None and roi is not None and unconfirmed is None:  # search the whole frame
             est = self._from_detections(detect_features(rgb, None, self.params), rgb)
+        if est is None:
+            est = unconfirmed
         if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
             return est, "detection"
-        if self.use_optical_flow:
+        if flow is None and guide is not None and self.use_optical_flow:
             flow = self._from_flow(gray)
-            if flow is not None and flow.reproj_err_px < 2.0:
-                return flow, "optical_flow"
+        if flow is not None and flow.reproj_err_px < 2.0:
+            return flow, "optical_flow"
         return None, "none"
 
     def process(self, rgb: NDArray[np.uint8], guide_T: NDArray[np.float64] | None = None,
