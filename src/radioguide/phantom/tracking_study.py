@@ -40,7 +40,8 @@ from radioguide.sim.motion import PoseRanges, random_poses
 from radioguide.sim.render import Renderer
 from radioguide.sim.scene import LaparoscopeConfig, Scene, SceneConfig
 from radioguide.tracking.detect import DetectorParams
-from radioguide.tracking.tracker import ProbeTracker, TrackResult
+from radioguide.tracking.result import TrackResult
+from radioguide.tracking.tracker import ProbeTracker
 
 __all__ = ["TrackingStudy", "TrackingStudyConfig", "align_roll", "pose_errors"]
 

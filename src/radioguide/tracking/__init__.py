@@ -2,9 +2,10 @@
 
 from radioguide.tracking.chess import chess_corners, chess_response
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
+from radioguide.tracking.result import TrackResult
 from radioguide.tracking.smoothing import OneEuroPoseFilter
 from radioguide.tracking.stereo import MarkerTracker, StereoProbeTracker
-from radioguide.tracking.tracker import ProbeTracker, TrackResult
+from radioguide.tracking.tracker import ProbeTracker
 
 __all__ = [
     "Detections",

@@ -7,7 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
-from radioguide.tracking.tracker import TrackResult
+from radioguide.tracking.result import TrackResult
 
 __all__ = ["draw_tracking"]
 

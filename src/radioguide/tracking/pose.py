@@ -33,6 +33,7 @@ __all__ = [
     "facing_cosines",
     "pose_spread",
     "refine_pose",
+    "stripe_box",
     "stripe_score",
 ]
 
@@ -103,6 +104,22 @@ def stripe_score(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: 
     R, _ = cv2.Rodrigues(np.asarray(rvec, np.float64))
     return float(_stripe_scores(cam, design, R[None], np.asarray(tvec, np.float64)[None],
                                 green_mask)[0])
+
+
+def stripe_box(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: NDArray
+               ) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)`` the image box of the green stripe and the bands that score it."""
+    ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    r = design.radius_mm
+    ring = np.array([[r * np.cos(a), r * np.sin(a), -z] for z in
+                     (design.z_near_mm - 1.5, design.z_near_mm + design.stripe_mm + 1.0)
+                     for a in ang])
+    proj, _ = cv2.projectPoints(ring, np.asarray(rvec, np.float64), np.asarray(tvec, np.float64),
+                                cam.K, cam.dist)
+    pts = proj.reshape(-1, 2)
+    x0, y0 = np.floor(pts.min(0)).astype(int) - 3
+    x1, y1 = np.ceil(pts.max(0)).astype(int) + 4
+    return int(x0), int(y0), int(x1), int(y1)
 
 
 def _stripe_scores(cam: PinholeCamera, design: MarkerDesign, R: NDArray, tvec: NDArray,

@@ -24,7 +24,8 @@ from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import FACE_KINDS, MarkerDesign
 from radioguide.tracking.detect import DetectorParams
 from radioguide.tracking.pose import pose_spread
-from radioguide.tracking.tracker import ProbeTracker, TrackResult
+from radioguide.tracking.result import TrackResult
+from radioguide.tracking.tracker import ProbeTracker
 
 __all__ = ["MarkerTracker", "StereoProbeTracker"]
 

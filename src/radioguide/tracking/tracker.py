@@ -10,18 +10,17 @@ and posed again. A probe that cannot be found is a result: ``detected`` False, N
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
-from radioguide.geometry.se3 import rotation_angle
 from radioguide.marker.design import FACE_KINDS, MarkerDesign
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features, green_mask
 from radioguide.tracking.face import estimate_face_pose, face_rings
+from radioguide.tracking.flow import follow_features
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
 from radioguide.tracking.pose import (
     PoseEstimate,
@@ -29,13 +28,14 @@ from radioguide.tracking.pose import (
     facing_cosines,
     pose_spread,
     refine_pose,
+    stripe_box,
     stripe_score,
 )
 from radioguide.tracking.refine import MIN_FACING, features_near
+from radioguide.tracking.result import TrackResult
 
-__all__ = ["ProbeTracker", "TrackResult"]
+__all__ = ["ProbeTracker"]
 
-_NAN_T = np.full((4, 4), np.nan)
 # the quickest path (_from_prediction) keeps a pose only if it has most of the last frame's
 # features and they fix it well (first-order spread: a pose on two lines of features can tilt)
 _QUICK_KEEPS = 0.9
@@ -46,41 +46,6 @@ _MIN_STRIPE = 0.2  # stripe score a detected pose needs (see pose.stripe_score)
 # identification (good fits are 0.2-0.4 px; a followed pose that slid into the wrong one of two
 # near-planar solutions fitted at 0.7-2 px and stayed there for tens of frames in the demo)
 _SUSPECT_ERR_PX = 0.45
-
-
-@dataclass
-class TrackResult:
-    """The tracker's answer for one frame (left camera frame, mm).
-
-    Attributes:
-        detected: Whether a pose was found.
-        tracked_by: ``"detection"``, ``"optical_flow"`` or ``"none"``.
-        T_cam_probe: (4, 4) probe pose (NaN when not detected).
-        reproj_err_px: RMS reprojection error (NaN when not detected).
-        pattern: Patterns used: ``"dots"``, ``"vertices"``, ``"both"`` or ``"none"``.
-        n_features: Number of features the pose rests on.
-        quality: In [0, 1]: support, fit and stripe agreement together (0 when lost).
-        image_points: (N, 2) the features used.
-    """
-
-    detected: bool
-    tracked_by: str
-    T_cam_probe: NDArray[np.float64] = field(default_factory=lambda: _NAN_T.copy())
-    reproj_err_px: float = math.nan
-    pattern: str = "none"
-    n_features: int = 0
-    quality: float = 0.0
-    image_points: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-
-    @property
-    def tip_mm(self) -> NDArray[np.float64]:
-        """(3,) the probe tip in the camera frame."""
-        return self.T_cam_probe[:3, 3].copy()
-
-    @property
-    def axis_dir(self) -> NDArray[np.float64]:
-        """(3,) unit probe axis in the camera frame (towards the tissue)."""
-        return self.T_cam_probe[:3, 2].copy()
 
 
 def _pattern(kinds: NDArray[np.str_]) -> str:
@@ -287,14 +252,16 @@ class ProbeTracker:
         return None
 
     def _from_prediction(self, rgb: NDArray[np.uint8], gray: NDArray[np.uint8],
-                         start: PoseEstimate | None) -> PoseEstimate | None:
+                         start: PoseEstimate | None, guided: bool = False
+                         ) -> PoseEstimate | None:
         """The features refined where a start pose puts them, posed; None unless it fits well.
 
         The quickest path (:func:`~radioguide.tracking.refine.features_near`): no detection.
         A pose from it that fits worse than ``_SUSPECT_ERR_PX``, that keeps fewer than
         ``_QUICK_KEEPS`` of the last frame's features (of the features expected, after a
         guide), that they fix loosely (a first-order spread above ``_QUICK_AXIS_SD_DEG`` or
-        ``_QUICK_TIP_SD_MM``: a pose on two lines of features can tilt), or whose green
+        ``_QUICK_TIP_SD_MM``: a pose on two lines of features can tilt; not checked for a
+        ``guided`` view, whose pose the stereo tracker refines on both views), or whose green
         stripe is not where the image has it (a pose slid by a row along the axis fits the
         features as well and, carried on by the predicted motion, would slide on), is left to
         the detector.
@@ -313,24 +280,14 @@ class ProbeTracker:
                 if last is not None else self._expected_visible(est))
         if len(est.image_points) < _QUICK_KEEPS * kept:
             return None
-        axis_sd, tip_sd = pose_spread(self.camera, est)
-        if axis_sd > _QUICK_AXIS_SD_DEG or tip_sd > _QUICK_TIP_SD_MM:
-            return None
+        if not guided:  # a guided pose is refined on both views by the stereo tracker
+            axis_sd, tip_sd = pose_spread(self.camera, est)
+            if axis_sd > _QUICK_AXIS_SD_DEG or tip_sd > _QUICK_TIP_SD_MM:
+                return None
         est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec,
-                                  green_mask(rgb, self._stripe_box(est), self.params))
+                                  green_mask(rgb, stripe_box(self.camera, self.design, est.rvec,
+                                                       est.tvec), self.params))
         return est if est.stripe > _MIN_STRIPE else None
-
-    def _stripe_box(self, est: PoseEstimate) -> tuple[int, int, int, int]:
-        """The image box of the green stripe and the bands around it that score it."""
-        ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
-        z = [self.design.z_near_mm - 1.5, self.design.z_near_mm + self.design.stripe_mm + 1.0]
-        r = self.design.radius_mm
-        ring = np.array([[r * np.cos(a), r * np.sin(a), -zz] for zz in z for a in ang])
-        proj, _ = cv2.projectPoints(ring, est.rvec, est.tvec, self.camera.K, self.camera.dist)
-        pts = proj.reshape(-1, 2)
-        x0, y0 = np.floor(pts.min(0)).astype(int) - 3
-        x1, y1 = np.ceil(pts.max(0)).astype(int) + 4
-        return int(x0), int(y0), int(x1), int(y1)
 
     def _expected_visible(self, est: PoseEstimate) -> int:
         """Features the pose says face the camera well, in the image.
@@ -349,66 +306,11 @@ class ProbeTracker:
         inside = self.camera.in_image(self.camera.project(model @ R.T + est.tvec))
         return int(np.sum(facing & inside))
 
-    def _flow_seeds(self, last: PoseEstimate) -> tuple[NDArray, NDArray, NDArray]:
-        """The last frame's features plus the predicted image of the others facing the camera.
-
-        Features hidden in the last frame are so picked up again when they reappear (the role
-        of the thesis's per-unit homography).
-        """
-        model, img, kinds = [last.model_points], [last.image_points], [last.kinds]
-        for kind in ("dot", "vertex"):
-            pts = self.design.points(kind)
-            known = np.all(np.isclose(pts[:, None], last.model_points[None]), axis=2).any(axis=1)
-            new = ~known & (facing_cosines(pts, last.rvec, last.tvec) > 0.5)
-            if np.any(new):
-                proj, _ = cv2.projectPoints(pts[new], last.rvec, last.tvec, self.camera.K,
-                                            self.camera.dist)
-                model.append(pts[new])
-                img.append(proj.reshape(-1, 2))
-                kinds.append(np.array([kind] * int(new.sum())))
-        return np.vstack(model), np.vstack(img), np.concatenate(kinds)
-
-    def _from_flow(self, gray: NDArray[np.uint8]) -> PoseEstimate | None:
-        """Follow the last features with pyramidal LK (forward-backward checked) and re-pose.
-
-        Six or more followed features are posed iteratively from the last pose; four or five on
-        one plane (a two-line unit) with IPPE, keeping the solution nearest the last pose.
-        """
-        last = self._last
-        if last is None or self._last_gray is None or len(last.image_points) < 4:
+    def _followed(self, gray: NDArray[np.uint8]) -> PoseEstimate | None:
+        """The last frame's features followed by optical flow, posed (None: off or lost)."""
+        if not self.use_optical_flow:
             return None
-        model, seeds, kinds = self._flow_seeds(last)
-        p0 = seeds.astype(np.float32).reshape(-1, 1, 2)
-        lk = {"winSize": (21, 21), "maxLevel": 3,
-              "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
-        p1, st, _ = cv2.calcOpticalFlowPyrLK(self._last_gray, gray, p0, None, **lk)
-        p0b, stb, _ = cv2.calcOpticalFlowPyrLK(gray, self._last_gray, p1, None, **lk)
-        fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
-        good = (st.ravel() == 1) & (stb.ravel() == 1) & (fb < 0.5)
-        if good.sum() < 4:
-            return None
-        obj, img = model[good], p1.reshape(-1, 2)[good].astype(np.float64)
-        if len(obj) >= 6:
-            ok, rv, tv = cv2.solvePnP(obj, img, self.camera.K, self.camera.dist,
-                                      last.rvec.copy(), last.tvec.copy(), useExtrinsicGuess=True,
-                                      flags=cv2.SOLVEPNP_ITERATIVE)
-        else:
-            centred = obj - obj.mean(0)
-            if np.linalg.svd(centred, compute_uv=False)[-1] > 1e-6 * self.design.radius_mm:
-                return None  # too few points off one plane
-            n, rvs, tvs, _ = cv2.solvePnPGeneric(obj, img, self.camera.K, self.camera.dist,
-                                                 flags=cv2.SOLVEPNP_IPPE)
-            if n == 0:
-                return None
-            R_last, _ = cv2.Rodrigues(last.rvec)
-            k = min(range(n), key=lambda m: rotation_angle(cv2.Rodrigues(rvs[m])[0].T @ R_last))
-            ok, rv, tv = True, rvs[k], tvs[k]
-        rv, tv = np.asarray(rv).reshape(3), np.asarray(tv).reshape(3)
-        if not ok or not np.all(np.isfinite(tv)) or tv[2] <= 0:
-            return None
-        proj, _ = cv2.projectPoints(obj, rv, tv, self.camera.K, self.camera.dist)
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
-        return PoseEstimate(rv, tv, img, obj, kinds[good], err, last.stripe)
+        return follow_features(self.camera, self.design, self._last, self._last_gray, gray)
 
     def _from_flow_start(self, flow: PoseEstimate | None, det: Detections,
                          shape: tuple[int, int]) -> PoseEstimate | None:
@@ -432,11 +334,11 @@ class ProbeTracker:
                   ) -> tuple[PoseEstimate | None, str]:
         """Detection (fast path, then full frame), else optical flow; ``(pose, how)``."""
         starts = (guide,) if guide is not None else (self._predicted(time_s), self._last)
-        est = self._from_prediction(rgb, gray, starts[0])
+        est = self._from_prediction(rgb, gray, starts[0], guide is not None)
         if est is not None:
             return est, "detection"
         # the last features followed by optical flow (once a frame: the fallbacks reuse it)
-        flow = (self._from_flow(gray) if guide is None and self.use_optical_flow else None)
+        flow = self._followed(gray) if guide is None else None
         est = self._from_prediction(rgb, gray, flow)
         if est is not None:
             return est, "detection"
@@ -461,8 +363,8 @@ class ProbeTracker:
             est = unconfirmed
         if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
             return est, "detection"
-        if flow is None and guide is not None and self.use_optical_flow:
-            flow = self._from_flow(gray)
+        if flow is None and guide is not None:
+            flow = self._followed(gray)
         if flow is not None and flow.reproj_err_px < 2.0:
             return flow, "optical_flow"
         return None, "none"
