@@ -90,21 +90,26 @@ def _draw_map(img: NDArray[np.uint8], camera: PinholeCamera, gmap: GammaMap,
     level = cv2.dilate(level, kernel)
     cover = cv2.dilate(cover, kernel)
     # colour and opacity on the map's grid, then up to the image (cheap: the grid is step^2
-    # times smaller); blend only the box the map covers
+    # times smaller); only the grid's box around the covered cells, one cell wider each way
+    # (beyond it the opacity is zero, and so is its interpolation)
+    rows, cols = np.nonzero(cover.max(axis=1) > 0)[0], np.nonzero(cover.max(axis=0) > 0)[0]
+    g0, g1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, level.shape[0])
+    k0, k1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, level.shape[1])
+    level, cover = level[g0:g1, k0:k1], cover[g0:g1, k0:k1]
     colours = np.ascontiguousarray(_lut(style.colormap)[(level * 255).astype(np.uint8)])
     alpha = (style.map_alpha * cover * (0.35 + 0.65 * level)).astype(np.float32)
     size = (level.shape[1] * s, level.shape[0] * s)
-    colours = cv2.resize(colours, size, interpolation=cv2.INTER_LINEAR)[:h, :w]
-    alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_LINEAR)[:h, :w]
-    if tool_mask is not None:  # never paint the map over the instruments
-        alpha[tool_mask] = 0.0
-    rows, cols = np.nonzero(alpha.max(axis=1) > 0)[0], np.nonzero(alpha.max(axis=0) > 0)[0]
-    if len(rows) == 0:
+    y0, x0 = g0 * s, k0 * s
+    y1, x1 = min(y0 + size[1], h), min(x0 + size[0], w)
+    if y1 <= y0 or x1 <= x0:
         return
-    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    a = np.ascontiguousarray(alpha[y0:y1, x0:x1])
-    img[y0:y1, x0:x1] = cv2.blendLinear(np.ascontiguousarray(colours[y0:y1, x0:x1]),
-                                        np.ascontiguousarray(img[y0:y1, x0:x1]), a, 1.0 - a)
+    colours = cv2.resize(colours, size, interpolation=cv2.INTER_LINEAR)[:y1 - y0, :x1 - x0]
+    alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_LINEAR)[:y1 - y0, :x1 - x0]
+    if tool_mask is not None:  # never paint the map over the instruments
+        alpha[tool_mask[y0:y1, x0:x1]] = 0.0
+    img[y0:y1, x0:x1] = cv2.blendLinear(np.ascontiguousarray(colours),
+                                        np.ascontiguousarray(img[y0:y1, x0:x1]), alpha,
+                                        1.0 - alpha)
 
 
 def _label(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float = 0.55,

@@ -17,7 +17,9 @@ the local tangent plane of the surface.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -110,7 +112,57 @@ def _bilinear(depth: NDArray[np.float32], px: NDArray[np.float64]) -> NDArray[np
     return out
 
 
-_ROOT_TOL_MM = 1e-3  # a crossing's bracket is bisected to this width (0.25 mm: 8 times)
+_ROOT_TOL_MM = 1e-4  # a crossing is refined until it moves less than this
+_ROOT_STEPS = 6  # at most this many refinements (2-3 on a smooth surface)
+
+
+def _bracketed_root(f: Callable[[NDArray[np.float64], NDArray[np.bool_]], NDArray[np.float64]],
+                    lo: NDArray[np.float64], hi: NDArray[np.float64], f_lo: NDArray[np.float64],
+                    f_hi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Roots of ``f`` in brackets ``[lo, hi]`` with ``f_lo < 0 <= f_hi``, all at once.
+
+    The Illinois variant of regula falsi (M. Dowell and P. Jarratt, "A modified regula falsi
+    method for computing the root of an equation", BIT 11, 1971): the secant of the bracket,
+    the side kept twice in a row weighted down by half, so a curved ``f`` does not hold one
+    end still. A bracket whose ``f`` is unknown at the new point stays where it is.
+
+    Args:
+        f: ``f(t, live)``, the function at ``t`` (M,) for the brackets where ``live`` (K,).
+        lo: (K,) the brackets' lower ends.
+        hi: (K,) their upper ends.
+        f_lo: (K,) ``f`` at ``lo`` (negative).
+        f_hi: (K,) ``f`` at ``hi`` (not negative).
+
+    Returns:
+        (K,) the roots.
+    """
+    lo, hi, f_lo, f_hi = (np.array(a, dtype=np.float64) for a in (lo, hi, f_lo, f_hi))
+    root = lo - f_lo * (hi - lo) / (f_hi - f_lo)
+    live = np.ones(len(lo), bool)
+    kept = np.zeros(len(lo), np.int8)  # +1: lo kept last time, -1: hi kept
+    for _ in range(_ROOT_STEPS):
+        if not live.any():
+            break
+        f_new = np.full(len(lo), np.nan)
+        f_new[live] = f(root[live], live)
+        live &= np.isfinite(f_new)
+        below, above = live & (f_new < 0), live & (f_new >= 0)
+        lo[below], f_lo[below] = root[below], f_new[below]
+        hi[above], f_hi[above] = root[above], f_new[above]
+        f_hi[below & (kept == -1)] *= 0.5
+        f_lo[above & (kept == 1)] *= 0.5
+        kept = np.where(below, -1, np.where(above, 1, kept)).astype(np.int8)
+        new = np.where(live, lo - f_lo * (hi - lo) / (f_hi - f_lo), root)
+        live &= np.abs(new - root) > _ROOT_TOL_MM
+        root = new
+    return root
+
+
+def _at_rays(f_at: Callable[[NDArray[np.float64], NDArray[np.intp]], NDArray[np.float64]],
+             rays: NDArray[np.intp], tt: NDArray[np.float64], live: NDArray[np.bool_]
+             ) -> NDArray[np.float64]:
+    """``f_at`` at ``tt`` along the ``live`` ones of ``rays``."""
+    return f_at(tt, rays[live])
 
 
 def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLike,
@@ -168,16 +220,8 @@ def march_rays(surface: SurfaceEstimate, origin: ArrayLike, directions: ArrayLik
             break
         rays = np.nonzero(has)[0]
         idx = np.argmax(masked[rays], axis=1)
-        lo, hi = t[idx].copy(), t[idx + 1].copy()
-        live = np.ones(len(rays), bool)
-        for _ in range(math.ceil(math.log2(step_mm / _ROOT_TOL_MM))):
-            mid = 0.5 * (lo + hi)
-            fm = f_at(mid, rays)
-            live &= np.isfinite(fm)
-            below = live & (fm < 0)
-            above = live & (fm >= 0)
-            lo[below], hi[above] = mid[below], mid[above]
-        root = 0.5 * (lo + hi)
+        root = _bracketed_root(partial(_at_rays, f_at, rays), t[idx], t[idx + 1],
+                               f[rays, idx], f[rays, idx + 1])
         z = o[2] + root * d[rays, 2]
         ok = np.abs(f_at(root, rays)) <= np.maximum(1.0, 0.02 * z)  # a surface, not an edge
         out[rays[ok]] = root[ok]

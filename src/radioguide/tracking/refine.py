@@ -35,6 +35,8 @@ MIN_FACING = 0.3  # features seen more obliquely (facing cosine) are left to the
 _VERTEX_WINDOW = 2  # cornerSubPix half-window of the full detector (chess_corners, radius 3)
 _MIN_CONTRAST = 40.0  # grey levels between a dot and the marker background around it
 _MAX_ASYMMETRY = 0.25  # of a vertex's ring: mean |I(a) - I(a + pi)| over its range
+_MAX_VERTEX_DARK = 0.5  # a vertex's ring goes below this share of the window's grey range
+_MAX_SADDLE_OFF = 0.35  # of a vertex ring's span: its centre from the middle of its extremes
 _MIN_RING_BRIGHT = 0.72  # of the ring around a dot (the full detector's min_white)
 
 
@@ -220,12 +222,18 @@ def _point_symmetric(img: NDArray[np.float32], pts: NDArray[np.float64], radius:
     ring = cv2.remap(img, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     span = ring.max(axis=1) - ring.min(axis=1)
     diff = np.abs(ring[:, :16] - ring[:, 16:]).mean(axis=1)
-    # black squares on white paper: the ring reaches the window's dark and bright ends (a
-    # highlight along a shiny instrument over the marker is symmetric too, between greys)
+    # black squares on white paper: the ring reaches the window's dark half and its bright
+    # end (not the dark end: squares lit from the side are grey beside black dots), and the
+    # point is a saddle, midway between the ring's extremes (a highlight along a shiny
+    # instrument is point-symmetric too, but bright where it is crossed)
     lo, hi = np.percentile(img, [5, 95])
-    dark = ring.min(axis=1) <= lo + 0.35 * (hi - lo)
+    dark = ring.min(axis=1) <= lo + _MAX_VERTEX_DARK * (hi - lo)
     bright = ring.max(axis=1) >= lo + 0.65 * (hi - lo)
-    return (diff <= _MAX_ASYMMETRY * np.maximum(span, 1.0)) & dark & bright
+    centre = cv2.remap(img, pts[:, :1].astype(np.float32), pts[:, 1:].astype(np.float32),
+                       cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[:, 0]
+    middle = 0.5 * (ring.max(axis=1) + ring.min(axis=1))
+    saddle = np.abs(centre - middle) <= _MAX_SADDLE_OFF * span
+    return (diff <= _MAX_ASYMMETRY * np.maximum(span, 1.0)) & dark & bright & saddle
 
 
 def features_near(gray: NDArray[np.uint8], cam: PinholeCamera, design: MarkerDesign,
