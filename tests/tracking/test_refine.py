@@ -88,3 +88,32 @@ def test_nothing_is_found_where_there_is_no_marker(tracked_views):
     gray = cv2.cvtColor(tissue, cv2.COLOR_RGB2GRAY)
     empty = features_near(gray, cam, design, est.rvec, est.tvec)
     assert len(empty.dots) == 0 and len(empty.vertices) == 0
+
+
+def _window_with_black_dot(size: int = 61) -> np.ndarray:
+    img = np.full((size, size), 250.0, np.float32)
+    img[-7:] = 45.0  # dark tissue beyond the marker's edge
+    cv2.circle(img, (8, 8), 5, 30.0, -1)  # a black dot of the marker in the same window
+    return img
+
+
+def test_a_vertex_of_squares_lit_grey_is_a_vertex_and_a_highlight_is_not():
+    """Squares lit from the side are grey beside the black dots; a highlight along a shiny
+    instrument is point-symmetric too, but bright where the ring's centre crosses it."""
+    from radioguide.tracking.refine import _point_symmetric
+
+    c = 30
+    vertex = _window_with_black_dot()
+    vertex[c:, :c] = 135.0  # two grey squares meeting at (c, c)
+    vertex[:c, c:] = 135.0
+    vertex[:8, :20] = 250.0
+    cv2.circle(vertex, (8, 8), 5, 30.0, -1)
+    vertex[-7:] = 45.0
+    highlight = _window_with_black_dot()
+    highlight[:, 20:] = 110.0  # a grey instrument with a bright line along it, through (c, c)
+    cv2.line(highlight, (0, 2 * c), (2 * c, 0), 250.0, 3)
+    for img in (vertex, highlight):
+        img[:] = cv2.GaussianBlur(img, (0, 0), 0.8)
+    pts = np.array([[c - 0.5, c - 0.5]])
+    assert _point_symmetric(vertex, pts, 5.0).all()
+    assert not _point_symmetric(highlight, np.array([[c, c]], float), 5.0).any()
