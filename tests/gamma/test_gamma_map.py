@@ -132,8 +132,9 @@ def test_rebuild_on_a_refined_surface_equals_a_map_built_on_it():
     final = _scan(sources, n=200, seed=5, noise=False)
     first = SurfaceEstimate(np.full((256, 320), 110.0, np.float32), CAM, "plane")
     early = GammaMap(first, CountModel(), step=2)
-    for r in final._readings:
-        c, t, tip, a, hit = r
+    log = final._readings
+    for c, t, tip, a, hit in zip(log.counts, log.dwell_s, log.tips, log.axes, log.hits,
+                                 strict=True):
         early.add_reading(c, t, tip, a, float(np.linalg.norm(hit - tip)))
     early.update_surface(SurfaceEstimate(np.full((256, 320), 120.0, np.float32), CAM, "plane"))
     before = early.values()
@@ -204,3 +205,46 @@ def test_a_measured_background_finds_a_source_the_whole_scan_sees():
     assert np.linalg.norm(spots[0].position_mm - above) < 5.0
     # and no source, no hot spot, with the measured background too
     assert _scan([], n=300, seed=1, half_mm=(15.0, 15.0), background_cps=20.0).hot_spots() == []
+
+
+def _replayed(gm):
+    """A new map holding the same readings (nothing computed on it yet)."""
+    fresh = GammaMap(SurfaceEstimate(np.full((256, 320), 120.0, np.float32), CAM, "plane"),
+                     CountModel(), step=2, background_cps=gm.background_cps)
+    log = gm._readings
+    for c, t, tip, a, d in zip(log.counts, log.dwell_s, log.tips, log.axes, log.distance_mm,
+                               strict=True):
+        fresh.add_reading(c, t, tip, a, d)
+    return fresh
+
+
+def test_a_search_bounded_for_long_sessions_finds_the_exact_computations_hot_spots():
+    """1500 readings over one source: each fit takes 400 of the ~750 near it; the marker is
+    where every reading puts it, and the source within a depth step."""
+    gm = _scan([_src(2.0, -3.0, 6.0)], n=1500, seed=3, half_mm=(15.0, 15.0),
+               background_cps=20.0)
+    assert len(gm._readings.sensed_within(np.array([2.0, -3.0, 120.0]), 12.0)) > 600
+    bounded, exact = gm.hot_spots(), gm.hot_spots(fit_readings=None)
+    assert len(bounded) == len(exact) == 1
+    assert np.linalg.norm(bounded[0].position_mm - exact[0].position_mm) <= 0.5
+    assert np.linalg.norm(bounded[0].source_mm - exact[0].source_mm) <= 4.5
+
+
+def test_a_fit_is_reused_only_while_nothing_new_reached_it():
+    """After readings elsewhere the search gives what a map that never searched gives."""
+    gm = _scan([_src(-12.0, 0.0, 5.0)], n=800, seed=4, half_mm=(25.0, 20.0),
+               background_cps=20.0)
+    gm.hot_spots(second_pass=False)  # fits kept
+    model, rng = CountModel(), np.random.default_rng(9)
+    for _ in range(5):  # far from the source, then over it
+        for x in (rng.uniform(15, 25), rng.uniform(-15, -9)):
+            hit = np.array([x, rng.uniform(-20, 20), 120.0])
+            axis = np.array([0.0, 0.0, 1.0])
+            c = model.sample(model.rate(hit - 25 * axis, axis, [_src(-12.0, 0.0, 5.0)]), 0.1, rng)
+            gm.add_reading(c, 0.1, hit - 25 * axis, axis, 25.0)
+            again = gm.hot_spots(second_pass=False)
+            fresh = _replayed(gm).hot_spots(second_pass=False)
+            assert len(again) == len(fresh)
+            for a, b in zip(again, fresh, strict=True):
+                np.testing.assert_allclose(a.position_mm, b.position_mm, atol=1e-9)
+                np.testing.assert_allclose(a.source_mm, b.source_mm, atol=1e-9)

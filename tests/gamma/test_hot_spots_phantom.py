@@ -55,7 +55,7 @@ def test_a_background_reading_finds_the_deep_source_a_source_centred_sweep_hides
     background: the 10 mm deep source does not pass twice it. A 10 s reading over normal
     tissue finds both."""
     gm, above, (scene, T_cam_tissue, sources, model) = _demo_sweep_map(7)
-    true_bg = model.background_cps / model.geometric(np.median(gm._sensing_mm))
+    true_bg = model.background_cps / model.geometric(np.median(gm._readings.distance_mm))
     assert gm.background() > 3 * true_bg
     assert all(np.linalg.norm(h.position_mm - above[1]) > 5.0 for h in gm.hot_spots())
     reading = measure_background(scene, T_cam_tissue, sources, model, 10.0,

@@ -37,6 +37,7 @@ from scipy import ndimage, stats
 
 from radioguide.errors import ConfigError
 from radioguide.gamma.counts import CountModel
+from radioguide.gamma.reading_log import ReadingLog
 from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["GammaMap", "HotSpot"]
@@ -54,6 +55,10 @@ _RESIDUAL_EXCLUSION_MM = 14.0
 # and a 40-degree scan, fit 13/16 and 14/16, smoothed peak 13/16 and 15/16)
 _MARKER_SMOOTH_MM = 2.5
 _COARSE = 4  # cells: a reading's footprint is found on every 4th cell first
+# a hot spot's point-source fit, bounded: readings that take part and candidate cells
+_FIT_READINGS = 400
+_FIT_CELLS = 400
+_KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
 
 
 @dataclass(frozen=True)
@@ -119,6 +124,58 @@ def _smoothed(v: NDArray[np.float64], sigma_cells: float) -> NDArray[np.float64]
     return num / np.maximum(den, 1e-9)
 
 
+def _widened(box: tuple[slice, slice], margin: int, shape: tuple[int, ...]
+             ) -> tuple[slice, slice]:
+    """A box of the grid widened by ``margin`` cells each way (within the grid)."""
+    rs, cs = box
+    return (slice(max(0, rs.start - margin), min(shape[0], rs.stop + margin)),
+            slice(max(0, cs.start - margin), min(shape[1], cs.stop + margin)))
+
+
+def _smoothed_over(v: NDArray[np.float64], sigma_cells: float, labels: NDArray[np.int32],
+                   boxes: list[tuple[slice, slice] | None]) -> NDArray[np.float64]:
+    """``_smoothed(v)`` on the labelled cells (-inf elsewhere), smoothing only about them.
+
+    Each labelled region's box, widened by the Gaussian's reach, is smoothed on its own: the
+    values on the region are those of the whole grid smoothed, at a cost that follows the
+    regions' size, not the grid's.
+    """
+    out = np.full(v.shape, -np.inf)
+    reach = math.ceil(4.0 * sigma_cells) + 2  # scipy's truncate=4 and a rounding
+    for k, box in enumerate(boxes, start=1):
+        if box is None:
+            continue
+        wide = _widened(box, reach, v.shape)
+        mine = labels[wide] == k
+        out[wide] = np.where(mine, _smoothed(v[wide], sigma_cells), out[wide])
+    return out
+
+
+def _evenly(indices: NDArray[np.intp], most: int | None) -> NDArray[np.intp]:
+    """At most ``most`` of the indices, evenly spread over them (None: all)."""
+    if most is None or len(indices) <= most:
+        return indices
+    return indices[np.round(np.linspace(0, len(indices) - 1, most)).astype(np.intp)]
+
+
+def _thinned(cells: NDArray[np.bool_], most: int) -> NDArray[np.intp]:
+    """Flat indices of the cells on the finest sub-grid that keeps at most ``most`` of them.
+
+    The sub-grid holds every s-th row and column; all cells when they are that few.
+    """
+    rows, cols = np.nonzero(cells)
+    if len(rows) <= most:
+        return rows * cells.shape[1] + cols
+    s = math.ceil(math.sqrt(len(rows) / most))
+    keep = (rows % s == 0) & (cols % s == 0)
+    while keep.sum() > most:
+        s += 1
+        keep = (rows % s == 0) & (cols % s == 0)
+    if not keep.any():
+        keep[len(rows) // 2] = True
+    return rows[keep] * cells.shape[1] + cols[keep]
+
+
 class GammaMap:
     """Counts accumulated on the surface of a reference view.
 
@@ -166,14 +223,14 @@ class GammaMap:
         pts[known] = self.camera.backproject(self.pixels[known], depth[known])
         self.points = pts
         self.normals = _grid_normals(pts)
+        self._spacing: float | None = None  # see _spacing_mm
+        self._fits: dict[tuple[int, int, int | None], tuple[int, float, float]] = {}
         n = vs.shape
         self.weight = np.zeros(n)
         self.weighted_rate = np.zeros(n)
         self.weighted_counts = np.zeros(n)
         self.exposure = np.zeros(n)
-        # (counts, dwell, tip, axis, sensing point), reference frame
-        self._readings: list[tuple[float, float, NDArray, NDArray, NDArray]] = []
-        self._sensing_mm: list[float] = []  # tip-to-surface distance of each reading
+        self._readings = ReadingLog()  # reference frame
 
     def update_surface(self, surface: SurfaceEstimate,
                        tissue_mask: NDArray[np.bool_] | None = None) -> None:
@@ -192,6 +249,8 @@ class GammaMap:
         if not len(rows):
             return
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
+        self._spacing = None
+        self._fits.clear()
         self.known |= ok
         # normals change on the changed rows and their neighbours (central differences)
         h = self.grid_shape[0]
@@ -223,21 +282,20 @@ class GammaMap:
             tip = T_ref_cam[:3, :3] @ tip + T_ref_cam[:3, 3]
             a = T_ref_cam[:3, :3] @ a
         a = a / np.linalg.norm(a)
-        reading = (float(counts), float(dwell_s), tip, a, tip + distance_mm * a)
-        if not self._deposit(reading, float(counts)):
+        hit = tip + distance_mm * a
+        if not self._deposit(float(counts), float(dwell_s), tip, a,
+                             float(np.linalg.norm(hit - tip))):
             return False
-        self._readings.append(reading)
-        self._sensing_mm.append(float(distance_mm))
+        self._readings.append(float(counts), float(dwell_s), tip, a, hit, float(distance_mm))
         return True
 
-    def _deposit(self, reading: tuple[float, float, NDArray, NDArray, NDArray],
-                 counts: float) -> bool:
-        """Spread one reading (with ``counts`` in place of its own) over its footprint."""
-        _, dwell_s, tip, a, hit = reading
+    def _deposit(self, counts: float, dwell_s: float, tip: NDArray[np.float64],
+                 a: NDArray[np.float64], distance_mm: float) -> bool:
+        """Spread one reading (tip, unit axis, sensing distance) over its footprint."""
         box, w = self._reach(tip, a)
         if not np.any(w > 0):
             return False
-        g = float(self.model.geometric(float(np.linalg.norm(hit - tip))))
+        g = float(self.model.geometric(distance_mm))
         self.weight[box] += w
         self.weighted_rate[box] += w * (counts / dwell_s) / g
         self.weighted_counts[box] += w * counts
@@ -295,31 +353,67 @@ class GammaMap:
         """
         for arr in (self.weight, self.weighted_rate, self.weighted_counts, self.exposure):
             arr[:] = 0.0
-        for k, r in enumerate(self._readings):
-            self._deposit(r, r[0] if counts is None else float(counts[k]))
+        self._fits.clear()
+        log = self._readings
+        c = log.counts if counts is None else np.asarray(counts, dtype=np.float64)
+        dist = np.linalg.norm(log.hits - log.tips, axis=1)
+        for k in range(log.n):
+            self._deposit(float(c[k]), float(log.dwell_s[k]), log.tips[k], log.axes[k],
+                          float(dist[k]))
 
     def clear(self) -> None:
         """Forget every reading (the cells and the surface stay)."""
         self._readings.clear()
-        self._sensing_mm.clear()
         self.rebuild()
+
+    @property
+    def readings_nbytes(self) -> int:
+        """Bytes the map holds for its readings (what grows with the session)."""
+        return self._readings.nbytes
 
     @property
     def n_readings(self) -> int:
         """Readings deposited."""
-        return len(self._readings)
+        return self._readings.n
 
-    def _kernel(self, sources: NDArray[np.float64], near: NDArray[np.bool_]
+    def _kernel(self, sources: NDArray[np.float64], near: NDArray[np.bool_] | NDArray[np.intp]
                 ) -> NDArray[np.float64]:
-        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta)`` of sources for the readings."""
-        tips = np.array([r[2] for r in self._readings])[near]
-        axes = np.array([r[3] for r in self._readings])[near]
+        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta)`` of sources for some readings.
+
+        ``near`` picks the readings: a mask or indices.
+        """
+        tips = self._readings.tips[near]
+        axes = self._readings.axes[near]
         v = sources[:, None, :] - tips[None]
         d = np.linalg.norm(v, axis=2)
         cos = np.clip(np.einsum("jik,ik->ji", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
         return self.model.geometric(d) * self.model.angular_response(np.arccos(cos))
 
-    def _locate(self, cells: NDArray[np.bool_], counts: NDArray[np.float64]
+    def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
+             t: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Least-squares fits of point sources below cells to readings (see :meth:`_locate`).
+
+        Returns:
+            (D, C) residual sums of squares and amplitudes, per depth and cell.
+        """
+        cand = self.points.reshape(-1, 3)[flat]
+        inward = -self.normals.reshape(-1, 3)[flat]
+        k = self._kernel(np.concatenate([cand + z * inward for z in _DEPTHS_MM]), near)
+        tk = t[None] * k
+        # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
+        s_tt, s_ty = float(t @ t), float(t @ c)
+        s_tk = tk @ t
+        s_kk = np.einsum("ji,ji->j", tk, tk)
+        s_ky = tk @ c
+        det = np.maximum(s_tt * s_kk - s_tk ** 2, 1e-12)
+        amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
+        bgr = (s_ty - s_tk * amp) / s_tt
+        sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
+        shape = (len(_DEPTHS_MM), len(flat))
+        return sse.reshape(shape), amp.reshape(shape)
+
+    def _locate(self, cells: NDArray[np.bool_], counts: NDArray[np.float64],
+                fit_readings: int | None = None, reuse: bool = False
                 ) -> tuple[int, float, float] | None:
         """The point source that best explains the readings near a region.
 
@@ -338,37 +432,45 @@ class GammaMap:
         out: it scales ``A``, not the place. Only readings that sensed the candidates'
         neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take part,
         so another source elsewhere does not pull the fit.
+
+        With ``fit_readings`` the cost is bounded however long the session: at most that many
+        of those readings take part (evenly spread over the session), and the candidates are
+        the region's cells on a sub-grid of at most ``_FIT_CELLS``; the cell returned is still
+        the region's cell nearest the mean. With ``reuse`` (the measured counts) a fit is kept
+        until the region's cells or the readings near it change: a search after readings
+        elsewhere (the surgeon at another site) refits only where they landed.
         """
-        t_all = np.array([r[1] for r in self._readings])
-        flat = np.nonzero(cells.ravel())[0]
+        t_all = self._readings.dwell_s
+        region = np.nonzero(cells.ravel())[0]
+        flat = region if fit_readings is None else _thinned(cells, _FIT_CELLS)
         cand = self.points.reshape(-1, 3)[flat]
-        hits = np.array([r[4] for r in self._readings])
-        near = np.linalg.norm(hits - cand.mean(0), axis=1) <= _PEAK_SEPARATION_MM
-        if near.sum() < _MIN_READINGS:
+        centre = self.points.reshape(-1, 3)[region].mean(0)
+        near = self._readings.sensed_within(centre, _PEAK_SEPARATION_MM)
+        if len(near) < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
+        key = (hash(cells.tobytes()), len(near), fit_readings)
+        if reuse and key in self._fits:
+            return self._fits[key]
+        near = _evenly(near, fit_readings)
         c, t = counts[near], t_all[near]
-        inward = -self.normals.reshape(-1, 3)[flat]
-        n_cand = len(cand)
-        k = self._kernel(np.concatenate([cand + z * inward for z in _DEPTHS_MM]), near)
-        tk = t[None] * k
-        # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
-        s_tt, s_ty = float(t @ t), float(t @ c)
-        s_tk = tk @ t
-        s_kk = np.einsum("ji,ji->j", tk, tk)
-        s_ky = tk @ c
-        det = np.maximum(s_tt * s_kk - s_tk ** 2, 1e-12)
-        amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
-        bgr = (s_ty - s_tk * amp) / s_tt
-        sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
-        sse = sse.reshape(len(_DEPTHS_MM), n_cand)
-        depth_of = sse.argmin(axis=0)
+        sse, amp = self._fit(flat, near, c, t)
         cell_sse = sse.min(axis=0)
         var = max(float(cell_sse.min()) / max(len(c) - 3, 1), 1e-12)
         w = np.exp(-(cell_sse - cell_sse.min()) / (2.0 * var))
         mean = (w[:, None] * cand).sum(axis=0) / w.sum()
-        j = int(np.argmin(np.linalg.norm(cand - mean, axis=1)))
-        return (int(flat[j]), float(_DEPTHS_MM[depth_of[j]]),
-                float(amp.reshape(len(_DEPTHS_MM), n_cand)[depth_of[j], j]))
+        cell = int(region[np.argmin(np.linalg.norm(self.points.reshape(-1, 3)[region] - mean,
+                                                   axis=1))])
+        j = int(np.argmin(np.abs(flat - cell)))
+        if flat[j] != cell:  # a cell between the sub-grid's: its own depths fitted
+            sse, amp = self._fit(np.array([cell]), near, c, t)
+            j = 0
+        depth = int(sse[:, j].argmin())
+        fit = (cell, float(_DEPTHS_MM[depth]), float(amp[depth, j]))
+        if reuse:
+            if len(self._fits) >= _KEPT_FITS:
+                self._fits.pop(next(iter(self._fits)))
+            self._fits[key] = fit
+        return fit
 
     @property
     def covered(self) -> NDArray[np.bool_]:
@@ -408,10 +510,12 @@ class GammaMap:
         rates over the covered cells.
         """
         if self.background_cps is not None:
-            if not self._sensing_mm:
+            if self._readings.n == 0:
                 return math.nan
-            d = np.asarray(self._sensing_mm)
-            return float(np.median(self.background_cps / self.model.geometric(d)))
+            # the median over the readings of a rate rising with the distance: that of the
+            # middle distances (kept up to date as readings come)
+            middle = np.array(self._readings.middle_distances())
+            return float(np.mean(self.background_cps / self.model.geometric(middle)))
         v = self._mean_rates()
         ok = np.isfinite(v)
         return float(np.median(v[ok])) if ok.any() else math.nan
@@ -432,43 +536,64 @@ class GammaMap:
         if n == 0:
             return labels.astype(np.int32), []
         r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
-        smooth = np.where(hot, _smoothed(v, max(r / 3.0, 1.0)), -np.inf)
-        is_peak = hot & (smooth >= ndimage.maximum_filter(smooth, size=2 * r + 1))
+        sigma = max(r / 3.0, 1.0)
+        boxes = ndimage.find_objects(labels)
+        smooth = _smoothed_over(v, sigma, labels, boxes)
+        # a peak's window of 2 r + 1 cells, each region's box widened by r (the smoothed
+        # values of every hot cell are in place: the windows see other regions' cells too)
+        is_peak = np.zeros_like(hot)
+        for k, box in enumerate(boxes, start=1):
+            wide = _widened(box, r, hot.shape)
+            mine = labels[wide] == k
+            is_peak[wide] |= mine & (smooth[wide] >= ndimage.maximum_filter(smooth[wide],
+                                                                            size=2 * r + 1))
         out = np.zeros(labels.shape, np.int32)
         peaks: list[int] = []
         flat_points = self.points.reshape(-1, 3)
-        for k in range(1, n + 1):
-            region = labels == k
-            own = np.nonzero((is_peak & region).ravel())[0]
+        width = labels.shape[1]
+        for k, (rs, cs) in enumerate(boxes, start=1):
+            rr, cc = np.nonzero(labels[rs, cs] == k)
+            cells = (rr + rs.start) * width + cc + cs.start
+            own = cells[is_peak.ravel()[cells]]
             if len(own) == 0:
-                own = np.array([int(np.argmax(np.where(region, smooth, -np.inf)))])
-            cells = np.nonzero(region.ravel())[0]
+                own = np.array([int(cells[np.argmax(smooth.ravel()[cells])])])
             d = np.linalg.norm(flat_points[cells][:, None] - flat_points[own][None], axis=2)
             out.ravel()[cells] = len(peaks) + 1 + np.argmin(d, axis=1)
             peaks.extend(int(j) for j in own)
         return out, peaks
 
     def _spacing_mm(self) -> float:
-        """Median distance between neighbouring cells, mm."""
-        pts = self.points
-        return float(np.nanmedian(np.linalg.norm(pts[:, 1:] - pts[:, :-1], axis=2)))
+        """Median distance between neighbouring cells, mm (kept until the cells move)."""
+        if self._spacing is None:
+            pts = self.points
+            self._spacing = float(np.nanmedian(np.linalg.norm(pts[:, 1:] - pts[:, :-1],
+                                                              axis=2)))
+        return self._spacing
 
     def _find(self, bg: float, tbr: float, alpha: float, counts: NDArray[np.float64],
-              min_area_mm2: float = 0.0) -> list[tuple[HotSpot, float]]:
+              min_area_mm2: float = 0.0, fit_readings: int | None = None,
+              reuse: bool = False) -> list[tuple[HotSpot, float]]:
         """Hot spots of the current accumulation with their fitted amplitudes.
 
-        Regions smaller than ``min_area_mm2`` are left out.
+        Regions smaller than ``min_area_mm2`` are left out; ``fit_readings`` bounds each
+        source fit and ``reuse`` keeps fits nothing new reached (:meth:`_locate`).
         """
         v = self._shrunk(bg)
         spacing = max(self._spacing_mm(), 1e-6)
         min_cells = min_area_mm2 / spacing ** 2
         hot = np.isfinite(v) & (v >= tbr * bg)
         labels, peaks = self._split(v, hot)
-        marker_map = _smoothed(v, _MARKER_SMOOTH_MM / spacing)
+        boxes = ndimage.find_objects(labels)
+        marker_map = _smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, boxes)
         spots: list[tuple[HotSpot, float]] = []
+        flat_points = self.points.reshape(-1, 3)
         for k, peak_cell in enumerate(peaks, start=1):
-            cells = labels == k
-            if cells.sum() < min_cells:
+            box = boxes[k - 1]
+            if box is None:
+                continue
+            cells = np.zeros(hot.shape, bool)
+            cells[box] = labels[box] == k
+            if cells[box].sum() < min_cells:
                 continue
             observed = float(self.weighted_counts[cells].sum())
             expected = bg * float(self.exposure[cells].sum())
@@ -477,12 +602,13 @@ class GammaMap:
                 continue
             peak = float(v[cells].max())
             # fit near the region's (smoothed) peak: a wide region reaches towards other sources
-            around = np.linalg.norm(self.points - self.points.reshape(-1, 3)[peak_cell], axis=2)
+            around = np.linalg.norm(self.points[box] - flat_points[peak_cell], axis=2)
             # candidates where the probe really pointed: the fit must not extrapolate to the
             # scan's edge, where a deep source beyond the readings fits about as well
-            local = cells & (around <= _PEAK_SEPARATION_MM)
+            local = np.zeros(hot.shape, bool)
+            local[box] = cells[box] & (around <= _PEAK_SEPARATION_MM)
             local &= self.weight >= float(np.median(self.weight[local]))
-            found = self._locate(local, counts)
+            found = self._locate(local, counts, fit_readings, reuse)
             if found is None:
                 continue
             best, depth, amp = found
@@ -494,8 +620,8 @@ class GammaMap:
                                   depth), amp))
         return spots
 
-    def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3, second_pass: bool = True
-                  ) -> list[HotSpot]:
+    def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3, second_pass: bool = True,
+                  fit_readings: int | None = _FIT_READINGS) -> list[HotSpot]:
         """Regions at ``tbr`` times the background or more, significant at ``alpha``.
 
         With ``second_pass`` the search looks for sources the first pass hid: the fitted
@@ -506,19 +632,24 @@ class GammaMap:
         about 113 mm^2: smaller ones are what an imperfect subtraction leaves). It
         spreads every reading once more (about 0.3 s for 200 readings on a 160 x 128 grid).
 
+        Each source fit takes at most ``fit_readings`` of the readings near it and a bounded
+        set of candidate cells, so the search costs the same after an hour as after a minute
+        (``bench/long_session.py``); None: every reading and every cell, as exactly as the
+        readings allow.
+
         Returns:
             The hot spots, hottest first.
         """
         bg = self.background()
         if not math.isfinite(bg) or bg <= 0:
             return []
-        counts = np.array([r[0] for r in self._readings])
-        first = self._find(bg, tbr, alpha, counts)
+        counts = self._readings.counts.copy()
+        first = self._find(bg, tbr, alpha, counts, fit_readings=fit_readings, reuse=True)
         first.sort(key=lambda pair: -pair[0].peak_cps)
-        first = self._unexplained(first, counts, bg, tbr)
+        first = self._unexplained(first, counts, bg, tbr, fit_readings)
         found = list(first)
         if first and second_pass:
-            t = np.array([r[1] for r in self._readings])
+            t = self._readings.dwell_s
             everyone = np.ones(len(counts), bool)
             expected = sum(amp * t * self._kernel(sp.source_mm[None], everyone)[0]
                            for sp, amp in first)
@@ -529,7 +660,7 @@ class GammaMap:
             # what a subtraction leaves is noisy at the edges of the sources it removed: a
             # residual hot spot must be as wide as two sources may be close
             second = self._find(bg, tbr, alpha, residual,
-                                math.pi * (_PEAK_SEPARATION_MM / 2) ** 2)
+                                math.pi * (_PEAK_SEPARATION_MM / 2) ** 2, fit_readings)
             # nor may it sit on the ring that a misfit source leaves around itself
             found += [(sp, amp) for sp, amp in second
                       if all(np.linalg.norm(sp.position_mm - f.position_mm)
@@ -545,7 +676,8 @@ class GammaMap:
         return kept
 
     def _unexplained(self, spots: list[tuple[HotSpot, float]], counts: NDArray[np.float64],
-                     bg: float, tbr: float) -> list[tuple[HotSpot, float]]:
+                     bg: float, tbr: float, fit_readings: int | None = None
+                     ) -> list[tuple[HotSpot, float]]:
         """The first pass's spots (hottest first) that hotter ones' fitted sources do not explain.
 
         The tails of two bright sources add up between them, and a bright source's rim can
@@ -554,33 +686,61 @@ class GammaMap:
         J. A. Hogbom, "Aperture synthesis with a non-regular distribution of interferometer
         baselines", A&AS 1974). A spot is kept when its peak, scaled by the share of the map
         around it (within ``_MARKER_SMOOTH_MM``) that the kept spots' sources leave, still
-        reaches ``tbr`` times ``bg``.
+        reaches ``tbr`` times ``bg``. With ``fit_readings`` that share is measured on at most
+        that many of the readings that reach there (evenly spread over the session).
         """
         kept: list[tuple[HotSpot, float]] = []
-        t = np.array([r[1] for r in self._readings])
-        everyone = np.ones(len(counts), bool)
-        expected = np.zeros(len(counts))  # the kept spots' fitted sources, per reading
+        t = self._readings.dwell_s
         for sp, amp in spots:
-            if kept:
-                left, full = self._levels_near(sp.position_mm,
-                                               (np.maximum(counts - expected, 0.0), counts), bg)
+            if kept:  # only the readings that reach the spot's neighbourhood count there
+                idx = _evenly(self._reaching(sp.position_mm, _MARKER_SMOOTH_MM), fit_readings)
+                expected = sum(a * t[idx] * self._kernel(k.source_mm[None], idx)[0]
+                               for k, a in kept)
+                left, full = self._levels_near(sp.position_mm, idx, (
+                    np.maximum(counts[idx] - expected, 0.0), counts[idx]), bg)
                 if not sp.peak_cps * left / full >= tbr * bg:
                     continue
             kept.append((sp, amp))
-            expected += amp * t * self._kernel(sp.source_mm[None], everyone)[0]
         return kept
 
-    def _levels_near(self, position: NDArray[np.float64],
+    def _cells_within(self, position: NDArray[np.float64], radius_mm: float
+                      ) -> NDArray[np.float64]:
+        """(M, 3) the known cells within ``radius_mm`` of a surface point.
+
+        Looked for in a window of the grid about the cell nearest the point (twice as wide
+        as the radius over the median cell spacing: the surface is smooth at that scale).
+        """
+        px = self.camera.project(position)
+        if not np.all(np.isfinite(px)):
+            return np.zeros((0, 3))
+        h, w = self.grid_shape
+        i = int(np.clip(round((float(px[1]) - self.step // 2) / self.step), 0, h - 1))
+        j = int(np.clip(round((float(px[0]) - self.step // 2) / self.step), 0, w - 1))
+        m = math.ceil(2.0 * radius_mm / max(self._spacing_mm(), 1e-6)) + 2
+        pts = self.points[max(0, i - m):i + m + 1, max(0, j - m):j + m + 1].reshape(-1, 3)
+        with np.errstate(invalid="ignore"):
+            return pts[np.linalg.norm(pts - position, axis=1) <= radius_mm]
+
+    def _reaching(self, position: NDArray[np.float64], radius_mm: float) -> NDArray[np.intp]:
+        """Indices of the readings whose footprint may reach within ``radius_mm`` of a point.
+
+        Conservative: the angle from the axis to the point is within half the FWHM plus the
+        angle the radius subtends from the tip.
+        """
+        return self._readings.aimed_within(position, radius_mm,
+                                           0.5 * math.radians(self.model.fwhm_deg))
+
+    def _levels_near(self, position: NDArray[np.float64], readings: NDArray[np.intp],
                      counts: tuple[NDArray[np.float64], ...], bg: float) -> list[float]:
-        """Mean map value within ``_MARKER_SMOOTH_MM`` of ``position``, per set of counts."""
-        cells = self.known & (np.linalg.norm(np.nan_to_num(self.points - position, nan=np.inf),
-                                             axis=2) <= _MARKER_SMOOTH_MM)
-        if not cells.any():
+        """Mean map value within ``_MARKER_SMOOTH_MM`` of ``position``, per set of counts.
+
+        ``readings`` are those that may reach there (:meth:`_reaching`), ``counts`` theirs.
+        """
+        cells = self._cells_within(position, _MARKER_SMOOTH_MM)
+        if not len(cells):
             return [math.nan] * len(counts)
-        tips = np.array([r[2] for r in self._readings])
-        axes = np.array([r[3] for r in self._readings])
-        dwell = np.array([r[1] for r in self._readings])
-        w = self._footprint_weights(self.points[cells], tips, axes)
-        norm = dwell * self.model.geometric(np.asarray(self._sensing_mm))
+        log = self._readings
+        w = self._footprint_weights(cells, log.tips[readings], log.axes[readings])
+        norm = log.dwell_s[readings] * self.model.geometric(log.distance_mm[readings])
         den = w.sum(axis=0) + self.prior_weight
         return [float(np.mean(((c / norm) @ w + self.prior_weight * bg) / den)) for c in counts]

@@ -1,0 +1,167 @@
+"""A whole operation's gamma map: cost against session length (issue 25, section 1).
+
+No rendering: a tilted tissue plane 120-190 mm from a 1280 x 720 camera (f = 1000 px, the map's
+cells every 4 px: 320 x 180), three scan sites each with a 2 MBq source 6 mm deep, and a probe
+that scans one site after the other (20 minutes each for 60 minutes), its tip wandering
+smoothly within 20 mm of the site 20-30 mm above the tissue, the axis up to 30 degrees from the
+normal. Every reading (25 per second, 40 ms) is drawn from the count model (Poisson) at the true
+pose; the sensing distance is the exact ray-plane distance. The map gets the readings as the
+pipeline gives them (``add_reading``) and at each checkpoint the live hot-spot refresh
+(``hot_spots(second_pass=False)``, what the pipeline calls every ``hot_every`` = 10 frames) is
+timed over 10 calls, 10 readings apart (p99 of them), the first pass of
+``GammaMap.hot_spots`` as today's code computes it (``fit_readings=None``: every reading and
+cell in each fit; timed twice) beside the bounded one, and how far apart their hot spots are;
+the end-of-session analysis (``rebuild`` and the second pass, as ``ArPipeline.finish``) at the
+checkpoints up to ``--final-until`` minutes. Memory: bytes the map holds per reading.
+
+Run: ``.venv-core/bin/python bench/long_session.py [--minutes 60] [--final-until 15]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from radioguide.gamma import CountModel, GammaMap
+from radioguide.gamma.counts import SourceInCamera
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.surface.depth_map import SurfaceEstimate
+
+RATE_HZ = 25.0
+DWELL_S = 1.0 / RATE_HZ
+CHECKPOINTS_MIN = (1, 5, 15, 30, 60)
+HOT_EVERY = 10  # PipelineConfig.hot_every
+
+
+def _plane(width: int = 1280, height: int = 720, f: float = 1000.0
+           ) -> tuple[SurfaceEstimate, np.ndarray, float]:
+    """A plane n . p = c seen by the camera: its depth map, n (towards the camera) and c."""
+    cam = PinholeCamera(np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1.0]]),
+                        width, height)
+    n = np.array([0.25, 0.1, -1.0])
+    n /= np.linalg.norm(n)
+    c = float(n @ np.array([0.0, 0.0, 150.0]))
+    us, vs = np.meshgrid(np.arange(width), np.arange(height))
+    rays = np.stack([(us - width / 2) / f, (vs - height / 2) / f, np.ones_like(us, float)], -1)
+    depth = (c / (rays @ n)).astype(np.float32)
+    return SurfaceEstimate(depth, cam, "plane"), n, c
+
+
+class Scan:
+    """The probe's wandering over three sites, one reading at a time (seeded)."""
+
+    def __init__(self, normal: np.ndarray, offset: float, minutes: float, seed: int = 0) -> None:
+        self.n, self.c = normal, offset
+        self.rng = np.random.default_rng(seed)
+        on_plane = [np.array([x, y, 0.0]) for x, y in ((-40.0, -15.0), (10.0, 20.0),
+                                                       (45.0, -10.0))]
+        self.sites = [p + (self.c - self.n @ p) / self.n[2] * np.array([0, 0, 1.0])
+                      for p in on_plane]
+        self.per_site = minutes * 60.0 * RATE_HZ / len(self.sites)
+        self.model = CountModel()
+        self.sources = [SourceInCamera(s - 6.0 * self.n, 6.0, 2.0, self.n) for s in self.sites]
+        self.k = 0
+        self.offset = np.zeros(2)  # the tip's wander in the plane, mm
+        self.lean = np.zeros(2)  # the axis's lean, radians
+        u = np.cross(self.n, [0.0, 1.0, 0.0])
+        self.u = u / np.linalg.norm(u)
+        self.v = np.cross(self.n, self.u)
+
+    def reading(self) -> tuple[int, np.ndarray, np.ndarray, float]:
+        """(counts, tip, axis, sensing distance) of the next reading."""
+        site = self.sites[min(int(self.k / self.per_site), len(self.sites) - 1)]
+        self.k += 1
+        self.offset = 0.995 * self.offset + self.rng.normal(0.0, 0.6, 2)
+        self.offset *= min(1.0, 20.0 / max(float(np.linalg.norm(self.offset)), 1e-9))
+        self.lean = 0.99 * self.lean + self.rng.normal(0.0, 0.02, 2)
+        self.lean *= min(1.0, math.radians(30.0) / max(float(np.linalg.norm(self.lean)), 1e-9))
+        height = 25.0 + 5.0 * math.sin(self.k / 200.0)
+        aim = site + self.offset[0] * self.u + self.offset[1] * self.v
+        axis = -self.n + math.tan(self.lean[0]) * self.u + math.tan(self.lean[1]) * self.v
+        axis /= np.linalg.norm(axis)
+        tip = aim - height * axis
+        distance = (self.c - self.n @ tip) / (self.n @ axis)
+        rate = self.model.rate(tip, axis, self.sources)
+        return self.model.sample(rate, DWELL_S, self.rng), tip, axis, float(distance)
+
+
+def _timed(fn) -> float:  # noqa: ANN001 - a bench helper
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def run(minutes: float, final_until: float) -> list[dict[str, float]]:
+    surface, n, c = _plane()
+    scan = Scan(n, c, minutes)
+    gmap = GammaMap(surface, CountModel(), 4, background_cps=CountModel().background_cps)
+    rows = []
+    add_times: list[float] = []
+    for minute in [m for m in CHECKPOINTS_MIN if m <= minutes]:
+        target = int(minute * 60 * RATE_HZ)
+        while gmap.n_readings < target:
+            counts, tip, axis, dist = scan.reading()
+            t0 = time.perf_counter()
+            gmap.add_reading(counts, DWELL_S, tip, axis, dist)
+            add_times.append(time.perf_counter() - t0)
+        held = gmap.n_readings
+        live, exact = [], []
+        for k in range(10):
+            for _ in range(10):
+                counts, tip, axis, dist = scan.reading()
+                gmap.add_reading(counts, DWELL_S, tip, axis, dist)
+            live.append(_timed(lambda: gmap.hot_spots(2.0, 1e-3, second_pass=False)))
+            if k < 2:  # the exact search is slow: twice
+                exact.append(_timed(lambda: gmap.hot_spots(2.0, 1e-3, second_pass=False,
+                                                           fit_readings=None)))
+        spots = gmap.hot_spots(2.0, 1e-3, second_pass=False)
+        spots_exact = gmap.hot_spots(2.0, 1e-3, second_pass=False, fit_readings=None)
+        agree = max((min(float(np.linalg.norm(a.position_mm - b.position_mm))
+                         for b in spots_exact) for a in spots), default=math.nan)
+        per_reading = gmap.readings_nbytes / gmap.n_readings
+        final = math.nan
+        if minute <= final_until:
+            def analysis() -> None:
+                gmap.rebuild()
+                gmap.hot_spots(2.0, 1e-3)
+            final = _timed(analysis)
+        near = [min(float(np.linalg.norm(s.position_mm - sp.position_mm)) for sp in spots)
+                if spots else math.inf for s in scan.sources[:min(3, 1 + int(minute // 20))]]
+        rows.append({"minute": minute, "readings": held,
+                     "add_ms": 1e3 * float(np.mean(add_times[-1000:])),
+                     "hot_ms_p99": 1e3 * float(np.percentile(live, 99)),
+                     "hot_exact_ms_p99": 1e3 * float(np.percentile(exact, 99)),
+                     "agree_mm": agree, "bytes": per_reading, "final_s": final,
+                     "spots": len(spots), "source_mm": max(near) - 6.0 if near else math.nan})
+        print(f"  minute {minute}: {rows[-1]}", flush=True)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=60.0)
+    parser.add_argument("--final-until", type=float, default=15.0,
+                        help="time the end-of-session analysis at checkpoints up to this")
+    args = parser.parse_args()
+    rows = run(args.minutes, args.final_until)
+    head = (f"{'minute':>6} {'readings':>9} {'add_reading':>12} {'hot spots p99':>14} "
+            f"{'exact (baseline)':>17} {'apart':>8} {'gamma/frame':>12} {'bytes/reading':>14} "
+            f"{'final':>8}")
+    print(head)
+    for r in rows:
+        # the gamma stage per frame: a reading, and a hot-spot refresh every HOT_EVERY frames
+        stage = r["add_ms"] + r["hot_ms_p99"] / HOT_EVERY
+        print(f"{r['minute']:>6.0f} {r['readings']:>9d} {r['add_ms']:>9.2f} ms "
+              f"{r['hot_ms_p99']:>11.1f} ms {r['hot_exact_ms_p99']:>14.1f} ms "
+              f"{r['agree_mm']:>5.2f} mm {stage:>9.1f} ms {r['bytes']:>14.0f} "
+              f"{r['final_s']:>6.1f} s")
+    print("target: hot spots p99 <= 20 ms at every point; gamma stage at minute 60 within 1.5x "
+          "of minute 1; final analysis <= 3 s; same hot spots as the exact computation "
+          "(apart: largest distance, mm)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,157 @@
+"""The readings a gamma map holds, as growing arrays: appended in O(1), read without copying.
+
+A session adds one reading per frame for an hour (90 000 at 25 frames/s); the map's hot-spot
+search reads all of them every few frames. Kept as Python tuples, every search turned them
+into arrays again (O(n) interpreter work) and each took ~600 bytes; here each is 12 float64
+(96 bytes) in arrays that double when full, and the median sensing distance (the measured
+background's normalisation) is kept up to date by two heaps instead of sorted anew.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ReadingLog"]
+
+_KEPT_QUERIES = 64  # answers kept for the queries asked again (a few per hot spot)
+
+
+class _RunningMedian:
+    """The median of a growing set of numbers (two heaps: O(log n) per number)."""
+
+    def __init__(self) -> None:
+        self._low: list[float] = []  # the smaller half, negated (a max-heap)
+        self._high: list[float] = []  # the larger half
+
+    def add(self, x: float) -> None:
+        if self._low and x > -self._low[0]:
+            heapq.heappush(self._high, x)
+        else:
+            heapq.heappush(self._low, -x)
+        if len(self._low) > len(self._high) + 1:
+            heapq.heappush(self._high, -heapq.heappop(self._low))
+        elif len(self._high) > len(self._low):
+            heapq.heappush(self._low, -heapq.heappop(self._high))
+
+    def middle(self) -> tuple[float, float]:
+        """The two middle numbers (the same one twice for an odd count)."""
+        lo = -self._low[0]
+        return (lo, lo) if len(self._low) > len(self._high) else (lo, self._high[0])
+
+    def clear(self) -> None:
+        self._low.clear()
+        self._high.clear()
+
+
+class ReadingLog:
+    """Readings in the map's reference frame: counts, dwell, tip, axis, sensing point, distance.
+
+    Attributes:
+        n: Readings held.
+    """
+
+    def __init__(self, capacity: int = 1024) -> None:
+        self._data = np.zeros((capacity, 12))
+        self.n = 0
+        self._median = _RunningMedian()
+        # the answers of recent queries: {query: (readings looked at, indices found)}
+        self._queries: dict[tuple[object, ...], tuple[int, NDArray[np.intp]]] = {}
+
+    def append(self, counts: float, dwell_s: float, tip: NDArray[np.float64],
+               axis: NDArray[np.float64], hit: NDArray[np.float64], distance_mm: float) -> None:
+        """Add one reading (tip, unit axis and sensing point (3,), mm)."""
+        if self.n == len(self._data):
+            grown = np.zeros((2 * len(self._data), 12))
+            grown[:self.n] = self._data[:self.n]
+            self._data = grown
+        row = self._data[self.n]
+        row[0], row[1], row[11] = counts, dwell_s, distance_mm
+        row[2:5], row[5:8], row[8:11] = tip, axis, hit
+        self.n += 1
+        self._median.add(float(distance_mm))
+
+    def sensed_within(self, point: NDArray[np.float64], radius_mm: float) -> NDArray[np.intp]:
+        """Indices of the readings whose sensing point lies within ``radius_mm`` of a point.
+
+        Asked again for the same point and radius (a hot spot's fit, every few frames), only
+        the readings added since are looked at.
+        """
+        def test(start: int) -> NDArray[np.bool_]:
+            return np.linalg.norm(self.hits[start:] - point, axis=1) <= radius_mm
+
+        return self._incremental(("sensed", point.tobytes(), radius_mm), test)
+
+    def aimed_within(self, point: NDArray[np.float64], radius_mm: float, half_angle_rad: float
+                     ) -> NDArray[np.intp]:
+        """Indices of the readings whose cone may reach within ``radius_mm`` of a point.
+
+        The cone: ``half_angle_rad`` about the axis, widened by the angle the radius subtends
+        from the tip. Incremental like :meth:`sensed_within`.
+        """
+        def test(start: int) -> NDArray[np.bool_]:
+            v = point - self.tips[start:]
+            d = np.maximum(np.linalg.norm(v, axis=1), 1e-9)
+            cos = np.clip(np.einsum("rk,rk->r", v, self.axes[start:]) / d, -1.0, 1.0)
+            reach = half_angle_rad + np.arcsin(np.minimum(1.0, radius_mm / d))
+            return np.arccos(cos) <= reach + 1e-6
+
+        return self._incremental(("aimed", point.tobytes(), radius_mm, half_angle_rad), test)
+
+    def _incremental(self, key: tuple[object, ...],
+                     test: Callable[[int], NDArray[np.bool_]]) -> NDArray[np.intp]:
+        checked, found = self._queries.pop(key, (0, np.zeros(0, np.intp)))
+        if checked < self.n:
+            found = np.concatenate([found, checked + np.nonzero(test(checked))[0]])
+        if len(self._queries) >= _KEPT_QUERIES:
+            self._queries.pop(next(iter(self._queries)))
+        self._queries[key] = (self.n, found)
+        return found
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held for the readings (the arrays' capacity and the median's heaps)."""
+        return int(self._data.nbytes) + 32 * self.n  # heaps: a list slot and a float each
+
+    def clear(self) -> None:
+        """Forget every reading."""
+        self.n = 0
+        self._median.clear()
+        self._queries.clear()
+
+    @property
+    def counts(self) -> NDArray[np.float64]:
+        """(n,) counts of each reading (a view)."""
+        return self._data[:self.n, 0]
+
+    @property
+    def dwell_s(self) -> NDArray[np.float64]:
+        """(n,) dwell of each reading, s."""
+        return self._data[:self.n, 1]
+
+    @property
+    def tips(self) -> NDArray[np.float64]:
+        """(n, 3) probe tips, mm."""
+        return self._data[:self.n, 2:5]
+
+    @property
+    def axes(self) -> NDArray[np.float64]:
+        """(n, 3) unit probe axes."""
+        return self._data[:self.n, 5:8]
+
+    @property
+    def hits(self) -> NDArray[np.float64]:
+        """(n, 3) sensing points (where the axis met the surface), mm."""
+        return self._data[:self.n, 8:11]
+
+    @property
+    def distance_mm(self) -> NDArray[np.float64]:
+        """(n,) tip-to-surface distance of each reading, mm."""
+        return self._data[:self.n, 11]
+
+    def middle_distances(self) -> tuple[float, float]:
+        """The two middle sensing distances, mm (one twice for an odd count; NaN with none)."""
+        return self._median.middle() if self.n else (float("nan"), float("nan"))

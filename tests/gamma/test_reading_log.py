@@ -1,0 +1,51 @@
+import math
+
+import numpy as np
+
+from radioguide.gamma.reading_log import ReadingLog
+
+
+def _random_readings(rng, n):
+    tips = rng.uniform(-40, 40, (n, 3)) + [0, 0, 95.0]
+    axes = rng.normal(0, 0.3, (n, 3)) + [0, 0, 1.0]
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    dist = rng.uniform(15, 35, n)
+    return tips, axes, dist
+
+
+def test_the_log_holds_what_was_added_and_its_median_distance_is_numpys():
+    rng = np.random.default_rng(0)
+    log = ReadingLog(capacity=4)  # grows several times
+    tips, axes, dist = _random_readings(rng, 301)
+    for k in range(301):
+        log.append(float(k), 0.04, tips[k], axes[k], tips[k] + dist[k] * axes[k], dist[k])
+        if k in (0, 1, 2, 57, 58, 300):  # odd and even counts
+            a, b = log.middle_distances()
+            assert 0.5 * (a + b) == np.median(dist[:k + 1])
+    assert log.n == 301 and np.array_equal(log.counts, np.arange(301.0))
+    np.testing.assert_array_equal(log.tips, tips)
+    np.testing.assert_array_equal(log.hits, tips + dist[:, None] * axes)
+    log.clear()
+    assert log.n == 0 and math.isnan(log.middle_distances()[0])
+
+
+def test_queries_asked_again_see_the_readings_added_since():
+    """The incremental answers equal a search over every reading (brute force)."""
+    rng = np.random.default_rng(1)
+    log = ReadingLog()
+    tips, axes, dist = _random_readings(rng, 900)
+    hits = tips + dist[:, None] * axes
+    point = np.array([3.0, -4.0, 120.0])
+    half = math.radians(20.0)
+    for k in range(900):
+        log.append(1.0, 0.04, tips[k], axes[k], hits[k], dist[k])
+        if k % 150 == 149:
+            n = k + 1
+            near = log.sensed_within(point, 12.0)
+            assert np.array_equal(near, np.nonzero(
+                np.linalg.norm(hits[:n] - point, axis=1) <= 12.0)[0])
+            v = point - tips[:n]
+            d = np.linalg.norm(v, axis=1)
+            angle = np.arccos(np.clip(np.sum(v * axes[:n], axis=1) / d, -1, 1))
+            truth = np.nonzero(angle <= half + np.arcsin(np.minimum(1.0, 2.5 / d)) + 1e-6)[0]
+            assert np.array_equal(log.aimed_within(point, 2.5, half), truth)
