@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from radioguide.gamma import CountModel, GammaMap
-from radioguide.gamma.gamma_map import _smoothed as smoothed
+from radioguide.gamma.grid_ops import smoothed
 from radioguide.phantom.demo import DemoConfig, plan_session
 from radioguide.phantom.scan import simulate_scan_map
 

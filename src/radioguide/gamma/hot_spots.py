@@ -1,0 +1,510 @@
+"""Hot spots of a gamma map: significant regions, split by peak, each with a fitted source.
+
+The search half of :class:`~radioguide.gamma.gamma_map.GammaMap` (a mixin over its cells and
+readings; the map's module docstring gives the method). A hot spot is a connected region of
+cells at ``tbr`` times the background or more whose weighted counts are significant against
+the background's Poisson expectation (``p < alpha``); a region with two peaks is cut between
+them, a region that the hotter spots' fitted sources explain is dropped, and the point source
+that best explains the readings near the peak under the count model gives depth and activity.
+
+Its cost is bounded for sessions of an hour (``bench/long_session.py``): each fit takes a
+bounded number of readings and cells, a fit is kept while no new reading reaches its region,
+and the grid is smoothed only about the hot regions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage, stats
+
+from radioguide.gamma.counts import CountModel
+from radioguide.gamma.grid_ops import evenly, smoothed_over, thinned, widened
+from radioguide.gamma.reading_log import ReadingLog
+from radioguide.geometry.camera import PinholeCamera
+
+__all__ = ["HotSpot", "HotSpotSearch"]
+
+_DEPTHS_MM = (0.0, 4.0, 8.0, 12.0)  # candidate source depths below the surface
+_PEAK_SEPARATION_MM = 12.0  # peaks closer than this are one hot spot
+_MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
+# a residual hot spot this close to a first-pass one is what subtracting a misfit source leaves
+# (the demo, seed 1: 12.4 mm from a deep source fitted too shallow); sources really found by
+# the subtraction pass sat 15.5-18.9 mm from the bright one (tests: 18 mm apart)
+_RESIDUAL_EXCLUSION_MM = 14.0
+# the hot-spot marker is the peak of the map smoothed this much; the point-source fit's cell is
+# no better on oblique scans, where depth and lateral position trade off along the probe's axis
+# (bench/hot_spots.py, 8 seeds, a prior of 4 towards zero: sources within 5 mm on the demo's
+# and a 40-degree scan, fit 13/16 and 14/16, smoothed peak 13/16 and 15/16)
+_MARKER_SMOOTH_MM = 2.5
+# a hot spot's point-source fit, bounded: readings that take part and candidate cells
+_FIT_READINGS = 400
+_FIT_CELLS = 400
+_KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
+
+
+@dataclass(frozen=True)
+class HotSpot:
+    """A region of high activity on the tissue.
+
+    Attributes:
+        position_mm: (3,) the marker: the region's peak of the smoothed map, a surface point in
+            the reference camera frame.
+        pixel: (2,) its reference-image pixel.
+        peak_cps: Highest normalised rate in the region (contact-equivalent cps).
+        tbr: Peak over background.
+        p_value: Poisson probability of the region's counts under the background alone.
+        n_cells: Cells in the region.
+        source_mm: (3,) the point source fitted to the readings near the peak (below a
+            surface cell near ``position_mm``, along the tissue's inward normal), reference
+            camera frame.
+        depth_mm: Its fitted depth below the surface, mm (0, 4, 8 or 12).
+    """
+
+    position_mm: NDArray[np.float64]
+    pixel: NDArray[np.float64]
+    peak_cps: float
+    tbr: float
+    p_value: float
+    n_cells: int
+    source_mm: NDArray[np.float64]
+    depth_mm: float
+
+    def to_json(self) -> dict[str, object]:
+        """Its fields for a JSON file (frames.jsonl, summary.json)."""
+        return {"position_mm": self.position_mm, "pixel": self.pixel, "tbr": self.tbr,
+                "peak_cps": self.peak_cps, "p_value": self.p_value,
+                "source_mm": self.source_mm, "depth_mm": self.depth_mm}
+
+
+class HotSpotSearch:
+    """The hot-spot search over a map's cells and readings (mixed into ``GammaMap``).
+
+    Attributes:
+        points: (rows, cols, 3) the cells' surface points, reference frame, mm (NaN: unknown).
+        normals: (rows, cols, 3) their outward unit normals.
+        pixels: (rows, cols, 2) their reference-image pixels.
+        known: (rows, cols) cells on the surface.
+        weight: (rows, cols) response weight the readings gave each cell.
+        weighted_rate: (rows, cols) their normalised rates, weighted.
+        weighted_counts: (rows, cols) their counts, weighted.
+        exposure: (rows, cols) their weighted dwell times the distance term, s.
+        camera: The reference camera.
+        step: Cell spacing, reference pixels.
+        grid_shape: (rows, cols).
+        model: The probe's count model.
+        prior_weight: Weight of the background prior in each cell's mean.
+        background_cps: A measured background rate, cps (None: estimated from the map).
+    """
+
+    points: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    pixels: NDArray[np.float64]
+    known: NDArray[np.bool_]
+    weight: NDArray[np.float64]
+    weighted_rate: NDArray[np.float64]
+    weighted_counts: NDArray[np.float64]
+    exposure: NDArray[np.float64]
+    camera: PinholeCamera
+    step: int
+    grid_shape: tuple[int, ...]
+    model: CountModel
+    prior_weight: float
+    background_cps: float | None
+    sharpness: float
+    _readings: ReadingLog
+    _spacing: float | None
+    _fits: dict[tuple[int, int, int | None], tuple[int, float, float]]
+
+    if TYPE_CHECKING:
+        def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
+            """Deposit every reading again (``GammaMap.rebuild``)."""
+
+    def _footprint_weights(self, points: NDArray[np.float64], tips: NDArray[np.float64],
+                           axes: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(R, C) weights with which R readings (tips, unit axes (R, 3)) reach C points (C, 3).
+
+        The angular response raised to ``sharpness``, zero beyond half the FWHM (the footprint).
+        """
+        v = points[None] - tips[:, None]
+        d = np.linalg.norm(v, axis=2)
+        cos = np.einsum("rck,rk->rc", v, axes) / np.maximum(d, 1e-9)
+        with np.errstate(invalid="ignore"):  # unknown cells (NaN) are outside
+            inside = cos >= math.cos(0.5 * math.radians(self.model.fwhm_deg))
+        w = np.zeros(cos.shape)
+        w[inside] = self.model.angular_response(np.arccos(np.minimum(cos[inside], 1.0))
+                                                ) ** self.sharpness
+        return w
+
+    def _kernel(self, sources: NDArray[np.float64], near: NDArray[np.bool_] | NDArray[np.intp]
+                ) -> NDArray[np.float64]:
+        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta)`` of sources for some readings.
+
+        ``near`` picks the readings: a mask or indices.
+        """
+        tips = self._readings.tips[near]
+        axes = self._readings.axes[near]
+        v = sources[:, None, :] - tips[None]
+        d = np.linalg.norm(v, axis=2)
+        cos = np.clip(np.einsum("jik,ik->ji", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
+        return self.model.geometric(d) * self.model.angular_response(np.arccos(cos))
+
+    def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
+             t: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Least-squares fits of point sources below cells to readings (see :meth:`_locate`).
+
+        Returns:
+            (D, C) residual sums of squares and amplitudes, per depth and cell.
+        """
+        cand = self.points.reshape(-1, 3)[flat]
+        inward = -self.normals.reshape(-1, 3)[flat]
+        k = self._kernel(np.concatenate([cand + z * inward for z in _DEPTHS_MM]), near)
+        tk = t[None] * k
+        # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
+        s_tt, s_ty = float(t @ t), float(t @ c)
+        s_tk = tk @ t
+        s_kk = np.einsum("ji,ji->j", tk, tk)
+        s_ky = tk @ c
+        det = np.maximum(s_tt * s_kk - s_tk ** 2, 1e-12)
+        amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
+        bgr = (s_ty - s_tk * amp) / s_tt
+        sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
+        shape = (len(_DEPTHS_MM), len(flat))
+        return sse.reshape(shape), amp.reshape(shape)
+
+    def _locate(self, cells: NDArray[np.bool_], counts: NDArray[np.float64],
+                fit_readings: int | None = None, reuse: bool = False
+                ) -> tuple[int, float, float] | None:
+        """The point source that best explains the readings near a region.
+
+        Returns:
+            The region's cell (flat index) above the source, the source's depth (mm) and its
+            fitted amplitude (cps at unit kernel); None when fewer than ``_MIN_READINGS``
+            readings sensed the region.
+
+        For each candidate the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over the
+        readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are fitted
+        by least squares. Candidates lie on the surface and 4, 8 and 12 mm below it along the
+        tissue's normal; each cell keeps its best depth. The cell returned is the one nearest
+        the likelihood-weighted mean of the cells (weights ``exp(-(SSE - SSE_min) / 2 s^2)``,
+        ``s^2`` the residual variance of the best fit): the posterior mean is steadier than the
+        best cell alone, which a deep source's flat likelihood lets wander. Attenuation is left
+        out: it scales ``A``, not the place. Only readings that sensed the candidates'
+        neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take part,
+        so another source elsewhere does not pull the fit.
+
+        With ``fit_readings`` the cost is bounded however long the session: at most that many
+        of those readings take part (evenly spread over the session), and the candidates are
+        the region's cells on a sub-grid of at most ``_FIT_CELLS``; the cell returned is still
+        the region's cell nearest the mean. With ``reuse`` (the measured counts) a fit is kept
+        until the region's cells or the readings near it change: a search after readings
+        elsewhere (the surgeon at another site) refits only where they landed.
+        """
+        t_all = self._readings.dwell_s
+        region = np.nonzero(cells.ravel())[0]
+        flat = region if fit_readings is None else thinned(cells, _FIT_CELLS)
+        cand = self.points.reshape(-1, 3)[flat]
+        centre = self.points.reshape(-1, 3)[region].mean(0)
+        near = self._readings.sensed_within(centre, _PEAK_SEPARATION_MM)
+        if len(near) < _MIN_READINGS:
+            return None  # too few readings sensed it: not a hot spot to trust
+        key = (hash(cells.tobytes()), len(near), fit_readings)
+        if reuse and key in self._fits:
+            return self._fits[key]
+        near = evenly(near, fit_readings)
+        c, t = counts[near], t_all[near]
+        sse, amp = self._fit(flat, near, c, t)
+        cell_sse = sse.min(axis=0)
+        var = max(float(cell_sse.min()) / max(len(c) - 3, 1), 1e-12)
+        w = np.exp(-(cell_sse - cell_sse.min()) / (2.0 * var))
+        mean = (w[:, None] * cand).sum(axis=0) / w.sum()
+        cell = int(region[np.argmin(np.linalg.norm(self.points.reshape(-1, 3)[region] - mean,
+                                                   axis=1))])
+        j = int(np.argmin(np.abs(flat - cell)))
+        if flat[j] != cell:  # a cell between the sub-grid's: its own depths fitted
+            sse, amp = self._fit(np.array([cell]), near, c, t)
+            j = 0
+        depth = int(sse[:, j].argmin())
+        fit = (cell, float(_DEPTHS_MM[depth]), float(amp[depth, j]))
+        if reuse:
+            if len(self._fits) >= _KEPT_FITS:
+                self._fits.pop(next(iter(self._fits)))
+            self._fits[key] = fit
+        return fit
+
+    @property
+    def covered(self) -> NDArray[np.bool_]:
+        """Cells that readings have reached with a useful weight."""
+        return self.weight >= 0.25
+
+    def _mean_rates(self) -> NDArray[np.float64]:
+        """(rows, cols) response-weighted mean of the readings' normalised rates, NaN if unread."""
+        out = np.full(self.grid_shape, np.nan)
+        c = self.covered
+        out[c] = self.weighted_rate[c] / self.weight[c]
+        return out
+
+    def values(self) -> NDArray[np.float64]:
+        """(rows, cols) normalised rate of each cell (contact-equivalent cps), NaN if unread.
+
+        The response-weighted mean of the readings' normalised rates, with ``prior_weight``
+        of the background in it.
+        """
+        return self._shrunk(self.background())
+
+    def _shrunk(self, bg: float) -> NDArray[np.float64]:
+        """The cells' mean rates with ``prior_weight`` of ``bg`` in them."""
+        if not (self.prior_weight > 0 and math.isfinite(bg)):
+            return self._mean_rates()
+        out = np.full(self.grid_shape, np.nan)
+        c = self.covered
+        out[c] = ((self.weighted_rate[c] + self.prior_weight * bg)
+                  / (self.weight[c] + self.prior_weight))
+        return out
+
+    def background(self) -> float:
+        """The background in the map's units (contact-equivalent cps; NaN when nothing was read).
+
+        With a measured ``background_cps``: that rate over the distance term of each reading's
+        sensing distance, median over the readings. Otherwise the median of the cells' mean
+        rates over the covered cells.
+        """
+        if self.background_cps is not None:
+            if self._readings.n == 0:
+                return math.nan
+            # the median over the readings of a rate rising with the distance: that of the
+            # middle distances (kept up to date as readings come)
+            middle = np.array(self._readings.middle_distances())
+            return float(np.mean(self.background_cps / self.model.geometric(middle)))
+        v = self._mean_rates()
+        ok = np.isfinite(v)
+        return float(np.median(v[ok])) if ok.any() else math.nan
+
+    def _split(self, v: NDArray[np.float64], hot: NDArray[np.bool_]
+               ) -> tuple[NDArray[np.int32], list[int]]:
+        """Label the hot cells, one label per peak.
+
+        Peaks are the maxima of the map smoothed over a third of ``_PEAK_SEPARATION_MM``
+        (Poisson noise makes many raw ones) at least that far apart; a region holding two is
+        cut between them, each cell going to its nearest peak on the surface. A region without
+        a peak of its own (beside a brighter one) keeps its highest smoothed cell.
+
+        Returns:
+            Labels 1..n (0: not hot) and the peak cell (flat index) of each label.
+        """
+        labels, n = ndimage.label(hot)
+        if n == 0:
+            return labels.astype(np.int32), []
+        r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
+        sigma = max(r / 3.0, 1.0)
+        boxes = ndimage.find_objects(labels)
+        smooth = smoothed_over(v, sigma, labels, boxes)
+        # a peak's window of 2 r + 1 cells, each region's box widened by r (the smoothed
+        # values of every hot cell are in place: the windows see other regions' cells too)
+        is_peak = np.zeros_like(hot)
+        for k, box in enumerate(boxes, start=1):
+            wide = widened(box, r, hot.shape)
+            mine = labels[wide] == k
+            is_peak[wide] |= mine & (smooth[wide] >= ndimage.maximum_filter(smooth[wide],
+                                                                            size=2 * r + 1))
+        out = np.zeros(labels.shape, np.int32)
+        peaks: list[int] = []
+        flat_points = self.points.reshape(-1, 3)
+        width = labels.shape[1]
+        for k, (rs, cs) in enumerate(boxes, start=1):
+            rr, cc = np.nonzero(labels[rs, cs] == k)
+            cells = (rr + rs.start) * width + cc + cs.start
+            own = cells[is_peak.ravel()[cells]]
+            if len(own) == 0:
+                own = np.array([int(cells[np.argmax(smooth.ravel()[cells])])])
+            d = np.linalg.norm(flat_points[cells][:, None] - flat_points[own][None], axis=2)
+            out.ravel()[cells] = len(peaks) + 1 + np.argmin(d, axis=1)
+            peaks.extend(int(j) for j in own)
+        return out, peaks
+
+    def _spacing_mm(self) -> float:
+        """Median distance between neighbouring cells, mm (kept until the cells move)."""
+        if self._spacing is None:
+            pts = self.points
+            self._spacing = float(np.nanmedian(np.linalg.norm(pts[:, 1:] - pts[:, :-1],
+                                                              axis=2)))
+        return self._spacing
+
+    def _find(self, bg: float, tbr: float, alpha: float, counts: NDArray[np.float64],
+              min_area_mm2: float = 0.0, fit_readings: int | None = None,
+              reuse: bool = False) -> list[tuple[HotSpot, float]]:
+        """Hot spots of the current accumulation with their fitted amplitudes.
+
+        Regions smaller than ``min_area_mm2`` are left out; ``fit_readings`` bounds each
+        source fit and ``reuse`` keeps fits nothing new reached (:meth:`_locate`).
+        """
+        v = self._shrunk(bg)
+        spacing = max(self._spacing_mm(), 1e-6)
+        min_cells = min_area_mm2 / spacing ** 2
+        hot = np.isfinite(v) & (v >= tbr * bg)
+        labels, peaks = self._split(v, hot)
+        boxes = ndimage.find_objects(labels)
+        marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, boxes)
+        spots: list[tuple[HotSpot, float]] = []
+        flat_points = self.points.reshape(-1, 3)
+        for k, peak_cell in enumerate(peaks, start=1):
+            box = boxes[k - 1]
+            if box is None:
+                continue
+            cells = np.zeros(hot.shape, bool)
+            cells[box] = labels[box] == k
+            if cells[box].sum() < min_cells:
+                continue
+            observed = float(self.weighted_counts[cells].sum())
+            expected = bg * float(self.exposure[cells].sum())
+            p = float(stats.poisson.sf(math.floor(observed) - 1, max(expected, 1e-12)))
+            if p >= alpha:
+                continue
+            peak = float(v[cells].max())
+            # fit near the region's (smoothed) peak: a wide region reaches towards other sources
+            around = np.linalg.norm(self.points[box] - flat_points[peak_cell], axis=2)
+            # candidates where the probe really pointed: the fit must not extrapolate to the
+            # scan's edge, where a deep source beyond the readings fits about as well
+            local = np.zeros(hot.shape, bool)
+            local[box] = cells[box] & (around <= _PEAK_SEPARATION_MM)
+            local &= self.weight >= float(np.median(self.weight[local]))
+            found = self._locate(local, counts, fit_readings, reuse)
+            if found is None:
+                continue
+            best, depth, amp = found
+            source = self.points.reshape(-1, 3)[best] - depth * self.normals.reshape(-1, 3)[best]
+            marker = int(np.argmax(np.where(local, marker_map, -np.inf)))
+            pos = self.points.reshape(-1, 3)[marker].copy()
+            pix = self.pixels.reshape(-1, 2)[marker].copy()
+            spots.append((HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum()), source,
+                                  depth), amp))
+        return spots
+
+    def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3, second_pass: bool = True,
+                  fit_readings: int | None = _FIT_READINGS) -> list[HotSpot]:
+        """Regions at ``tbr`` times the background or more, significant at ``alpha``.
+
+        With ``second_pass`` the search looks for sources the first pass hid: the fitted
+        sources' expected counts are subtracted from every reading, the residual is spread
+        again, and hot spots of the residual (against the same background) join the list,
+        e.g. a deep source on the shoulder of a bright one that had no peak of its own (a
+        residual region must cover at least a disc of half ``_PEAK_SEPARATION_MM`` radius,
+        about 113 mm^2: smaller ones are what an imperfect subtraction leaves). It
+        spreads every reading once more (about 0.3 s for 200 readings on a 160 x 128 grid).
+
+        Each source fit takes at most ``fit_readings`` of the readings near it and a bounded
+        set of candidate cells, so the search costs the same after an hour as after a minute
+        (``bench/long_session.py``); None: every reading and every cell, as exactly as the
+        readings allow.
+
+        Returns:
+            The hot spots, hottest first.
+        """
+        bg = self.background()
+        if not math.isfinite(bg) or bg <= 0:
+            return []
+        counts = self._readings.counts.copy()
+        first = self._find(bg, tbr, alpha, counts, fit_readings=fit_readings, reuse=True)
+        first.sort(key=lambda pair: -pair[0].peak_cps)
+        first = self._unexplained(first, counts, bg, tbr, fit_readings)
+        found = list(first)
+        if first and second_pass:
+            t = self._readings.dwell_s
+            everyone = np.ones(len(counts), bool)
+            expected = sum(amp * t * self._kernel(sp.source_mm[None], everyone)[0]
+                           for sp, amp in first)
+            saved = [a.copy() for a in (self.weight, self.weighted_rate, self.weighted_counts,
+                                        self.exposure)]
+            residual = np.maximum(counts - expected, 0.0)
+            self.rebuild(residual)
+            # what a subtraction leaves is noisy at the edges of the sources it removed: a
+            # residual hot spot must be as wide as two sources may be close
+            second = self._find(bg, tbr, alpha, residual,
+                                math.pi * (_PEAK_SEPARATION_MM / 2) ** 2, fit_readings)
+            # nor may it sit on the ring that a misfit source leaves around itself
+            found += [(sp, amp) for sp, amp in second
+                      if all(np.linalg.norm(sp.position_mm - f.position_mm)
+                             > _RESIDUAL_EXCLUSION_MM for f, _ in first)]
+            self.weight, self.weighted_rate, self.weighted_counts, self.exposure = saved
+        spots = sorted((sp for sp, _ in found), key=lambda s: -s.peak_cps)
+        # two peaks of one broad region, or a source found in both passes: keep the stronger
+        kept: list[HotSpot] = []
+        for sp in spots:
+            if all(np.linalg.norm(sp.position_mm - k.position_mm) > _PEAK_SEPARATION_MM
+                   for k in kept):
+                kept.append(sp)
+        return kept
+
+    def _unexplained(self, spots: list[tuple[HotSpot, float]], counts: NDArray[np.float64],
+                     bg: float, tbr: float, fit_readings: int | None = None
+                     ) -> list[tuple[HotSpot, float]]:
+        """The first pass's spots (hottest first) that hotter ones' fitted sources do not explain.
+
+        The tails of two bright sources add up between them, and a bright source's rim can
+        pass ``tbr`` times a measured background: such a spot fades once the hotter spots'
+        fitted sources are taken from the readings (what CLEAN does in radio astronomy:
+        J. A. Hogbom, "Aperture synthesis with a non-regular distribution of interferometer
+        baselines", A&AS 1974). A spot is kept when its peak, scaled by the share of the map
+        around it (within ``_MARKER_SMOOTH_MM``) that the kept spots' sources leave, still
+        reaches ``tbr`` times ``bg``. With ``fit_readings`` that share is measured on at most
+        that many of the readings that reach there (evenly spread over the session).
+        """
+        kept: list[tuple[HotSpot, float]] = []
+        t = self._readings.dwell_s
+        for sp, amp in spots:
+            if kept:  # only the readings that reach the spot's neighbourhood count there
+                idx = evenly(self._reaching(sp.position_mm, _MARKER_SMOOTH_MM), fit_readings)
+                expected = sum(a * t[idx] * self._kernel(k.source_mm[None], idx)[0]
+                               for k, a in kept)
+                left, full = self._levels_near(sp.position_mm, idx, (
+                    np.maximum(counts[idx] - expected, 0.0), counts[idx]), bg)
+                if not sp.peak_cps * left / full >= tbr * bg:
+                    continue
+            kept.append((sp, amp))
+        return kept
+
+    def _cells_within(self, position: NDArray[np.float64], radius_mm: float
+                      ) -> NDArray[np.float64]:
+        """(M, 3) the known cells within ``radius_mm`` of a surface point.
+
+        Looked for in a window of the grid about the cell nearest the point (twice as wide
+        as the radius over the median cell spacing: the surface is smooth at that scale).
+        """
+        px = self.camera.project(position)
+        if not np.all(np.isfinite(px)):
+            return np.zeros((0, 3))
+        h, w = self.grid_shape
+        i = int(np.clip(round((float(px[1]) - self.step // 2) / self.step), 0, h - 1))
+        j = int(np.clip(round((float(px[0]) - self.step // 2) / self.step), 0, w - 1))
+        m = math.ceil(2.0 * radius_mm / max(self._spacing_mm(), 1e-6)) + 2
+        pts = self.points[max(0, i - m):i + m + 1, max(0, j - m):j + m + 1].reshape(-1, 3)
+        with np.errstate(invalid="ignore"):
+            return pts[np.linalg.norm(pts - position, axis=1) <= radius_mm]
+
+    def _reaching(self, position: NDArray[np.float64], radius_mm: float) -> NDArray[np.intp]:
+        """Indices of the readings whose footprint may reach within ``radius_mm`` of a point.
+
+        Conservative: the angle from the axis to the point is within half the FWHM plus the
+        angle the radius subtends from the tip.
+        """
+        return self._readings.aimed_within(position, radius_mm,
+                                           0.5 * math.radians(self.model.fwhm_deg))
+
+    def _levels_near(self, position: NDArray[np.float64], readings: NDArray[np.intp],
+                     counts: tuple[NDArray[np.float64], ...], bg: float) -> list[float]:
+        """Mean map value within ``_MARKER_SMOOTH_MM`` of ``position``, per set of counts.
+
+        ``readings`` are those that may reach there (:meth:`_reaching`), ``counts`` theirs.
+        """
+        cells = self._cells_within(position, _MARKER_SMOOTH_MM)
+        if not len(cells):
+            return [math.nan] * len(counts)
+        log = self._readings
+        w = self._footprint_weights(cells, log.tips[readings], log.axes[readings])
+        norm = log.dwell_s[readings] * self.model.geometric(log.distance_mm[readings])
+        den = w.sum(axis=0) + self.prior_weight
+        return [float(np.mean(((c / norm) @ w + self.prior_weight * bg) / den)) for c in counts]
