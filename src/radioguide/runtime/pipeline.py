@@ -62,9 +62,19 @@ def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: Ster
     pts = ring @ res.T_cam_probe[:3, :3].T + res.T_cam_probe[:3, 3]
     px = rig.left.project(pts)
     px = px[np.all(np.isfinite(px), axis=1)]
-    if len(px) >= 3:
-        cv2.fillConvexPoly(mask, cv2.convexHull(px.astype(np.int32)), 1)
-    return cv2.dilate(mask, np.ones((15, 15), np.uint8)) > 0
+    if len(px) < 3:
+        return mask.astype(bool)
+    hull = cv2.convexHull(px.astype(np.int32))
+    cv2.fillConvexPoly(mask, hull, 1)
+    # dilated within the hull's box widened by the kernel's reach (the same mask, cheaper)
+    h, w = camera_shape
+    x, y, bw, bh = cv2.boundingRect(hull)
+    x0, y0 = max(0, x - 8), max(0, y - 8)
+    x1, y1 = min(w, x + bw + 8), min(h, y + bh + 8)
+    out = np.zeros(camera_shape, bool)
+    if x1 > x0 and y1 > y0:
+        out[y0:y1, x0:x1] = cv2.dilate(mask[y0:y1, x0:x1], np.ones((15, 15), np.uint8)) > 0
+    return out
 
 
 class ArPipeline:
