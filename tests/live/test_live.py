@@ -202,7 +202,8 @@ def test_run_cli_live_with_counts_over_tcp(side_by_side, tmp_path):
         for key in ("T_cam_probe", "point_cam_mm", "point_px"):
             np.testing.assert_allclose(np.array(a[key], float), np.array(b[key], float),
                                        atol=1e-6, err_msg=key)
-    assert frames[0]["surface_update_from"] == 0
+    # the first surface, from frame 0, computed behind the frames and installed when ready
+    assert [f["surface_update_from"] for f in frames].count(0) == 1
     # a session folder missing a file: one line, exit 2
     import shutil
 

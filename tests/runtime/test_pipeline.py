@@ -1,5 +1,6 @@
 import json
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -221,12 +222,16 @@ def test_background_surface_updates_do_not_hold_up_the_frames():
     pipe = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                       PipelineConfig(surface_every=1, surface_async=True, draw=False),
                       surface_source=NetworkSurface(scene.rig, net))
-    pipe.process(frames[0].left.rgb, None, 0.0)  # the first surface is computed in the frame
-    first = pipe.surface
-    assert first is not None and net.calls == 1
-    for i, f in enumerate(frames[1:], start=1):  # the update runs behind, blocked at the gate
-        pipe.process(f.left.rgb, None, i / 25)
-        assert pipe.surface is first
+    out = pipe.process(frames[0].left.rgb, None, 0.0)
+    assert pipe.surface is None and out.sensing is None  # the first surface runs behind too
+    deadline = time.monotonic() + 30.0
+    while pipe.surface is None and time.monotonic() < deadline:  # the frames go on meanwhile
+        time.sleep(0.01)
+        pipe.process(frames[1].left.rgb, None, 1 / 25)
+    first = pipe.surface  # installed; the next update started with it, blocked at the gate
+    assert first is not None
+    pipe.process(frames[2].left.rgb, None, 2 / 25)
+    assert pipe.surface is first
     net.gate.set()
     pipe.finish()  # waits for the running update and puts it in use
     assert pipe.surface is not first and pipe.fusion.frames == 2

@@ -33,10 +33,11 @@ class PipelineConfig:
             10 mm; the right view costs about 20 ms more on the frames that need it.
         camera_moves: Register every frame to the map's reference view (ORB + PnP) so the
             map stays on the tissue; the surface is then recomputed, not fused.
-        surface_async: Compute the surface updates after the first in a background thread:
-            frames go on with the last surface until the new one is ready (an update that
-            falls due while one is running is skipped). For live use; what a frame sees then
-            depends on timing, so offline runs keep it off to be reproducible.
+        surface_async: Compute the surfaces in a background thread, the first one too:
+            frames go on with the last surface until the new one is ready (before the first,
+            without a sensing point; an update that falls due while one is running is
+            skipped). For live use; what a frame sees then depends on timing, so offline runs
+            keep it off to be reproducible (a replay installs each where the session did).
         update_depth_margin: Stereo updates after the first search only the depths the
             current surface spans (0.5-99.5th percentile) widened by this fraction each way
             (None: the whole configured range every time); about 40 % cheaper at

@@ -208,7 +208,9 @@ class ArPipeline:
             cfg.surface_every > 0 and self._n % cfg.surface_every == 0)
         if not due:
             return
-        background = cfg.surface_async and self.surface is not None and not cfg.camera_moves
+        # in the background (live), the first surface too: the view starts at once, sensing
+        # once the surface is ready (a full first search takes ~0.5 s at 1280 x 720)
+        background = cfg.surface_async and not cfg.camera_moves
         if background and self._pending is not None:
             return  # the last update is still running
         tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
@@ -230,8 +232,8 @@ class ArPipeline:
             return
         self._collect(wait=False)
         install_at = schedule.get(self._n)
-        if install_at is None and self.surface is not None:
-            return
+        if install_at is None and (self.surface is not None or self._pending is not None):
+            return  # not an update of the session (nor, while one is pending, the first)
         tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
         surface = self._depth(left, right, self._update_rows())
         if install_at is None or install_at <= self._n:
