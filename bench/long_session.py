@@ -128,14 +128,16 @@ def run(minutes: float, final_until: float) -> list[dict[str, float]]:
                 gmap.rebuild()
                 gmap.hot_spots(2.0, 1e-3)
             final = _timed(analysis)
-        near = [min(float(np.linalg.norm(s.position_mm - sp.position_mm)) for sp in spots)
-                if spots else math.inf for s in scan.sources[:min(3, 1 + int(minute // 20))]]
+        # the surface above each source scanned so far to its nearest hot spot
+        visited = scan.sites[:min(len(scan.sites), 1 + int(held // scan.per_site))]
+        near = [min((float(np.linalg.norm(site - sp.position_mm)) for sp in spots),
+                    default=math.inf) for site in visited]
         rows.append({"minute": minute, "readings": held,
                      "add_ms": 1e3 * float(np.mean(add_times[-1000:])),
                      "hot_ms_p99": 1e3 * float(np.percentile(live, 99)),
                      "hot_exact_ms_p99": 1e3 * float(np.percentile(exact, 99)),
                      "agree_mm": agree, "bytes": per_reading, "final_s": final,
-                     "spots": len(spots), "source_mm": max(near) - 6.0 if near else math.nan})
+                     "spots": len(spots), "sites_mm": max(near)})
         print(f"  minute {minute}: {rows[-1]}", flush=True)
     return rows
 
@@ -149,7 +151,7 @@ def main() -> None:
     rows = run(args.minutes, args.final_until)
     head = (f"{'minute':>6} {'readings':>9} {'add_reading':>12} {'hot spots p99':>14} "
             f"{'exact (baseline)':>17} {'apart':>8} {'gamma/frame':>12} {'bytes/reading':>14} "
-            f"{'final':>8}")
+            f"{'final':>8} {'sources':>9}")
     print(head)
     for r in rows:
         # the gamma stage per frame: a reading, and a hot-spot refresh every HOT_EVERY frames
@@ -157,10 +159,11 @@ def main() -> None:
         print(f"{r['minute']:>6.0f} {r['readings']:>9d} {r['add_ms']:>9.2f} ms "
               f"{r['hot_ms_p99']:>11.1f} ms {r['hot_exact_ms_p99']:>14.1f} ms "
               f"{r['agree_mm']:>5.2f} mm {stage:>9.1f} ms {r['bytes']:>14.0f} "
-              f"{r['final_s']:>6.1f} s")
+              f"{r['final_s']:>6.1f} s {r['sites_mm']:>6.1f} mm")
     print("target: hot spots p99 <= 20 ms at every point; gamma stage at minute 60 within 1.5x "
           "of minute 1; final analysis <= 3 s; same hot spots as the exact computation "
-          "(apart: largest distance, mm)")
+          "(apart: largest distance, mm); sources: the farthest of the scanned sites from "
+          "its nearest hot spot, mm (the demo's target: 5)")
 
 
 if __name__ == "__main__":

@@ -7,9 +7,10 @@ the background's Poisson expectation (``p < alpha``); a region with two peaks is
 them, a region that the hotter spots' fitted sources explain is dropped, and the point source
 that best explains the readings near the peak under the count model gives depth and activity.
 
-Its cost is bounded for sessions of an hour (``bench/long_session.py``): each fit takes a
-bounded number of readings and cells, a fit is kept while no new reading reaches its region,
-and the grid is smoothed only about the hot regions.
+For sessions of an hour (``bench/long_session.py``) each fit takes a bounded number of
+readings and cells, a fit is kept while no new reading reaches its region, and the grid is
+smoothed only about the hot regions; what still grows with the session is a scan of all
+readings when a query's point moves (:class:`~radioguide.gamma.reading_log.ReadingLog`).
 """
 
 from __future__ import annotations
@@ -397,7 +398,7 @@ class HotSpotSearch:
         spreads every reading once more (about 0.3 s for 200 readings on a 160 x 128 grid).
 
         Each source fit takes at most ``fit_readings`` of the readings near it and a bounded
-        set of candidate cells, so the search costs the same after an hour as after a minute
+        set of candidate cells, so a fit costs the same after an hour as after a minute
         (``bench/long_session.py``); None: every reading and every cell, as exactly as the
         readings allow.
 
@@ -407,7 +408,7 @@ class HotSpotSearch:
         bg = self.background()
         if not math.isfinite(bg) or bg <= 0:
             return []
-        counts = self._readings.counts.copy()
+        counts = self._readings.counts
         first = self._find(bg, tbr, alpha, counts, fit_readings=fit_readings, reuse=True)
         first.sort(key=lambda pair: -pair[0].peak_cps)
         first = self._unexplained(first, counts, bg, tbr, fit_readings)

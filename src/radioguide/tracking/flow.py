@@ -39,6 +39,7 @@ def _flow_seeds(camera: PinholeCamera, design: MarkerDesign, last: PoseEstimate
             kinds.append(np.array([kind] * int(new.sum())))
     return np.vstack(model), np.vstack(img), np.concatenate(kinds)
 
+
 def follow_features(camera: PinholeCamera, design: MarkerDesign, last: PoseEstimate | None,
                     last_gray: NDArray[np.uint8] | None, gray: NDArray[np.uint8]
                     ) -> PoseEstimate | None:
