@@ -101,9 +101,11 @@ def test_sim_dataset_killed_then_rerun(tmp_path):
                 and any(p.stem == d.stem for d in done)]
     before = _stamps(finished)
     _run(args)
-    assert len(list((out / "gt").glob("*.json"))) == 8
+    # a kill mid-write leaves the writer's hidden temporary file (".00001.xxxx.tmp.json")
+    final = [p for p in (out / "gt").glob("*.json") if not p.name.startswith(".")]
+    assert len(final) == 8
     assert _stamps(finished) == before  # the frames finished before the kill were not rewritten
-    for p in (out / "gt").glob("*.json"):
+    for p in final:
         json.loads(p.read_text())  # whole files under every final name
 
 
