@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from radioguide.errors import CalibrationError
-from radioguide.geometry import load_stereo_calibration, save_stereo_calibration
+from radioguide.geometry import PinholeCamera, load_stereo_calibration, save_stereo_calibration
 from radioguide.sim import LaparoscopeConfig
 from tests.conftest import DATA
 
@@ -55,3 +55,33 @@ def test_rectification_makes_rows_agree():
     b = cv2.projectPoints(p_right @ rect.R2.T, np.zeros(3), np.zeros(3), rect.P2[:, :3], None)[0]
     np.testing.assert_allclose(a[:, 0, 1], b[:, 0, 1], atol=1e-6)
     assert rect.baseline_mm == pytest.approx(rig.baseline_mm, rel=1e-9)
+
+
+def test_one_camera_file_round_trips_and_a_stereo_reader_says_what_it_lacks(tmp_path):
+    from radioguide.geometry.stereo import (
+        is_stereo_calibration,
+        load_camera_calibration,
+        save_camera_calibration,
+    )
+
+    cam = PinholeCamera(K=np.array([[800.0, 0, 330], [0, 805, 250], [0, 0, 1]]), width=640,
+                        height=512, dist=[-0.3, 0.1, 0.001, -0.002, 0.01])
+    save_camera_calibration(cam, tmp_path / "mono.yaml", extra={"rms_px": 0.21})
+    back = load_camera_calibration(tmp_path / "mono.yaml")
+    np.testing.assert_array_equal(back.K, cam.K)
+    np.testing.assert_array_equal(back.dist, cam.dist)
+    assert back.size == (640, 512) and not is_stereo_calibration(tmp_path / "mono.yaml")
+    fs = cv2.FileStorage(str(tmp_path / "mono.yaml"), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("rms_px").real() == pytest.approx(0.21)
+    fs.release()
+    with pytest.raises(CalibrationError, match="one-camera calibration"):
+        load_stereo_calibration(tmp_path / "mono.yaml")
+    rig = LaparoscopeConfig(width=640, height=512).rig()
+    save_stereo_calibration(rig, tmp_path / "rig.yaml")
+    assert is_stereo_calibration(tmp_path / "rig.yaml")
+    np.testing.assert_allclose(load_camera_calibration(tmp_path / "rig.yaml").K, rig.left.K)
+    far = PinholeCamera(K=np.array([[800.0, 0, 900], [0, 805, 250], [0, 0, 1]]), width=640,
+                        height=512)
+    save_camera_calibration(far, tmp_path / "off.yaml")
+    with pytest.raises(CalibrationError, match="principal point"):
+        load_camera_calibration(tmp_path / "off.yaml")

@@ -1,4 +1,4 @@
-"""``radioguide calibrate``: the timing between the gamma probe and the video."""
+"""``radioguide calibrate``: cameras (and their board), and the probe-to-video timing."""
 
 from __future__ import annotations
 
@@ -7,9 +7,12 @@ from typing import Any
 
 import typer
 
+from radioguide.cli.calibrate_camera import board, camera
 from radioguide.cli.common import OVERWRITE, check_output, handle_errors
 
 calibrate_app = typer.Typer(no_args_is_help=True, help="Calibrate a session's devices.")
+calibrate_app.command("board")(board)
+calibrate_app.command("camera")(camera)
 
 
 def _without_offset(path: Path, readings: list[Any]) -> list[Any]:

@@ -15,6 +15,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from radioguide.errors import RadioguideError
 
 if TYPE_CHECKING:
+    from radioguide.geometry.camera import PinholeCamera
     from radioguide.geometry.stereo import StereoRig
     from radioguide.utils.frames import FrameSource
 
@@ -166,26 +167,49 @@ def progress_bar(description: str, total: int) -> Iterator[Callable[[int, int], 
         yield update
 
 
-def open_recording(left: Path, right: Path | None, calib: Path, fps: float
-                   ) -> tuple[FrameSource, FrameSource | None, StereoRig]:
+def open_recording(left: Path, right: Path | None, calib: Path, fps: float,
+                   need_rig: bool = False
+                   ) -> tuple[FrameSource, FrameSource | None, PinholeCamera, StereoRig | None]:
     """Open left (and right) videos or folders with their calibration, checking they agree.
+
+    Args:
+        left: The left (or only) video or image folder.
+        right: The right one, or None.
+        calib: The calibration file: stereo, or with no ``right`` and no ``need_rig`` also a
+            one-camera file (``M1 D1``).
+        fps: Frame rate of an image folder.
+        need_rig: The caller needs the stereo rig even without a right video.
+
+    Returns:
+        The frame sources, the left camera and the rig (None for a one-camera file).
 
     Raises:
         DataError: Frames of another size than the calibration, or left and right of
             different length.
-        CalibrationError: A missing or malformed calibration.
+        CalibrationError: A missing or malformed calibration, or a one-camera file where the
+            rig is needed.
     """
     from radioguide.errors import DataError
-    from radioguide.geometry.stereo import load_stereo_calibration
+    from radioguide.geometry.stereo import (
+        is_stereo_calibration,
+        load_camera_calibration,
+        load_stereo_calibration,
+    )
     from radioguide.utils.frames import FrameSource
 
     src_l = FrameSource(left, fps=fps)
-    rig = load_stereo_calibration(calib, image_size=src_l.size)
-    if rig.left.size != src_l.size:
+    rig = None
+    if right is not None or need_rig or is_stereo_calibration(calib):
+        rig = load_stereo_calibration(calib, image_size=src_l.size)
+        camera = rig.left
+    else:
+        camera = load_camera_calibration(calib, image_size=src_l.size)
+    if camera.size != src_l.size:
         raise DataError(f"{left}: frames are {src_l.size[0]}x{src_l.size[1]} but the "
-                        f"calibration is for {rig.left.width}x{rig.left.height}")
+                        f"calibration is for {camera.width}x{camera.height}")
     src_r = None
     if right is not None:
+        assert rig is not None
         src_r = FrameSource(right, fps=fps)
         if src_r.size != rig.right.size:
             raise DataError(f"{right}: frames are {src_r.size[0]}x{src_r.size[1]} but the "
@@ -194,7 +218,7 @@ def open_recording(left: Path, right: Path | None, calib: Path, fps: float
         # frame loops compare the frames really decoded; image folders are counted exactly
         if src_l.count_is_exact and src_r.count_is_exact and src_l.count != src_r.count:
             raise DataError(f"left has {src_l.count} frames, right has {src_r.count}")
-    return src_l, src_r, rig
+    return src_l, src_r, camera, rig
 
 
 def decoding_notes(path: Path, announced: int, decoded: int, stopped: bool = False

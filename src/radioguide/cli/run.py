@@ -239,7 +239,8 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     from radioguide.utils.jsonio import dumps_clean
 
     out = options.out
-    src_l, src_r, rig = open_recording(left, right, options.calib, fps)
+    src_l, src_r, _, rig = open_recording(left, right, options.calib, fps, need_rig=True)
+    assert rig is not None
     design = load_marker(options.marker).design
     readings = read_counts_csv(counts) if counts is not None else []
     if offset_s:  # a reading stamped t counted at t - offset on the video's clock

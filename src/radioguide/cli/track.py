@@ -21,7 +21,8 @@ from radioguide.cli.common import (
 def track(
     left: Path = typer.Option(..., help="Left (or only) video file or image folder."),
     right: Path | None = typer.Option(None, help="Right video or folder: stereo refinement."),
-    calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage, M1 D1 ...)."),
+    calib: Path = typer.Option(..., help="Calibration YAML (OpenCV FileStorage: M1 D1 M2 D2 R "
+                                         "T, or M1 D1 alone for one camera)."),
     marker: Path = typer.Option(..., help="marker.json of the probe's marker."),
     out: Path = typer.Option(..., help="Output JSON-lines file, one line per frame."),
     overlay: Path | None = typer.Option(None, help="Also write an annotated mp4 video."),
@@ -44,11 +45,12 @@ def track(
     for path in (out, overlay):
         if path is not None:
             check_output(path, folder=False, overwrite=overwrite)
-    source, right_source, rig = open_recording(left, right, calib, fps)
+    source, right_source, camera, rig = open_recording(left, right, calib, fps)
     design = load_marker(marker).design
     if right_source is not None:
+        assert rig is not None
         stereo = StereoProbeTracker(rig, design, use_optical_flow=not no_flow)
-    tracker = ProbeTracker(rig.left, design, use_optical_flow=not no_flow)
+    tracker = ProbeTracker(camera, design, use_optical_flow=not no_flow)
     smoother = OneEuroPoseFilter() if smooth else None
     frames = RecordingFrames(source, source.fps, source.size, right_source,
                              (str(left), str(right)))
@@ -64,7 +66,7 @@ def track(
                        else tracker.process(rgb))
                 if smoother is not None:
                     res.T_cam_probe = smoother(res.T_cam_probe, t)
-                tip_px = rig.left.project(res.tip_mm) if res.detected else np.full(2, np.nan)
+                tip_px = camera.project(res.tip_mm) if res.detected else np.full(2, np.nan)
                 fh.write(dumps_clean({
                     "frame": i, "time_s": t, "detected": res.detected,
                     "tracked_by": res.tracked_by, "T_cam_probe": res.T_cam_probe,
@@ -72,7 +74,7 @@ def track(
                     "reproj_err_px": res.reproj_err_px, "pattern": res.pattern,
                     "n_features": res.n_features, "quality": res.quality}) + "\n")
                 if writer is not None:
-                    writer.write(draw_tracking(rgb, rig.left, res))
+                    writer.write(draw_tracking(rgb, camera, res))
                 update(i + 1, max(source.count, i + 1))
     for note in decoding_notes(left, source.count, source.decoded):
         typer.echo(f"note: {note}", err=True)

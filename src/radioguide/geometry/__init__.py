@@ -16,7 +16,10 @@ from radioguide.geometry.se3 import (
 from radioguide.geometry.stereo import (
     Rectification,
     StereoRig,
+    is_stereo_calibration,
+    load_camera_calibration,
     load_stereo_calibration,
+    save_camera_calibration,
     save_stereo_calibration,
 )
 
@@ -27,6 +30,8 @@ __all__ = [
     "apply_transform",
     "axis_angle_to_matrix",
     "invert_transform",
+    "is_stereo_calibration",
+    "load_camera_calibration",
     "load_stereo_calibration",
     "look_at",
     "make_transform",
@@ -35,5 +40,6 @@ __all__ = [
     "rotation_x",
     "rotation_y",
     "rotation_z",
+    "save_camera_calibration",
     "save_stereo_calibration",
 ]

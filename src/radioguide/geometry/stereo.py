@@ -1,14 +1,16 @@
 """Stereo rig: two pinhole cameras and the left-to-right transform, with rectification.
 
 Calibration files are OpenCV FileStorage YAML with the SCARED keys ``M1 D1 M2 D2 R T``
-(``X_right = R @ X_left + T``, T in mm), as written by ``cv2.stereoCalibrate``. radioguide also
-writes ``image_width`` and ``image_height``; files without them (such as SCARED's
-``endoscope_calibration.yaml``) need the image size from the caller.
+(``X_right = R @ X_left + T``, T in mm), as written by ``cv2.stereoCalibrate``; a one-camera
+file has ``M1 D1`` only. radioguide also writes ``image_width`` and ``image_height``; files
+without them (such as SCARED's ``endoscope_calibration.yaml``) need the image size from the
+caller.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +23,8 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import invert_transform, make_transform
 from radioguide.utils.atomic import atomic_path
 
-__all__ = ["Rectification", "StereoRig", "load_stereo_calibration", "rectified_view",
+__all__ = ["Rectification", "StereoRig", "is_stereo_calibration", "load_camera_calibration",
+           "load_stereo_calibration", "rectified_view", "save_camera_calibration",
            "save_stereo_calibration"]
 
 REQUIRED_KEYS = ("M1", "D1", "M2", "D2", "R", "T")
@@ -149,6 +152,84 @@ def _read_matrix(fs: cv2.FileStorage, key: str, path: Path) -> NDArray[np.float6
     return mat
 
 
+def _open(p: Path) -> cv2.FileStorage:
+    if not p.is_file():
+        raise CalibrationError(f"{p}: calibration file not found")
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as exc:  # OpenCV's parser raises either on junk
+        raise CalibrationError(f"{p}: not an OpenCV FileStorage YAML/XML file") from exc
+    if not fs.isOpened():
+        raise CalibrationError(f"{p}: cannot open as OpenCV FileStorage")
+    return fs
+
+
+def _read(p: Path, keys: tuple[str, ...], image_size: tuple[int, int] | None
+          ) -> tuple[dict[str, NDArray[np.float64]], tuple[int, int]]:
+    """The matrices of ``keys`` and the image size of a calibration file."""
+    fs = _open(p)
+    try:
+        if "M2" in keys and fs.getNode("M2").empty() and not (
+                fs.getNode("M1").empty() or fs.getNode("D1").empty()):
+            raise CalibrationError(f"{p}: a one-camera calibration (M1 D1); this needs a stereo "
+                                   "one (M1 D1 M2 D2 R T): calibrate both cameras with "
+                                   "`radioguide calibrate camera --left L --right R`")
+        mats = {k: _read_matrix(fs, k, p) for k in keys}
+        w_node, h_node = fs.getNode("image_width"), fs.getNode("image_height")
+        if not w_node.empty() and not h_node.empty():
+            size = (int(w_node.real()), int(h_node.real()))
+        elif image_size is not None:
+            size = (int(image_size[0]), int(image_size[1]))
+        else:
+            raise CalibrationError(f"{p}: no image_width/image_height; pass the image size")
+    except cv2.error as exc:  # a node of the wrong type (a scalar where a map is expected)
+        raise CalibrationError(f"{p}: malformed calibration (the SCARED keys "
+                               f"{' '.join(keys)} must be matrices)") from exc
+    finally:
+        fs.release()
+    for key in ("M1", "M2", "R"):
+        if key in mats and mats[key].shape != (3, 3):
+            raise CalibrationError(f"{p}: '{key}' must be 3x3, got {mats[key].shape}")
+    return mats, size
+
+
+def is_stereo_calibration(path: str | os.PathLike[str]) -> bool:
+    """Whether a calibration file holds a second camera (``M2``).
+
+    Raises:
+        CalibrationError: The file is missing or not OpenCV FileStorage.
+    """
+    fs = _open(Path(path))
+    try:
+        return not fs.getNode("M2").empty()
+    finally:
+        fs.release()
+
+
+def load_camera_calibration(path: str | os.PathLike[str],
+                            image_size: tuple[int, int] | None = None) -> PinholeCamera:
+    """Read the left (or only) camera of a calibration file (``M1 D1``; a stereo file too).
+
+    Args:
+        path: The YAML file.
+        image_size: ``(width, height)``, used when the file does not store it.
+
+    Returns:
+        The camera.
+
+    Raises:
+        CalibrationError: As :func:`load_stereo_calibration`, for the keys ``M1 D1``.
+    """
+    p = Path(path)
+    mats, size = _read(p, ("M1", "D1"), image_size)
+    try:
+        camera = PinholeCamera(K=mats["M1"], width=size[0], height=size[1], dist=mats["D1"])
+    except CalibrationError as exc:
+        raise CalibrationError(f"{p}: {exc}") from None
+    _check_camera(camera, "M1", p)
+    return camera
+
+
 def load_stereo_calibration(path: str | os.PathLike[str],
                             image_size: tuple[int, int] | None = None) -> StereoRig:
     """Read a stereo calibration from OpenCV FileStorage YAML (SCARED keys).
@@ -161,35 +242,12 @@ def load_stereo_calibration(path: str | os.PathLike[str],
         The rig.
 
     Raises:
-        CalibrationError: If the file is missing or unreadable, a key is missing or malformed,
-            or the image size is known from neither the file nor the caller.
+        CalibrationError: If the file is missing or unreadable, a key is missing or malformed
+            (a one-camera file says so), or the image size is known from neither the file nor
+            the caller.
     """
     p = Path(path)
-    if not p.is_file():
-        raise CalibrationError(f"{p}: calibration file not found")
-    try:
-        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:  # OpenCV's parser raises either on junk
-        raise CalibrationError(f"{p}: not an OpenCV FileStorage YAML/XML file") from exc
-    if not fs.isOpened():
-        raise CalibrationError(f"{p}: cannot open as OpenCV FileStorage")
-    try:
-        mats = {k: _read_matrix(fs, k, p) for k in REQUIRED_KEYS}
-        w_node, h_node = fs.getNode("image_width"), fs.getNode("image_height")
-        if not w_node.empty() and not h_node.empty():
-            size = (int(w_node.real()), int(h_node.real()))
-        elif image_size is not None:
-            size = (int(image_size[0]), int(image_size[1]))
-        else:
-            raise CalibrationError(f"{p}: no image_width/image_height; pass the image size")
-    except cv2.error as exc:  # a node of the wrong type (a scalar where a map is expected)
-        raise CalibrationError(f"{p}: malformed calibration (the SCARED keys M1 D1 M2 D2 R T "
-                               f"must be matrices)") from exc
-    finally:
-        fs.release()
-    for key in ("M1", "M2", "R"):
-        if mats[key].shape != (3, 3):
-            raise CalibrationError(f"{p}: '{key}' must be 3x3, got {mats[key].shape}")
+    mats, size = _read(p, REQUIRED_KEYS, image_size)
     if mats["T"].size != 3:
         raise CalibrationError(f"{p}: 'T' must have 3 elements, got {mats['T'].size}")
     try:
@@ -202,37 +260,68 @@ def load_stereo_calibration(path: str | os.PathLike[str],
     return rig
 
 
-def _check_plausible(rig: StereoRig, path: Path) -> None:
-    """Refuse numbers no real camera has (a typo, other units, a corrupt file).
+def _check_camera(cam: PinholeCamera, name: str, path: Path) -> None:
+    """Refuse intrinsics no real camera has (a typo, other units, a corrupt file).
 
     Focal lengths between 0.05 and 50 image widths (fields of view of about 170 to 1 degrees)
     with near-square pixels, the principal point inside the image, distortion coefficients
-    below 1e4, an image at most 100k px wide, and a baseline of 0.1 mm to 2 m.
+    below 1e4 and an image at most 100k px wide.
     """
+    fx, fy, cx, cy = cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2]
+    if max(cam.width, cam.height) > 100_000:
+        raise CalibrationError(f"{path}: image size {cam.width}x{cam.height} is implausible")
+    if not 0.05 * cam.width <= fx <= 50 * cam.width or not 0.5 <= fy / fx <= 2.0:
+        raise CalibrationError(f"{path}: '{name}' focal lengths {fx:.4g}, {fy:.4g} px are "
+                               f"implausible for a {cam.width} px wide image")
+    if not (0 <= cx <= cam.width and 0 <= cy <= cam.height):
+        raise CalibrationError(f"{path}: '{name}' principal point ({cx:.4g}, {cy:.4g}) lies "
+                               f"outside the {cam.width}x{cam.height} image")
+    if np.max(np.abs(cam.dist)) >= 1e4:
+        raise CalibrationError(f"{path}: distortion coefficients of '{name}' are implausible")
+
+
+def _check_plausible(rig: StereoRig, path: Path) -> None:
+    """Both cameras as :func:`_check_camera`, and a baseline of 0.1 mm to 2 m."""
     for name, cam in (("M1", rig.left), ("M2", rig.right)):
-        fx, fy, cx, cy = cam.K[0, 0], cam.K[1, 1], cam.K[0, 2], cam.K[1, 2]
-        if max(cam.width, cam.height) > 100_000:
-            raise CalibrationError(f"{path}: image size {cam.width}x{cam.height} is implausible")
-        if not 0.05 * cam.width <= fx <= 50 * cam.width or not 0.5 <= fy / fx <= 2.0:
-            raise CalibrationError(f"{path}: '{name}' focal lengths {fx:.4g}, {fy:.4g} px are "
-                                   f"implausible for a {cam.width} px wide image")
-        if not (0 <= cx <= cam.width and 0 <= cy <= cam.height):
-            raise CalibrationError(f"{path}: '{name}' principal point ({cx:.4g}, {cy:.4g}) lies "
-                                   f"outside the {cam.width}x{cam.height} image")
-        if np.max(np.abs(cam.dist)) >= 1e4:
-            raise CalibrationError(f"{path}: distortion coefficients of '{name}' are implausible")
+        _check_camera(cam, name, path)
     b = rig.baseline_mm
     if not 0.1 <= b <= 2000.0:
         hint = " (T is in mm; is it in metres?)" if b < 0.1 else ""
         raise CalibrationError(f"{path}: stereo baseline {b:.4g} mm is implausible{hint}")
 
 
-def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str]) -> None:
+def _write_extra(fs: cv2.FileStorage, extra: Mapping[str, float | int | str] | None) -> None:
+    for key, value in (extra or {}).items():
+        fs.write(key, value)
+
+
+def save_camera_calibration(camera: PinholeCamera, path: str | os.PathLike[str],
+                            extra: Mapping[str, float | int | str] | None = None) -> None:
+    """Write one camera as OpenCV FileStorage YAML (``M1 D1`` and the image size), atomically.
+
+    Args:
+        camera: The camera.
+        path: Destination ``.yaml`` file.
+        extra: Further scalar entries (e.g. ``rms_px``).
+    """
+    with atomic_path(path) as tmp:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        fs.write("M1", camera.K)
+        fs.write("D1", camera.dist.reshape(1, -1))
+        fs.write("image_width", camera.width)
+        fs.write("image_height", camera.height)
+        _write_extra(fs, extra)
+        fs.release()
+
+
+def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str],
+                            extra: Mapping[str, float | int | str] | None = None) -> None:
     """Write a rig as OpenCV FileStorage YAML (SCARED keys plus the image size), atomically.
 
     Args:
         rig: The rig.
         path: Destination ``.yaml`` file.
+        extra: Further scalar entries (e.g. ``rms_px``).
     """
     with atomic_path(path) as tmp:
         fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
@@ -244,6 +333,7 @@ def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str]) -> Non
         fs.write("T", rig.T.reshape(3, 1))
         fs.write("image_width", rig.left.width)
         fs.write("image_height", rig.left.height)
+        _write_extra(fs, extra)
         fs.release()
 
 

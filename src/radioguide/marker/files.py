@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError, DataError
 from radioguide.marker.design import Feature, MarkerDesign
-from radioguide.utils.atomic import atomic_path, write_text_atomic
+from radioguide.utils.atomic import write_png_atomic, write_text_atomic
 from radioguide.utils.jsonio import write_json_atomic
 
 __all__ = ["MarkerFile", "load_marker", "write_marker"]
@@ -47,27 +47,6 @@ class MarkerFile:
     def points(self, kind: str | None = None) -> NDArray[np.float64]:
         """(N, 3) feature positions, optionally of one kind."""
         return np.array([f.xyz for f in self.features if kind in (None, f.kind)])
-
-
-def _write_png(path: Path, rgb: NDArray[np.uint8], dpi: float) -> None:
-    with atomic_path(path) as tmp:
-        ok, buf = cv2.imencode(".png", rgb[..., ::-1])
-        if not ok:
-            raise DataError(f"{path}: cannot encode PNG")
-        tmp.write_bytes(_png_with_dpi(buf.tobytes(), dpi))
-
-
-def _png_with_dpi(png: bytes, dpi: float) -> bytes:
-    """Insert a pHYs chunk so that printers know the physical size."""
-    import struct
-    import zlib
-
-    ppm = round(dpi / MM_PER_INCH * 1000.0)  # pixels per metre
-    data = struct.pack(">IIB", ppm, ppm, 1)
-    chunk = struct.pack(">I", len(data)) + b"pHYs" + data
-    chunk += struct.pack(">I", zlib.crc32(b"pHYs" + data) & 0xFFFFFFFF)
-    ihdr_end = 8 + 8 + 13 + 4  # signature, IHDR length+type, IHDR data, CRC
-    return png[:ihdr_end] + chunk + png[ihdr_end:]
 
 
 def _svg(design: MarkerDesign) -> str:
@@ -150,14 +129,15 @@ def write_marker(design: MarkerDesign, out: str | os.PathLike[str], dpi: float =
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     texture = design.texture(texture_px_per_mm)
-    _write_png(folder / "marker_texture.png", texture, texture_px_per_mm * MM_PER_INCH)
-    _write_png(folder / "marker_print.png", design.texture(dpi / MM_PER_INCH), dpi)
+    write_png_atomic(folder / "marker_texture.png", texture, texture_px_per_mm * MM_PER_INCH)
+    write_png_atomic(folder / "marker_print.png", design.texture(dpi / MM_PER_INCH), dpi)
     write_text_atomic(folder / "marker_print.svg", _svg(design))
     faces = {}
     if design.face_code:
         for face in ("front", "back"):
             faces[face] = f"marker_face_{face}.png"
-            _write_png(folder / faces[face], design.face_texture(face, dpi / MM_PER_INCH), dpi)
+            write_png_atomic(folder / faces[face],
+                             design.face_texture(face, dpi / MM_PER_INCH), dpi)
     meta = {
         "radius_mm": design.radius_mm, "z_near_mm": design.z_near_mm,
         "z_far_mm": design.z_far_mm, "texture": "marker_texture.png",

@@ -81,13 +81,16 @@ def mean_point(train: JerryDataset) -> NDArray[np.float64]:
 
 def dataset_intrinsics(root: str | Path, calibration: str | Path | None = None
                        ) -> NDArray[np.float64] | None:
-    """camera0's intrinsics ``M1`` from ``calibration`` or ``ROOT/calibration.yaml``, if any."""
-    from radioguide.geometry.stereo import load_stereo_calibration
+    """camera0's intrinsics ``M1`` from ``calibration`` or ``ROOT/calibration.yaml``, if any.
+
+    A one-camera file (``M1 D1``) will do: only camera0's intrinsics are used.
+    """
+    from radioguide.geometry.stereo import load_camera_calibration
 
     path = Path(calibration) if calibration is not None else Path(root) / "calibration.yaml"
     if not path.is_file():
         return None
-    return load_stereo_calibration(path).left.K
+    return load_camera_calibration(path).K
 
 
 def score_predictions(pred_px: NDArray[np.floating], dataset: JerryDataset,

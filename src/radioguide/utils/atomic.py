@@ -10,10 +10,14 @@ import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
 
 __all__ = ["atomic_path", "atomic_text_file", "link_or_copy", "write_bytes_atomic",
-           "write_jpeg_atomic", "write_text_atomic"]
+           "write_jpeg_atomic", "write_png_atomic", "write_text_atomic"]
 
 
 @contextlib.contextmanager
@@ -111,3 +115,37 @@ def link_or_copy(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> No
     except OSError:
         with atomic_path(d) as tmp:
             tmp.write_bytes(s.read_bytes())
+
+
+def write_png_atomic(path: str | os.PathLike[str], rgb: NDArray[np.uint8],
+                     dpi: float | None = None) -> None:
+    """Write an RGB (or grey) image as PNG, atomically, with its print size when ``dpi`` is given.
+
+    The physical size is a pHYs chunk (pixels per metre), which printers and viewers read.
+
+    Raises:
+        DataError: If the image cannot be encoded.
+    """
+    import cv2
+
+    from radioguide.errors import DataError
+
+    img = rgb[..., ::-1] if rgb.ndim == 3 else rgb
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise DataError(f"{path}: cannot encode PNG")
+    data = buf.tobytes()
+    write_bytes_atomic(path, data if dpi is None else _png_with_dpi(data, dpi))
+
+
+def _png_with_dpi(png: bytes, dpi: float) -> bytes:
+    """Insert a pHYs chunk after the IHDR chunk."""
+    import struct
+    import zlib
+
+    ppm = round(dpi / 25.4 * 1000.0)  # pixels per metre
+    data = struct.pack(">IIB", ppm, ppm, 1)
+    chunk = struct.pack(">I", len(data)) + b"pHYs" + data
+    chunk += struct.pack(">I", zlib.crc32(b"pHYs" + data) & 0xFFFFFFFF)
+    ihdr_end = 8 + 8 + 13 + 4  # signature, IHDR length+type, IHDR data, CRC
+    return png[:ihdr_end] + chunk + png[ihdr_end:]

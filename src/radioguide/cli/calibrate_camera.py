@@ -1,0 +1,195 @@
+"""``radioguide calibrate board`` and ``radioguide calibrate camera``."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import typer
+
+from radioguide.cli.common import OVERWRITE, check_output, handle_errors, progress_bar
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from radioguide.calibration.board import CalibrationBoard
+    from radioguide.utils.frames import FrameSource
+
+KIND_HELP = "chessboard or charuco."
+INNER_HELP = "Inner corners COLSxROWS (not squares), e.g. 9x6."
+
+
+def _board(kind: str, inner: str, square_mm: float, marker_mm: float | None,
+           dictionary: str) -> CalibrationBoard:
+    from radioguide.calibration.board import CalibrationBoard, parse_inner
+
+    return CalibrationBoard(kind, parse_inner(inner), square_mm, marker_mm,  # type: ignore[arg-type]
+                            dictionary)
+
+
+@handle_errors
+def board(
+    kind: str = typer.Option("charuco", "--kind", help=KIND_HELP),
+    inner: str = typer.Option("9x6", help=INNER_HELP),
+    square_mm: float = typer.Option(12.0, "--square-mm", help="Square side, mm."),
+    marker_mm: float | None = typer.Option(None, "--marker-mm",
+                                           help="ChArUco marker side, mm (0.7 of a square)."),
+    dictionary: str = typer.Option("5x5", help="ChArUco dictionary: 4x4, 5x5 or 6x6."),
+    dpi: float = typer.Option(600.0, min=50.0, help="Resolution of the PNG."),
+    out: Path = typer.Option(..., help="Output folder."),
+    overwrite: bool = OVERWRITE,
+) -> None:
+    """Print a calibration board at scale: board.svg (mm), board.png (DPI) and board.json."""
+    from radioguide.marker.files import MM_PER_INCH
+    from radioguide.utils.atomic import write_png_atomic, write_text_atomic
+    from radioguide.utils.jsonio import write_json_atomic
+
+    spec = _board(kind, inner, square_mm, marker_mm, dictionary)
+    check_output(out, folder=True, overwrite=overwrite)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "board.svg", spec.svg())
+    write_png_atomic(out / "board.png", spec.image(dpi / MM_PER_INCH), dpi)
+    write_json_atomic(out / "board.json", {
+        "kind": spec.kind, "inner": list(spec.inner), "square_mm": spec.square_mm,
+        "marker_mm": spec.marker_mm, "dictionary": spec.dictionary})
+    typer.echo(f"wrote {out / 'board.svg'}, {out / 'board.png'} and {out / 'board.json'} "
+               f"({spec.describe()}); print at 100 %, then measure a square and give that to "
+               "--square-mm")
+
+
+def _names(src: FrameSource) -> list[str]:
+    from radioguide.utils.frames import IMAGE_SUFFIXES
+
+    if src.path.is_dir():
+        return sorted(p.stem for p in src.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    return [f"frame {i}" for i in range(src.count)]
+
+
+def _grey_frames(src: FrameSource, step: int) -> Iterator[tuple[int, NDArray[np.uint8]]]:
+    import cv2
+
+    for i, _, rgb in src:
+        if i % step == 0:
+            yield i, cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+
+
+@handle_errors
+def camera(
+    left: Path = typer.Option(..., help="Left (or only) camera: a video or an image folder."),
+    right: Path | None = typer.Option(None, help="Right camera (stereo), the same views: "
+                                                 "paired by order, or by name in folders."),
+    board_kind: str = typer.Option("chessboard", "--board", help=KIND_HELP),
+    inner: str = typer.Option(..., help=INNER_HELP),
+    square_mm: float = typer.Option(..., "--square-mm", help="Measured square side, mm."),
+    marker_mm: float | None = typer.Option(None, "--marker-mm",
+                                           help="ChArUco marker side, mm (0.7 of a square)."),
+    dictionary: str = typer.Option("5x5", help="ChArUco dictionary: 4x4, 5x5 or 6x6."),
+    step: int = typer.Option(0, min=0, help="Use every STEP-th frame (0: all images of a "
+                                            "folder, ~100 frames of a video)."),
+    max_blur: float = typer.Option(1.5, "--max-blur-px", min=0.1,
+                                   help="Reject views whose edges are blurred more, px."),
+    out: Path = typer.Option(..., help="Output folder: calibration.yaml, report.html."),
+    overwrite: bool = OVERWRITE,
+) -> None:
+    """Calibrate one camera or a stereo pair from views of a board.
+
+    Film the board (flat, well lit) from 15-30 poses: tilted up to 45 degrees in different
+    directions, near every part of the image, the whole board in view for a chessboard.
+    Blurred, partial and repeated views are rejected, the rest calibrated (OpenCV), and
+    calibration.yaml (SCARED keys M1 D1 [M2 D2 R T], image size, RMS) written with report.html.
+    """
+    from radioguide.calibration.report import assess, write_calibration_report
+    from radioguide.calibration.solve import calibrate_mono, calibrate_stereo
+    from radioguide.calibration.views import ScreenSettings, mark_duplicates, screen_views
+    from radioguide.errors import CalibrationError, DataError
+    from radioguide.geometry.stereo import save_camera_calibration, save_stereo_calibration
+    from radioguide.utils.frames import FrameSource
+
+    spec = _board(board_kind, inner, square_mm, marker_mm, dictionary)
+    check_output(out, folder=True, overwrite=overwrite)
+    src_l = FrameSource(left)
+    src_r = FrameSource(right) if right is not None else None
+    names_l = _names(src_l)
+    pick: list[int] | None = None
+    pick_r: set[int] | None = None
+    if src_r is not None:
+        if src_r.size != src_l.size:
+            raise DataError(f"left views are {src_l.size[0]}x{src_l.size[1]}, right views "
+                            f"{src_r.size[0]}x{src_r.size[1]}")
+        names_r = _names(src_r)
+        shared = sorted(set(names_l) & set(names_r))
+        if src_l.path.is_dir() and src_r.path.is_dir() and shared and names_l != names_r:
+            pick = [names_l.index(n) for n in shared]  # pairs by name
+            pick_r = {names_r.index(n) for n in shared}
+        elif src_l.count_is_exact and src_r.count_is_exact and src_l.count != src_r.count:
+            raise DataError(f"{src_l.count} left views but {src_r.count} right views, and no "
+                            "shared file names to pair them by")
+    step = step or (1 if src_l.count_is_exact else max(1, src_l.count // 100))
+    settings = ScreenSettings(max_blur_px=max_blur)
+    total = src_l.count + (src_r.count if src_r is not None else 0)
+    with progress_bar("detect", total or 1) as update:
+        done = [0]
+
+        def frames(src: FrameSource, names: list[str], keep: set[int] | None
+                   ) -> Iterator[tuple[str, NDArray[np.uint8]]]:
+            for i, grey in _grey_frames(src, step):
+                done[0] += step
+                update(min(done[0], total), total)
+                if keep is None or i in keep:
+                    yield (names[i] if i < len(names) else f"frame {i}"), grey
+
+        # a stereo view repeats another only where both cameras' views do: judged on the pairs
+        views_l = screen_views(spec, frames(src_l, names_l, None if pick is None else set(pick)),
+                               settings, repeats=src_r is None)
+        views_r = None
+        if src_r is not None:
+            views_r = screen_views(spec, frames(src_r, _names(src_r), pick_r), settings,
+                                   repeats=False)
+    if not any(v.detection is not None for v in views_l + (views_r or [])):
+        raise CalibrationError(f"the {spec.describe()} was found in none of the "
+                               f"{len(views_l)} views: check --board and --inner (inner "
+                               "corners, not squares)")
+    out.mkdir(parents=True, exist_ok=True)
+    size = src_l.size
+    if views_r is None:
+        mono = calibrate_mono(spec, views_l, size)
+        save_camera_calibration(mono.camera, out / "calibration.yaml",
+                                extra={"rms_px": mono.rms_px, "views_used": mono.n_used})
+        write_calibration_report(out / "report.html", spec.describe(), [mono])
+        cals, stereo = [mono], None
+    else:
+        if len(views_r) != len(views_l):
+            raise DataError(f"{len(views_l)} left views but {len(views_r)} right views")
+        mark_duplicates(views_l, settings.duplicate_px, partners=views_r)
+        stereo = calibrate_stereo(spec, views_l, views_r, size)
+        save_stereo_calibration(stereo.rig, out / "calibration.yaml", extra={
+            "rms_px": stereo.rms_px, "rms_left_px": stereo.left.rms_px,
+            "rms_right_px": stereo.right.rms_px, "pairs_used": len(stereo.pairs)})
+        write_calibration_report(out / "report.html", spec.describe(),
+                                 [stereo.left, stereo.right], stereo,
+                                 _pair(src_l, src_r, stereo.pairs[0]))
+        cals = [stereo.left, stereo.right]
+    verdict = assess(cals, stereo)
+    rms = stereo.rms_px if stereo is not None else cals[0].rms_px
+    typer.echo(f"wrote {out / 'calibration.yaml'} and {out / 'report.html'}: "
+               f"{cals[0].n_used} of {len(views_l)} views used, RMS {rms:.3f} px"
+               + (f", baseline {stereo.rig.baseline_mm:.2f} mm" if stereo is not None else "")
+               + f"; {verdict[0]}")
+    for line in verdict[1:]:
+        typer.echo(f"note: {line}", err=True)
+
+
+def _pair(src_l: FrameSource, src_r: FrameSource, name: str
+          ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """The images of the named left view and its right partner (read again)."""
+    names_l = _names(src_l)
+    index = names_l.index(name) if name in names_l else int(name.split()[-1])
+    right_index = index
+    if src_l.path.is_dir() and src_r.path.is_dir() and name in _names(src_r):
+        right_index = _names(src_r).index(name)
+    images = []
+    for src, k in ((src_l, index), (src_r, right_index)):
+        images.append(next(rgb for i, _, rgb in src if i == k))
+    return images[0], images[1]

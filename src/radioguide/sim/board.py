@@ -1,0 +1,173 @@
+"""Renders of a calibration board seen by a laparoscope at known intrinsics and poses.
+
+Each pixel's ray (through the lens's distortion, exactly: ``PinholeCamera.pixel_rays``) meets
+the board's plane; the printed board is sampled there, supersampled and averaged down, lit with
+a fall-off from the image centre, then blurred (defocus and motion) and noised as asked. The
+truth is exact: the board's corners projected by the same camera.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.calibration.board import CalibrationBoard
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.geometry.se3 import apply_transform, axis_angle_to_matrix, make_transform
+
+__all__ = ["BoardView", "board_corner_truth", "board_view_poses", "render_board_view"]
+
+_TEXTURE_PX_PER_MM = 16.0
+
+
+@dataclass(frozen=True)
+class BoardView:
+    """How a board view is degraded.
+
+    Attributes:
+        blur_sigma_px: Gaussian defocus, px (0: sharp).
+        motion_px: Length of a linear motion blur, px (0: none).
+        motion_angle_deg: Direction of the motion blur in the image, degrees.
+        noise_sigma: Gaussian sensor noise, grey levels.
+    """
+
+    blur_sigma_px: float = 0.0
+    motion_px: float = 0.0
+    motion_angle_deg: float = 0.0
+    noise_sigma: float = 1.5
+
+
+def board_corner_truth(board: CalibrationBoard, camera: PinholeCamera,
+                       T_cam_board: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 2) exact pixel positions of every inner corner (NaN behind the camera)."""
+    return camera.project(apply_transform(T_cam_board, board.object_points()))
+
+
+def _outline(board: CalibrationBoard) -> NDArray[np.float64]:
+    sx, sy = board.squares
+    w, h = sx * board.square_mm, sy * board.square_mm
+    return np.array([[0, 0, 0], [w, 0, 0], [w, h, 0], [0, h, 0]], dtype=np.float64)
+
+
+def board_view_poses(board: CalibrationBoard, camera: PinholeCamera, n: int,
+                     rng: np.random.Generator, distance_mm: tuple[float, float] = (120, 260),
+                     max_tilt_deg: float = 40.0, margin_px: float = 4.0,
+                     T_other_cam: NDArray[np.float64] | None = None,
+                     other: PinholeCamera | None = None) -> list[NDArray[np.float64]]:
+    """Board poses a person calibrating would film: tilted, spread over the image, in full view.
+
+    Args:
+        board: The board.
+        camera: The camera.
+        n: Number of poses.
+        rng: Random generator.
+        distance_mm: Range of the board centre's depth, mm.
+        max_tilt_deg: Largest tilt of the board away from facing the camera, degrees.
+        margin_px: The whole board (its squares) stays this far inside the image.
+        T_other_cam: With ``other``: a second camera's pose (``T_other_cam``) that must see the
+            whole board too.
+        other: The second camera.
+
+    Returns:
+        ``n`` (4, 4) ``T_cam_board``.
+
+    Raises:
+        RuntimeError: If no pose fits after many tries (the board does not fit the image).
+    """
+    outline = _outline(board)
+    centre = outline.mean(axis=0)
+    poses: list[NDArray[np.float64]] = []
+    tries = 0
+    while len(poses) < n:
+        tries += 1
+        if tries > 2000 * max(n, 1):
+            raise RuntimeError("no board pose keeps the whole board in view")
+        target = rng.uniform([0, 0], camera.size)
+        ray = np.append(camera.undistort_pixels(target[None])[0], 1.0)
+        depth = rng.uniform(*distance_mm)
+        tilt_axis = rng.normal(size=2)
+        tilt_axis /= np.linalg.norm(tilt_axis)
+        tilt = np.deg2rad(max_tilt_deg) * np.sqrt(rng.uniform())
+        R = (axis_angle_to_matrix(np.append(tilt_axis * tilt, 0.0))
+             @ axis_angle_to_matrix([0.0, 0.0, rng.uniform(-0.5, 0.5)]))
+        T = make_transform(R, ray * depth - R @ centre)
+        if _in_view(camera, T, outline, margin_px) and (
+                other is None or T_other_cam is None
+                or _in_view(other, T_other_cam @ T, outline, margin_px)):
+            poses.append(T)
+    return poses
+
+
+def _in_view(camera: PinholeCamera, T: NDArray[np.float64], outline: NDArray[np.float64],
+             margin_px: float) -> bool:
+    edges = np.concatenate([outline + t * (np.roll(outline, -1, axis=0) - outline)
+                            for t in np.linspace(0, 1, 9)])
+    px = camera.project(apply_transform(T, edges))
+    return bool(np.all(camera.in_image(px, margin=margin_px)))
+
+
+def render_board_view(board: CalibrationBoard, camera: PinholeCamera,
+                      T_cam_board: NDArray[np.float64], rng: np.random.Generator,
+                      view: BoardView | None = None, supersample: int = 2,
+                      rays: NDArray[np.float64] | None = None) -> NDArray[np.uint8]:
+    """Render the board (printed, with its white margin) over a textured background.
+
+    Args:
+        board: The board.
+        camera: The camera (its distortion is rendered).
+        T_cam_board: (4, 4) board pose.
+        rng: Random generator (background and noise).
+        view: The degradation (default: sharp, light noise).
+        supersample: Samples per pixel along each axis.
+        rays: ``camera.scaled(supersample).pixel_rays()`` when already computed (they are the
+            slow part of a render).
+
+    Returns:
+        (H, W, 3) uint8 RGB.
+    """
+    view = view or BoardView()
+    fine = camera.scaled(supersample)
+    if rays is None:
+        rays = fine.pixel_rays()
+    R, p0 = T_cam_board[:3, :3], T_cam_board[:3, 3]
+    normal = R[:, 2]
+    denom = rays @ normal
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(denom > 1e-9, (normal @ p0) / denom, np.nan)
+    local = (rays * t[..., None] - p0) @ R  # board coordinates, mm
+    m = board.margin_mm
+    texture = board.image(_TEXTURE_PX_PER_MM).astype(np.float32)
+    texture = cv2.GaussianBlur(texture, (0, 0), 0.6)
+    map_x = ((local[..., 0] + m) * _TEXTURE_PX_PER_MM - 0.5).astype(np.float32)
+    map_y = ((local[..., 1] + m) * _TEXTURE_PX_PER_MM - 0.5).astype(np.float32)
+    albedo = cv2.remap(texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=-1.0)
+    h, w = rays.shape[:2]
+    background = cv2.resize(rng.uniform(60, 160, size=(max(h // 40, 2), max(w // 40, 2)))
+                            .astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
+    grey = np.where(albedo >= 0, 25.0 + 0.85 * albedo, background)
+    yy, xx = np.mgrid[0:h, 0:w]
+    r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / (0.25 * (w * w + h * h))
+    grey = grey * (1.0 - 0.35 * r2)
+    grey = cv2.resize(grey.astype(np.float32), camera.size, interpolation=cv2.INTER_AREA)
+    if view.blur_sigma_px > 0:
+        grey = cv2.GaussianBlur(grey, (0, 0), view.blur_sigma_px)
+    if view.motion_px > 0:
+        grey = cv2.filter2D(grey, -1, _motion_kernel(view.motion_px, view.motion_angle_deg))
+    grey = grey + rng.normal(0.0, view.noise_sigma, size=grey.shape).astype(np.float32)
+    tint = np.array([1.0, 0.93, 0.88], dtype=np.float32)  # the light's warm cast
+    return np.clip(grey[..., None] * tint + 0.5, 0, 255).astype(np.uint8)
+
+
+def _motion_kernel(length_px: float, angle_deg: float) -> NDArray[np.float32]:
+    size = int(np.ceil(length_px)) | 1
+    kernel = np.zeros((size, size), np.float32)
+    c = size // 2
+    d = np.array([np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))])
+    for s in np.linspace(-length_px / 2, length_px / 2, 4 * size):
+        x, y = c + s * d
+        cv2.circle(kernel, (int(round(x)), int(round(y))), 0, 1.0, -1)
+    return kernel / kernel.sum()
