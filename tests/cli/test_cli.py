@@ -107,6 +107,34 @@ def test_track_bad_inputs(tracked_inputs, tmp_path):
     assert not (tmp_path / "p.jsonl").exists()
 
 
+def test_track_takes_a_one_camera_calibration_and_run_says_it_needs_two(tmp_path):
+    from radioguide.geometry import load_stereo_calibration, save_camera_calibration
+
+    res = runner.invoke(app, ["sim", "video", "--out", str(tmp_path / "vid"), "--frames", "4",
+                              "--width", "640", "--height", "512"])
+    assert res.exit_code == 0, res.stderr
+    assert runner.invoke(app, ["marker", "print", "--out", str(tmp_path / "mk")]).exit_code == 0
+    rig = load_stereo_calibration(tmp_path / "vid" / "calibration.yaml")
+    save_camera_calibration(rig.left, tmp_path / "mono.yaml")
+    left, marker = str(tmp_path / "vid" / "left.mp4"), str(tmp_path / "mk" / "marker.json")
+    outs = {}
+    for name, calib in (("mono", tmp_path / "mono.yaml"),
+                        ("stereo", tmp_path / "vid" / "calibration.yaml")):
+        outs[name] = tmp_path / f"{name}.jsonl"
+        res = runner.invoke(app, ["track", "--left", left, "--calib", str(calib), "--marker",
+                                  marker, "--out", str(outs[name])])
+        assert res.exit_code == 0, res.stderr
+    mono = [json.loads(ln) for ln in outs["mono"].read_text().splitlines()]
+    assert sum(ln["detected"] for ln in mono) >= 3
+    assert mono == [json.loads(ln) for ln in outs["stereo"].read_text().splitlines()]
+    for command in (["track", "--right", str(tmp_path / "vid" / "right.mp4")],
+                    ["run", "--surface", str(tmp_path)]):
+        res = runner.invoke(app, [command[0], "--left", left, *command[1:], "--calib",
+                                  str(tmp_path / "mono.yaml"), "--marker", marker, "--out",
+                                  str(tmp_path / "x")])
+        assert res.exit_code == 2 and "one-camera calibration (M1 D1)" in res.stderr, res.stderr
+
+
 def test_track_stereo_and_smoothing(tracked_inputs, tmp_path):
     root = tracked_inputs
     out = tmp_path / "stereo.jsonl"

@@ -190,13 +190,14 @@ class CalibrationBoard:
 
     def _svg_markers(self, m: float) -> list[str]:
         """The ArUco markers' black cells (white cells are the paper)."""
+        assert self.marker_mm is not None
         board = self._charuco()
         dictionary = board.getDictionary()
         bits = dictionary.markerSize + 2  # one black border bit on each side
         out = []
         for marker_id, corners in zip(board.getIds().ravel(), board.getObjPoints(), strict=True):
             x0, y0 = float(corners[0][0]), float(corners[0][1])
-            cell = float(self.marker_mm) / bits
+            cell = self.marker_mm / bits
             img = cv2.aruco.generateImageMarker(dictionary, int(marker_id), bits)
             for r, c in zip(*np.nonzero(img == 0), strict=True):
                 out.append(f'<rect x="{m + x0 + c * cell:.4f}" y="{m + y0 + r * cell:.4f}" '

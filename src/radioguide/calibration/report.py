@@ -204,7 +204,7 @@ def write_calibration_report(path: str | os.PathLike[str], board_text: str,
     rejected = [(label, v) for label, cal in zip(labels, calibrations, strict=True)
                 for v in cal.views if not v.used]
     css = ("body{font-family:sans-serif;max-width:1100px;margin:1em auto}"
-           "td{padding:2px 10px}.good{color:#176117}.improve{color:#9a4b00}")
+           "td{padding:2px 10px}img{max-width:100%}.good{color:#176117}.improve{color:#9a4b00}")
     klass = "good" if verdict[0].startswith("good") else "improve"
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>radioguide: camera "
              f"calibration</title><style>{css}</style></head><body>",

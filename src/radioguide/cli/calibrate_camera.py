@@ -151,19 +151,21 @@ def camera(
         raise CalibrationError(f"the {spec.describe()} was found in none of the "
                                f"{len(views_l)} views: check --board and --inner (inner "
                                "corners, not squares)")
-    out.mkdir(parents=True, exist_ok=True)
     size = src_l.size
     if views_r is None:
         mono = calibrate_mono(spec, views_l, size)
+        out.mkdir(parents=True, exist_ok=True)
         save_camera_calibration(mono.camera, out / "calibration.yaml",
                                 extra={"rms_px": mono.rms_px, "views_used": mono.n_used})
         write_calibration_report(out / "report.html", spec.describe(), [mono])
         cals, stereo = [mono], None
     else:
+        assert src_r is not None
         if len(views_r) != len(views_l):
             raise DataError(f"{len(views_l)} left views but {len(views_r)} right views")
         mark_duplicates(views_l, settings.duplicate_px, partners=views_r)
         stereo = calibrate_stereo(spec, views_l, views_r, size)
+        out.mkdir(parents=True, exist_ok=True)
         save_stereo_calibration(stereo.rig, out / "calibration.yaml", extra={
             "rms_px": stereo.rms_px, "rms_left_px": stereo.left.rms_px,
             "rms_right_px": stereo.right.rms_px, "pairs_used": len(stereo.pairs)})

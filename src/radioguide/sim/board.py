@@ -59,6 +59,9 @@ def board_view_poses(board: CalibrationBoard, camera: PinholeCamera, n: int,
                      other: PinholeCamera | None = None) -> list[NDArray[np.float64]]:
     """Board poses a person calibrating would film: tilted, spread over the image, in full view.
 
+    Each pose aims the board at a random pixel and, where the board would leave the image,
+    pulls it towards the middle until it fits: the board reaches the edges and corners.
+
     Args:
         board: The board.
         camera: The camera.
@@ -85,19 +88,23 @@ def board_view_poses(board: CalibrationBoard, camera: PinholeCamera, n: int,
         tries += 1
         if tries > 2000 * max(n, 1):
             raise RuntimeError("no board pose keeps the whole board in view")
-        target = rng.uniform([0, 0], camera.size)
-        ray = np.append(camera.undistort_pixels(target[None])[0], 1.0)
+        aim = rng.uniform([0, 0], camera.size)
         depth = rng.uniform(*distance_mm)
         tilt_axis = rng.normal(size=2)
         tilt_axis /= np.linalg.norm(tilt_axis)
         tilt = np.deg2rad(max_tilt_deg) * np.sqrt(rng.uniform())
         R = (axis_angle_to_matrix(np.append(tilt_axis * tilt, 0.0))
              @ axis_angle_to_matrix([0.0, 0.0, rng.uniform(-0.5, 0.5)]))
-        T = make_transform(R, ray * depth - R @ centre)
-        if _in_view(camera, T, outline, margin_px) and (
-                other is None or T_other_cam is None
-                or _in_view(other, T_other_cam @ T, outline, margin_px)):
-            poses.append(T)
+        middle = 0.5 * (np.asarray(camera.size, dtype=np.float64) - 1)
+        for pull in np.linspace(0.0, 1.0, 11):  # from the aim towards the middle: edges covered
+            target = aim + pull * (middle - aim)
+            ray = np.append(camera.undistort_pixels(target[None])[0], 1.0)
+            T = make_transform(R, ray * depth - R @ centre)
+            if _in_view(camera, T, outline, margin_px) and (
+                    other is None or T_other_cam is None
+                    or _in_view(other, T_other_cam @ T, outline, margin_px)):
+                poses.append(T)
+                break
     return poses
 
 
