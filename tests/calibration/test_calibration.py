@@ -250,3 +250,21 @@ def test_the_report_reads_in_a_browser(stereo_folders, tmp_path):
     shot = tmp_path / "report.png"
     chromium(tmp_path, (out / "report.html").as_uri(), f"--screenshot={shot}")
     assert cv2.imread(str(shot)).std() > 20
+
+
+def test_the_docs_walkthrough_sim_board_views_then_calibrate(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(app, ["sim", "board-views", "--out", str(tmp_path / "bv"), "--views",
+                              "8", "--no-stereo", "--width", "640", "--height", "480",
+                              "--board", "charuco", "--inner", "5x4", "--square-mm", "4"])
+    assert res.exit_code == 0, res.stderr
+    assert not (tmp_path / "bv" / "right").exists()
+    res = runner.invoke(app, ["calibrate", "camera", "--left", str(tmp_path / "bv" / "left"),
+                              "--board", "charuco", "--inner", "5x4", "--square-mm", "4",
+                              "--out", str(tmp_path / "cal")])
+    assert res.exit_code == 0, res.stderr
+    assert "8 of 11 views used" in res.stdout  # two blurred, one repeat
+    truth = load_camera_calibration(tmp_path / "bv" / "truth.yaml")
+    est = load_camera_calibration(tmp_path / "cal" / "calibration.yaml")
+    assert np.abs(np.diag(est.K)[:2] / np.diag(truth.K)[:2] - 1).max() < 0.005
+    assert np.abs(est.K[:2, 2] - truth.K[:2, 2]).max() < 2.0

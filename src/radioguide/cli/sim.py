@@ -95,3 +95,38 @@ def video(
         path = write_video(cfg, Path(out), frames=frames, fps=fps, camera_motion_mm=camera_motion,
                            overwrite=overwrite, progress=update)
     typer.echo(f"wrote {frames} stereo frames to {path} (left.mp4, right.mp4, gt.jsonl)")
+
+
+@sim_app.command("board-views")
+@handle_errors
+def board_views(
+    out: Path = typer.Option(..., help="Output folder: left/, right/ and truth.yaml."),
+    board_kind: str = typer.Option("chessboard", "--board", help="chessboard or charuco."),
+    inner: str = typer.Option("9x6", help="Inner corners COLSxROWS."),
+    square_mm: float = typer.Option(5.0, "--square-mm", help="Square side, mm."),
+    views: int = typer.Option(20, min=1, help="Sharp, distinct views."),
+    stereo: bool = typer.Option(True, help="Render the right camera too."),
+    width: int = typer.Option(1280, help="Image width, px."),
+    height: int = typer.Option(720, help="Image height, px."),
+    fov: float = typer.Option(70.0, help="Horizontal field of view, degrees."),
+    k1: float = typer.Option(-0.3, help="Radial distortion k1 of both cameras."),
+    seed: int = typer.Option(0, help="Random seed."),
+    overwrite: bool = typer.Option(False, help="Replace the files of a non-empty folder."),
+) -> None:
+    """Render a board filmed for calibration at known intrinsics (the truth in truth.yaml).
+
+    Try `radioguide calibrate camera` on it (docs/calibration.md).
+    """
+    from radioguide.calibration.board import CalibrationBoard, parse_inner
+    from radioguide.sim.board import write_board_views
+
+    check_output(out, folder=True, overwrite=overwrite)
+    board = CalibrationBoard(board_kind, parse_inner(inner), square_mm)  # type: ignore[arg-type]
+    lap = LaparoscopeConfig(width=width, height=height, fov_x_deg=fov, toe_in_deg=0.5,
+                            distortion=(k1, 0.4 * k1 * k1, 0.0, 0.0, 0.0))
+    with progress_bar("sim board-views", 1) as update:
+        write_board_views(out, board, lap.rig(), views, seed=seed, stereo=stereo,
+                          progress=update)
+    typer.echo(f"wrote {views + 3} views of the {board.describe()} to {out}"
+               f"{' (left/, right/)' if stereo else ' (left/)'} and the truth to "
+               f"{out / 'truth.yaml'}")

@@ -8,7 +8,10 @@ truth is exact: the board's corners projected by the same camera.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -17,8 +20,11 @@ from numpy.typing import NDArray
 from radioguide.calibration.board import CalibrationBoard
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import apply_transform, axis_angle_to_matrix, make_transform
+from radioguide.geometry.stereo import StereoRig, save_camera_calibration, save_stereo_calibration
+from radioguide.utils.atomic import write_png_atomic
 
-__all__ = ["BoardView", "board_corner_truth", "board_view_poses", "render_board_view"]
+__all__ = ["BoardView", "board_corner_truth", "board_view_poses", "render_board_view",
+           "write_board_views"]
 
 _TEXTURE_PX_PER_MM = 16.0
 
@@ -178,3 +184,59 @@ def _motion_kernel(length_px: float, angle_deg: float) -> NDArray[np.float32]:
         x, y = c + s * d
         cv2.circle(kernel, (int(round(x)), int(round(y))), 0, 1.0, -1)
     return kernel / kernel.sum()
+
+
+def write_board_views(out: str | os.PathLike[str], board: CalibrationBoard,
+                      rig: StereoRig, n: int, seed: int = 0, stereo: bool = True,
+                      blurred: int = 2, progress: Callable[[int, int], None] | None = None
+                      ) -> Path:
+    """Write a calibration recording of the board: ``left/`` (and ``right/``) PNG folders.
+
+    The truth goes beside them as ``truth.yaml`` (the rig, or its left camera alone). The
+    board fills 40-80 % of the image width; ``blurred`` extra views are defocused (sigma 3 px)
+    and one repeats the first, so a calibration's screening has something to reject.
+
+    Args:
+        out: Output folder.
+        board: The board.
+        rig: The cameras (their distortion is rendered).
+        n: Sharp, distinct views.
+        seed: Random seed.
+        stereo: Render the right camera too.
+        blurred: Number of defocused views added.
+        progress: Called as ``progress(done, total)``.
+
+    Returns:
+        The output folder.
+    """
+    folder = Path(out)
+    rng = np.random.default_rng(seed)
+    width_mm = (board.squares[0] + 2 * board.margin_mm / board.square_mm) * board.square_mm
+    f, w = rig.left.K[0, 0], rig.left.width
+    distance = (f * width_mm / (0.8 * w), f * width_mm / (0.4 * w))
+    poses = board_view_poses(board, rig.left, n + blurred, rng, distance_mm=distance,
+                             T_other_cam=rig.T_right_left if stereo else None,
+                             other=rig.right if stereo else None)
+    sides = [("left", rig.left, np.eye(4))] + (
+        [("right", rig.right, rig.T_right_left)] if stereo else [])
+    total = (n + blurred + 1) * len(sides)
+    done = 0
+    for side, cam, T_side_left in sides:
+        (folder / side).mkdir(parents=True, exist_ok=True)
+        rays = cam.scaled(2).pixel_rays()
+        for i, T in enumerate(poses):
+            view = BoardView(blur_sigma_px=3.0) if i >= n else BoardView()
+            name = f"view{i:03d}" + ("_blurred" if i >= n else "")
+            img = render_board_view(board, cam, T_side_left @ T, rng, view, rays=rays)
+            write_png_atomic(folder / side / f"{name}.png", img)
+            if i == 0:
+                write_png_atomic(folder / side / f"view{n + blurred:03d}_repeat.png", img)
+                done += 1
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    if stereo:
+        save_stereo_calibration(rig, folder / "truth.yaml")
+    else:
+        save_camera_calibration(rig.left, folder / "truth.yaml")
+    return folder
