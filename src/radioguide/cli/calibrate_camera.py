@@ -195,3 +195,53 @@ def _pair(src_l: FrameSource, src_r: FrameSource, name: str
     for src, k in ((src_l, index), (src_r, right_index)):
         images.append(next(rgb for i, _, rgb in src if i == k))
     return images[0], images[1]
+
+
+@handle_errors
+def probe(
+    left: Path = typer.Option(..., help="The pivot recording: a video or an image folder."),
+    calib: Path = typer.Option(..., help="The camera's calibration (one camera or stereo)."),
+    marker: Path = typer.Option(..., help="marker.json of the marker on the probe."),
+    out: Path = typer.Option(..., help="Folder of the calibrated marker (marker.json and its "
+                                       "textures); --marker is left unchanged."),
+    fps: float = typer.Option(25.0, help="Frame rate of an image folder."),
+    overwrite: bool = OVERWRITE,
+) -> None:
+    """Find the probe's tip and axis in its marker's frame (a hand-wrapped strip sits off).
+
+    Film the probe with its tip held in a divot (a small dent in something rigid), the camera
+    still, while the probe is rocked 20-30 degrees about the tip in every direction and turned
+    about its axis, 10-20 s. The tip comes from a pivot calibration, the axis from the probe's
+    outline in the frames. Give the new marker.json to track and run.
+    """
+    import cv2
+    import numpy as np
+
+    from radioguide.calibration.probe import calibrate_probe
+    from radioguide.cli.common import open_recording
+    from radioguide.marker import load_marker, write_probe_calibration
+    from radioguide.tracking import ProbeTracker
+
+    check_output(out, folder=True, overwrite=overwrite)
+    source, _, camera, _ = open_recording(left, None, calib, fps)
+    marker_file = load_marker(marker)
+    design = marker_file.design
+    tracker = ProbeTracker(camera, design)
+    poses, images = [], []
+    with progress_bar("track", source.count or 1) as update:
+        for i, _, rgb in source:
+            res = tracker.process(rgb)  # poses carried by optical flow alone are not used
+            poses.append(res.T_cam_probe if res.tracked_by == "detection"
+                         else np.full((4, 4), np.nan))
+            images.append(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+            update(i + 1, max(source.count, i + 1))
+    result = calibrate_probe(poses, images, camera, design.radius_mm, design.body_length_mm)
+    path = write_probe_calibration(marker, out, result.T_marker_probe, result.details())
+    d = result.details()
+    tip = result.pivot.tip_marker_mm
+    typer.echo(f"wrote {path}: tip at ({tip[0]:.2f}, {tip[1]:.2f}, {tip[2]:.2f}) mm in the "
+               f"marker's frame (pivot RMS {result.pivot.rms_mm:.2f} mm over "
+               f"{d['pivot_poses']} of {result.frames} frames, rocked "
+               f"{result.pivot.spread_deg:.0f} degrees), axis tilted "
+               f"{d['axis_tilt_deg']:.2f} degrees from the marker's (RMS "
+               f"{result.axis_misfit_deg:.2f} degrees over {result.axis_planes} outline edges)")

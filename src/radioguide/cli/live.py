@@ -104,7 +104,6 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     from radioguide.utils.jsonio import dumps_clean
 
     marker_file = load_marker(options.marker)
-    design = marker_file.design
     left = CameraSource(_device(cam.camera), loop=cam.loop)
     right = (CameraSource(_device(cam.camera_right), loop=cam.loop)
              if cam.camera_right is not None else None)
@@ -119,7 +118,7 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     # live: surface updates run behind the frames instead of holding them up
     config = PipelineConfig(tbr=options.tbr, surface_async=True,
                             background_cps=options.background_cps)
-    pipe, learned = build_pipeline(rig, design, options, config, cams.stereo)
+    pipe, learned = build_pipeline(rig, marker_file, options, config, cams.stereo)
     show = display_available() if cam.display is None else cam.display
     if show and not display_available():
         raise DataError("no display (or OpenCV without GUI support): use --no-display")

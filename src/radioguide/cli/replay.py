@@ -44,7 +44,7 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
     session = load_replay(folder)
     frames = ReplayFrames(session)
     rig = load_stereo_calibration(session.calibration, image_size=frames.size)
-    design = load_marker(session.marker).design
+    marker_file = load_marker(session.marker)
     pipe_settings = session.settings.get("pipeline", {})
     models = session.settings.get("models", {})
     options = SessionOptions(
@@ -54,7 +54,7 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
         *((igtl.igtl, igtl.igtl_port, igtl.igtl_host, igtl.igtl_image_every)
           if igtl is not None else ()))
     config = PipelineConfig(tbr=options.tbr, background_cps=options.background_cps)
-    pipe, learned = build_pipeline(rig, design, options, config, session.right is not None,
+    pipe, learned = build_pipeline(rig, marker_file, options, config, session.right is not None,
                                    surface_schedule=session.surface_schedule)
     n = len(session.times_s)
     with ExitStack() as stack:

@@ -241,7 +241,7 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     out = options.out
     src_l, src_r, _, rig = open_recording(left, right, options.calib, fps, need_rig=True)
     assert rig is not None
-    design = load_marker(options.marker).design
+    marker_file = load_marker(options.marker)
     readings = read_counts_csv(counts) if counts is not None else []
     if offset_s:  # a reading stamped t counted at t - offset on the video's clock
         readings = [replace(r, time_s=r.time_s - offset_s) for r in readings]
@@ -264,7 +264,7 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
                         f"video (0-{frame_times[-1]:g} s)")
     config = PipelineConfig(tbr=options.tbr, camera_moves=camera_moves,
                             background_cps=background_cps)
-    pipe, learned = build_pipeline(rig, design, options, config, src_r is not None, fixed)
+    pipe, learned = build_pipeline(rig, marker_file, options, config, src_r is not None, fixed)
     frames = RecordingFrames(src_l, src_l.fps, src_l.size, src_r, (str(left), str(right)))
     summary: dict[str, Any] = {}
     with ExitStack() as stack:

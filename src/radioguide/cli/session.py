@@ -78,14 +78,15 @@ def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, b
     return network, segmenter
 
 
-def build_pipeline(rig: Any, design: Any, options: SessionOptions, config: Any,
+def build_pipeline(rig: Any, marker: Any, options: SessionOptions, config: Any,
                    stereo: bool, surface: Any = None,
                    surface_schedule: dict[int, int] | None = None) -> tuple[Any, bool]:
     """The session's pipeline, with its learned stages where asked for.
 
     Args:
         rig: The calibration.
-        design: The probe's marker.
+        marker: The probe's marker (:class:`radioguide.marker.MarkerFile`: its design and,
+            once calibrated, where the probe is in its frame).
         options: The run's options.
         config: Its :class:`radioguide.runtime.PipelineConfig`.
         stereo: Whether a right view comes.
@@ -96,12 +97,14 @@ def build_pipeline(rig: Any, design: Any, options: SessionOptions, config: Any,
         The pipeline, and whether it runs a learned model.
     """
     from radioguide.runtime import ArPipeline, NetworkSurface
+    from radioguide.tracking import MarkerTracker
 
     network, segmenter = learned_models(rig, options.depth_model, options.seg_model,
                                         options.backend, stereo)
     source = NetworkSurface(rig, network) if network is not None else None
-    pipe = ArPipeline(rig, design, config, surface=surface, surface_source=source,
-                      segmenter=segmenter, surface_schedule=surface_schedule)
+    tracker = MarkerTracker(rig, marker.design, config.stereo_tracking, marker.T_marker_probe)
+    pipe = ArPipeline(rig, marker.design, config, surface=surface, surface_source=source,
+                      tracker=tracker, segmenter=segmenter, surface_schedule=surface_schedule)
     return pipe, network is not None or segmenter is not None
 
 

@@ -156,7 +156,11 @@ def intersect(
     import json
 
     from radioguide.errors import DataError
-    from radioguide.geometry.stereo import is_stereo_calibration, load_stereo_calibration
+    from radioguide.geometry.stereo import (
+        is_stereo_calibration,
+        load_camera_calibration,
+        load_stereo_calibration,
+    )
     from radioguide.sensing import collimator_footprint, intersect_point_cloud, intersect_surface
     from radioguide.surface import load_surface
     from radioguide.utils.atomic import atomic_path
@@ -164,9 +168,11 @@ def intersect(
 
     check_output(out, folder=False, overwrite=overwrite)
     surf = load_surface(surface_dir)
-    # the right-image pixel needs a rig; a one-camera file adds nothing to the surface's camera
-    rig = (load_stereo_calibration(calib, image_size=surf.camera.size)
-           if calib and is_stereo_calibration(calib) else None)
+    rig = None
+    if calib and is_stereo_calibration(calib):
+        rig = load_stereo_calibration(calib, image_size=surf.camera.size)
+    elif calib:  # checked, though one camera adds nothing to the surface's own (no right pixel)
+        load_camera_calibration(calib, image_size=surf.camera.size)
     cloud = surf.points() if method is SensingMethod.cloud else None
     try:
         lines = [ln for ln in poses.read_text(encoding="utf-8").splitlines() if ln.strip()]

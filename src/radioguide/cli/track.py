@@ -46,7 +46,9 @@ def track(
         if path is not None:
             check_output(path, folder=False, overwrite=overwrite)
     source, right_source, camera, rig = open_recording(left, right, calib, fps)
-    design = load_marker(marker).design
+    marker_file = load_marker(marker)
+    design = marker_file.design
+    T_marker_probe = marker_file.T_marker_probe  # the identity unless calibrated
     if right_source is not None:
         assert rig is not None
         stereo = StereoProbeTracker(rig, design, use_optical_flow=not no_flow)
@@ -63,7 +65,7 @@ def track(
             for frame in frames:  # DataError when one stream ends before the other
                 i, t, rgb = frame.index, frame.time_s, frame.left
                 res = (stereo.process(rgb, frame.right) if frame.right is not None
-                       else tracker.process(rgb))
+                       else tracker.process(rgb)).in_probe_frame(T_marker_probe)
                 if smoother is not None:
                     res.T_cam_probe = smoother(res.T_cam_probe, t)
                 tip_px = camera.project(res.tip_mm) if res.detected else np.full(2, np.nan)

@@ -2,16 +2,19 @@
 
 ``marker.json`` holds ``radius_mm``, ``z_near_mm``, ``z_far_mm``, the texture file and its size
 in texels, the design parameters and every feature (``id``, ``kind``
-dot|vertex|front_dot|back_dot, ``line``, ``row``, ``xyz`` in frame P, mm), and with a face code
-the two face textures (``face_textures``). The textures follow the mappings of
-``docs/conventions.md``.
+dot|vertex|front_dot|back_dot, ``line``, ``row``, ``xyz`` in the marker's frame, mm), and with a
+face code the two face textures (``face_textures``). The textures follow the mappings of
+``docs/conventions.md``. After ``radioguide calibrate probe`` it also holds ``T_marker_probe``
+(the probe's frame in the marker's: the tip as its translation, the axis as its third column)
+and ``probe_calibration`` (how it was measured), kept apart from the printed design; without
+them the marker's frame is the probe's.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -20,10 +23,10 @@ from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError, DataError
 from radioguide.marker.design import Feature, MarkerDesign
-from radioguide.utils.atomic import write_png_atomic, write_text_atomic
+from radioguide.utils.atomic import write_bytes_atomic, write_png_atomic, write_text_atomic
 from radioguide.utils.jsonio import write_json_atomic
 
-__all__ = ["MarkerFile", "load_marker", "write_marker"]
+__all__ = ["MarkerFile", "load_marker", "write_marker", "write_probe_calibration"]
 
 MM_PER_INCH = 25.4
 
@@ -37,12 +40,15 @@ class MarkerFile:
         features: The features (frame P, mm).
         texture_path: The texture image next to the JSON file.
         texture_size: ``(width, height)`` of the texture in texels.
+        T_marker_probe: (4, 4) the probe's frame in the marker's (``calibrate probe``; the
+            identity for a strip wrapped as designed): ``T_cam_probe = T_cam_marker @ it``.
     """
 
     design: MarkerDesign
     features: list[Feature]
     texture_path: Path
     texture_size: tuple[int, int]
+    T_marker_probe: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
 
     def points(self, kind: str | None = None) -> NDArray[np.float64]:
         """(N, 3) feature positions, optionally of one kind."""
@@ -194,7 +200,61 @@ def load_marker(path: str | os.PathLike[str]) -> MarkerFile:
     if not 0.98 < ratio < 1.02:
         raise DataError(f"{p}: the texture's shape does not fit the design's circumference "
                         f"and length")
-    return MarkerFile(design=design, features=features, texture_path=texture, texture_size=size)
+    return MarkerFile(design=design, features=features, texture_path=texture, texture_size=size,
+                      T_marker_probe=_probe_offset(p, meta.get("T_marker_probe")))
+
+
+MAX_OFFSET_MM = 15.0
+MAX_OFFSET_DEG = 15.0
+
+
+def _probe_offset(p: Path, value: object) -> NDArray[np.float64]:
+    """``T_marker_probe`` of a calibrated marker.json: rigid, and within a wrap's error."""
+    if value is None:
+        return np.eye(4)
+    try:
+        T = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        T = np.zeros(0)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise DataError(f"{p}: T_marker_probe must be a 4x4 matrix of numbers")
+    R = T[:3, :3]
+    if (not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0
+            or not np.allclose(T[3], [0, 0, 0, 1])):
+        raise DataError(f"{p}: T_marker_probe is not a rigid transform")
+    tilt = np.rad2deg(np.arccos(np.clip(R[2, 2], -1, 1)))  # a turn about the axis is free
+    if np.linalg.norm(T[:3, 3]) > MAX_OFFSET_MM or tilt > MAX_OFFSET_DEG:
+        raise DataError(f"{p}: T_marker_probe moves the tip {np.linalg.norm(T[:3, 3]):.1f} mm "
+                        f"and tilts the axis {tilt:.1f} degrees: more than a wrap's error "
+                        f"({MAX_OFFSET_MM:g} mm, {MAX_OFFSET_DEG:g} degrees)")
+    return T
+
+
+def write_probe_calibration(marker_json: str | os.PathLike[str], out: str | os.PathLike[str],
+                            T_marker_probe: NDArray[np.float64], details: dict[str, object]
+                            ) -> Path:
+    """A copy of a marker's folder whose ``marker.json`` carries the probe's calibration.
+
+    Args:
+        marker_json: The marker's ``marker.json`` (left unchanged).
+        out: The new folder (its textures and prints are copied there).
+        T_marker_probe: (4, 4) the probe's frame in the marker's.
+        details: How it was measured (``probe_calibration``: residuals, views).
+
+    Returns:
+        The new ``marker.json``.
+    """
+    src = Path(marker_json)
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    meta = json.loads(src.read_text(encoding="utf-8"))
+    for f in sorted(src.parent.iterdir()):
+        if f.is_file() and f.name != src.name and f.suffix.lower() in (".png", ".svg"):
+            write_bytes_atomic(folder / f.name, f.read_bytes())
+    meta["T_marker_probe"] = np.asarray(T_marker_probe, dtype=np.float64).tolist()
+    meta["probe_calibration"] = details
+    write_json_atomic(folder / "marker.json", meta)
+    return folder / "marker.json"
 
 
 def _check_consistent(p: Path, design: MarkerDesign, features: list[Feature],

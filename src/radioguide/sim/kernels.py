@@ -201,7 +201,7 @@ def first_hit(ox, oy, oz, dx, dy, dz, tmin, coef, x0, y0, inv_g, zmax, gmax, cyl
 @nb.njit(parallel=True, cache=True, fastmath=_FASTMATH)
 def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, coarse,
                   tex, tex_h, tex_w, tex_lut, tex_x0, tex_y0, tex_inv_s, marker, z_near, z_far,
-                  faces, face_s, face_ks, materials, light, shade,
+                  wrap, faces, face_s, face_ks, materials, light, shade,
                   out_t, out_part, out_albedo, out_normal, out_spec, out_local, out_rad):
     """Ray-cast every pixel; fill the G-buffer and the radiance under a point light.
 
@@ -217,7 +217,9 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
     image coordinates (a ray outside it cannot hit the cylinder). ``faces`` (2, S, S, 3) holds the
     front and back face textures of the marked probe body (``face_s`` texels per mm, 0 for none;
     mapping as :meth:`radioguide.marker.design.MarkerDesign.face_texture`), shown with specular
-    weight ``face_ks``.
+    weight ``face_ks``. ``wrap`` (3, 4) maps probe-frame points to the frame of the printed
+    strip (``T_marker_probe``: the identity for a strip wrapped exactly), where the strip's
+    texture is looked up.
     """
     H, W = rays.shape[0], rays.shape[1]
     ch = (H - 1) // coarse + 2
@@ -346,10 +348,13 @@ def geometry_pass(rays, R_tc, O, coef, x0, y0, inv_g, zmax, gmax, cyl, cyl_box, 
                 out_local[v, u, 1] = ly
                 out_local[v, u, 2] = lz
                 if mode == 2 and cface == 0 and th_m > 0:
-                    theta = math.atan2(ly, lx)
+                    mx = wrap[0, 0] * lx + wrap[0, 1] * ly + wrap[0, 2] * lz + wrap[0, 3]
+                    my = wrap[1, 0] * lx + wrap[1, 1] * ly + wrap[1, 2] * lz + wrap[1, 3]
+                    mz = wrap[2, 0] * lx + wrap[2, 1] * ly + wrap[2, 2] * lz + wrap[2, 3]
+                    theta = math.atan2(my, mx)
                     if theta < 0.0:
                         theta += 2.0 * math.pi
-                    mv = th_m * (-lz - z_near) / (z_far - z_near)
+                    mv = th_m * (-mz - z_near) / (z_far - z_near)
                     if 0.0 <= mv <= th_m:
                         mu = tw_m * theta / (2.0 * math.pi) - 0.5
                         mu = mu - tw_m * math.floor(mu / tw_m)

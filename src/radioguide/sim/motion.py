@@ -24,7 +24,8 @@ from radioguide.geometry.se3 import (
 from radioguide.sim.render import FramePose
 from radioguide.sim.scene import Scene
 
-__all__ = ["PoseRanges", "random_poses", "rotation_stage_poses", "sweep_trajectory"]
+__all__ = ["PoseRanges", "pivot_poses", "random_poses", "rotation_stage_poses",
+           "sweep_trajectory"]
 
 
 @dataclass(frozen=True)
@@ -323,3 +324,44 @@ def _revisit_path(start_xy: tuple[float, float], centre_xy: tuple[float, float],
     r = radius_mm * np.cos(3.0 * phi)
     out += list(zip(cx + r * np.cos(phi), cy + r * np.sin(phi), strict=True))
     return [(float(x), float(y)) for x, y in out]
+
+
+def pivot_poses(scene: Scene, count: int, rng: np.random.Generator, cone_deg: float = 25.0,
+                camera_distance_mm: float = 110.0, lift_mm: float = 0.3) -> list[FramePose]:
+    """A pivot calibration: the probe's tip held in a divot, the probe rocked and turned.
+
+    The camera stays still, looking at the divot (near the phantom's middle) obliquely, 68-76
+    degrees from the vertical, from ``camera_distance_mm``; each pose tilts the probe up to
+    ``cone_deg`` from the surface's normal, in any direction and turned by any angle about its
+    axis, its tip ``lift_mm`` above the surface. Poses that show the probe end-on (within 25
+    degrees of the view) are skipped.
+
+    Args:
+        scene: The scene.
+        count: Number of poses.
+        rng: Random generator.
+        cone_deg: Largest tilt of the probe from the normal, degrees.
+        camera_distance_mm: Distance from the lens to the divot, mm.
+        lift_mm: Height of the tip above the surface (the divot's depth), mm.
+
+    Returns:
+        The poses (one camera pose for all).
+    """
+    surf = scene.surface
+    x_min, x_max, y_min, y_max = surf.extent_mm
+    x, y = (x_min + x_max) / 2 + rng.uniform(-20, 20), (y_min + y_max) / 2 + rng.uniform(-20, 20)
+    normal = surf.normal(x, y)
+    divot = np.array([x, y, float(surf.height(x, y))]) + lift_mm * normal
+    elevation, azimuth = np.deg2rad(rng.uniform(68.0, 76.0)), rng.uniform(0, 2 * np.pi)
+    view = np.array([np.sin(elevation) * np.cos(azimuth), np.sin(elevation) * np.sin(azimuth),
+                     np.cos(elevation)])
+    # look_at turns its "up" to the image's bottom; the tissue is wanted below
+    T_tc = look_at(divot + camera_distance_mm * view, divot, np.array([0.0, 0.0, -1.0]))
+    poses: list[FramePose] = []
+    while len(poses) < count:
+        axis = -_tilted(normal, np.deg2rad(cone_deg), rng)
+        if abs(float(view @ axis)) > np.cos(np.deg2rad(25.0)):
+            continue
+        poses.append(FramePose(T_tissue_cam=T_tc, T_tissue_probe=_probe_pose(
+            axis, divot, rng.uniform(0, 2 * np.pi)), time_s=len(poses) / 25.0))
+    return poses

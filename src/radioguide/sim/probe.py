@@ -9,7 +9,7 @@ row ``v = H (-z - z_near) / (z_far - z_near)``; row 0 is the end nearest the tip
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from radioguide.errors import ConfigError
 from radioguide.sim import kernels
 
-__all__ = ["MarkerTexture", "ProbeModel"]
+__all__ = ["MarkerTexture", "ProbeModel", "wrap_error"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,12 +32,17 @@ class MarkerTexture:
         faces: Optional (2, S, S, 3) float32 linear albedo of the front and back face (as
             :meth:`radioguide.marker.design.MarkerDesign.face_texture`, S texels across the
             probe's diameter).
+        T_marker_probe: (4, 4) how the strip sits on the probe: probe-frame points to the
+            strip's own frame, in which the texture mapping above holds (the identity for a
+            strip wrapped exactly; :func:`wrap_error` for a hand-wrapped one). The face
+            textures stay on the faces.
     """
 
     albedo: NDArray[np.float32]
     z_near_mm: float
     z_far_mm: float
     faces: NDArray[np.float32] | None = None
+    T_marker_probe: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
 
     def __post_init__(self) -> None:
         a = np.ascontiguousarray(self.albedo, dtype=np.float32)
@@ -52,6 +57,37 @@ class MarkerTexture:
                     or f.shape[1] < 2:
                 raise ConfigError("face textures must be a (2, S, S, 3) image pair")
             object.__setattr__(self, "faces", f)
+        T = np.asarray(self.T_marker_probe, dtype=np.float64)
+        if T.shape != (4, 4) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-9):
+            raise ConfigError("T_marker_probe must be a rigid (4, 4) transform")
+        object.__setattr__(self, "T_marker_probe", T)
+
+
+def wrap_error(shift_mm: float, spin_deg: float, tilt_deg: float,
+               z_near_mm: float, z_far_mm: float) -> NDArray[np.float64]:
+    """``T_marker_probe`` of a strip wrapped a little off.
+
+    Args:
+        shift_mm: The strip sits this much further from the tip than designed, mm.
+        spin_deg: Its seam turned this much about the axis (counter-clockwise from +x), degrees.
+        tilt_deg: Its axis tilted this much about the probe's +x, through the strip's middle,
+            degrees.
+        z_near_mm: The design's tip-side edge, mm from the front face.
+        z_far_mm: The design's far edge, mm from the front face.
+
+    Returns:
+        (4, 4) probe-frame points to the strip's frame.
+    """
+    mid = np.array([0.0, 0.0, -(z_near_mm + z_far_mm) / 2.0])
+    a = np.deg2rad(tilt_deg)
+    tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+    b = -np.deg2rad(spin_deg)
+    spin = np.array([[np.cos(b), -np.sin(b), 0.0], [np.sin(b), np.cos(b), 0.0], [0.0, 0.0, 1.0]])
+    # probe point -> about the middle, tilted -> spun -> slid towards the tip by the shift
+    T = np.eye(4)
+    T[:3, :3] = spin @ tilt
+    T[:3, 3] = spin @ (mid - tilt @ mid) + np.array([0.0, 0.0, shift_mm])
+    return T
 
 
 def _frame_with_z(direction: NDArray[np.float64]) -> NDArray[np.float64]:

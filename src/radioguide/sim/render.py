@@ -191,6 +191,8 @@ class Renderer:
         self._marker = (marker.albedo if marker is not None else np.zeros((1, 1, 3), np.float32))
         self._z_near = marker.z_near_mm if marker is not None else 0.0
         self._z_far = marker.z_far_mm if marker is not None else 1.0
+        self._wrap = np.ascontiguousarray(
+            (marker.T_marker_probe if marker is not None else np.eye(4))[:3], dtype=np.float64)
         faces = marker.faces if marker is not None else None
         self._faces = faces if faces is not None else np.zeros((2, 2, 2, 3), np.float32)
         self._face_s = (faces.shape[1] / (2 * scene.probe.radius_mm) if faces is not None
@@ -243,7 +245,7 @@ class Renderer:
             cyl, _cylinder_boxes(cyl, invert_transform(T_tissue_cam)), self._settings.coarse_step,
             self._texture_tiles, *self.scene.texture.shape[:2], _SRGB_DECODE, 0.0, 0.0,
             1.0 / self.scene.config.phantom.mm_per_texel,
-            self._marker, self._z_near, self._z_far, self._faces, self._face_s,
+            self._marker, self._z_near, self._z_far, self._wrap, self._faces, self._face_s,
             _FACE_KS * (self._materials[kernels.PART_PROBE_FACE, 3] > 0), self._materials, light,
             self._settings.shading, gb.depth, gb.part, gb.albedo, gb.normal, gb.spec, gb.local,
             gb.radiance)

@@ -19,7 +19,7 @@ from radioguide.geometry.se3 import make_transform, rotation_y
 from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import MarkerDesign
 from radioguide.marker.files import load_marker
-from radioguide.sim.probe import MarkerTexture, ProbeModel
+from radioguide.sim.probe import MarkerTexture, ProbeModel, wrap_error
 from radioguide.sim.sources import GammaSource, sample_sources
 from radioguide.sim.surface import TissueSurface, make_phantom_surface
 from radioguide.sim.texture import load_texture_image, procedural_tissue_texture, srgb_to_linear
@@ -196,6 +196,8 @@ class SceneConfig:
         marker_z_near_mm: Tip-side edge of ``marker_texture_path``, mm from the front face.
         marker_z_far_mm: Far edge of ``marker_texture_path``, mm from the front face.
         grasper: Whether a grasper holds the probe.
+        marker_wrap: How far off the strip is wrapped: ``(shift_mm, spin_deg, tilt_deg)``
+            (:func:`radioguide.sim.probe.wrap_error`; zeros: exactly as designed).
     """
 
     seed: int = 0
@@ -210,6 +212,7 @@ class SceneConfig:
     marker_z_near_mm: float = 4.0
     marker_z_far_mm: float = 30.0
     grasper: bool = True
+    marker_wrap: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if self.probe_variant not in ("plain", "marker"):
@@ -256,7 +259,10 @@ class Scene:
             if img is None:
                 raise DataError(f"{cfg.marker_texture_path}: cannot read the marker texture")
             return MarkerTexture(albedo=srgb_to_linear(img[..., ::-1]),
-                                 z_near_mm=cfg.marker_z_near_mm, z_far_mm=cfg.marker_z_far_mm)
+                                 z_near_mm=cfg.marker_z_near_mm, z_far_mm=cfg.marker_z_far_mm,
+                                 T_marker_probe=wrap_error(*cfg.marker_wrap,
+                                                           cfg.marker_z_near_mm,
+                                                           cfg.marker_z_far_mm))
         if cfg.marker_path is None:
             design = MarkerDesign.for_working_range()
             rgb = design.texture(40.0)
@@ -278,4 +284,6 @@ class Scene:
             faces = np.stack([srgb_to_linear(design.face_texture(face, 40.0))
                               for face in ("front", "back")])
         return MarkerTexture(albedo=srgb_to_linear(np.ascontiguousarray(rgb)),
-                             z_near_mm=design.z_near_mm, z_far_mm=design.z_far_mm, faces=faces)
+                             z_near_mm=design.z_near_mm, z_far_mm=design.z_far_mm, faces=faces,
+                             T_marker_probe=wrap_error(*cfg.marker_wrap, design.z_near_mm,
+                                                       design.z_far_mm))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,3 +46,15 @@ class TrackResult:
     def axis_dir(self) -> NDArray[np.float64]:
         """(3,) unit probe axis in the camera frame (towards the tissue)."""
         return self.T_cam_probe[:3, 2].copy()
+
+    def in_probe_frame(self, T_marker_probe: NDArray[np.float64]) -> TrackResult:
+        """The same answer with the marker's pose turned into the probe's.
+
+        Args:
+            T_marker_probe: (4, 4) the probe's frame in the marker's (a calibrated
+                ``marker.json``: :attr:`radioguide.marker.MarkerFile.T_marker_probe`).
+
+        Returns:
+            A copy whose ``T_cam_probe`` is ``T_cam_marker @ T_marker_probe``.
+        """
+        return replace(self, T_cam_probe=self.T_cam_probe @ T_marker_probe)

@@ -146,16 +146,23 @@ class MarkerTracker:
         rig: The stereo calibration (its left camera for mono frames).
         design: The marker on the probe.
         use_right: Use the right image when a frame has one.
+        T_marker_probe: (4, 4) the probe's frame in the marker's, from ``calibrate probe``
+            (None: the marker's frame is the probe's). The poses answered are the probe's.
     """
 
-    def __init__(self, rig: StereoRig, design: MarkerDesign, use_right: bool = True) -> None:
+    def __init__(self, rig: StereoRig, design: MarkerDesign, use_right: bool = True,
+                 T_marker_probe: NDArray[np.float64] | None = None) -> None:
         self.mono = ProbeTracker(rig.left, design)
         self.stereo = StereoProbeTracker(rig, design)
         self.use_right = use_right
+        self.T_marker_probe = (None if T_marker_probe is None
+                               or np.array_equal(T_marker_probe, np.eye(4)) else T_marker_probe)
 
     def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
                 time_s: float | None = None) -> TrackResult:
         """The probe in this frame (``time_s``: its time, s, for motion across dropped frames)."""
         if right is not None and self.use_right:
-            return self.stereo.process(left, right, time_s)
-        return self.mono.process(left, time_s=time_s)
+            res = self.stereo.process(left, right, time_s)
+        else:
+            res = self.mono.process(left, time_s=time_s)
+        return res if self.T_marker_probe is None else res.in_probe_frame(self.T_marker_probe)
