@@ -80,14 +80,28 @@ def test_interrupted_session_resumes_and_never_rewrites(tmp_path):
         run_protocol(other, open_devices(other), tmp_path)
 
 
-def test_structured_light_stack_is_captured(tmp_path):
-    proto = _protocol(setups=1, positions=1, captures=("light_on", "structured_light"))
+def test_structured_light_stack_is_captured_and_decoded_into_depth_ground_truth(tmp_path):
+    proto = _protocol(setups=1, positions=2, captures=("light_on", "structured_light"))
     devices = open_devices(proto)
     res = run_protocol(proto, devices, tmp_path)
     names = devices.projector.pattern_names()
-    assert res.captured == 1 and len(names) > 10
+    assert res.captured == 2 and len(names) > 10
     assert sorted(p.stem for p in (tmp_path / "left" / "sl" / "00000").iterdir()) == sorted(names)
     assert res.problems and "no laser labels" in res.problems[0]
+    assert res.depth_maps == 2
+    rig = devices.camera  # the simulated rig: the phantom's exact depth at each pose
+    rig.new_setup(0)
+    for p, fid in enumerate(("00000", "00001")):
+        rig.move_to(p * proto.step_deg)
+        truth = rig.rendered().left.depth
+        depth = np.load(tmp_path / "depthGT" / f"{fid}.npy")
+        assert depth.shape == truth.shape and depth.dtype == np.float32
+        both = (depth > 0) & (truth > 0)
+        assert both.mean() > 0.3 * (truth > 0).mean()  # most of what the projector lights
+        assert np.median(np.abs(depth[both] - truth[both])) < 0.3
+        assert (tmp_path / "camera0" / "depthGT" / f"{fid}.npy").is_file()
+    again = run_protocol(proto, devices, tmp_path)  # resumes: nothing recomputed
+    assert again.depth_maps == 2 and again.captured == 0
 
 
 def test_protocol_file_is_checked(tmp_path):

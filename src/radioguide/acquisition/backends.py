@@ -47,14 +47,26 @@ def open_devices(protocol: AcquisitionProtocol,
         for dev in opened.values():
             dev.close()
         raise
-    calibration = None
-    if protocol.calibration is not None:
-        src = Path(protocol.calibration)
-        if not src.is_file():
-            raise DataError(f"{src}: calibration file not found")
-
-        def calibration(dst: Path) -> None:
-            shutil.copyfile(src, dst)
-
+    calibration = _copier(protocol.calibration, "calibration")
+    projector_calibration = _copier(protocol.projector_calibration, "projector calibration")
     return RigDevices(opened["camera"], opened["shutter"], opened["laser"], opened["stage"],
-                      opened.get("projector"), new_setup=prompt, calibration=calibration)
+                      opened.get("projector"), new_setup=prompt, calibration=calibration,
+                      projector_calibration=projector_calibration)
+
+
+def _copier(path: str | None, what: str) -> Callable[[Path], None] | None:
+    """A function that copies the protocol's file ``path`` into the dataset (None: no file).
+
+    Raises:
+        DataError: The file is missing.
+    """
+    if path is None:
+        return None
+    src = Path(path)
+    if not src.is_file():
+        raise DataError(f"{src}: {what} file not found")
+
+    def copy(dst: Path) -> None:
+        shutil.copyfile(src, dst)
+
+    return copy

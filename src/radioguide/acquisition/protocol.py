@@ -4,7 +4,8 @@ At every stage position of every camera-probe set-up the runner captures, in thi
 the protocol lists of: ``light_on`` (laparoscope light on, laser off: the network's input),
 ``laser_on`` (light off, laser on), ``laser_off`` (light off, laser off) and
 ``structured_light`` (light off, the projector's pattern stack). Raw captures go to the native
-layout (``left|right/KIND/ID.png``, ``left|right/sl/ID/NAME.png``); ``captures/ID.json`` (stage
+layout (``left|right/KIND/ID.png``, ``left|right/sl/ID/NAME.png``; each stack is decoded into
+``depthGT/ID.npy``, :mod:`radioguide.acquisition.depth_gt`); ``captures/ID.json`` (stage
 angle reached, set-up, time, camera settings) is written last, so a frame counts as captured
 only once it is complete. An interrupted session resumes at the next pose with the same
 command and never rewrites a captured frame. When every pose is captured the Jerry / Coffbee
@@ -57,6 +58,12 @@ class AcquisitionProtocol:
         calibration: ``hardware``: the rig's calibration YAML, copied into the dataset.
         simulation: ``simulated``: ``width``, ``height``, ``seed``.
         split_seed: Seed of the set-up split (70 / 15 / 15).
+        projector: The structured-light projector for the decoder of ``depthGT``:
+            ``width``, ``height`` (px) and ``phase_period_px`` (default 1024, 768 and 32, the
+            simulated rig's).
+        projector_calibration: ``hardware``: the projector's file (``calibrate projector``),
+            copied into the dataset as ``projector.yaml``: ``depthGT`` is then triangulated
+            camera to projector (the simulated rig writes its own).
     """
 
     backend: str = "simulated"
@@ -71,6 +78,8 @@ class AcquisitionProtocol:
     calibration: str | None = None
     simulation: dict[str, Any] = field(default_factory=dict)
     split_seed: int = 0
+    projector: dict[str, Any] = field(default_factory=dict)
+    projector_calibration: str | None = None
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -99,6 +108,13 @@ class AcquisitionProtocol:
             check_value(value, int, f"simulation.{key}")
             if key != "seed" and not 32 <= value <= 8192:
                 raise ConfigError(f"simulation.{key} must be 32-8192 px, got {value}")
+        unknown = sorted(set(self.projector) - {"width", "height", "phase_period_px"})
+        if unknown:
+            raise ConfigError(f"unknown projector key(s): {', '.join(unknown)}")
+        for key, value in self.projector.items():
+            check_value(value, float if key == "phase_period_px" else int, f"projector.{key}")
+            if not 2 <= value <= 16384:
+                raise ConfigError(f"projector.{key} must be 2-16384, got {value}")
         if self.backend == "hardware":
             missing = [k for k in ("camera", "shutter", "laser", "stage") if k not in self.devices]
             if "structured_light" in self.captures and "projector" not in self.devices:
@@ -147,6 +163,7 @@ class RigDevices:
     new_setup: Callable[[int], None] | None = None
     calibration: Callable[[Path], None] | None = None
     truth: Callable[[], dict[str, Any]] | None = None
+    projector_calibration: Callable[[Path], None] | None = None
 
     def close(self) -> None:
         """Release every device once."""
@@ -165,6 +182,7 @@ class AcquisitionResult:
     skipped: int
     labelled: int
     problems: list[str]
+    depth_maps: int = 0
 
 
 def _write_png(path: Path, rgb: np.ndarray) -> None:
@@ -214,9 +232,12 @@ def run_protocol(protocol: AcquisitionProtocol, devices: RigDevices, out: str | 
     elif not meta.is_file() or json.loads(meta.read_text()) != wanted:
         # nothing captured yet: a corrected protocol replaces the one that failed to start
         (out / "calibration.yaml").unlink(missing_ok=True)
+        (out / "projector.yaml").unlink(missing_ok=True)
         write_json_atomic(meta, wanted)
     if devices.calibration is not None and not (out / "calibration.yaml").is_file():
         devices.calibration(out / "calibration.yaml")
+    if devices.projector_calibration is not None and not (out / "projector.yaml").is_file():
+        devices.projector_calibration(out / "projector.yaml")
     devices.camera.configure(protocol.exposure_us, protocol.white_balance)
     total = protocol.setups * protocol.positions
     captured = skipped = 0
@@ -239,7 +260,18 @@ def run_protocol(protocol: AcquisitionProtocol, devices: RigDevices, out: str | 
             if progress is not None:
                 progress(skipped + captured, total)
     labelled, problems = build_jerry_layout(out, protocol)
-    return AcquisitionResult(captured, skipped, labelled, problems)
+    depth_maps = 0
+    if "structured_light" in protocol.captures:
+        from radioguide.acquisition.depth_gt import build_depth_gt
+        from radioguide.surface.structured_light import StructuredLightConfig
+
+        proj = protocol.projector
+        depth_maps, more = build_depth_gt(out, StructuredLightConfig(
+            projector_width=int(proj.get("width", 1024)),
+            projector_height=int(proj.get("height", 768)),
+            phase_period_px=float(proj.get("phase_period_px", 32.0))))
+        problems += more
+    return AcquisitionResult(captured, skipped, labelled, problems, depth_maps)
 
 
 def build_jerry_layout(out: Path, protocol: AcquisitionProtocol) -> tuple[int, list[str]]:

@@ -41,4 +41,5 @@ def acquire(
     for p in res.problems:
         typer.echo(f"note: {p}", err=True)
     typer.echo(f"{out}: {res.captured} poses captured now, {res.skipped} already there; "
-               f"{res.labelled} labelled frames in the Jerry/Coffbee layout")
+               f"{res.labelled} labelled frames in the Jerry/Coffbee layout"
+               + (f", {res.depth_maps} depth maps in depthGT/" if res.depth_maps else ""))

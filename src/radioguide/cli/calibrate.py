@@ -7,13 +7,14 @@ from typing import Any
 
 import typer
 
-from radioguide.cli.calibrate_camera import board, camera, probe
+from radioguide.cli.calibrate_camera import board, camera, probe, projector
 from radioguide.cli.common import OVERWRITE, check_output, handle_errors
 
 calibrate_app = typer.Typer(no_args_is_help=True, help="Calibrate a session's devices.")
 calibrate_app.command("board")(board)
 calibrate_app.command("camera")(camera)
 calibrate_app.command("probe")(probe)
+calibrate_app.command("projector")(projector)
 
 
 def _without_offset(path: Path, readings: list[Any]) -> list[Any]:

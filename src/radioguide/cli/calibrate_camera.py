@@ -19,6 +19,8 @@ if TYPE_CHECKING:
 
 KIND_HELP = "chessboard or charuco."
 INNER_HELP = "Inner corners COLSxROWS (not squares), e.g. 9x6."
+MARKER_MM = typer.Option(None, "--marker-mm", help="ChArUco marker side, mm (0.7 of a square).")
+DICTIONARY = typer.Option("5x5", help="ChArUco dictionary: 4x4, 5x5 or 6x6.")
 
 
 def _board(kind: str, inner: str, square_mm: float, marker_mm: float | None,
@@ -34,9 +36,8 @@ def board(
     kind: str = typer.Option("charuco", "--kind", help=KIND_HELP),
     inner: str = typer.Option("9x6", help=INNER_HELP),
     square_mm: float = typer.Option(12.0, "--square-mm", help="Square side, mm."),
-    marker_mm: float | None = typer.Option(None, "--marker-mm",
-                                           help="ChArUco marker side, mm (0.7 of a square)."),
-    dictionary: str = typer.Option("5x5", help="ChArUco dictionary: 4x4, 5x5 or 6x6."),
+    marker_mm: float | None = MARKER_MM,
+    dictionary: str = DICTIONARY,
     dpi: float = typer.Option(600.0, min=50.0, help="Resolution of the PNG."),
     out: Path = typer.Option(..., help="Output folder."),
     overwrite: bool = OVERWRITE,
@@ -83,9 +84,8 @@ def camera(
     board_kind: str = typer.Option("chessboard", "--board", help=KIND_HELP),
     inner: str = typer.Option(..., help=INNER_HELP),
     square_mm: float = typer.Option(..., "--square-mm", help="Measured square side, mm."),
-    marker_mm: float | None = typer.Option(None, "--marker-mm",
-                                           help="ChArUco marker side, mm (0.7 of a square)."),
-    dictionary: str = typer.Option("5x5", help="ChArUco dictionary: 4x4, 5x5 or 6x6."),
+    marker_mm: float | None = MARKER_MM,
+    dictionary: str = DICTIONARY,
     step: int = typer.Option(0, min=0, help="Use every STEP-th frame (0: all images of a "
                                             "folder, ~100 frames of a video)."),
     max_blur: float = typer.Option(1.5, "--max-blur-px", min=0.1,
@@ -245,3 +245,68 @@ def probe(
                f"{result.pivot.spread_deg:.0f} degrees), axis tilted "
                f"{d['axis_tilt_deg']:.2f} degrees from the marker's (RMS "
                f"{result.axis_misfit_deg:.2f} degrees over {result.axis_planes} outline edges)")
+
+
+@handle_errors
+def projector(
+    captures: Path = typer.Option(..., help="Folder of board poses: one sub-folder each, with "
+                                            "the pattern stack (gray_col_00.png, ..., "
+                                            "white.png, black.png, phase_0.png, ...)."),
+    calib: Path = typer.Option(..., help="The camera's calibration (its left camera is used)."),
+    board_kind: str = typer.Option("chessboard", "--board", help=KIND_HELP),
+    inner: str = typer.Option(..., help=INNER_HELP),
+    square_mm: float = typer.Option(..., "--square-mm", help="Measured square side, mm."),
+    marker_mm: float | None = MARKER_MM,
+    projector_size: str = typer.Option("1024x768", help="Projector resolution WxH."),
+    phase_period: float = typer.Option(32.0, min=2.0, help="Fringe period, projector px."),
+    out: Path = typer.Option(..., help="The projector file to write (YAML)."),
+    overwrite: bool = OVERWRITE,
+) -> None:
+    """Calibrate a structured-light projector beside a calibrated camera.
+
+    Project the pattern stack on a flat board at 6-15 poses (tilted, spread over the projected
+    field) and save each pose's captures in its own folder. The board's corners are carried
+    into the projector by local homographies of the decoded pixels (Moreno and Taubin 2012).
+    """
+    from radioguide.calibration.board import parse_inner
+    from radioguide.calibration.projector import calibrate_projector, save_projector_calibration
+    from radioguide.errors import DataError
+    from radioguide.geometry.stereo import load_camera_calibration
+    from radioguide.surface.structured_light import (
+        StructuredLightConfig,
+        decode_projector,
+        read_pattern_folder,
+    )
+
+    check_output(out, folder=False, overwrite=overwrite)
+    spec = _board(board_kind, inner, square_mm, marker_mm, "5x5")
+    size = parse_inner(projector_size)
+    if not captures.is_dir():
+        raise DataError(f"{captures}: not a folder of board poses")
+    poses = sorted(p for p in captures.iterdir() if p.is_dir())
+    if not poses:
+        raise DataError(f"{captures}: no pose folders in it")
+    cfg = StructuredLightConfig(projector_width=size[0], projector_height=size[1],
+                                phase_period_px=phase_period)
+    camera = None
+    views = []
+    with progress_bar("decode", len(poses)) as update:
+        for k, folder in enumerate(poses):
+            images = read_pattern_folder(folder)
+            white = images["white"]
+            if camera is None:
+                camera = load_camera_calibration(calib, image_size=white.shape[::-1])
+            if white.shape[::-1] != camera.size:
+                raise DataError(f"{folder}: images are {white.shape[1]}x{white.shape[0]} but "
+                                f"the calibration is for {camera.width}x{camera.height}")
+            det = spec.detect(white)
+            if det is not None:
+                views.append((det, decode_projector(images, cfg)))
+            update(k + 1, len(poses))
+    assert camera is not None
+    cal = calibrate_projector(spec, views, camera, size)
+    save_projector_calibration(cal, out)
+    t = cal.T_cam_projector[:3, 3]
+    typer.echo(f"wrote {out}: {cal.views} of {len(poses)} poses used, RMS {cal.rms_px:.3f} px, "
+               f"projector focal {cal.projector.K[0, 0]:.1f} px, at ({t[0]:.1f}, {t[1]:.1f}, "
+               f"{t[2]:.1f}) mm from the camera")

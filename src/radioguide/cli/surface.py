@@ -40,25 +40,6 @@ def _read_frame(path: Path, frame: int) -> NDArray[np.uint8]:
     raise DataError(f"{path}: has no frame {frame}")
 
 
-def _read_pattern_folder(folder: Path) -> dict[str, NDArray[np.uint8]]:
-    """Structured-light captures named after their patterns (``gray_col_00.png``, ...)."""
-    import cv2
-
-    from radioguide.errors import DataError
-
-    if not folder.is_dir():
-        raise DataError(f"{folder}: not a folder of structured-light images")
-    images = {}
-    for p in sorted(folder.glob("*.png")):
-        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-        if img is None:
-            raise DataError(f"{p}: unreadable image")
-        images[p.stem] = img
-    if "white" not in images or "black" not in images:
-        raise DataError(f"{folder}: needs white.png, black.png and the gray_*.png patterns")
-    return images
-
-
 @handle_errors
 def surface(
     left: Path = typer.Option(..., help="Left image, video or folder (sl: pattern folder; "
@@ -72,6 +53,9 @@ def surface(
     projector_width: int = typer.Option(1024, min=2, help="Projector columns (sl)."),
     projector_height: int = typer.Option(768, min=2, help="Projector rows (sl)."),
     phase_period: float = typer.Option(32.0, min=2.0, help="Fringe period, projector px (sl)."),
+    projector_calib: Path | None = typer.Option(
+        None, "--projector-calib", help="sl: the projector's calibration (`calibrate "
+                                        "projector`): camera-projector triangulation, no --right."),
     max_frames: int = typer.Option(20, min=3, help="Frames of the sweep used (sfm)."),
     overwrite: bool = OVERWRITE,
 ) -> None:
@@ -94,27 +78,44 @@ def surface(
         result = StereoDepth(rig).compute(rgb_l, rgb_r)
         result.save(out, rgb_l)
     elif method is SurfaceMethod.sl:
-        if right is None:
-            raise DataError("--method sl needs --right (camera-camera triangulation)")
         from radioguide.surface.structured_light import (
             StructuredLightConfig,
             decode_projector,
+            depth_from_projector,
             depth_from_stereo_codes,
+            read_pattern_folder,
         )
 
+        if right is None and projector_calib is None:
+            raise DataError("--method sl needs --right (camera-camera triangulation) or "
+                            "--projector-calib (camera-projector)")
+        imgs_l = read_pattern_folder(left)
+        size = imgs_l["white"].shape[::-1]
+        if projector_calib is not None:
+            from radioguide.calibration.projector import load_projector_calibration
+            from radioguide.geometry.stereo import load_camera_calibration
+
+            proj, T_cam_proj = load_projector_calibration(projector_calib)
+            camera = load_camera_calibration(calib, image_size=size)
+            projector_width, projector_height = proj.size
+        else:
+            camera = load_stereo_calibration(calib, image_size=size).left
+        if camera.size != size:
+            raise DataError(f"pattern images are {size[0]}x{size[1]} but the calibration is for "
+                            f"{camera.width}x{camera.height}")
         cfg = StructuredLightConfig(projector_width=projector_width,
                                     projector_height=projector_height,
                                     phase_period_px=phase_period)
-        imgs_l, imgs_r = _read_pattern_folder(left), _read_pattern_folder(right)
-        size = imgs_l["white"].shape[::-1]
-        if imgs_r["white"].shape[::-1] != size:
-            raise DataError("left and right pattern images differ in size")
-        rig = load_stereo_calibration(calib, image_size=size)
-        if rig.left.size != size:
-            raise DataError(f"pattern images are {size[0]}x{size[1]} but the calibration is for "
-                            f"{rig.left.width}x{rig.left.height}")
-        result = depth_from_stereo_codes(decode_projector(imgs_l, cfg),
-                                         decode_projector(imgs_r, cfg), rig)
+        codes_l = decode_projector(imgs_l, cfg)
+        if projector_calib is not None:
+            result = depth_from_projector(codes_l, camera, proj, T_cam_proj)
+        else:
+            assert right is not None
+            imgs_r = read_pattern_folder(right)
+            if imgs_r["white"].shape[::-1] != size:
+                raise DataError("left and right pattern images differ in size")
+            rig = load_stereo_calibration(calib, image_size=size)
+            result = depth_from_stereo_codes(codes_l, decode_projector(imgs_r, cfg), rig)
         result.save(out, np.repeat(imgs_l["white"][..., None], 3, axis=2))
     else:
         from radioguide.surface.sfm import SfmConfig, reconstruct_sweep

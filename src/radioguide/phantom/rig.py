@@ -12,6 +12,7 @@ drawn from the seed, so a resumed session sees the same set-ups.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -171,6 +172,16 @@ def open_simulated_rig(protocol: AcquisitionProtocol) -> RigDevices:
         t = rig.rendered().truth
         return {"intersection_px": t.intersection_px, "T_cam_probe": t.T_cam_probe.tolist()}
 
+    def projector_calibration(path: Path) -> None:
+        from radioguide.calibration.projector import (
+            ProjectorCalibration,
+            save_projector_calibration,
+        )
+        from radioguide.sim.structured_light import projector_model
+
+        proj, T_cam_proj = projector_model(rig.renderer)
+        save_projector_calibration(ProjectorCalibration(proj, T_cam_proj, 0.0, 0), path)
+
     return RigDevices(rig, rig, rig, rig, rig, new_setup=rig.new_setup,
                       calibration=lambda p: save_stereo_calibration(rig.scene.rig, p),
-                      truth=truth)
+                      truth=truth, projector_calibration=projector_calibration)

@@ -23,8 +23,8 @@ from radioguide.geometry.se3 import apply_transform, axis_angle_to_matrix, make_
 from radioguide.geometry.stereo import StereoRig, save_camera_calibration, save_stereo_calibration
 from radioguide.utils.atomic import write_png_atomic
 
-__all__ = ["BoardView", "board_corner_truth", "board_view_poses", "render_board_view",
-           "write_board_views"]
+__all__ = ["BoardView", "board_corner_truth", "board_view_poses", "render_board_patterns",
+           "render_board_view", "write_board_views"]
 
 _TEXTURE_PX_PER_MM = 16.0
 
@@ -122,6 +122,46 @@ def _in_view(camera: PinholeCamera, T: NDArray[np.float64], outline: NDArray[np.
     return bool(np.all(camera.in_image(px, margin=margin_px)))
 
 
+def _board_hits(board: CalibrationBoard, camera: PinholeCamera,
+                T_cam_board: NDArray[np.float64], rng: np.random.Generator, supersample: int,
+                rays: NDArray[np.float64] | None
+                ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Albedo in [0, 1] at the supersampled pixels (the background's too) and their 3D points."""
+    fine = camera.scaled(supersample)
+    if rays is None:
+        rays = fine.pixel_rays()
+    R, p0 = T_cam_board[:3, :3], T_cam_board[:3, 3]
+    normal = R[:, 2]
+    denom = rays @ normal
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(denom > 1e-9, (normal @ p0) / denom, np.nan)
+    points = rays * t[..., None]
+    local = (points - p0) @ R  # board coordinates, mm
+    m = board.margin_mm
+    texture = board.image(_TEXTURE_PX_PER_MM).astype(np.float32)
+    texture = cv2.GaussianBlur(texture, (0, 0), 0.6)
+    map_x = ((local[..., 0] + m) * _TEXTURE_PX_PER_MM - 0.5).astype(np.float32)
+    map_y = ((local[..., 1] + m) * _TEXTURE_PX_PER_MM - 0.5).astype(np.float32)
+    albedo = cv2.remap(texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=-1.0)
+    h, w = rays.shape[:2]
+    background = cv2.resize(rng.uniform(60, 160, size=(max(h // 40, 2), max(w // 40, 2)))
+                            .astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
+    grey = np.where(albedo >= 0, 25.0 + 0.85 * albedo, background) / 255.0
+    return grey.astype(np.float32), points
+
+
+def _finish(grey: NDArray[np.float32], camera: PinholeCamera, rng: np.random.Generator,
+            view: BoardView) -> NDArray[np.float32]:
+    """Averaged down to the camera's pixels, blurred and noised (grey levels)."""
+    grey = cv2.resize(grey, camera.size, interpolation=cv2.INTER_AREA)
+    if view.blur_sigma_px > 0:
+        grey = cv2.GaussianBlur(grey, (0, 0), view.blur_sigma_px)
+    if view.motion_px > 0:
+        grey = cv2.filter2D(grey, -1, _motion_kernel(view.motion_px, view.motion_angle_deg))
+    return grey + rng.normal(0.0, view.noise_sigma, size=grey.shape).astype(np.float32)
+
+
 def render_board_view(board: CalibrationBoard, camera: PinholeCamera,
                       T_cam_board: NDArray[np.float64], rng: np.random.Generator,
                       view: BoardView | None = None, supersample: int = 2,
@@ -141,38 +181,68 @@ def render_board_view(board: CalibrationBoard, camera: PinholeCamera,
     Returns:
         (H, W, 3) uint8 RGB.
     """
-    view = view or BoardView()
-    fine = camera.scaled(supersample)
-    if rays is None:
-        rays = fine.pixel_rays()
-    R, p0 = T_cam_board[:3, :3], T_cam_board[:3, 3]
-    normal = R[:, 2]
-    denom = rays @ normal
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(denom > 1e-9, (normal @ p0) / denom, np.nan)
-    local = (rays * t[..., None] - p0) @ R  # board coordinates, mm
-    m = board.margin_mm
-    texture = board.image(_TEXTURE_PX_PER_MM).astype(np.float32)
-    texture = cv2.GaussianBlur(texture, (0, 0), 0.6)
-    map_x = ((local[..., 0] + m) * _TEXTURE_PX_PER_MM - 0.5).astype(np.float32)
-    map_y = ((local[..., 1] + m) * _TEXTURE_PX_PER_MM - 0.5).astype(np.float32)
-    albedo = cv2.remap(texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                       borderValue=-1.0)
-    h, w = rays.shape[:2]
-    background = cv2.resize(rng.uniform(60, 160, size=(max(h // 40, 2), max(w // 40, 2)))
-                            .astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
-    grey = np.where(albedo >= 0, 25.0 + 0.85 * albedo, background)
+    grey, _ = _board_hits(board, camera, T_cam_board, rng, supersample, rays)
+    h, w = grey.shape
     yy, xx = np.mgrid[0:h, 0:w]
     r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / (0.25 * (w * w + h * h))
-    grey = grey * (1.0 - 0.35 * r2)
-    grey = cv2.resize(grey.astype(np.float32), camera.size, interpolation=cv2.INTER_AREA)
-    if view.blur_sigma_px > 0:
-        grey = cv2.GaussianBlur(grey, (0, 0), view.blur_sigma_px)
-    if view.motion_px > 0:
-        grey = cv2.filter2D(grey, -1, _motion_kernel(view.motion_px, view.motion_angle_deg))
-    grey = grey + rng.normal(0.0, view.noise_sigma, size=grey.shape).astype(np.float32)
+    lit = 255.0 * grey * (1.0 - 0.35 * r2)  # the laparoscope's light falls off outwards
+    out = _finish(lit.astype(np.float32), camera, rng, view or BoardView())
     tint = np.array([1.0, 0.93, 0.88], dtype=np.float32)  # the light's warm cast
-    return np.clip(grey[..., None] * tint + 0.5, 0, 255).astype(np.uint8)
+    return np.clip(out[..., None] * tint + 0.5, 0, 255).astype(np.uint8)
+
+
+def render_board_patterns(board: CalibrationBoard, camera: PinholeCamera,
+                          T_cam_board: NDArray[np.float64], projector: PinholeCamera,
+                          T_cam_projector: NDArray[np.float64], rng: np.random.Generator,
+                          phase_period_px: float = 32.0, ambient: float = 0.02,
+                          supersample: int = 1, rays: NDArray[np.float64] | None = None
+                          ) -> dict[str, NDArray[np.uint8]]:
+    """The projector's pattern stack on the board, as the camera captures it (light off).
+
+    Each pixel samples the patterns at its centre by default, as the phantom's structured-light
+    renders do: a camera pixel wider than a projector pixel then still reads the finest Gray
+    code bits, which a real camera would blur (``supersample=2`` shows that).
+
+    Args:
+        board: The board.
+        camera: The camera.
+        T_cam_board: (4, 4) board pose.
+        projector: The projector as a pinhole (``projector_model``).
+        T_cam_projector: (4, 4) its pose in the camera frame.
+        rng: Random generator (background and noise).
+        phase_period_px: Fringe period, projector pixels.
+        ambient: Light besides the projector's, relative to its white.
+        supersample: Samples per pixel along each axis.
+        rays: The supersampled camera's pixel rays, when already computed.
+
+    Returns:
+        Pattern name -> (H, W) uint8 grey capture (the names of
+        :func:`radioguide.sim.structured_light.projector_patterns`).
+    """
+    from radioguide.sim.structured_light import projector_patterns
+
+    albedo, points = _board_hits(board, camera, T_cam_board, rng, supersample, rays)
+    h, w = albedo.shape
+    flat = points.reshape(-1, 3)
+    seen = np.isfinite(flat[:, 2])
+    uv = np.full((flat.shape[0], 2), np.nan)
+    uv[seen] = projector.project(apply_transform(np.linalg.inv(T_cam_projector), flat[seen]))
+    u, v = uv[:, 0].reshape(h, w), uv[:, 1].reshape(h, w)
+    lit = projector.in_image(np.stack([u, v], axis=-1))
+    iu = np.clip(np.nan_to_num(np.floor(u + 0.5)), 0, projector.width - 1).astype(np.intp)
+    iv = np.clip(np.nan_to_num(np.floor(v + 0.5)), 0, projector.height - 1).astype(np.intp)
+    out = {}
+    for pattern in projector_patterns(projector.width, projector.height):
+        if pattern.image is not None:
+            value = np.where(lit, pattern.image[iv, iu], 0.0)
+        else:
+            value = np.where(lit, 0.5 + 0.5 * np.cos(2 * np.pi * np.nan_to_num(u)
+                                                     / phase_period_px + pattern.phase_offset),
+                             0.0)
+        grey = _finish((230.0 * albedo * (value + ambient)).astype(np.float32), camera, rng,
+                       BoardView(noise_sigma=1.0))
+        out[pattern.name] = np.clip(grey + 0.5, 0, 255).astype(np.uint8)
+    return out
 
 
 def _motion_kernel(length_px: float, angle_deg: float) -> NDArray[np.float32]:

@@ -21,7 +21,7 @@ from radioguide.sim import shading_kernels
 from radioguide.sim.render import FramePose, Renderer, _mix
 
 __all__ = ["Pattern", "StructuredLightCapture", "pattern_stack", "projector_model",
-           "render_structured_light"]
+           "projector_patterns", "render_structured_light"]
 
 
 @dataclass(frozen=True)
@@ -68,18 +68,23 @@ def projector_model(renderer: Renderer) -> tuple[PinholeCamera, NDArray[np.float
 def pattern_stack(renderer: Renderer) -> list[Pattern]:
     """Gray-code (with inverses, white, black) then phase-shift (with inverses) patterns."""
     cfg = renderer.scene.config.projector
-    gc = cv2.structured_light.GrayCodePattern.create(cfg.width, cfg.height)
+    return projector_patterns(cfg.width, cfg.height)
+
+
+def projector_patterns(width: int, height: int) -> list[Pattern]:
+    """The pattern stack of a ``width`` x ``height`` projector (see :func:`pattern_stack`)."""
+    gc = cv2.structured_light.GrayCodePattern.create(width, height)
     ok, images = gc.generate()
     if not ok:
         raise RuntimeError("OpenCV could not generate Gray-code patterns")
-    n_col = int(np.ceil(np.log2(cfg.width)))
+    n_col = int(np.ceil(np.log2(width)))
     out: list[Pattern] = []
     for k, img in enumerate(images):
         bit, inverse = divmod(k, 2)
         axis, idx = ("col", bit) if bit < n_col else ("row", bit - n_col)
         name = f"gray_{axis}_{idx:02d}" + ("_inv" if inverse else "")
         out.append(Pattern(name, (np.asarray(img, np.float32) / 255.0)))
-    white = np.ones((cfg.height, cfg.width), np.float32)
+    white = np.ones((height, width), np.float32)
     out += [Pattern("white", white), Pattern("black", np.zeros_like(white))]
     for inv in (False, True):
         for k in range(3):

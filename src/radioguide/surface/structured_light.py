@@ -19,8 +19,10 @@ and their inverses (the names of :func:`radioguide.sim.structured_light.pattern_
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -34,6 +36,7 @@ from radioguide.surface.stereo import RectifiedGrid
 
 __all__ = [
     "ProjectorCodes",
+    "read_pattern_folder",
     "StructuredLightConfig",
     "decode_gray_code",
     "decode_phase",
@@ -82,6 +85,26 @@ class ProjectorCodes:
     def valid(self) -> NDArray[np.bool_]:
         """Pixels with a certain column and row."""
         return np.isfinite(self.column) & np.isfinite(self.row)
+
+
+def read_pattern_folder(folder: str | os.PathLike[str]) -> dict[str, NDArray[np.uint8]]:
+    """Structured-light captures named after their patterns (``gray_col_00.png``, ...), grey.
+
+    Raises:
+        DataError: Not a folder, an unreadable image, or no ``white`` and ``black`` captures.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        raise DataError(f"{root}: not a folder of structured-light images")
+    images = {}
+    for p in sorted(root.glob("*.png")):
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise DataError(f"{p}: unreadable image")
+        images[p.stem] = img
+    if "white" not in images or "black" not in images:
+        raise DataError(f"{root}: needs white.png, black.png and the gray_*.png patterns")
+    return images
 
 
 def _gray(images: Mapping[str, NDArray], name: str) -> NDArray[np.float64]:
