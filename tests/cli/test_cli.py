@@ -128,7 +128,7 @@ def test_track_takes_a_one_camera_calibration_and_run_says_it_needs_two(tmp_path
     assert sum(ln["detected"] for ln in mono) >= 3
     assert mono == [json.loads(ln) for ln in outs["stereo"].read_text().splitlines()]
     for command in (["track", "--right", str(tmp_path / "vid" / "right.mp4")],
-                    ["run", "--surface", str(tmp_path)]):
+                    ["run"]):  # without --surface: a stereo surface needs the rig
         res = runner.invoke(app, [command[0], "--left", left, *command[1:], "--calib",
                                   str(tmp_path / "mono.yaml"), "--marker", marker, "--out",
                                   str(tmp_path / "x")])

@@ -239,8 +239,10 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     from radioguide.utils.jsonio import dumps_clean
 
     out = options.out
-    src_l, src_r, _, rig = open_recording(left, right, options.calib, fps, need_rig=True)
-    assert rig is not None
+    # one camera works on a fixed surface (SfM scaled by the probe: docs/calibration.md); a
+    # stereo surface or a depth network needs the rig
+    src_l, src_r, camera, rig = open_recording(left, right, options.calib, fps,
+                                               need_rig=surface_dir is None)
     marker_file = load_marker(options.marker)
     readings = read_counts_csv(counts) if counts is not None else []
     if offset_s:  # a reading stamped t counted at t - offset on the video's clock
@@ -264,7 +266,8 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
                         f"video (0-{frame_times[-1]:g} s)")
     config = PipelineConfig(tbr=options.tbr, camera_moves=camera_moves,
                             background_cps=background_cps)
-    pipe, learned = build_pipeline(rig, marker_file, options, config, src_r is not None, fixed)
+    pipe, learned = build_pipeline(rig if rig is not None else camera, marker_file, options,
+                                   config, src_r is not None, fixed)
     frames = RecordingFrames(src_l, src_l.fps, src_l.size, src_r, (str(left), str(right)))
     summary: dict[str, Any] = {}
     with ExitStack() as stack:

@@ -65,8 +65,11 @@ def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, b
     network = segmenter = None
     if depth_model is not None:
         from radioguide.depth import NetworkDepth
-        from radioguide.geometry.stereo import rectified_view
+        from radioguide.geometry.stereo import StereoRig, rectified_view
 
+        if not isinstance(rig, StereoRig):
+            raise DataError("a depth network runs on the stereo rig's rectified view: give a "
+                            "stereo calibration, or --surface with one camera")
         K_rect, baseline, _ = rectified_view(rig)
         network = NetworkDepth(depth_model, float(K_rect[0, 0]), baseline, backend=backend)
         if network.stereo and not stereo:

@@ -57,6 +57,10 @@ def surface(
         None, "--projector-calib", help="sl: the projector's calibration (`calibrate "
                                         "projector`): camera-projector triangulation, no --right."),
     max_frames: int = typer.Option(20, min=3, help="Frames of the sweep used (sfm)."),
+    marker: Path | None = typer.Option(None, help="sfm with one camera: marker.json of the "
+                                                  "probe held still in the sweep (the scale)."),
+    dense: bool = typer.Option(False, help="sfm: fill the depth map between the points (a "
+                                           "fixed surface for `run`)."),
     overwrite: bool = OVERWRITE,
 ) -> None:
     """Reconstruct the tissue surface in the left camera and write it to a folder."""
@@ -118,20 +122,46 @@ def surface(
             result = depth_from_stereo_codes(codes_l, decode_projector(imgs_r, cfg), rig)
         result.save(out, np.repeat(imgs_l["white"][..., None], 3, axis=2))
     else:
-        from radioguide.surface.sfm import SfmConfig, reconstruct_sweep
+        from radioguide.geometry.stereo import (
+            StereoRig,
+            is_stereo_calibration,
+            load_camera_calibration,
+        )
+        from radioguide.surface.sfm import (
+            SfmConfig,
+            densified,
+            reconstruct_sweep,
+            without_probe,
+        )
         from radioguide.utils.frames import FrameSource
 
         src = FrameSource(left)
-        rig = load_stereo_calibration(calib, image_size=src.size)
+        cameras = (load_stereo_calibration(calib, image_size=src.size)
+                   if right is not None or is_stereo_calibration(calib)
+                   else load_camera_calibration(calib, image_size=src.size))
         step = max(1, (src.count or max_frames) // max_frames)
         lefts = [rgb for i, _, rgb in src if i % step == 0][:max_frames]
-        rights = None
+        rights = probe_poses = None
         if right is not None:
             rights = [rgb for i, _, rgb in FrameSource(right) if i % step == 0][:max_frames]
+        elif marker is not None:  # one camera: the still probe gives the scale
+            from radioguide.marker import load_marker
+            from radioguide.tracking import ProbeTracker
+
+            marker_file = load_marker(marker)
+            cam = cameras.left if isinstance(cameras, StereoRig) else cameras
+            probe_poses = []
+            for rgb in lefts:
+                res_t = ProbeTracker(cam, marker_file.design).process(rgb)
+                probe_poses.append(res_t.in_probe_frame(marker_file.T_marker_probe).T_cam_probe)
         with progress_bar("sfm", 1) as update:
-            res = reconstruct_sweep(lefts, rig, rights, SfmConfig())
+            res = reconstruct_sweep(lefts, cameras, rights, SfmConfig(), probe_poses=probe_poses)
             update(1, 1)
-        result = res.surface
+        if probe_poses is not None:  # the still probe is no tissue
+            ref = min(res.T_cam_world)
+            if np.all(np.isfinite(probe_poses[ref])):
+                res = without_probe(res, probe_poses[ref])
+        result = densified(res.surface) if dense else res.surface
         result.save(out, cloud=(res.points_mm, res.colours))
         typer.echo(f"registered {res.n_registered} of {res.n_images} images, "
                    f"scale {res.scale_mm_per_unit:.4g} mm per unit ({res.scale_source})")

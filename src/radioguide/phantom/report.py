@@ -94,7 +94,7 @@ def _figures(res: DemoResult, summary: dict[str, Any]) -> list[tuple[str, str]]:
         ax.imshow(np.ma.masked_invalid(v), cmap="inferno", alpha=0.7,
                   extent=(-0.5, res.first_image.shape[1] - 0.5,
                           res.first_image.shape[0] - 0.5, -0.5), interpolation="nearest")
-    cam = res.pipeline.rig.left
+    cam = res.pipeline.camera
     for k, p in enumerate(res.sources_surface_mm):
         q = cam.project(p)
         ax.plot(*q, "wx", ms=12, mew=3)

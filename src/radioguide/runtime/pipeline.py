@@ -27,10 +27,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.ar.overlay import draw_ar
-from radioguide.errors import DataError
+from radioguide.errors import ConfigError, DataError
 from radioguide.gamma.anchoring import FrameAnchor
 from radioguide.gamma.counts import CountModel
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
+from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import invert_transform
 from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import MarkerDesign
@@ -49,7 +50,7 @@ __all__ = ["ArPipeline", "FrameOutput", "PipelineConfig"]
 STAGES = ("track", "surface", "sensing", "gamma", "overlay")
 
 
-def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: StereoRig,
+def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, camera: PinholeCamera,
                       radius_mm: float, length_mm: float = 60.0) -> NDArray[np.bool_]:
     """Image region of the tracked probe (body and the grasper/cable behind it), dilated."""
     mask = np.zeros(camera_shape, np.uint8)
@@ -60,7 +61,7 @@ def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, rig: Ster
     ring = np.array([[2 * radius_mm * np.cos(a), 2 * radius_mm * np.sin(a), z]
                      for a in ang for z in zs])
     pts = ring @ res.T_cam_probe[:3, :3].T + res.T_cam_probe[:3, 3]
-    px = rig.left.project(pts)
+    px = camera.project(pts)
     px = px[np.all(np.isfinite(px), axis=1)]
     if len(px) < 3:
         return mask.astype(bool)
@@ -81,7 +82,8 @@ class ArPipeline:
     """Tracking to AR view for one recording.
 
     Args:
-        rig: The stereo calibration (its left camera for mono recordings).
+        rig: The stereo calibration (its left camera for mono recordings), or one camera's
+            (a one-camera calibration: then ``surface`` or ``surface_source`` is needed).
         design: The marker on the probe.
         config: Settings.
         model: The probe's count model (angular response for the map).
@@ -103,19 +105,24 @@ class ArPipeline:
             the surfaces the session saw, whatever the timing.
     """
 
-    def __init__(self, rig: StereoRig, design: MarkerDesign, config: PipelineConfig | None = None,
-                 model: CountModel | None = None, surface: SurfaceEstimate | None = None,
-                 tracker: Tracker | None = None, surface_source: SurfaceSource | None = None,
+    def __init__(self, rig: StereoRig | PinholeCamera, design: MarkerDesign,
+                 config: PipelineConfig | None = None, model: CountModel | None = None,
+                 surface: SurfaceEstimate | None = None, tracker: Tracker | None = None,
+                 surface_source: SurfaceSource | None = None,
                  segmenter: ToolSegmenter | None = None,
                  surface_schedule: Mapping[int, int] | None = None) -> None:
-        self.rig = rig
+        self.rig: StereoRig | None = rig if isinstance(rig, StereoRig) else None
+        self.camera: PinholeCamera = rig.left if isinstance(rig, StereoRig) else rig
         self.design = design
         self.config = config or PipelineConfig()
         self.model = model or CountModel()
         self.tracker: Tracker = tracker or MarkerTracker(rig, design,
                                                          self.config.stereo_tracking)
         if surface_source is None and surface is None:
-            surface_source = StereoSurface(rig, self.config.stereo,
+            if self.rig is None:
+                raise ConfigError("one camera gives no stereo surface: give the pipeline a "
+                                  "surface or a surface source")
+            surface_source = StereoSurface(self.rig, self.config.stereo,
                                            self.config.update_depth_margin,
                                            self.config.update_cross_check)
         self.surface_source = surface_source
@@ -156,9 +163,9 @@ class ArPipeline:
                 or self.config.camera_moves or self.surface_source is None
                 or not self.surface_source.matches_rows):
             return None
-        margin = band * self.rig.left.height
+        margin = band * self.camera.height
         top = max(0, math.floor(self._sensed_rows[0] - margin))
-        bottom = min(self.rig.left.height, math.ceil(self._sensed_rows[1] + margin) + 1)
+        bottom = min(self.camera.height, math.ceil(self._sensed_rows[1] + margin) + 1)
         return (top, bottom) if bottom > top else None
 
     def _install(self, surface: SurfaceEstimate, left: NDArray[np.uint8],
@@ -193,7 +200,7 @@ class ArPipeline:
         if self._keyframe_inliers == 0:
             self._keyframe_inliers = anchor.last_inliers
         elif anchor.last_inliers < 0.5 * self._keyframe_inliers:
-            tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+            tissue = ~_probe_silhouette(left.shape[:2], res, self.camera, self.design.radius_mm)
             if anchor.add_view(left, self.surface, T_ref_cam, tissue):
                 self._keyframe_inliers = 0  # the next registration sets the new level
 
@@ -213,7 +220,7 @@ class ArPipeline:
         background = cfg.surface_async and not cfg.camera_moves
         if background and self._pending is not None:
             return  # the last update is still running
-        tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+        tissue = ~_probe_silhouette(left.shape[:2], res, self.camera, self.design.radius_mm)
         if background:
             if self._worker is None:
                 self._worker = ThreadPoolExecutor(1, thread_name_prefix="surface")
@@ -234,7 +241,7 @@ class ArPipeline:
         install_at = schedule.get(self._n)
         if install_at is None and (self.surface is not None or self._pending is not None):
             return  # not an update of the session (nor, while one is pending, the first)
-        tissue = ~_probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+        tissue = ~_probe_silhouette(left.shape[:2], res, self.camera, self.design.radius_mm)
         surface = self._depth(left, right, self._update_rows())
         if install_at is None or install_at <= self._n:
             self._install(surface, left, tissue, self._n)
@@ -260,7 +267,7 @@ class ArPipeline:
         Raises:
             DataError: If a frame's size differs from the calibration.
         """
-        cam = self.rig.left
+        cam = self.camera
         if left.shape[:2] != (cam.height, cam.width) or (
                 right is not None and right.shape[:2] != (cam.height, cam.width)):
             raise DataError(f"frame {self._n}: size differs from the calibration "
@@ -296,7 +303,8 @@ class ArPipeline:
         anchored = True
         tracked_probe = None
         if self.anchor is not None and self._n > 0:
-            tracked_probe = _probe_silhouette(left.shape[:2], res, self.rig, self.design.radius_mm)
+            tracked_probe = _probe_silhouette(left.shape[:2], res, self.camera,
+                                              self.design.radius_mm)
             T = self.anchor.register(left, tracked_probe)
             anchored = T is not None
             self.T_ref_cam = T if T is not None else self.T_ref_cam
@@ -319,7 +327,7 @@ class ArPipeline:
             tools = None  # only the gamma map is kept off the instruments
             if self.gamma_map is not None:
                 tools = (tracked_probe if tracked_probe is not None else _probe_silhouette(
-                    left.shape[:2], res, self.rig, self.design.radius_mm))
+                    left.shape[:2], res, self.camera, self.design.radius_mm))
                 if self.segmenter is not None:
                     tools |= np.asarray(self.segmenter.predict_mask(left), dtype=bool)
             out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,

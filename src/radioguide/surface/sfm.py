@@ -3,10 +3,12 @@
 COLMAP's incremental pipeline through ``pycolmap`` (J. L. Schonberger and J.-M. Frahm,
 "Structure-from-motion revisited", CVPR 2016): SIFT features, exhaustive matching, incremental
 mapping with the calibrated intrinsics held fixed. A monocular reconstruction has no scale; it
-is made metric from the stereo baseline: the right images of the sweep are reconstructed with
-the left ones and the scale is the calibrated baseline over the reconstructed left-right
-camera distance (median over the stereo pairs). The points are expressed in the first left
-camera's frame and splatted into its image as a sparse depth map.
+is made metric from the stereo baseline (the right images of the sweep reconstructed with the
+left ones: the calibrated baseline over the reconstructed left-right camera distance, median
+over the pairs) or, with one camera, from the probe tracked in the sweep
+(:mod:`radioguide.surface.probe_scale`, thesis §3.2.6). The points are expressed in the first
+left camera's frame and splatted into its image as a sparse depth map; :func:`densified`
+fills it between the points for a fixed surface of ``run``.
 
 ``pycolmap`` is an optional dependency (``pip install radioguide[sfm]``).
 """
@@ -14,7 +16,7 @@ camera's frame and splatted into its image as a sparse depth map.
 from __future__ import annotations
 
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -23,10 +25,11 @@ from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError, DataError
 from radioguide.geometry.camera import PinholeCamera
+from radioguide.geometry.se3 import make_transform
 from radioguide.geometry.stereo import StereoRig
 from radioguide.surface.depth_map import SurfaceEstimate
 
-__all__ = ["SfmConfig", "SfmResult", "reconstruct_sweep"]
+__all__ = ["SfmConfig", "SfmResult", "densified", "reconstruct_sweep", "without_probe"]
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,10 @@ class SfmResult:
         n_images: Images given.
         n_registered: Images COLMAP registered.
         scale_mm_per_unit: Reconstruction units to mm.
-        scale_source: ``"stereo baseline"`` or ``"none (unit scale)"``.
+        scale_source: ``"stereo baseline"``, ``"tracked probe (N frames)"`` or
+            ``"none (unit scale)"``.
+        T_cam_world: Index of each registered left image -> (4, 4) its pose (world to
+            camera, reconstruction units).
     """
 
     points_mm: NDArray[np.float64]
@@ -69,6 +75,7 @@ class SfmResult:
     n_registered: int
     scale_mm_per_unit: float
     scale_source: str
+    T_cam_world: dict[int, NDArray[np.float64]] = field(default_factory=dict)
 
 
 def _opencv_params(cam: PinholeCamera) -> str:
@@ -101,25 +108,30 @@ def _splat(points: NDArray[np.float64], cam: PinholeCamera) -> NDArray[np.float3
     return depth
 
 
-def reconstruct_sweep(lefts: list[NDArray[np.uint8]], rig: StereoRig,
+def reconstruct_sweep(lefts: list[NDArray[np.uint8]], rig: StereoRig | PinholeCamera,
                       rights: list[NDArray[np.uint8]] | None = None,
                       config: SfmConfig | None = None,
-                      work_dir: str | Path | None = None) -> SfmResult:
+                      work_dir: str | Path | None = None,
+                      probe_poses: list[NDArray[np.float64]] | None = None) -> SfmResult:
     """Reconstruct the tissue from a sweep of left images (and optionally their right pairs).
 
     Args:
         lefts: (H, W, 3) RGB left images of a moving laparoscope over still tissue.
-        rig: The stereo calibration (left intrinsics; baseline for the scale).
-        rights: The matching right images (metric scale); None leaves the scale at 1.
+        rig: The stereo calibration (left intrinsics; baseline for the scale), or one camera.
+        rights: The matching right images (metric scale; needs the rig).
         config: Settings.
         work_dir: Folder for COLMAP's database and images (a temporary one by default).
+        probe_poses: Without ``rights``: the probe's tracked pose in each left image (mm; NaN
+            where not tracked), held still against the tissue for the metric scale. Neither
+            leaves the scale at 1.
 
     Returns:
         The reconstruction.
 
     Raises:
         ConfigError: If pycolmap is not installed.
-        DataError: With fewer than three images, or when COLMAP registers too few of them.
+        DataError: With fewer than three images, when COLMAP registers too few of them, or
+            when the probe gives no scale.
     """
     try:
         import pycolmap
@@ -130,6 +142,11 @@ def reconstruct_sweep(lefts: list[NDArray[np.uint8]], rig: StereoRig,
         raise DataError("SfM needs at least three images of the sweep")
     if rights is not None and len(rights) != len(lefts):
         raise DataError(f"{len(lefts)} left but {len(rights)} right images")
+    if rights is not None and not isinstance(rig, StereoRig):
+        raise DataError("right images need the stereo rig's calibration")
+    if probe_poses is not None and len(probe_poses) != len(lefts):
+        raise DataError(f"{len(lefts)} left images but {len(probe_poses)} probe poses")
+    camera = rig.left if isinstance(rig, StereoRig) else rig
     with tempfile.TemporaryDirectory(prefix="radioguide_sfm_") as tmp:
         root = Path(work_dir) if work_dir is not None else Path(tmp)
         images = root / "images"
@@ -137,8 +154,8 @@ def reconstruct_sweep(lefts: list[NDArray[np.uint8]], rig: StereoRig,
         db = root / "database.db"
         if db.exists():
             db.unlink()
-        groups = [("left", lefts, rig.left)]
-        if rights is not None:
+        groups = [("left", lefts, camera)]
+        if rights is not None and isinstance(rig, StereoRig):
             (images / "right").mkdir(exist_ok=True)
             groups.append(("right", rights, rig.right))
         extraction = pycolmap.FeatureExtractionOptions()
@@ -174,10 +191,12 @@ def reconstruct_sweep(lefts: list[NDArray[np.uint8]], rig: StereoRig,
             raise DataError("SfM failed: COLMAP registered no image pair (too little texture "
                             "or motion?)")
         rec = max(models.values(), key=lambda r: r.num_reg_images())
-        return _to_result(rec, rig, len(lefts) + (len(rights) if rights else 0), cfg)
+        return _to_result(rec, rig, len(lefts) + (len(rights) if rights else 0), cfg,
+                          probe_poses)
 
 
-def _to_result(rec: object, rig: StereoRig, n_images: int, cfg: SfmConfig) -> SfmResult:
+def _to_result(rec: object, rig: StereoRig | PinholeCamera, n_images: int, cfg: SfmConfig,
+               probe_poses: list[NDArray[np.float64]] | None) -> SfmResult:
     poses = {img.name: _pose(img) for img in rec.images.values()  # type: ignore[attr-defined]
              if img.has_pose}
     ref_name = min((n for n in poses if n.startswith("left/")), default=None)
@@ -193,10 +212,17 @@ def _to_result(rec: object, rig: StereoRig, n_images: int, cfg: SfmConfig) -> Sf
             Rr, tr = poses[mate]
             c_r = -Rr.T @ tr
             dist = float(np.linalg.norm(c_l - c_r))
-            if dist > 0:
+            if dist > 0 and isinstance(rig, StereoRig):
                 ratios.append(rig.baseline_mm / dist)
+    left_poses = {int(name[5:].split(".")[0]): make_transform(R, t)
+                  for name, (R, t) in poses.items() if name.startswith("left/")}
     if ratios:
         scale, source = float(np.median(ratios)), "stereo baseline"
+    elif probe_poses is not None:
+        from radioguide.surface.probe_scale import scale_from_probe
+
+        found = scale_from_probe(left_poses, dict(enumerate(probe_poses)))
+        scale, source = found.mm_per_unit, f"tracked probe ({found.frames} frames)"
     pts, cols = [], []
     for p in rec.points3D.values():  # type: ignore[attr-defined]
         if p.error <= cfg.max_reprojection_px:
@@ -207,5 +233,57 @@ def _to_result(rec: object, rig: StereoRig, n_images: int, cfg: SfmConfig) -> Sf
     keep = cam_pts[:, 2] > cfg.min_depth_mm
     cam_pts = cam_pts[keep]
     colours = np.asarray(cols, dtype=np.uint8).reshape(-1, 3)[keep]
-    surface = SurfaceEstimate(_splat(cam_pts, rig.left), rig.left, "sfm")
-    return SfmResult(cam_pts, colours, surface, n_images, len(poses), scale, source)
+    camera = rig.left if isinstance(rig, StereoRig) else rig
+    surface = SurfaceEstimate(_splat(cam_pts, camera), camera, "sfm")
+    return SfmResult(cam_pts, colours, surface, n_images, len(poses), scale, source, left_poses)
+
+
+def densified(surface: SurfaceEstimate, reach_px: float = 30.0) -> SurfaceEstimate:
+    """A sparse depth map filled in between its points (linear over their triangulation).
+
+    Args:
+        surface: The sparse surface (e.g. :attr:`SfmResult.surface`).
+        reach_px: Pixels farther than this from every point stay unknown (holes and the
+            outside of the points are not bridged).
+
+    Returns:
+        The dense surface (method ``sfm``).
+    """
+    from scipy.interpolate import LinearNDInterpolator
+
+    known = surface.depth > 0
+    if known.sum() < 3:
+        return surface
+    v, u = np.nonzero(known)
+    fill = LinearNDInterpolator(np.column_stack([u, v]), surface.depth[known])
+    near = cv2.distanceTransform((~known).astype(np.uint8), cv2.DIST_L2, 5) <= reach_px
+    vv, uu = np.nonzero(near)
+    depth = np.zeros_like(surface.depth)
+    depth[vv, uu] = np.nan_to_num(fill(np.column_stack([uu, vv])), nan=0.0)
+    return SurfaceEstimate(depth, surface.camera, surface.method)
+
+
+def without_probe(result: SfmResult, T_ref_probe: NDArray[np.float64], reach_mm: float = 12.0,
+                  behind_mm: float = 60.0) -> SfmResult:
+    """The reconstruction without the points on a probe held still in the sweep.
+
+    A probe still against the tissue is reconstructed with it; as a fixed surface it would be
+    hit by the probe's own later rays. Points within ``reach_mm`` of its axis, from
+    ``behind_mm`` behind the tip (the body, the grasper's jaws) to 2 mm in front, are dropped.
+
+    Args:
+        result: The reconstruction.
+        T_ref_probe: (4, 4) the probe's pose in the reference (first registered left) camera.
+        reach_mm: Distance from the axis within which points go, mm.
+        behind_mm: How far behind the tip, mm.
+
+    Returns:
+        The reconstruction with those points gone and its surface splatted again.
+    """
+    rel = (result.points_mm - T_ref_probe[:3, 3]) @ T_ref_probe[:3, :3]  # probe frame
+    on_probe = ((rel[:, 2] > -behind_mm) & (rel[:, 2] < 2.0)
+                & (np.hypot(rel[:, 0], rel[:, 1]) < reach_mm))
+    camera = result.surface.camera
+    points = result.points_mm[~on_probe]
+    surface = SurfaceEstimate(_splat(points, camera), camera, "sfm")
+    return replace(result, points_mm=points, colours=result.colours[~on_probe], surface=surface)

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
+from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import make_transform, rotation_angle, rotation_z
 from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import FACE_KINDS, MarkerDesign
@@ -143,25 +144,26 @@ class MarkerTracker:
     (:class:`StereoProbeTracker`) when ``use_right`` is set.
 
     Args:
-        rig: The stereo calibration (its left camera for mono frames).
+        rig: The stereo calibration (its left camera for mono frames), or one camera.
         design: The marker on the probe.
-        use_right: Use the right image when a frame has one.
+        use_right: Use the right image when a frame has one (and a rig is given).
         T_marker_probe: (4, 4) the probe's frame in the marker's, from ``calibrate probe``
             (None: the marker's frame is the probe's). The poses answered are the probe's.
     """
 
-    def __init__(self, rig: StereoRig, design: MarkerDesign, use_right: bool = True,
-                 T_marker_probe: NDArray[np.float64] | None = None) -> None:
-        self.mono = ProbeTracker(rig.left, design)
-        self.stereo = StereoProbeTracker(rig, design)
-        self.use_right = use_right
+    def __init__(self, rig: StereoRig | PinholeCamera, design: MarkerDesign,
+                 use_right: bool = True, T_marker_probe: NDArray[np.float64] | None = None
+                 ) -> None:
+        self.mono = ProbeTracker(rig.left if isinstance(rig, StereoRig) else rig, design)
+        self.stereo = StereoProbeTracker(rig, design) if isinstance(rig, StereoRig) else None
+        self.use_right = use_right and self.stereo is not None
         self.T_marker_probe = (None if T_marker_probe is None
                                or np.array_equal(T_marker_probe, np.eye(4)) else T_marker_probe)
 
     def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None = None,
                 time_s: float | None = None) -> TrackResult:
         """The probe in this frame (``time_s``: its time, s, for motion across dropped frames)."""
-        if right is not None and self.use_right:
+        if right is not None and self.use_right and self.stereo is not None:
             res = self.stereo.process(left, right, time_s)
         else:
             res = self.mono.process(left, time_s=time_s)
