@@ -259,6 +259,20 @@ def test_run_cli_with_a_depth_model(tmp_path):
     res = runner.invoke(app, [*base, "--depth-model", str(root / "stereo.pt"), "--out",
                               str(root / "out2")])
     assert res.exit_code == 2 and "stereo network" in res.stderr
+    # one camera: the network on the camera beside a copy of itself at its training baseline
+    from radioguide.geometry import load_stereo_calibration, save_camera_calibration
+
+    rig = load_stereo_calibration(root / "rig.yaml")
+    save_camera_calibration(rig.left, root / "mono.yaml")
+    mono = ["run", "--left", str(root / "left"), "--calib", str(root / "mono.yaml"), "--marker",
+            str(root / "marker" / "marker.json"), "--depth-model", str(root / "mono.pt")]
+    res = runner.invoke(app, [*mono, "--out", str(root / "out3")])
+    assert res.exit_code == 2 and "--network-baseline-mm" in res.stderr
+    res = runner.invoke(app, [*mono, "--network-baseline-mm", f"{rig.baseline_mm}", "--out",
+                              str(root / "out4")])
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads((root / "out4" / "summary.json").read_text())
+    assert "network" in summary["surface_source"] and summary["frames"] == 4
 
 
 def _flat_map(source_xy, x_range, y_range, n, step, seed):

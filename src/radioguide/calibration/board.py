@@ -249,10 +249,11 @@ class CalibrationBoard:
         cols = self.inner[0]
 
         def outside(k: int, along: int, down: int) -> float:
+            """Mean grey of a patch at the middle of the square beyond corner ``k``."""
             c = pts[k] - 0.5 * ((pts[k + along] - pts[k]) + (pts[k + down] - pts[k]))
-            x, y = int(round(c[0])), int(round(c[1]))
-            h, w = gray.shape[:2]
-            return float(gray[min(max(y, 0), h - 1), min(max(x, 0), w - 1)])
+            side = max(1, int(0.3 * np.linalg.norm(pts[k + along] - pts[k])))
+            patch = cv2.getRectSubPix(gray, (side, side), (float(c[0]), float(c[1])))
+            return float(patch.mean())
 
         last = self.n_corners - 1
         return outside(0, 1, cols) < outside(last, -1, -cols)

@@ -145,6 +145,10 @@ def run(
                                                   "camera moves; stereo only)."),
     depth_model: Path | None = typer.Option(None, help="A trained depth checkpoint (`radioguide "
                                                        "depth train`) as the surface source."),
+    network_baseline_mm: float | None = typer.Option(
+        None, "--network-baseline-mm", min=0.1,
+        help="One camera with --depth-model: the baseline of the stereo rig the network was "
+             "trained on, mm (its depth is in that rig's scale)."),
     seg_model: Path | None = typer.Option(None, help="A trained tool segmenter (`radioguide seg "
                                                      "train`): no gamma map over instruments."),
     backend: str = typer.Option("torch", help="Backend of the learned models: torch or onnx."),
@@ -199,7 +203,8 @@ def run(
     if calib is None or marker is None:
         raise DataError("give --calib and --marker")
     options = SessionOptions(calib, marker, out, tbr, background_cps, depth_model, seg_model,
-                             backend, igtl, igtl_port, igtl_host, igtl_image_every)
+                             backend, igtl, igtl_port, igtl_host, igtl_image_every,
+                             network_baseline_mm)
     if camera is not None:
         from radioguide.cli.live import CameraOptions, run_live_camera
 
@@ -239,10 +244,11 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
     from radioguide.utils.jsonio import dumps_clean
 
     out = options.out
-    # one camera works on a fixed surface (SfM scaled by the probe: docs/calibration.md); a
-    # stereo surface or a depth network needs the rig
-    src_l, src_r, camera, rig = open_recording(left, right, options.calib, fps,
-                                               need_rig=surface_dir is None)
+    # one camera works on a fixed surface (SfM scaled by the probe: docs/calibration.md) or a
+    # depth network; a stereo surface needs the rig
+    src_l, src_r, camera, rig = open_recording(
+        left, right, options.calib, fps,
+        need_rig=surface_dir is None and options.depth_model is None)
     marker_file = load_marker(options.marker)
     readings = read_counts_csv(counts) if counts is not None else []
     if offset_s:  # a reading stamped t counted at t - offset on the video's clock

@@ -30,6 +30,8 @@ class SessionOptions:
         igtl_port: Its port.
         igtl_host: The address it binds.
         igtl_image_every: Send the AR view every N frames (0: never).
+        network_baseline_mm: One camera with ``depth_model``: the baseline of the rig the
+            network was trained on, mm.
     """
 
     calib: Path
@@ -44,6 +46,7 @@ class SessionOptions:
     igtl_port: int = 18944
     igtl_host: str = "127.0.0.1"
     igtl_image_every: int = 5
+    network_baseline_mm: float | None = None
 
     def model_summary(self, learned: bool) -> dict[str, str]:
         """``backend`` and ``surface_source`` of ``summary.json`` (without a fixed surface)."""
@@ -52,9 +55,39 @@ class SessionOptions:
                                    if self.depth_model is not None else "stereo SGBM + WLS")}
 
 
+def network_rig(rig: Any, baseline_mm: float | None) -> Any:
+    """The rig a depth network runs on: the stereo rig, or one camera beside itself.
+
+    A monocular network's depth is in the scale of the stereo rig it was trained on; with one
+    camera, that rig is the camera and a copy of it ``baseline_mm`` to its right (its
+    rectified view is the undistorted camera).
+
+    Raises:
+        DataError: One camera without ``baseline_mm``.
+    """
+    import numpy as np
+
+    from radioguide.errors import DataError
+    from radioguide.geometry.stereo import StereoRig
+
+    if isinstance(rig, StereoRig):
+        return rig
+    if baseline_mm is None:
+        raise DataError("a depth network with a one-camera calibration needs "
+                        "--network-baseline-mm (the baseline of the rig it was trained on)")
+    return StereoRig(left=rig, right=rig, R=np.eye(3), T=np.array([-baseline_mm, 0.0, 0.0]))
+
+
 def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, backend: str,
                    stereo: bool) -> tuple[Any, Any]:
     """The depth network and tool segmenter of a run (None where not asked for).
+
+    Args:
+        rig: The rig the network runs on (:func:`network_rig`).
+        depth_model: The depth checkpoint, or None.
+        seg_model: The segmenter checkpoint, or None.
+        backend: ``torch`` or ``onnx``.
+        stereo: Whether a right view comes.
 
     Raises:
         DataError: On an unreadable checkpoint, or a stereo depth network without a right view.
@@ -65,11 +98,8 @@ def learned_models(rig: Any, depth_model: Path | None, seg_model: Path | None, b
     network = segmenter = None
     if depth_model is not None:
         from radioguide.depth import NetworkDepth
-        from radioguide.geometry.stereo import StereoRig, rectified_view
+        from radioguide.geometry.stereo import rectified_view
 
-        if not isinstance(rig, StereoRig):
-            raise DataError("a depth network runs on the stereo rig's rectified view: give a "
-                            "stereo calibration, or --surface with one camera")
         K_rect, baseline, _ = rectified_view(rig)
         network = NetworkDepth(depth_model, float(K_rect[0, 0]), baseline, backend=backend)
         if network.stereo and not stereo:
@@ -102,9 +132,10 @@ def build_pipeline(rig: Any, marker: Any, options: SessionOptions, config: Any,
     from radioguide.runtime import ArPipeline, NetworkSurface
     from radioguide.tracking import MarkerTracker
 
-    network, segmenter = learned_models(rig, options.depth_model, options.seg_model,
+    net_rig = network_rig(rig, options.network_baseline_mm) if options.depth_model else rig
+    network, segmenter = learned_models(net_rig, options.depth_model, options.seg_model,
                                         options.backend, stereo)
-    source = NetworkSurface(rig, network) if network is not None else None
+    source = NetworkSurface(net_rig, network) if network is not None else None
     tracker = MarkerTracker(rig, marker.design, config.stereo_tracking, marker.T_marker_probe)
     pipe = ArPipeline(rig, marker.design, config, surface=surface, surface_source=source,
                       tracker=tracker, segmenter=segmenter, surface_schedule=surface_schedule)
