@@ -218,6 +218,9 @@ def test_board_print_is_at_scale_and_detectable(tmp_path):
     png = cv2.imread(str(out / "board.png"), cv2.IMREAD_GRAYSCALE)
     px_per_mm = 300 / 25.4
     assert png.shape[1] == round(12 * 12 * px_per_mm)
+    strip = png[round(12 * 9 * px_per_mm):]  # under the board (7 rows and the margins)
+    bar = np.nonzero(strip[strip.shape[0] // 3] < 128)[0]  # the 10 mm scale bar
+    assert bar.max() - bar.min() + 1 == pytest.approx(10 * px_per_mm, abs=2)
     data = (out / "board.png").read_bytes()
     ppm = int.from_bytes(data[data.index(b"pHYs") + 4:][:4], "big")
     assert ppm == round(300 / 25.4 * 1000)

@@ -159,6 +159,27 @@ class CalibrationBoard:
         m = round(_MARGIN_SQUARES * s)
         return cv2.copyMakeBorder(board, m, m, m, m, cv2.BORDER_CONSTANT, value=255)
 
+    def print_image(self, px_per_mm: float) -> NDArray[np.uint8]:
+        """:meth:`image` with a 10 mm scale bar and the board's description below it.
+
+        Args:
+            px_per_mm: Resolution.
+
+        Returns:
+            (H, W) uint8; the board's squares exactly as in :meth:`image`.
+        """
+        board = self.image(px_per_mm)
+        strip = np.full((max(int(8 * px_per_mm), 24), board.shape[1]), 255, np.uint8)
+        x0, y = int(self.margin_mm * px_per_mm), strip.shape[0] // 3
+        thickness = max(1, int(0.5 * px_per_mm))
+        length = int(round(10 * px_per_mm))  # a filled box: exactly 10 mm, no round caps
+        cv2.rectangle(strip, (x0, y - thickness // 2), (x0 + length - 1, y + thickness // 2), 0,
+                      cv2.FILLED)
+        scale = max(0.3, 0.12 * px_per_mm)
+        cv2.putText(strip, f"10 mm. {self.describe()}", (x0, int(2.4 * y)),
+                    cv2.FONT_HERSHEY_SIMPLEX, scale, 0, max(1, thickness // 2), cv2.LINE_AA)
+        return np.vstack([board, strip])
+
     @property
     def margin_mm(self) -> float:
         """Width of the white margin of :meth:`image` and :meth:`svg`, mm."""

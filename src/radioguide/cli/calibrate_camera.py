@@ -42,7 +42,10 @@ def board(
     out: Path = typer.Option(..., help="Output folder."),
     overwrite: bool = OVERWRITE,
 ) -> None:
-    """Print a calibration board at scale: board.svg (mm), board.png (DPI) and board.json."""
+    """Print a calibration board at scale: board.svg (mm), board.png (DPI) and board.json.
+
+    Both prints carry a 10 mm scale bar: measure it, and a square, on the paper.
+    """
     from radioguide.marker.files import MM_PER_INCH
     from radioguide.utils.atomic import write_png_atomic, write_text_atomic
     from radioguide.utils.jsonio import write_json_atomic
@@ -51,7 +54,7 @@ def board(
     check_output(out, folder=True, overwrite=overwrite)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "board.svg", spec.svg())
-    write_png_atomic(out / "board.png", spec.image(dpi / MM_PER_INCH), dpi)
+    write_png_atomic(out / "board.png", spec.print_image(dpi / MM_PER_INCH), dpi)
     write_json_atomic(out / "board.json", {
         "kind": spec.kind, "inner": list(spec.inner), "square_mm": spec.square_mm,
         "marker_mm": spec.marker_mm, "dictionary": spec.dictionary})
