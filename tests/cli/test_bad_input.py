@@ -70,7 +70,13 @@ def good(tmp_path_factory) -> dict[str, Path]:
                                                           **size), train_config=size)
     (root / "protocol.yaml").write_text(
         "backend: simulated\nsetups: 1\npositions: 1\nsimulation: {width: 64, height: 64}\n")
-    return {"left": root / "left", "right": root / "right", "calib": root / "rig.yaml",
+    pose = root / "captures" / "pose00"  # a structured-light capture of one board pose
+    pose.mkdir(parents=True)
+    for name in ("white", "black"):
+        cv2.imwrite(str(pose / f"{name}.png"), np.full((256, 320), 200 if name == "white" else 5,
+                                                         np.uint8))
+    return {"captures": root / "captures", "left": root / "left", "right": root / "right",
+            "calib": root / "rig.yaml",
             "marker": root / "marker" / "marker.json", "counts": root / "counts.csv",
             "surface": root / "surf", "poses": root / "poses.jsonl",
             "config": root / "train.yaml", "depth_ckpt": root / "depth.pt",
@@ -242,7 +248,8 @@ BAD: dict[str, dict[str, Maker]] = {
 }
 # a checkpoint of the wrong kind, per command that reads one
 WRONG_KIND = {"depth_ckpt": "seg_ckpt", "seg_ckpt": "depth_ckpt", "sensing_ckpt": "depth_ckpt"}
-KIND_OF = {"left": "frames", "right": "frames", "images": "frames", "depth_ckpt": "checkpoint",
+KIND_OF = {"left": "frames", "right": "frames", "images": "frames", "captures": "frames",
+           "depth_ckpt": "checkpoint",
            "seg_ckpt": "checkpoint", "sensing_ckpt": "checkpoint"}
 
 OUT_CASES = ("existing file or folder", "non-empty", "unwritable", "parent is a file")
@@ -275,6 +282,15 @@ COMMANDS: list[tuple[str, list[str], dict[str, str], dict[str, str]]] = [
     ("validate tracking", ["--quick"], {}, {"--out": "folder"}),
     ("sim dataset", ["--preset", "tracking", "--frames", "1"], {}, {"--out": "folder"}),
     ("sim video", ["--frames", "2"], {}, {"--out": "folder"}),
+    ("sim board-views", ["--views", "1", "--width", "64", "--height", "64"], {},
+     {"--out": "folder"}),
+    ("calibrate board", [], {}, {"--out": "folder"}),
+    ("calibrate camera", ["--inner", "9x6", "--square-mm", "5"],
+     {"--left": "left", "--right": "right"}, {"--out": "folder"}),
+    ("calibrate probe", [], {"--left": "left", "--calib": "calib", "--marker": "marker"},
+     {"--out": "folder"}),
+    ("calibrate projector", ["--inner", "9x6", "--square-mm", "5"],
+     {"--captures": "captures", "--calib": "calib"}, {"--out": "file"}),
 ]
 
 

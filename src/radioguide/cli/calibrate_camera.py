@@ -291,14 +291,13 @@ def projector(
         raise DataError(f"{captures}: no pose folders in it")
     cfg = StructuredLightConfig(projector_width=size[0], projector_height=size[1],
                                 phase_period_px=phase_period)
-    camera = None
+    first = read_pattern_folder(poses[0])  # its size, for a calibration file without one
+    camera = load_camera_calibration(calib, image_size=first["white"].shape[::-1])
     views = []
     with progress_bar("decode", len(poses)) as update:
         for k, folder in enumerate(poses):
-            images = read_pattern_folder(folder)
+            images = first if k == 0 else read_pattern_folder(folder)
             white = images["white"]
-            if camera is None:
-                camera = load_camera_calibration(calib, image_size=white.shape[::-1])
             if white.shape[::-1] != camera.size:
                 raise DataError(f"{folder}: images are {white.shape[1]}x{white.shape[0]} but "
                                 f"the calibration is for {camera.width}x{camera.height}")
@@ -306,7 +305,6 @@ def projector(
             if det is not None:
                 views.append((det, decode_projector(images, cfg)))
             update(k + 1, len(poses))
-    assert camera is not None
     cal = calibrate_projector(spec, views, camera, size)
     save_projector_calibration(cal, out)
     t = cal.T_cam_projector[:3, 3]

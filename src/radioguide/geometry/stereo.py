@@ -218,9 +218,12 @@ def load_camera_calibration(path: str | os.PathLike[str],
         The camera.
 
     Raises:
-        CalibrationError: As :func:`load_stereo_calibration`, for the keys ``M1 D1``.
+        CalibrationError: As :func:`load_stereo_calibration`, for the keys ``M1 D1``; a stereo
+            file is checked whole (a bad right camera is a bad file).
     """
     p = Path(path)
+    if is_stereo_calibration(p):
+        return load_stereo_calibration(p, image_size).left
     mats, size = _read(p, ("M1", "D1"), image_size)
     try:
         camera = PinholeCamera(K=mats["M1"], width=size[0], height=size[1], dist=mats["D1"])
