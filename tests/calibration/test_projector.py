@@ -44,15 +44,15 @@ def rig_and_captures(tmp_path_factory):
         for name, img in render_board_patterns(BOARD, cam, T, proj, T_cam_proj, rng,
                                                rays=rays).items():
             cv2.imwrite(str(folder / f"{name}.png"), img)
-    return root, scene, renderer, proj, T_cam_proj
-
-
-def test_calibrate_projector_recovers_the_projector(rig_and_captures):
-    root, _, _, proj, T_cam_proj = rig_and_captures
     res = CliRunner().invoke(app, [
         "calibrate", "projector", "--captures", str(root / "captures"), "--calib",
         str(root / "camera.yaml"), "--inner", "9x6", "--square-mm", "6", "--out",
         str(root / "projector.yaml")])
+    return root, scene, renderer, proj, T_cam_proj, res
+
+
+def test_calibrate_projector_recovers_the_projector(rig_and_captures):
+    root, _, _, proj, T_cam_proj, res = rig_and_captures
     assert res.exit_code == 0, res.stderr
     assert "8 of 8 poses used" in res.stdout
     est, T_est = load_projector_calibration(root / "projector.yaml")
@@ -65,9 +65,8 @@ def test_calibrate_projector_recovers_the_projector(rig_and_captures):
 
 
 def test_camera_projector_depth_from_the_calibrated_projector(rig_and_captures, tmp_path):
-    root, scene, renderer, _, _ = rig_and_captures
-    if not (root / "projector.yaml").is_file():
-        pytest.skip("needs the projector calibrated by the test before")
+    root, scene, renderer, _, _, res = rig_and_captures
+    assert res.exit_code == 0, res.stderr
     # the tissue at the distances the board was calibrated over (100-150 mm)
     pose = random_poses(scene, 1, np.random.default_rng(4),
                         PoseRanges(camera_distance_mm=(60.0, 90.0)))[0]

@@ -88,3 +88,22 @@ def test_missing_pattern_is_a_clear_error(vga_structured_light):
     del images["gray_col_03_inv"]
     with pytest.raises(DataError, match="gray_col_03_inv"):
         decode_gray_code(images)
+
+
+def test_a_camera_coarser_than_the_projector_still_decodes_the_columns(
+        vga_scene, vga_frame, vga_structured_light):
+    """Blurred captures lose the finest Gray-code stripes; the phase stands in for them."""
+    scene, renderer = vga_scene
+    _, frame = vga_frame
+    tissue = frame.left.part == 1
+    proj_cam, T_cam_proj = projector_model(renderer)
+    sharp = decode_projector(vga_structured_light["left"].images)
+    blurred = {k: cv2.GaussianBlur(v, (0, 0), 1.4)
+               for k, v in vga_structured_light["left"].images.items()}
+    col, _ = decode_gray_code(blurred)  # every bit: most of the image is lost
+    codes = decode_projector(blurred)
+    assert np.isfinite(col[tissue]).mean() < 0.5 * np.isfinite(codes.column[tissue]).mean()
+    assert np.isfinite(codes.column[tissue]).mean() > 0.9 * np.isfinite(sharp.column[tissue]).mean()
+    acc = depth_accuracy(depth_from_projector(codes, scene.rig.left, proj_cam, T_cam_proj),
+                         frame.left.depth, tissue)
+    assert acc.median_mm < 0.2 and acc.coverage > 0.35

@@ -129,7 +129,8 @@ def _gray_to_binary(gray: NDArray[np.int64], n_bits: int) -> NDArray[np.int64]:
     return out
 
 
-def decode_gray_code(images: Mapping[str, NDArray], config: StructuredLightConfig | None = None
+def decode_gray_code(images: Mapping[str, NDArray], config: StructuredLightConfig | None = None,
+                     coarse_col_bits: int = 0
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Projector column and row of every camera pixel from the Gray-code images.
 
@@ -137,6 +138,9 @@ def decode_gray_code(images: Mapping[str, NDArray], config: StructuredLightConfi
         images: Name -> image (grey or RGB): ``gray_col_00``, ``gray_col_00_inv``, ...,
             ``gray_row_..``, ``white``, ``black``.
         config: Decoder settings.
+        coarse_col_bits: Leave out this many of the finest column bits (stripes a camera
+            coarser than the projector blurs): the column is then the middle of the
+            ``2**coarse_col_bits`` wide stripe the coarser bits give.
 
     Returns:
         ``(column, row)``: (H, W) float64, NaN where uncertain or unlit.
@@ -146,13 +150,15 @@ def decode_gray_code(images: Mapping[str, NDArray], config: StructuredLightConfi
     out = []
     for axis, size in (("col", cfg.projector_width), ("row", cfg.projector_height)):
         n = _bits(size)
+        skip = min(max(coarse_col_bits, 0), n - 1) if axis == "col" else 0
         code = np.zeros(lit.shape, np.int64)
         certain = lit.copy()
-        for k in range(n):
+        for k in range(n - skip):
             diff = _gray(images, f"gray_{axis}_{k:02d}") - _gray(images, f"gray_{axis}_{k:02d}_inv")
             code = (code << 1) | (diff > 0)
             certain &= np.abs(diff) >= cfg.min_bit_contrast
-        value = _gray_to_binary(code, n).astype(np.float64)
+        value = (_gray_to_binary(code, n - skip) * 2**skip).astype(np.float64)
+        value += (2**skip - 1) / 2.0
         value[~certain | (value >= size)] = np.nan
         out.append(value)
     return out[0], out[1]
@@ -185,19 +191,28 @@ def decode_projector(images: Mapping[str, NDArray], config: StructuredLightConfi
         config: Decoder settings.
 
     Returns:
-        The codes; pixels whose modulation is under ``min_modulation`` are uncertain.
+        The codes; pixels whose modulation is under ``min_modulation`` are uncertain. The rows
+        have no phase: every row bit must be read, so a camera coarser than the projector
+        leaves rows unknown where columns are known (camera-projector triangulation needs
+        only the columns).
     """
     cfg = config or StructuredLightConfig()
-    col, row = decode_gray_code(images, cfg)
     if "phase_0" not in images:
+        col, row = decode_gray_code(images, cfg)
         return ProjectorCodes(col, row, np.full(col.shape, np.nan))
-    phase, modulation = decode_phase(images)
+    # the phase gives the column within a fringe: the Gray code need only say which fringe,
+    # so its column bits finer than a quarter period (which a camera coarser than the
+    # projector cannot read) are left out
     p = cfg.phase_period_px
+    skip = max(0, int(np.floor(np.log2(p / 4.0))))
+    col, row = decode_gray_code(images, cfg, coarse_col_bits=skip)  # rows: every bit
+    phase, modulation = decode_phase(images)
     u_phase = p * phase / (2 * np.pi)
     with np.errstate(invalid="ignore"):
         k = np.round((col - u_phase) / p)
         fine = k * p + u_phase
-        fine[(modulation < cfg.min_modulation) | (np.abs(fine - col) > 1.0)] = np.nan
+        fine[(modulation < cfg.min_modulation)
+             | (np.abs(fine - col) > 2.0**skip / 2.0 + 1.0)] = np.nan
     return ProjectorCodes(fine, np.where(np.isfinite(fine), row, np.nan), modulation)
 
 
