@@ -101,12 +101,15 @@ def _png(fig: Any) -> str:
 def _error_figure(plt: Any, calibrations: list[MonoCalibration], labels: list[str]) -> str:
     fig, ax = plt.subplots(figsize=(8, 3))
     width = 0.8 / len(calibrations)
+    # one slot per view (a stereo pair: the two cameras' views share an index) that either
+    # camera used, in the order filmed
+    slots = [i for i in range(len(calibrations[0].views))
+             if any(cal.views[i].used for cal in calibrations)]
     for k, (cal, label) in enumerate(zip(calibrations, labels, strict=True)):
-        used = [v for v in cal.views if v.used]
-        x = np.arange(len(used)) + k * width
-        ax.bar(x, [v.error_px for v in used], width=width, label=f"{label} (RMS "
-                                                                 f"{cal.rms_px:.3f} px)")
-    names = [v.name for v in calibrations[0].views if v.used]
+        used = [(j, cal.views[i].error_px) for j, i in enumerate(slots) if cal.views[i].used]
+        ax.bar([j + k * width for j, _ in used], [e for _, e in used], width=width,
+               label=f"{label} (RMS {cal.rms_px:.3f} px)")
+    names = [calibrations[0].views[i].name for i in slots]
     ax.set_xticks(np.arange(len(names)), names, rotation=90, fontsize=7)
     ax.set_ylabel("RMS reprojection error (px)")
     ax.legend(loc="upper right")
