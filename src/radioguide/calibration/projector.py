@@ -30,8 +30,8 @@ from radioguide.calibration.board import CalibrationBoard, Detection
 from radioguide.errors import CalibrationError
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import invert_transform, make_transform
+from radioguide.geometry.stereo import write_file_storage
 from radioguide.surface.structured_light import ProjectorCodes
-from radioguide.utils.atomic import atomic_path
 
 __all__ = ["ProjectorCalibration", "calibrate_projector", "load_projector_calibration",
            "projector_corners", "save_projector_calibration"]
@@ -140,16 +140,10 @@ def calibrate_projector(board: CalibrationBoard, views: list[tuple[Detection, Pr
 def save_projector_calibration(cal: ProjectorCalibration, path: str | os.PathLike[str]) -> None:
     """Write the projector file (module docstring), atomically."""
     T = invert_transform(cal.T_cam_projector)
-    with atomic_path(path) as tmp:
-        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
-        fs.write("MP", cal.projector.K)
-        fs.write("R", T[:3, :3])
-        fs.write("T", T[:3, 3].reshape(3, 1))
-        fs.write("projector_width", cal.projector.width)
-        fs.write("projector_height", cal.projector.height)
-        fs.write("rms_px", cal.rms_px)
-        fs.write("views", cal.views)
-        fs.release()
+    write_file_storage(path, {"MP": cal.projector.K, "R": T[:3, :3], "T": T[:3, 3].reshape(3, 1),
+                              "projector_width": cal.projector.width,
+                              "projector_height": cal.projector.height, "rms_px": cal.rms_px,
+                              "views": cal.views})
 
 
 def load_projector_calibration(path: str | os.PathLike[str]

@@ -191,9 +191,9 @@ def _pair(src_l: FrameSource, src_r: FrameSource, name: str
     """The images of the named left view and its right partner (read again)."""
     names_l = _names(src_l)
     index = names_l.index(name) if name in names_l else int(name.split()[-1])
-    right_index = index
-    if src_l.path.is_dir() and src_r.path.is_dir() and name in _names(src_r):
-        right_index = _names(src_r).index(name)
+    names_r = _names(src_r)
+    right_index = names_r.index(name) if (src_l.path.is_dir() and src_r.path.is_dir()
+                                          and name in names_r) else index
     images = []
     for src, k in ((src_l, index), (src_r, right_index)):
         images.append(next(rgb for i, _, rgb in src if i == k))

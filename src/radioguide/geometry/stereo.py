@@ -25,7 +25,7 @@ from radioguide.utils.atomic import atomic_path
 
 __all__ = ["Rectification", "StereoRig", "is_stereo_calibration", "load_camera_calibration",
            "load_stereo_calibration", "rectified_view", "save_camera_calibration",
-           "save_stereo_calibration"]
+           "save_stereo_calibration", "write_file_storage"]
 
 REQUIRED_KEYS = ("M1", "D1", "M2", "D2", "R", "T")
 
@@ -293,9 +293,22 @@ def _check_plausible(rig: StereoRig, path: Path) -> None:
         raise CalibrationError(f"{path}: stereo baseline {b:.4g} mm is implausible{hint}")
 
 
-def _write_extra(fs: cv2.FileStorage, extra: Mapping[str, float | int | str] | None) -> None:
-    for key, value in (extra or {}).items():
-        fs.write(key, value)
+def write_file_storage(path: str | os.PathLike[str], entries: Mapping[str, object]) -> None:
+    """Write matrices and scalars as OpenCV FileStorage YAML, in order, atomically.
+
+    Args:
+        path: Destination ``.yaml`` file.
+        entries: Key -> numpy array or scalar (``cv2.FileStorage.write`` values).
+    """
+    with atomic_path(path) as tmp:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        for key, value in entries.items():
+            fs.write(key, value)
+        fs.release()
+
+
+def _camera_entries(camera: PinholeCamera, k: int) -> dict[str, object]:
+    return {f"M{k}": camera.K, f"D{k}": camera.dist.reshape(1, -1)}
 
 
 def save_camera_calibration(camera: PinholeCamera, path: str | os.PathLike[str],
@@ -307,14 +320,8 @@ def save_camera_calibration(camera: PinholeCamera, path: str | os.PathLike[str],
         path: Destination ``.yaml`` file.
         extra: Further scalar entries (e.g. ``rms_px``).
     """
-    with atomic_path(path) as tmp:
-        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
-        fs.write("M1", camera.K)
-        fs.write("D1", camera.dist.reshape(1, -1))
-        fs.write("image_width", camera.width)
-        fs.write("image_height", camera.height)
-        _write_extra(fs, extra)
-        fs.release()
+    write_file_storage(path, {**_camera_entries(camera, 1), "image_width": camera.width,
+                              "image_height": camera.height, **(extra or {})})
 
 
 def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str],
@@ -326,18 +333,10 @@ def save_stereo_calibration(rig: StereoRig, path: str | os.PathLike[str],
         path: Destination ``.yaml`` file.
         extra: Further scalar entries (e.g. ``rms_px``).
     """
-    with atomic_path(path) as tmp:
-        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
-        fs.write("M1", rig.left.K)
-        fs.write("D1", rig.left.dist.reshape(1, -1))
-        fs.write("M2", rig.right.K)
-        fs.write("D2", rig.right.dist.reshape(1, -1))
-        fs.write("R", rig.R)
-        fs.write("T", rig.T.reshape(3, 1))
-        fs.write("image_width", rig.left.width)
-        fs.write("image_height", rig.left.height)
-        _write_extra(fs, extra)
-        fs.release()
+    write_file_storage(path, {**_camera_entries(rig.left, 1), **_camera_entries(rig.right, 2),
+                              "R": rig.R, "T": rig.T.reshape(3, 1),
+                              "image_width": rig.left.width, "image_height": rig.left.height,
+                              **(extra or {})})
 
 
 def rectified_view(rig: StereoRig) -> tuple[NDArray[np.float64], float, bool]:
