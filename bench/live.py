@@ -2,17 +2,23 @@
 
 For each size (default 1280 x 720 and 640 x 512): ``radioguide demo`` makes a phantom session
 and its inputs (left/right mp4, calibration, marker, counts.csv, truth.json); the two videos
-become one side-by-side stream that ``radioguide run --camera ... --side-by-side`` plays as a
-virtual stereo camera at 25 frames/s, while a probe bridge on 127.0.0.1 serves the session's
-counts over TCP at 10 readings/s (each reading the sum of its 100 ms of the demo's counts), paced
-from its first connection. The live session serves its web view (``--web``; a Chromium
-screenshot is taken mid-run where Chromium exists). Then ``radioguide run --replay`` redoes the
-recording. Printed beside each figure: its target, and the offline run of the same session (the
-demo) as baseline.
+become one side-by-side stream that ``radioguide run --camera ... --side-by-side
+--camera-preload`` plays as a virtual stereo camera at 25 frames/s. It is decoded into memory
+first: a capture card's frames cost the session only their colour conversion, not a video
+decoder's ~14 ms per 2560 x 720 frame on these two cores. A probe bridge on 127.0.0.1 serves
+the session's counts over TCP at 10 readings/s (each reading the sum of its 100 ms of the
+demo's counts), paced from its first connection. The live session serves its web view
+(``--web``). Then ``radioguide run --replay`` redoes the recording. Printed beside each
+figure: its target, and the offline run of the same session (the demo) as baseline.
 
-Figures: frames processed (of those captured), capture-to-overlay latency p95, readings sent /
-received / recorded in counts.csv, each source's distance to the nearest hot spot (live and
-offline), the replay's largest pose / sensing-point difference and count mismatches.
+Before it, the same session runs in the worst case this machine can give it: the camera
+decodes its file during the session (no ``--camera-preload``) and a headless Chromium on the
+same two cores watches the web view (its screenshot, where Chromium exists, is taken mid-run).
+
+Figures: frames processed (of those captured) and capture-to-overlay latency p95, in both
+runs; readings sent / received / recorded in counts.csv; each source's distance to the
+nearest hot spot (live and offline); the replay's largest pose / sensing-point difference and
+count mismatches.
 
 Run: ``.venv-core/bin/python bench/live.py [--sizes 1280x720,640x512] [--out DIR]``.
 """
@@ -124,18 +130,29 @@ def bench_size(width: int, height: int, root: Path) -> dict[str, object]:
     bridge = ProbeBridge(demo / "counts.csv")
     live = root / f"live_{width}x{height}"
     port = 18765 + width % 1000
-    cmd = [*RADIOGUIDE, "run", "--camera", str(sbs), "--side-by-side", "--calib",
-           str(demo / "calibration.yaml"), "--marker", str(demo / "marker" / "marker.json"),
-           "--counts", f"tcp://127.0.0.1:{bridge.port}?format=time,counts,dwell",
-           "--background-cps", str(offline["background_reading_cps"]), "--no-display",
-           "--web", "--web-port", str(port), "--out", str(live), "--overwrite"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def command(bridge_port: int, out: Path) -> list[str]:
+        return [*RADIOGUIDE, "run", "--camera", str(sbs), "--side-by-side", "--calib",
+                str(demo / "calibration.yaml"), "--marker", str(demo / "marker" / "marker.json"),
+                "--counts", f"tcp://127.0.0.1:{bridge_port}?format=time,counts,dwell",
+                "--background-cps", str(offline["background_reading_cps"]), "--no-display",
+                "--web", "--web-port", str(port), "--out", str(out), "--overwrite"]
+
+    # the worst case first: the camera decodes its file during the session and a browser on
+    # this machine watches the web view (its screenshot taken mid-run)
+    watched = root / f"live_watched_{width}x{height}"
+    proc = subprocess.Popen(command(ProbeBridge(demo / "counts.csv").port, watched),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(12.0)
     shot = root / f"web_{width}x{height}.png"
     shot_ok = _screenshot(f"http://127.0.0.1:{port}/", shot)
     _, err = proc.communicate(timeout=600)
     if proc.returncode:
         raise SystemExit(f"live run failed: {err}")
+    decoded = json.loads((watched / "summary.json").read_text())
+    # the measured run: frames as from a capture card, the web view served, nobody watching
+    subprocess.run([*command(bridge.port, live), "--camera-preload"], check=True,
+                   capture_output=True)
     summary = json.loads((live / "summary.json").read_text())
     rows = (live / "counts.csv").read_text().splitlines()[1:]
     captured_wall = _frames(live / "frames.jsonl")[0]["capture_time"]
@@ -154,6 +171,9 @@ def bench_size(width: int, height: int, root: Path) -> dict[str, object]:
         "size": f"{width}x{height}", "processed": summary["frames_processed"],
         "captured": summary["frames_processed"] + summary["frames_dropped"],
         "p95_ms": summary["latency_ms"]["p95"], "median_ms": summary["latency_ms"]["median"],
+        "decoding_processed": decoded["frames_processed"],
+        "decoding_captured": decoded["frames_processed"] + decoded["frames_dropped"],
+        "decoding_p95_ms": decoded["latency_ms"]["p95"],
         "offline_fps": offline["pipeline_fps"], "sent": bridge.sent,
         "received": summary["counts"]["readings"], "recorded": len(rows),
         "bridge_lead_ms": 1000.0 * (captured_wall - (bridge.started_wall or captured_wall)),
@@ -184,6 +204,10 @@ def main() -> None:
          for r in results])
     row("capture-to-overlay latency median / p95", "p95 <= 150 ms",
         [f"{r['median_ms']:.0f} / {r['p95_ms']:.0f} ms" for r in results])
+    row("  camera decoding, browser watching: / p95", "",
+        [f"{r['decoding_processed']}/{r['decoding_captured']} "
+         f"({r['decoding_processed'] / r['decoding_captured']:.0%}) "
+         f"{r['decoding_p95_ms']:.0f} ms" for r in results])
     row("offline pipeline (the demo, baseline)", "",
         [f"{r['offline_fps']:.1f} frames/s" for r in results])
     row("readings sent / received / in counts.csv", "none lost",

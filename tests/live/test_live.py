@@ -52,6 +52,29 @@ def test_virtual_camera_is_paced_and_keeps_only_the_newest_frame(side_by_side):
         CameraSource(str(root / "missing.avi"))
 
 
+def test_preloaded_virtual_camera_gives_the_files_frames(side_by_side):
+    root, _ = side_by_side
+    cap = cv2.VideoCapture(str(root / "sbs.avi"))
+    expected = []
+    while (got := cap.read())[0]:
+        expected.append(cv2.cvtColor(got[1], cv2.COLOR_BGR2RGB))
+    cap.release()
+    cam = CameraSource(str(root / "sbs.avi"), preload=True).start()
+    seen = []
+    last = -1
+    while (got := cam.newest(last, timeout=2.0)) is not None:
+        seen.append(got)
+        last = got.index
+    assert cam.end_reason == "end of the video" and cam.captured == len(expected) == 12
+    for frame in seen:  # a fast consumer may still miss one; each frame it sees is exact
+        assert np.array_equal(frame.rgb, expected[frame.index])
+    with pytest.raises(DataError, match="too long to preload"):
+        CameraSource(str(root / "sbs.avi"), preload=True,
+                     preload_limit_bytes=5 * 1280 * 512 * 3)
+    with pytest.raises(DataError, match="only a video file"):
+        CameraSource(0, preload=True)
+
+
 def test_live_session_runs_records_and_measures_latency(side_by_side, tmp_path):
     from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.marker import load_marker
@@ -114,6 +137,14 @@ def test_run_cli_live_with_a_virtual_camera(side_by_side, tmp_path):
     # the first and the last frame of the stream are always processed, whatever is dropped
     # between them on a slow machine: 2 frames whatever the speed
     assert summary["mode"] == "live" and summary["frames_processed"] == 2
+    # preloaded, every frame; one surface only (--surface-every 0)
+    res = runner.invoke(app, [*base, "--camera", str(root / "sbs.avi"), "--side-by-side",
+                              "--camera-preload", "--surface-every", "0", "--out",
+                              str(tmp_path / "p")])
+    assert res.exit_code == 0, res.stderr
+    frames = [json.loads(ln) for ln in (tmp_path / "p" / "frames.jsonl").read_text()
+              .splitlines()]
+    assert len(frames) >= 2 and {f["surface_update_from"] for f in frames} <= {None, 0}
     res = runner.invoke(app, [*base, "--camera", str(root / "nothing.avi"), "--out",
                               str(tmp_path / "x")])
     assert res.exit_code == 2 and "did not open" in res.stderr

@@ -12,6 +12,11 @@ import typer
 
 from radioguide.cli.session import SessionOptions, build_pipeline, igtl_streamer, write_report
 
+# Live stereo surface updates every 10 frames (0.4 s at 25 f/s), not the recordings' 5: an
+# update at 1280 x 720 costs ~15 ms of CPU per frame at 5, and on two cores the frame loop,
+# the three recorders and the camera already share them (docs/ar.md, "Keeping up live").
+LIVE_SURFACE_EVERY = 10
+
 
 @dataclass(frozen=True)
 class CameraOptions:
@@ -30,6 +35,8 @@ class CameraOptions:
         web: Serve the live view to a browser (:class:`radioguide.live.WebView`).
         web_port: Its port.
         web_host: The address it binds.
+        preload: Decode a video file into memory before the session (a capture card's
+            frames cost no decoding).
     """
 
     camera: str
@@ -44,6 +51,7 @@ class CameraOptions:
     web: bool = False
     web_port: int = 8765
     web_host: str = "127.0.0.1"
+    preload: bool = False
 
 
 def _count_source(stack: ExitStack, cam: CameraOptions, out: Path
@@ -104,8 +112,8 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     from radioguide.utils.jsonio import dumps_clean
 
     marker_file = load_marker(options.marker)
-    left = CameraSource(_device(cam.camera), loop=cam.loop)
-    right = (CameraSource(_device(cam.camera_right), loop=cam.loop)
+    left = CameraSource(_device(cam.camera), loop=cam.loop, preload=cam.preload)
+    right = (CameraSource(_device(cam.camera_right), loop=cam.loop, preload=cam.preload)
              if cam.camera_right is not None else None)
     cams = StereoCamera(left, right, cam.side_by_side)
     rig = load_stereo_calibration(options.calib, image_size=cams.size)
@@ -115,9 +123,12 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
     if not cams.stereo and options.depth_model is None:
         raise DataError("a mono camera needs --depth-model for the surface (or give "
                         "--camera-right or --side-by-side)")
-    # live: surface updates run behind the frames instead of holding them up
+    # live: surface updates run behind the frames instead of holding them up, every
+    # LIVE_SURFACE_EVERY frames unless told otherwise
     config = PipelineConfig(tbr=options.tbr, surface_async=True,
-                            background_cps=options.background_cps)
+                            background_cps=options.background_cps,
+                            surface_every=(LIVE_SURFACE_EVERY if options.surface_every is None
+                                           else options.surface_every))
     pipe, learned = build_pipeline(rig, marker_file, options, config, cams.stereo)
     show = display_available() if cam.display is None else cam.display
     if show and not display_available():

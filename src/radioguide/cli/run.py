@@ -152,6 +152,9 @@ def run(
     seg_model: Path | None = typer.Option(None, help="A trained tool segmenter (`radioguide seg "
                                                      "train`): no gamma map over instruments."),
     backend: str = typer.Option("torch", help="Backend of the learned models: torch or onnx."),
+    surface_every: int | None = typer.Option(
+        None, "--surface-every", min=0, help="Recompute the stereo or learned surface every N "
+        "frames (0: only the first frame's; default: 5, live 10)."),
     igtl: bool = typer.Option(False, "--igtl", help="Stream to 3D Slicer over OpenIGTLink "
                                                     "(docs/slicer.md)."),
     igtl_port: int = typer.Option(18944, "--igtl-port", min=0, max=65535,
@@ -174,6 +177,9 @@ def run(
                                         help="Live: show a window (default: when possible)."),
     loop: bool = typer.Option(False, "--loop", help="Live: a video file as the camera starts "
                               "again when it ends (soak tests)."),
+    preload: bool = typer.Option(False, "--camera-preload", help="Live: a video file as the "
+                                 "camera is decoded into memory first, so that, as from a "
+                                 "capture card, its frames cost no decoding (benchmarks)."),
     web: bool = typer.Option(False, "--web", help="Live: serve the view to a browser (AR "
                              "video, count rate, tracking, controls)."),
     web_port: int = typer.Option(8765, "--web-port", min=0, max=65535,
@@ -204,13 +210,13 @@ def run(
         raise DataError("give --calib and --marker")
     options = SessionOptions(calib, marker, out, tbr, background_cps, depth_model, seg_model,
                              backend, igtl, igtl_port, igtl_host, igtl_image_every,
-                             network_baseline_mm)
+                             network_baseline_mm, surface_every)
     if camera is not None:
         from radioguide.cli.live import CameraOptions, run_live_camera
 
         run_live_camera(CameraOptions(camera, camera_right, side_by_side, max_frames, duration,
                                       display, loop, counts, count_offset_ms / 1000.0, web,
-                                      web_port, web_host), options)
+                                      web_port, web_host, preload), options)
         return
     assert left is not None
     from radioguide.probe import is_stream_uri
@@ -271,7 +277,10 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
                         f"({readings[0].time_s:g}-{readings[-1].time_s:g} s) falls within the "
                         f"video (0-{frame_times[-1]:g} s)")
     config = PipelineConfig(tbr=options.tbr, camera_moves=camera_moves,
-                            background_cps=background_cps)
+                            background_cps=background_cps,
+                            surface_every=(PipelineConfig.surface_every
+                                           if options.surface_every is None
+                                           else options.surface_every))
     pipe, learned = build_pipeline(rig if rig is not None else camera, marker_file, options,
                                    config, src_r is not None, fixed)
     frames = RecordingFrames(src_l, src_l.fps, src_l.size, src_r, (str(left), str(right)))

@@ -32,6 +32,8 @@ class SessionOptions:
         igtl_image_every: Send the AR view every N frames (0: never).
         network_baseline_mm: One camera with ``depth_model``: the baseline of the rig the
             network was trained on, mm.
+        surface_every: Recompute the surface every N frames (0: only the first frame's;
+            None: the default of recordings, or of live sessions).
     """
 
     calib: Path
@@ -47,6 +49,7 @@ class SessionOptions:
     igtl_host: str = "127.0.0.1"
     igtl_image_every: int = 5
     network_baseline_mm: float | None = None
+    surface_every: int | None = None
 
     def model_summary(self, learned: bool) -> dict[str, str]:
         """``backend`` and ``surface_source`` of ``summary.json`` (without a fixed surface)."""

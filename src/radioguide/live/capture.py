@@ -50,16 +50,24 @@ class CameraSource:
         height: Requested capture height.
         loop: A video file starts again from its first frame when it ends (a camera that
             never stops, for soak tests).
+        preload: A video file is decoded into memory before the capture starts, so that, as
+            from a capture card, a frame costs the session no decoding (only the colour
+            conversion a device's frames need too). At most ``preload_limit_bytes``.
+        preload_limit_bytes: The most memory a preloaded video may take.
 
     Raises:
-        DataError: If the camera does not open or gives no first frame.
+        DataError: If the camera does not open or gives no first frame, or a preloaded video
+            does not fit ``preload_limit_bytes``.
     """
 
     def __init__(self, device: int | str, fps: float | None = None, width: int | None = None,
-                 height: int | None = None, loop: bool = False) -> None:
+                 height: int | None = None, loop: bool = False, preload: bool = False,
+                 preload_limit_bytes: int = 4 << 30) -> None:
         self.device = device
         self.is_file = isinstance(device, str) and Path(device).is_file()
         self.loop = loop and self.is_file
+        if preload and not self.is_file:
+            raise DataError(f"camera {device!r}: only a video file can be preloaded")
         self._cap = cv2.VideoCapture(device)
         if not self._cap.isOpened():
             raise DataError(f"camera {device!r} did not open")
@@ -75,6 +83,8 @@ class CameraSource:
             self._cap.release()
             raise DataError(f"camera {device!r} opened but gave no frame")
         self.size = (first.shape[1], first.shape[0])
+        self._preloaded: list[NDArray[np.uint8]] | None = (
+            self._preload(first, preload_limit_bytes) if preload else None)
         self._latest: CapturedFrame | None = None
         self._first = first
         self._lock = threading.Condition()
@@ -83,6 +93,33 @@ class CameraSource:
         self.end_reason = ""
         self.captured = 0
         self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _preload(self, first: NDArray[np.uint8], limit: int) -> list[NDArray[np.uint8]]:
+        """Every frame of the file (BGR), the first included; the file is then closed."""
+        frames = [first]
+        while True:
+            ok, bgr = self._cap.read()
+            if not ok or bgr is None:
+                break
+            frames.append(bgr)
+            if len(frames) * first.nbytes > limit:
+                self._cap.release()
+                raise DataError(f"camera {self.device!r}: too long to preload (over "
+                                f"{limit / 2**30:.1f} GiB); cut it or do not preload")
+        self._cap.release()
+        return frames
+
+    def _read(self, position: int) -> NDArray[np.uint8] | None:
+        """The next BGR frame of the device or file (None at its end)."""
+        if self._preloaded is not None:
+            if position >= len(self._preloaded) and self.loop:
+                position %= len(self._preloaded)
+            return self._preloaded[position] if position < len(self._preloaded) else None
+        ok, bgr = self._cap.read()
+        if (not ok or bgr is None) and self.loop:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            ok, bgr = self._cap.read()
+        return bgr if ok else None
 
     def start(self) -> CameraSource:
         """Start the capture thread."""
@@ -95,11 +132,8 @@ class CameraSource:
         next_t = time.perf_counter()
         while not self._stop.is_set():
             if bgr is None:
-                ok, bgr = self._cap.read()
-                if (not ok or bgr is None) and self.loop:
-                    self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
-                    ok, bgr = self._cap.read()
-                if not ok or bgr is None:
+                bgr = self._read(self.captured)
+                if bgr is None:
                     self.end_reason = ("end of the video" if self.is_file else
                                        "the camera stopped delivering frames")
                     break
