@@ -130,3 +130,31 @@ def board_views(
     typer.echo(f"wrote {views + 3} views of the {board.describe()} to {out}"
                f"{' (left/, right/)' if stereo else ' (left/)'} and the truth to "
                f"{out / 'truth.yaml'}")
+
+
+@sim_app.command("contact-sheet")
+@handle_errors
+def contact_sheet_cmd(
+    out: Path = typer.Option(..., help="Output PNG."),
+    background: Path | None = typer.Option(
+        None, help="A tissue image or video in place of the phantom's tissue."),
+    seed: int = typer.Option(0, help="Random seed (view and degradations)."),
+    width: int = typer.Option(640, help="Image width, px."),
+    height: int = typer.Option(512, help="Image height, px."),
+    marker: Path | None = typer.Option(None, help="marker.json of the marker on the probe."),
+    overwrite: bool = typer.Option(False, help="Replace an existing file."),
+) -> None:
+    """Every imaging degradation at every severity on one probe view (docs/phantom.md)."""
+    from radioguide.sim.contact_sheet import contact_sheet
+    from radioguide.sim.degrade import Background
+    from radioguide.utils.atomic import write_png_atomic
+
+    check_output(out, folder=False, overwrite=overwrite)
+    if background is not None:
+        Background(background, (16, 16))  # a missing or unreadable file: one line, exit 2
+    config = _scene_config(width, height, 5.0, 70.0, marker=marker)
+    with progress_bar("sim contact-sheet", 1) as update:
+        sheet = contact_sheet(config, str(background) if background else None, seed,
+                              progress=lambda done, total: update(done, total))
+    write_png_atomic(out, sheet)
+    typer.echo(f"wrote {out} ({sheet.shape[1]}x{sheet.shape[0]})")
