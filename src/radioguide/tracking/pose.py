@@ -275,7 +275,7 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
         for idx_b in ((idx_a + gap) % n, (idx_a - gap) % n):
             th = np.where(np.arange(len(steps)) < n_a, th_a, design.line_angle(idx_b))
             xy = design.radius_mm * np.column_stack([np.cos(th), np.sin(th)])
-            for d in range(-4, 5):
+            for d in _plausible_shifts(cam, design, xy, steps, n_a, img_ab):
                 rows0 = steps + np.repeat([0, d], [n_a, len(rows_b)])
                 rows = rows0[None] + o_a[:, None]  # (labellings, features)
                 keep = (rows >= 0) & (rows < design.rows)
@@ -313,6 +313,48 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
     for c, stripe in zip(close, stripes, strict=True):
         c.stripe = float(stripe)
     return max(close, key=lambda c: (round(c.stripe, 1), len(c.image_points), -c.reproj_err_px))
+
+
+_SHIFTS = np.arange(-4, 5)  # row shifts of line b against line a that a labelling may have
+_KEPT_SHIFTS = 3  # of them, those with the most metric homography posed (and any as good)
+
+
+def _plausible_shifts(cam: PinholeCamera, design: MarkerDesign, xy: NDArray, steps: NDArray,
+                      n_a: int, img: NDArray) -> list[int]:
+    """The row shifts of line b worth posing: those whose homography is nearly a rotation's.
+
+    The unit's features lie in the plane of the two generators: ``u`` across (0 on line a,
+    the chord ``c`` on line b), ``v`` along the axis. Shifting line b by ``d`` rows shears
+    that plane (``v += d p u / c``), which a homography absorbs exactly, so one homography
+    ``H0`` (the unshifted labelling to the undistorted image) gives every shift's,
+    ``H_d = H0 S_d^-1``. Only the right shift makes ``[h1 h2]`` of ``H_d`` (in normalised
+    camera coordinates) two orthogonal columns of equal length, as a rotation's are (Zhang's
+    constraints, "A flexible new technique for camera calibration", IEEE TPAMI 2000). The
+    IPPE poses are then solved for the few shifts that come closest, not for all nine.
+    """
+    chord = float(np.linalg.norm(xy[n_a] - xy[0])) if len(xy) > n_a else 0.0
+    if chord < 1e-6 or len(img) < 4:
+        return [int(d) for d in _SHIFTS]
+    u = np.where(np.arange(len(steps)) < n_a, 0.0, chord)
+    model = np.column_stack([u, _depths(design, steps)]).astype(np.float64)
+    norm = cv2.undistortPoints(img.reshape(-1, 1, 2).astype(np.float64), cam.K,
+                               cam.dist).reshape(-1, 2)
+    H0, _ = cv2.findHomography(model, norm, 0)
+    if H0 is None or not np.all(np.isfinite(H0)):
+        return [int(d) for d in _SHIFTS]
+    shear = np.zeros((len(_SHIFTS), 3, 3))
+    shear[:] = np.eye(3)
+    shear[:, 1, 0] = -_SHIFTS * design.square_mm / chord
+    H = H0[None] @ shear
+    h1, h2 = H[:, :, 0], H[:, :, 1]
+    n1, n2 = np.linalg.norm(h1, axis=1), np.linalg.norm(h2, axis=1)
+    cos = np.einsum("ij,ij->i", h1, h2) / np.maximum(n1 * n2, 1e-12)
+    ratio = (n1 - n2) / np.maximum(n1 + n2, 1e-12)
+    score = np.hypot(cos, ratio)
+    order = np.argsort(score)
+    keep = set(order[:_KEPT_SHIFTS].tolist()) | set(
+        np.nonzero(score <= 1.5 * score[order[0]] + 1e-3)[0].tolist())
+    return [int(_SHIFTS[i]) for i in sorted(keep)]
 
 
 def _competing(n_points: NDArray[np.intp], errors: NDArray[np.float64]) -> NDArray[np.bool_]:
