@@ -145,14 +145,25 @@ class HotSpotSearch:
                 ) -> NDArray[np.float64]:
         """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta)`` of sources for some readings.
 
-        ``near`` picks the readings: a mask or indices.
+        ``near`` picks the readings: a mask or indices. Distances and axial components come
+        from matrix products (``|s - t|^2 = |s|^2 - 2 s.t + |t|^2`` about the tips' mean, and
+        ``(s - t).a = s.a - t.a``), and the angle and the Gaussian response in float32
+        (relative error ~1e-6, far below the counts' Poisson noise): a fit's 1 600
+        candidate sources against 400 readings, where ``arccos`` in float64 took most of the
+        time.
         """
         tips = self._readings.tips[near]
         axes = self._readings.axes[near]
-        v = sources[:, None, :] - tips[None]
-        d = np.linalg.norm(v, axis=2)
-        cos = np.clip(np.einsum("jik,ik->ji", v, axes) / np.maximum(d, 1e-9), -1.0, 1.0)
-        return self.model.geometric(d) * self.model.angular_response(np.arccos(cos))
+        centre = tips.mean(axis=0) if len(tips) else np.zeros(3)
+        src, tip = sources - centre, tips - centre
+        d2 = ((src * src).sum(axis=1)[:, None] - 2.0 * (src @ tip.T)
+              + (tip * tip).sum(axis=1)[None])
+        d = np.sqrt(np.maximum(d2, 0.0))
+        along = src @ axes.T - np.einsum("ik,ik->i", tip, axes)[None]
+        cos = np.clip(along / np.maximum(d, 1e-9), -1.0, 1.0).astype(np.float32)
+        theta = np.arccos(cos) * np.float32(1.0 / self.model.sigma_rad)
+        response = np.exp(np.float32(-0.5) * theta * theta)
+        return self.model.geometric(d) * response
 
     def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
              t: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
