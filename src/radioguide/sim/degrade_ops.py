@@ -281,23 +281,29 @@ def defocus(image: Image, depth: NDArray[np.float32], part: NDArray[np.uint8],
 
 
 def _line(length: float, angle: float) -> NDArray[np.float32]:
+    """A normalised streak kernel ``length`` px long: points along it, splatted bilinearly."""
     n = int(math.ceil(length / 2)) + 1
     k = np.zeros((2 * n + 1, 2 * n + 1), np.float32)
-    c = (n, n)
-    dx, dy = 0.5 * length * math.cos(angle), 0.5 * length * math.sin(angle)
-    cv2.line(k, (round(c[0] - dx), round(c[1] - dy)), (round(c[0] + dx), round(c[1] + dy)),
-             1.0, 1, cv2.LINE_AA)
+    t = np.linspace(-0.5, 0.5, max(2, int(math.ceil(4 * length)) + 1))
+    x, y = n + length * t * math.cos(angle), n + length * t * math.sin(angle)
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    for dx, dy, wgt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)),
+                        (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
+        np.add.at(k, (y0 + dy, x0 + dx), wgt.astype(np.float32))
     return k / max(float(k.sum()), 1e-9)
 
 
 def motion_blur(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Generator) -> Image:
-    """The probe's streak (3 % of the image width at severe) over a slight camera shake.
+    """The probe's streak over a slight camera shake: ``1.25 s`` % of the image width.
 
-    The moving probe is composited over the background it uncovers (filled in from around
-    it): ``blur(probe) + (1 - blur(mask)) background``.
+    5, 11 and 16 px at 1280 px wide (mild, moderate, severe): a probe moving 50-150 mm/s
+    about 100 mm from the lens (f ~ 900 px) during a 10-15 ms exposure. The moving probe is
+    composited over the background it uncovers (filled in from around it):
+    ``blur(probe) + (1 - blur(mask)) background``.
     """
     w = image.shape[1]
-    length = 0.03 * s * w
+    length = 0.0125 * s * w
     out = image
     if geo.probe.any() and length >= 1.0:
         k = _line(length, rng.uniform(0, math.pi))

@@ -46,6 +46,7 @@ _MIN_STRIPE = 0.2  # stripe score a detected pose needs (see pose.stripe_score)
 # identification (good fits are 0.2-0.4 px; a followed pose that slid into the wrong one of two
 # near-planar solutions fitted at 0.7-2 px and stayed there for tens of frames in the demo)
 _SUSPECT_ERR_PX = 0.45
+_CONFIDENT_ERR_PX = 0.6  # a full-frame pose this good that finds all it expects ends the search
 
 
 def _pattern(kinds: NDArray[np.str_]) -> str:
@@ -207,9 +208,13 @@ class ProbeTracker:
             # at the image border are predicted but missing; 0.4 rather than 0.5 keeps a far
             # probe behind the jaws, and changed no pose in 480 test poses)
             support = 0.4 if est.stripe >= 0.6 else 0.7
-            if len(est.image_points) < support * self._expected_visible(est):
+            expected = self._expected_visible(est)
+            if len(est.image_points) < support * expected:
                 continue
             posed.append(est)
+            if (est.stripe >= 0.6 and est.reproj_err_px <= _CONFIDENT_ERR_PX
+                    and len(est.image_points) >= expected):
+                break  # every feature it expects found, the stripe confirmed: no other unit
         return _choose(posed)
 
     def _predicted(self, time_s: float | None) -> PoseEstimate | None:
