@@ -9,8 +9,10 @@ that best explains the readings near the peak under the count model gives depth 
 
 For sessions of an hour (``bench/long_session.py``) each fit takes a bounded number of
 readings and cells, a fit is kept while no new reading reaches its region, and the grid is
-smoothed only about the hot regions; what still grows with the session is a scan of all
-readings when a query's point moves (:class:`~radioguide.gamma.reading_log.ReadingLog`).
+smoothed only about the hot regions. A region's centre is rounded to the millimetre for the
+readings near it, so the query goes on incrementally while the centre drifts within that;
+what still grows with the session is a scan of all readings when a query's point moves
+further (:class:`~radioguide.gamma.reading_log.ReadingLog`).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ _MARKER_SMOOTH_MM = 2.5
 # a hot spot's point-source fit, bounded: readings that take part and candidate cells
 _FIT_READINGS = 400
 _FIT_CELLS = 400
+_CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
 _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
 
 
@@ -220,8 +223,10 @@ class HotSpotSearch:
         region = np.nonzero(cells.ravel())[0]
         flat = region if fit_readings is None else thinned(cells, _FIT_CELLS)
         cand = self.points.reshape(-1, 3)[flat]
-        centre = self.points.reshape(-1, 3)[region].mean(0)
-        near = self._readings.sensed_within(centre, _PEAK_SEPARATION_MM)
+        # the centre to the millimetre: as a region grows its centre drifts, and each new
+        # centre would start the incremental query again over every reading of the session
+        centre = np.round(self.points.reshape(-1, 3)[region].mean(0) / _CENTRE_GRID_MM)
+        near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _PEAK_SEPARATION_MM)
         if len(near) < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
         key = (hash(cells.tobytes()), len(near), fit_readings)
