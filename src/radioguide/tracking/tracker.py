@@ -161,6 +161,13 @@ class ProbeTracker:
 
     def _from_detections(self, det: Detections, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
         """Identify and pose the lines; where that finds no confirmed pose, an end face."""
+        if self.design.face_code and self.params.use_dots:
+            # the lines on every dot first: a confirmed pose with no dot near either end face
+            # in the image had no face ring to mislead it (the ring search costs ~10 ms)
+            lines = self._from_lines(det, rgb.shape[:2])
+            if (lines is not None and lines.stripe > _MIN_STRIPE
+                    and not self._dots_near_faces(lines, det.dots)):
+                return lines
         # near a line's end a face ring's dot would extend the line (at 114 degrees yaw, roll
         # 0.4, into a confirmed pose 8 mm off): the lines are identified without the ring
         rings = face_rings(det.dots, det.dot_sizes, self.design)
@@ -175,6 +182,25 @@ class ProbeTracker:
             return lines
         face = estimate_face_pose(self.camera, self.design, det.dots, rings, rgb)
         return face if face is not None else lines
+
+    def _dots_near_faces(self, est: PoseEstimate, dots: NDArray[np.float64]) -> bool:
+        """Whether a detected dot lies within a face ring and a row of either end face's centre.
+
+        Both faces, projected with the pose: a labelling a ring's dot shifted by a row puts
+        the face a row off, so its ring's dots are still within reach.
+        """
+        if len(dots) == 0:
+            return False
+        R, _ = cv2.Rodrigues(est.rvec)
+        centres = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -self.design.body_length_mm]])
+        cam_pts = centres @ R.T + est.tvec
+        if np.any(cam_pts[:, 2] <= 0):
+            return True
+        px = self.camera.project(cam_pts)
+        reach = (self.camera.K[0, 0] * (self.design.face_ring_mm + self.design.square_mm)
+                 / cam_pts[:, 2])
+        gap = np.linalg.norm(dots[None] - px[:, None], axis=2)
+        return bool(np.any(gap <= reach[:, None]))
 
     def _from_lines(self, det: Detections, shape: tuple[int, int]) -> PoseEstimate | None:
         axis = axis_direction([det.dots, det.vertices])
