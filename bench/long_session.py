@@ -6,13 +6,14 @@ that scans one site after the other (20 minutes each for 60 minutes), its tip wa
 smoothly within 20 mm of the site 20-30 mm above the tissue, the axis up to 30 degrees from the
 normal. Every reading (25 per second, 40 ms) is drawn from the count model (Poisson) at the true
 pose; the sensing distance is the exact ray-plane distance. The map gets the readings as the
-pipeline gives them (``add_reading``) and at each checkpoint the live hot-spot refresh
+pipeline gives them (``add_reading``) and the live hot-spot refresh
 (``hot_spots(second_pass=False)``, what the pipeline calls every ``hot_every`` = 10 frames) is
-timed over 10 calls, 10 readings apart (p99 of them), the first pass of
+timed every 10 readings all session long (p99 and max between checkpoints); the first pass of
 ``GammaMap.hot_spots`` as today's code computes it (``fit_readings=None``: every reading and
 cell in each fit; timed twice) beside the bounded one, and how far apart their hot spots are;
 the end-of-session analysis (``rebuild`` and the second pass, as ``ArPipeline.finish``) at the
-checkpoints up to ``--final-until`` minutes. Memory: bytes the map holds per reading.
+checkpoints up to ``--final-until`` minutes, on the surface the readings were spread on and
+after a refined surface moved every cell. Memory: bytes the map holds per reading.
 
 Run: ``.venv-core/bin/python bench/long_session.py [--minutes 60] [--final-until 15]``.
 """
@@ -96,38 +97,42 @@ def _timed(fn) -> float:  # noqa: ANN001 - a bench helper
 
 def run(minutes: float, final_until: float) -> list[dict[str, float]]:
     surface, n, c = _plane()
+    # the same plane a micrometre nearer: a refined surface that moves every cell, so that
+    # the end-of-session analysis spreads every reading again (as ArPipeline.finish does
+    # after a session whose surface was refined)
+    nudged = SurfaceEstimate(surface.depth - np.float32(1e-3), surface.camera, "plane")
     scan = Scan(n, c, minutes)
     gmap = GammaMap(surface, CountModel(), 4, background_cps=CountModel().background_cps)
     rows = []
     add_times: list[float] = []
+    moved = False  # whether the cells are on the nudged surface
     for minute in [m for m in CHECKPOINTS_MIN if m <= minutes]:
         target = int(minute * 60 * RATE_HZ)
+        live: list[float] = []  # every refresh since the last checkpoint, as the pipeline's
         while gmap.n_readings < target:
             counts, tip, axis, dist = scan.reading()
             t0 = time.perf_counter()
             gmap.add_reading(counts, DWELL_S, tip, axis, dist)
             add_times.append(time.perf_counter() - t0)
+            if gmap.n_readings % HOT_EVERY == 0:
+                live.append(_timed(lambda: gmap.hot_spots(2.0, 1e-3, second_pass=False)))
         held = gmap.n_readings
-        live, exact = [], []
-        for k in range(10):
-            for _ in range(10):
-                counts, tip, axis, dist = scan.reading()
-                gmap.add_reading(counts, DWELL_S, tip, axis, dist)
-            live.append(_timed(lambda: gmap.hot_spots(2.0, 1e-3, second_pass=False)))
-            if k < 2:  # the exact search is slow: twice
-                exact.append(_timed(lambda: gmap.hot_spots(2.0, 1e-3, second_pass=False,
-                                                           fit_readings=None)))
+        exact = [_timed(lambda: gmap.hot_spots(2.0, 1e-3, second_pass=False, fit_readings=None))
+                 for _ in range(2)]  # the exact search is slow: twice
         spots = gmap.hot_spots(2.0, 1e-3, second_pass=False)
         spots_exact = gmap.hot_spots(2.0, 1e-3, second_pass=False, fit_readings=None)
         agree = max((min(float(np.linalg.norm(a.position_mm - b.position_mm))
                          for b in spots_exact) for a in spots), default=math.nan)
         per_reading = gmap.readings_nbytes / gmap.n_readings
-        final = math.nan
+        final = final_moved = math.nan
         if minute <= final_until:
             def analysis() -> None:
                 gmap.rebuild()
                 gmap.hot_spots(2.0, 1e-3)
-            final = _timed(analysis)
+            final = _timed(analysis)  # the surface never moved: no reading to spread again
+            moved = not moved
+            gmap.update_surface(nudged if moved else surface)
+            final_moved = _timed(analysis)
         # the surface above each source scanned so far to its nearest hot spot
         visited = scan.sites[:min(len(scan.sites), 1 + int(held // scan.per_site))]
         near = [min((float(np.linalg.norm(site - sp.position_mm)) for sp in spots),
@@ -135,9 +140,10 @@ def run(minutes: float, final_until: float) -> list[dict[str, float]]:
         rows.append({"minute": minute, "readings": held,
                      "add_ms": 1e3 * float(np.mean(add_times[-1000:])),
                      "hot_ms_p99": 1e3 * float(np.percentile(live, 99)),
-                     "hot_exact_ms_p99": 1e3 * float(np.percentile(exact, 99)),
+                     "hot_ms_max": 1e3 * float(np.max(live)),
+                     "hot_exact_ms": 1e3 * float(np.median(exact)),
                      "agree_mm": agree, "bytes": per_reading, "final_s": final,
-                     "spots": len(spots), "sites_mm": max(near)})
+                     "final_moved_s": final_moved, "spots": len(spots), "sites_mm": max(near)})
         print(f"  minute {minute}: {rows[-1]}", flush=True)
     return rows
 
@@ -149,21 +155,24 @@ def main() -> None:
                         help="time the end-of-session analysis at checkpoints up to this")
     args = parser.parse_args()
     rows = run(args.minutes, args.final_until)
-    head = (f"{'minute':>6} {'readings':>9} {'add_reading':>12} {'hot spots p99':>14} "
+    head = (f"{'minute':>6} {'readings':>9} {'add_reading':>12} {'refresh p99 / max':>18} "
             f"{'exact (baseline)':>17} {'apart':>8} {'gamma/frame':>12} {'bytes/reading':>14} "
-            f"{'final':>8} {'sources':>9}")
+            f"{'final':>7} {'final, moved':>13} {'sources':>8}")
     print(head)
     for r in rows:
         # the gamma stage per frame: a reading, and a hot-spot refresh every HOT_EVERY frames
         stage = r["add_ms"] + r["hot_ms_p99"] / HOT_EVERY
         print(f"{r['minute']:>6.0f} {r['readings']:>9d} {r['add_ms']:>9.2f} ms "
-              f"{r['hot_ms_p99']:>11.1f} ms {r['hot_exact_ms_p99']:>14.1f} ms "
+              f"{r['hot_ms_p99']:>8.1f} / {r['hot_ms_max']:>5.1f} ms "
+              f"{r['hot_exact_ms']:>14.1f} ms "
               f"{r['agree_mm']:>5.2f} mm {stage:>9.1f} ms {r['bytes']:>14.0f} "
-              f"{r['final_s']:>6.1f} s {r['sites_mm']:>6.1f} mm")
-    print("target: hot spots p99 <= 20 ms at every point; gamma stage at minute 60 within 1.5x "
-          "of minute 1; final analysis <= 3 s; same hot spots as the exact computation "
-          "(apart: largest distance, mm); sources: the farthest of the scanned sites from "
-          "its nearest hot spot, mm (the demo's target: 5)")
+              f"{r['final_s']:>5.1f} s {r['final_moved_s']:>11.1f} s {r['sites_mm']:>5.1f} mm")
+    print("refresh: the live hot-spot update every 10 readings since the previous checkpoint; "
+          "target p99 <= 20 ms at every point; gamma stage at minute 60 within 1.5x of minute "
+          "1; final analysis (rebuild and second pass) <= 3 s, with a surface that never moved "
+          "and one refined at the end (every reading spread again); same hot spots as the exact "
+          "computation (apart: largest distance, mm); sources: the farthest of the scanned "
+          "sites from its nearest hot spot, mm (the demo's target: 5)")
 
 
 if __name__ == "__main__":

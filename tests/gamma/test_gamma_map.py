@@ -102,10 +102,12 @@ def test_fitted_source_depth_and_position():
         assert np.linalg.norm(best.source_mm[:2] - best.position_mm[:2]) < 5.0
 
 
-@pytest.mark.parametrize("distance_mm, lean", [(25.0, 0.1), (1.0, 0.0), (40.0, 0.9)])
+@pytest.mark.parametrize("distance_mm, lean", [(25.0, 0.1), (1.0, 0.0), (40.0, 0.9), (30.0, 2.0)])
 def test_a_reading_weighs_the_cells_it_reaches_as_weighing_every_cell_does(distance_mm, lean):
-    """The deposit weighs only a box around the footprint found on coarse cells: the same
-    weights as every cell weighed (a curved surface with holes; near, usual and grazing)."""
+    """The deposit weighs only a box around the footprint found on coarse cells near the
+    sensing point, from a table of the weight: the same weights as every cell weighed with
+    ``arccos`` (a curved surface with holes; near, usual, oblique and grazing: a footprint
+    beyond the search window)."""
     v, u = np.mgrid[0:256, 0:320]
     depth = (120.0 + 10.0 * np.sin(u / 40.0) * np.cos(v / 30.0)).astype(np.float32)
     depth[100:120, 150:200] = 0.0
@@ -122,7 +124,7 @@ def test_a_reading_weighs_the_cells_it_reaches_as_weighing_every_cell_does(dista
         every = np.zeros(gm.grid_shape)
         every[gm.known] = gm._footprint_weights(gm.points[gm.known], tip[None], axis[None])[0]
         assert (every > 0).sum() > 0
-        np.testing.assert_allclose(gm.weight - before, every, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(gm.weight - before, every, rtol=1e-7, atol=1e-12)
 
 
 def test_rebuild_on_a_refined_surface_equals_a_map_built_on_it():

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from radioguide.errors import ConfigError
+from radioguide.gamma import deposit_kernels
 from radioguide.gamma.counts import CountModel
 from radioguide.gamma.grid_ops import grid_normals
 from radioguide.gamma.hot_spots import HotSpot, HotSpotSearch
@@ -100,6 +101,12 @@ class GammaMap(HotSpotSearch):
         self.weighted_counts = np.zeros(n)
         self.exposure = np.zeros(n)
         self._readings = ReadingLog()  # reference frame
+        self._stale = False  # cells moved since readings were deposited: rebuild spreads them
+        cos_half = math.cos(0.5 * math.radians(self.model.fwhm_deg))
+        self._cos_half = cos_half
+        cosines = np.linspace(cos_half, 1.0, deposit_kernels.TABLE_INTERVALS + 1)
+        self._weight_table = self.model.angular_response(
+            np.arccos(np.minimum(cosines, 1.0))) ** self.sharpness
 
     def update_surface(self, surface: SurfaceEstimate,
                        tissue_mask: NDArray[np.bool_] | None = None) -> None:
@@ -120,6 +127,7 @@ class GammaMap(HotSpotSearch):
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
         self._spacing = None
         self._fits.clear()
+        self._stale = self._readings.n > 0
         self.known |= ok
         # normals change on the changed rows and their neighbours (central differences)
         h = self.grid_shape[0]
@@ -152,46 +160,37 @@ class GammaMap(HotSpotSearch):
             a = T_ref_cam[:3, :3] @ a
         a = a / np.linalg.norm(a)
         hit = tip + distance_mm * a
-        if not self._deposit(float(counts), float(dwell_s), tip, a,
-                             float(np.linalg.norm(hit - tip))):
+        if not self._deposit(np.array([float(counts)]), np.array([float(dwell_s)]), tip[None],
+                             a[None], hit[None])[0]:
             return False
         self._readings.append(float(counts), float(dwell_s), tip, a, hit, float(distance_mm))
         return True
 
-    def _deposit(self, counts: float, dwell_s: float, tip: NDArray[np.float64],
-                 a: NDArray[np.float64], distance_mm: float) -> bool:
-        """Spread one reading (tip, unit axis, sensing distance) over its footprint."""
-        box, w = self._reach(tip, a)
-        if not np.any(w > 0):
-            return False
-        g = float(self.model.geometric(distance_mm))
-        self.weight[box] += w
-        self.weighted_rate[box] += w * (counts / dwell_s) / g
-        self.weighted_counts[box] += w * counts
-        self.exposure[box] += w * dwell_s * g
-        return True
+    def _deposit(self, counts: NDArray[np.float64], dwell_s: NDArray[np.float64],
+                 tips: NDArray[np.float64], axes: NDArray[np.float64],
+                 hits: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Spread readings (tips, unit axes, sensing points (n, 3)) over their footprints.
 
-    def _reach(self, tip: NDArray[np.float64], axis: NDArray[np.float64]
-               ) -> tuple[tuple[slice, slice], NDArray[np.float64]]:
-        """The cells one reading reaches: a box of the grid and the weights in it.
+        Each is weighed on the cells of its footprint (:mod:`~radioguide.gamma.deposit_kernels`:
+        found on every ``_COARSE``-th cell first, in a window about the sensing point twice
+        the footprint's radius on a surface facing the probe, then cell by cell in the box
+        around it). Unknown cells (NaN points) weigh 0.
 
-        The footprint is found on every ``_COARSE``-th cell first and only the box around it
-        (two coarse cells wider each way) is weighed cell by cell; a footprint too small for
-        the coarse cells is searched on the whole grid. Unknown cells (NaN points) weigh 0.
+        Returns:
+            (n,) which readings reached a cell.
         """
-        c = _COARSE
-        coarse = self.points[::c, ::c]
-        wc = self._footprint_weights(coarse.reshape(-1, 3), tip[None], axis[None])[0]
-        rows, cols = np.nonzero(wc.reshape(coarse.shape[:2]) > 0)
-        h, w = self.grid_shape
-        if len(rows):
-            box = (slice(max(0, (int(rows.min()) - 2) * c), min(h, (int(rows.max()) + 3) * c)),
-                   slice(max(0, (int(cols.min()) - 2) * c), min(w, (int(cols.max()) + 3) * c)))
-        else:
-            box = (slice(0, h), slice(0, w))
-        pts = self.points[box]
-        weights = self._footprint_weights(pts.reshape(-1, 3), tip[None], axis[None])[0]
-        return box, weights.reshape(pts.shape[:2])
+        g = self.model.geometric(np.linalg.norm(hits - tips, axis=1))
+        values = np.stack([counts / dwell_s / g, counts, dwell_s * g], axis=1)
+        reach_mm = np.linalg.norm(hits - tips, axis=1) * math.tan(
+            0.5 * math.radians(self.model.fwhm_deg))
+        window = (2.0 * reach_mm / max(self._spacing_mm(), 1e-6)).astype(np.int64) + 2 * _COARSE
+        cam = self.camera.K
+        intrinsics = np.array([cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]])
+        return deposit_kernels.deposit(
+            self.points, self.weight, self.weighted_rate, self.weighted_counts, self.exposure,
+            intrinsics, self.step, _COARSE, window, self._cos_half, self._weight_table,
+            np.ascontiguousarray(tips), np.ascontiguousarray(axes),
+            np.ascontiguousarray(hits), values)
 
     def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
         """Deposit every reading again on the current cells.
@@ -204,19 +203,22 @@ class GammaMap(HotSpotSearch):
             counts: Optional counts per reading replacing the measured ones (e.g. what is
                 left once known sources are subtracted).
         """
+        if counts is None and not self._stale:
+            return  # every reading was spread on the cells as they are
         for arr in (self.weight, self.weighted_rate, self.weighted_counts, self.exposure):
             arr[:] = 0.0
         self._fits.clear()
         log = self._readings
         c = log.counts if counts is None else np.asarray(counts, dtype=np.float64)
-        dist = np.linalg.norm(log.hits - log.tips, axis=1)
-        for k in range(log.n):
-            self._deposit(float(c[k]), float(log.dwell_s[k]), log.tips[k], log.axes[k],
-                          float(dist[k]))
+        if log.n:
+            self._deposit(c.copy(), log.dwell_s.copy(), log.tips, log.axes, log.hits)
+        if counts is None:
+            self._stale = False
 
     def clear(self) -> None:
         """Forget every reading (the cells and the surface stay)."""
         self._readings.clear()
+        self._stale = True
         self.rebuild()
 
     @property

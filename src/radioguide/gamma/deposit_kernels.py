@@ -1,0 +1,141 @@
+"""Numba kernel that spreads readings over a gamma map's cells (internal).
+
+A reading reaches the cells inside its footprint, the cone of half the FWHM about the probe's
+axis, with the weight ``R(theta)^k`` (:class:`~radioguide.gamma.gamma_map.GammaMap`). The
+footprint is found as ``GammaMap`` always found it, on every ``coarse``-th cell first and then
+cell by cell in the box around it (two coarse cells wider each way), but the coarse search
+looks only in a window about the cell the axis hit (the whole grid when the footprint reaches
+the window's edge, or the hit is off the grid), and the weight is read from a table of
+``R(arccos c)^k`` over the cosine ``c`` (linear interpolation on 8 192 intervals: relative
+error below 1e-8). So a reading costs its box, about 2 700 cells on the long-session bench's
+plane, not the whole coarse grid and an ``arccos`` per cell: an hour's 90 000 readings are
+spread again in about a second (``bench/long_session.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__: list[str] = []  # internal module
+
+TABLE_INTERVALS = 8192  # the weight table: R(arccos c)^k at linspace(cos_half, 1, this + 1)
+
+
+@nb.njit(cache=True, inline="always")
+def _cos_to(points, i, j, tx, ty, tz, ax, ay, az):
+    """Cosine of the angle between the axis and the tip-to-cell vector (-2: unknown cell)."""
+    px = points[i, j, 0]
+    if px != px:
+        return -2.0
+    vx = px - tx
+    vy = points[i, j, 1] - ty
+    vz = points[i, j, 2] - tz
+    d = math.sqrt(vx * vx + vy * vy + vz * vz)
+    return (vx * ax + vy * ay + vz * az) / max(d, 1e-9)
+
+
+@nb.njit(cache=True)
+def _coarse_extent(points, coarse, r0, r1, c0, c1, tx, ty, tz, ax, ay, az, cos_half):
+    """Coarse rows and columns (first, last) of coarse cells inside the cone in a window.
+
+    The window is coarse rows ``r0..r1`` and columns ``c0..c1`` (inclusive); (-1, -1, -1, -1)
+    when none is inside.
+    """
+    rmin, rmax, cmin, cmax = -1, -1, -1, -1
+    for ci in range(r0, r1 + 1):
+        for cj in range(c0, c1 + 1):
+            if _cos_to(points, ci * coarse, cj * coarse, tx, ty, tz, ax, ay, az) >= cos_half:
+                if rmin < 0 or ci < rmin:
+                    rmin = ci
+                if ci > rmax:
+                    rmax = ci
+                if cmin < 0 or cj < cmin:
+                    cmin = cj
+                if cj > cmax:
+                    cmax = cj
+    return rmin, rmax, cmin, cmax
+
+
+@nb.njit(cache=True)
+def deposit(points, weight, weighted_rate, weighted_counts, exposure, intrinsics, step, coarse,
+            window_cells, cos_half, table, tips, axes, hits, values):
+    """Spread readings over the cells; returns which readings reached any cell.
+
+    Args:
+        points: (rows, cols, 3) cells' surface points, mm (NaN: unknown).
+        weight: (rows, cols) accumulated weight, added to (as the three below).
+        weighted_rate: (rows, cols) accumulated weighted normalised rates.
+        weighted_counts: (rows, cols) accumulated weighted counts.
+        exposure: (rows, cols) accumulated weighted dwell times the distance term, s.
+        intrinsics: (4,) fx, fy, cx, cy of the reference camera, px.
+        step: Cell spacing, px.
+        coarse: The coarse search's stride, cells.
+        window_cells: (n,) half-width of each reading's coarse search window, cells.
+        cos_half: Cosine of half the FWHM (the footprint's edge).
+        table: (TABLE_INTERVALS + 1,) weight at cosines ``linspace(cos_half, 1)``.
+        tips: (n, 3) probe tips, reference frame, mm.
+        axes: (n, 3) unit probe axes.
+        hits: (n, 3) sensing points, mm.
+        values: (n, 3) what each reading adds per unit weight: normalised rate, counts and
+            dwell times the distance term.
+
+    Returns:
+        (n,) bool.
+    """
+    rows, cols = weight.shape
+    crows = (rows - 1) // coarse + 1
+    ccols = (cols - 1) // coarse + 1
+    scale = TABLE_INTERVALS / (1.0 - cos_half)
+    touched = np.zeros(len(tips), np.bool_)
+    for r in range(len(tips)):
+        tx, ty, tz = tips[r, 0], tips[r, 1], tips[r, 2]
+        ax, ay, az = axes[r, 0], axes[r, 1], axes[r, 2]
+        hz = hits[r, 2]
+        full = True
+        rmin = -1
+        if hz > 0:
+            u = intrinsics[0] * hits[r, 0] / hz + intrinsics[2]
+            v = intrinsics[1] * hits[r, 1] / hz + intrinsics[3]
+            i0 = int(round((v - step // 2) / step))
+            j0 = int(round((u - step // 2) / step))
+            if 0 <= i0 < rows and 0 <= j0 < cols:
+                m = window_cells[r] // coarse + 1
+                ci, cj = i0 // coarse, j0 // coarse
+                r0, r1 = max(0, ci - m), min(crows - 1, ci + m)
+                c0, c1 = max(0, cj - m), min(ccols - 1, cj + m)
+                rmin, rmax, cmin, cmax = _coarse_extent(points, coarse, r0, r1, c0, c1,
+                                                        tx, ty, tz, ax, ay, az, cos_half)
+                # a footprint that reaches the window's edge inside the grid may go on
+                full = rmin < 0 or ((rmin == r0 and r0 > 0) or (rmax == r1 and r1 < crows - 1)
+                                    or (cmin == c0 and c0 > 0)
+                                    or (cmax == c1 and c1 < ccols - 1))
+        if full:
+            rmin, rmax, cmin, cmax = _coarse_extent(points, coarse, 0, crows - 1, 0, ccols - 1,
+                                                    tx, ty, tz, ax, ay, az, cos_half)
+        if rmin >= 0:
+            b0, b1 = max(0, (rmin - 2) * coarse), min(rows, (rmax + 3) * coarse)
+            d0, d1 = max(0, (cmin - 2) * coarse), min(cols, (cmax + 3) * coarse)
+        else:  # too small for the coarse cells: the whole grid
+            b0, b1, d0, d1 = 0, rows, 0, cols
+        rate, counts, expo = values[r, 0], values[r, 1], values[r, 2]
+        for i in range(b0, b1):
+            for j in range(d0, d1):
+                c = _cos_to(points, i, j, tx, ty, tz, ax, ay, az)
+                if c < cos_half:
+                    continue
+                x = (c - cos_half) * scale
+                k = int(x)
+                if k >= TABLE_INTERVALS:
+                    w = table[TABLE_INTERVALS]
+                else:
+                    w = table[k] + (x - k) * (table[k + 1] - table[k])
+                if w > 0.0:
+                    touched[r] = True
+                    weight[i, j] += w
+                    weighted_rate[i, j] += w * rate
+                    weighted_counts[i, j] += w * counts
+                    exposure[i, j] += w * expo
+    return touched
