@@ -95,6 +95,8 @@ class GammaMap(HotSpotSearch):
         self.normals = grid_normals(pts)
         self._spacing: float | None = None  # see _spacing_mm
         self._fits: dict[tuple[int, int, int | None], tuple[int, float, float]] = {}
+        self._smoothings: dict[tuple[object, ...], NDArray[np.float64]] = {}
+        self._levels: dict[tuple[object, ...], tuple[float, float]] = {}  # _unexplained's
         n = vs.shape
         self.weight = np.zeros(n)
         self.weighted_rate = np.zeros(n)
@@ -127,6 +129,7 @@ class GammaMap(HotSpotSearch):
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
         self._spacing = None
         self._fits.clear()
+        self._levels.clear()
         self._stale = self._readings.n > 0
         self.known |= ok
         # normals change on the changed rows and their neighbours (central differences)
@@ -208,6 +211,7 @@ class GammaMap(HotSpotSearch):
         for arr in (self.weight, self.weighted_rate, self.weighted_counts, self.exposure):
             arr[:] = 0.0
         self._fits.clear()
+        self._levels.clear()
         log = self._readings
         c = log.counts if counts is None else np.asarray(counts, dtype=np.float64)
         if log.n:

@@ -14,6 +14,8 @@ from scipy import ndimage
 
 __all__ = ["evenly", "grid_normals", "smoothed", "smoothed_over", "thinned", "widened"]
 
+_KEPT_SMOOTHINGS = 32  # smoothed boxes kept by smoothed_over's memo (two per hot region)
+
 
 def grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Unit normals of a grid of surface points (central differences), towards the camera.
@@ -53,12 +55,16 @@ def widened(box: tuple[slice, slice], margin: int, shape: tuple[int, ...]
 
 
 def smoothed_over(v: NDArray[np.float64], sigma_cells: float, labels: NDArray[np.int32],
-                   boxes: list[tuple[slice, slice] | None]) -> NDArray[np.float64]:
+                   boxes: list[tuple[slice, slice] | None],
+                   memo: dict[tuple[object, ...], NDArray[np.float64]] | None = None
+                   ) -> NDArray[np.float64]:
     """``smoothed(v)`` on the labelled cells (-inf elsewhere), smoothing only about them.
 
     Each labelled region's box, widened by the Gaussian's reach, is smoothed on its own: the
     values on the region are those of the whole grid smoothed, at a cost that follows the
-    regions' size, not the grid's.
+    regions' size, not the grid's. With ``memo`` a box whose values are those of a box smoothed
+    before (a region no new reading reached) takes that result; at most ``_KEPT_SMOOTHINGS``
+    are kept.
     """
     out = np.full(v.shape, -np.inf)
     reach = math.ceil(4.0 * sigma_cells) + 2  # scipy's truncate=4 and a rounding
@@ -67,7 +73,17 @@ def smoothed_over(v: NDArray[np.float64], sigma_cells: float, labels: NDArray[np
             continue
         wide = widened(box, reach, v.shape)
         mine = labels[wide] == k
-        out[wide] = np.where(mine, smoothed(v[wide], sigma_cells), out[wide])
+        values = v[wide]
+        if memo is None:
+            smooth = smoothed(values, sigma_cells)
+        else:
+            key = (wide[0].start, wide[0].stop, wide[1].start, wide[1].stop, sigma_cells,
+                   hash(values.tobytes()))
+            smooth = memo.pop(key) if key in memo else smoothed(values, sigma_cells)
+            if len(memo) >= _KEPT_SMOOTHINGS:
+                memo.pop(next(iter(memo)))
+            memo[key] = smooth
+        out[wide] = np.where(mine, smooth, out[wide])
     return out
 
 

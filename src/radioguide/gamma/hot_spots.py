@@ -123,6 +123,8 @@ class HotSpotSearch:
     _readings: ReadingLog
     _spacing: float | None
     _fits: dict[tuple[int, int, int | None], tuple[int, float, float]]
+    _smoothings: dict[tuple[object, ...], NDArray[np.float64]]
+    _levels: dict[tuple[object, ...], tuple[float, float]]
 
     if TYPE_CHECKING:
         def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
@@ -319,7 +321,7 @@ class HotSpotSearch:
         r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
         sigma = max(r / 3.0, 1.0)
         boxes = ndimage.find_objects(labels)
-        smooth = smoothed_over(v, sigma, labels, boxes)
+        smooth = smoothed_over(v, sigma, labels, boxes, self._smoothings)
         # a peak's window of 2 r + 1 cells, each region's box widened by r (the smoothed
         # values of every hot cell are in place: the windows see other regions' cells too)
         is_peak = np.zeros_like(hot)
@@ -365,7 +367,8 @@ class HotSpotSearch:
         hot = np.isfinite(v) & (v >= tbr * bg)
         labels, peaks = self._split(v, hot)
         boxes = ndimage.find_objects(labels)
-        marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, boxes)
+        marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, boxes,
+                                   self._smoothings)
         spots: list[tuple[HotSpot, float]] = []
         flat_points = self.points.reshape(-1, 3)
         for k, peak_cell in enumerate(peaks, start=1):
@@ -424,6 +427,10 @@ class HotSpotSearch:
         bg = self.background()
         if not math.isfinite(bg) or bg <= 0:
             return []
+        # to four digits: the background moves a little with every reading (its median
+        # distance), which would change every cell's value and leave nothing to reuse for
+        # the regions that no new reading reached
+        bg = float(f"{bg:.4g}")
         counts = self._readings.counts
         first = self._find(bg, tbr, alpha, counts, fit_readings=fit_readings, reuse=True)
         first.sort(key=lambda pair: -pair[0].peak_cps)
@@ -475,10 +482,19 @@ class HotSpotSearch:
         for sp, amp in spots:
             if kept:  # only the readings that reach the spot's neighbourhood count there
                 idx = evenly(self._reaching(sp.position_mm, _MARKER_SMOOTH_MM), fit_readings)
-                expected = sum(a * t[idx] * self._kernel(k.source_mm[None], idx)[0]
-                               for k, a in kept)
-                left, full = self._levels_near(sp.position_mm, idx, (
-                    np.maximum(counts[idx] - expected, 0.0), counts[idx]), bg)
+                key = (sp.position_mm.tobytes(), len(idx), bg,
+                       tuple((k.source_mm.tobytes(), a) for k, a in kept))
+                levels = self._levels.pop(key, None)
+                if levels is None:  # not the same spot, readings and sources as before
+                    expected = sum(a * t[idx] * self._kernel(k.source_mm[None], idx)[0]
+                                   for k, a in kept)
+                    left, full = self._levels_near(sp.position_mm, idx, (
+                        np.maximum(counts[idx] - expected, 0.0), counts[idx]), bg)
+                    levels = (left, full)
+                if len(self._levels) >= _KEPT_FITS:
+                    self._levels.pop(next(iter(self._levels)))
+                self._levels[key] = levels
+                left, full = levels
                 if not sp.peak_cps * left / full >= tbr * bg:
                     continue
             kept.append((sp, amp))
