@@ -22,7 +22,10 @@ false spots are hot spots more than 15 mm from every source. Hot spots are judge
 background reading over the tissue farthest from the sources (as the demo takes it,
 ``measure_background``) and, beside it, against the background the map estimates from the scan.
 The baseline is the peak of the map (the highest smoothed cell) within 25 mm of the source: what
-the colour map alone shows.
+the colour map alone shows. ``exact apart``: the largest distance, over the seeds, between the
+hot spots of the map's bounded search (each fit on at most 400 readings and cells, as live and
+in an hour's session) and those of the exact one (``fit_readings=None``), with the background
+reading (target: 0.5 mm).
 Run:
 ``.venv/bin/python bench/hot_spots.py [--seeds N]``.
 """
@@ -95,6 +98,7 @@ class ScanResult:
     baseline: list[float]
     false_reading: int
     false_median: int
+    exact_apart_mm: float  # the bounded search's spots to the exact search's (background reading)
 
 
 def _score(spots: list, above: np.ndarray) -> tuple[list[float], int]:
@@ -103,6 +107,15 @@ def _score(spots: list, above: np.ndarray) -> tuple[list[float], int]:
     false = sum(all(np.linalg.norm(h.position_mm - p) > FALSE_SPOT_MM for p in above)
                 for h in spots)
     return errors, false
+
+
+def _apart(spots: list, others: list) -> float:
+    """The largest distance from a spot of either list to the nearest of the other's, mm."""
+    if not spots and not others:
+        return 0.0
+    return max(min((float(np.linalg.norm(a.position_mm - b.position_mm)) for b in there),
+                   default=math.inf)
+               for here, there in ((spots, others), (others, spots)) for a in here)
 
 
 def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
@@ -120,8 +133,10 @@ def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
     median, false_median = _score(gm.hot_spots(), above)
     baseline = [_map_peak_near(gm, p) for p in above]
     gm.background_cps = session.background_cps
-    reading, false_reading = _score(gm.hot_spots(), above)
-    return ScanResult(reading, median, baseline, false_reading, false_median)
+    spots = gm.hot_spots()
+    reading, false_reading = _score(spots, above)
+    apart = _apart(spots, gm.hot_spots(fit_readings=None))
+    return ScanResult(reading, median, baseline, false_reading, false_median, apart)
 
 
 def _fmt(values: list[float]) -> str:
@@ -143,7 +158,7 @@ def main() -> None:
           "point above the source, mm (target <= 5)")
     print(f"{'protocol':<14} {'depth':>5}  {'hot spots, background reading':<44} "
           f"{'hot spots, background from the scan':<44} {'baseline: map peak':<40}"
-          f" false r/s  s/scan")
+          f" false r/s  s/scan  exact apart")
     for protocol in PROTOCOLS:
         t0 = time.perf_counter()
         rows = [run_protocol(protocol, seed) for seed in range(args.seeds)]
@@ -152,7 +167,8 @@ def main() -> None:
         for k, depth in enumerate((5, 10)):
             cells = [_fmt([getattr(r, name)[k] for r in rows])
                      for name in ("reading", "median", "baseline")]
-            tail = f" {false:>9}  {per_scan:6.1f}" if k == 0 else ""
+            apart = max(r.exact_apart_mm for r in rows)
+            tail = f" {false:>9}  {per_scan:6.1f}  {apart:6.2f} mm" if k == 0 else ""
             print(f"{protocol.name:<14} {depth:>3} mm  {cells[0]:<44} {cells[1]:<44} "
                   f"{cells[2]:<40}{tail}")
 

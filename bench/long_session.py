@@ -148,6 +148,52 @@ def run(minutes: float, final_until: float) -> list[dict[str, float]]:
     return rows
 
 
+def others(minutes: float) -> list[str]:
+    """What else a session holds as it runs, each measured the way the session grows it.
+
+    Keyframes: a ``FrameAnchor`` on a textured plane, one keyframe a minute (the pipeline
+    adds one when half the last one's matches are gone); OpenIGTLink: a client that connects
+    and never reads, sent one frame's transform per reading (25 /s), the server's queue;
+    per-frame records go to frames.jsonl as they come (nothing kept), and what a live session
+    keeps a frame, its latency (a float in a list, ~32 bytes: 2.9 MB an hour), is not timed.
+    """
+    import socket
+
+    import cv2
+    from pyigtl.messages import TransformMessage
+
+    from radioguide.gamma.anchoring import FrameAnchor
+    from radioguide.igtl import IgtlServer
+
+    rng = np.random.default_rng(1)
+    texture = cv2.GaussianBlur((rng.random((720, 1280)) * 255).astype(np.uint8), (0, 0), 2.0)
+    rgb = np.dstack([texture] * 3)
+    surface, _, _ = _plane()
+    anchor = FrameAnchor(rgb, surface)
+    lines = []
+    held = [len(anchor._xyz)]  # noqa: SLF001 - the features the anchor holds
+    for _ in range(int(minutes)):
+        anchor.add_view(rgb, surface, np.eye(4))
+        held.append(len(anchor._xyz))  # noqa: SLF001
+    lines.append(f"keyframes: features held after 0 / 1 / {int(minutes)} keyframes "
+                 f"{held[0]} / {held[1]} / {held[-1]} (at most the reference's and 4 "
+                 "keyframes' 2000 each)")
+    server = IgtlServer(port=0)
+    client = socket.create_connection(("127.0.0.1", server.port))
+    client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    while server.n_clients == 0:
+        time.sleep(0.01)
+    n = int(minutes * 60 * RATE_HZ)
+    for k in range(n):
+        server.send([TransformMessage(np.eye(4), timestamp=k / RATE_HZ, device_name="Probe")])
+    queued = max(len(c.queue) for c in server._clients)  # noqa: SLF001 - the queue's length
+    lines.append(f"OpenIGTLink, a client that never reads: {n} messages sent, {queued} queued "
+                 f"(at most {server.max_queue}), {server.dropped} dropped")
+    client.close()
+    server.close()
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0)
@@ -155,6 +201,7 @@ def main() -> None:
                         help="time the end-of-session analysis at checkpoints up to this")
     args = parser.parse_args()
     rows = run(args.minutes, args.final_until)
+    extra = others(args.minutes)
     head = (f"{'minute':>6} {'readings':>9} {'add_reading':>12} {'refresh p99 / max':>18} "
             f"{'exact (baseline)':>17} {'apart':>8} {'gamma/frame':>12} {'bytes/reading':>14} "
             f"{'final':>7} {'final, moved':>13} {'sources':>8}")
@@ -173,6 +220,9 @@ def main() -> None:
           "and one refined at the end (every reading spread again); same hot spots as the exact "
           "computation (apart: largest distance, mm); sources: the farthest of the scanned "
           "sites from its nearest hot spot, mm (the demo's target: 5)")
+    print("what else the session holds:")
+    for line in extra:
+        print(f"  {line}")
 
 
 if __name__ == "__main__":
