@@ -200,7 +200,8 @@ class GammaMap(HotSpotSearch):
 
         The surface is refined while a session runs (:meth:`update_surface`); a reading
         deposited early weighted the cells where they were then. Rebuilding spreads all
-        readings over the final surface, as if it had been known from the start.
+        readings over the final surface, as if it had been known from the start. With the
+        measured counts it returns at once while no cell moved since the readings were spread.
 
         Args:
             counts: Optional counts per reading replacing the measured ones (e.g. what is

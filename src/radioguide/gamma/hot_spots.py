@@ -414,7 +414,7 @@ class HotSpotSearch:
         e.g. a deep source on the shoulder of a bright one that had no peak of its own (a
         residual region must cover at least a disc of half ``_PEAK_SEPARATION_MM`` radius,
         about 113 mm^2: smaller ones are what an imperfect subtraction leaves). It
-        spreads every reading once more (about 0.3 s for 200 readings on a 160 x 128 grid).
+        spreads every reading once more (about 10 us a reading on a 320 x 180 grid).
 
         Each source fit takes at most ``fit_readings`` of the readings near it and a bounded
         set of candidate cells, so a fit costs the same after an hour as after a minute
