@@ -12,8 +12,10 @@ def _read_ply(path):
     head, body = data.split(b"end_header\n", 1)
     n = int(next(ln for ln in head.decode().splitlines() if ln.startswith("element vertex"))
             .split()[-1])
+    assert "property float rate_cps\nproperty float coverage_counts" in head.decode()
     rec = np.frombuffer(body, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"),
-                                     ("g", "u1"), ("b", "u1")], count=n)
+                                     ("g", "u1"), ("b", "u1"), ("rate_cps", "<f4"),
+                                     ("coverage_counts", "<f4")], count=n)
     return rec
 
 

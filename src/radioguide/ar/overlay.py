@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
+from radioguide.gamma.mosaic import GammaMosaic
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.sensing.footprint import Footprint
 from radioguide.sensing.intersect import SensingResult
@@ -61,7 +62,12 @@ def _lut(name: str) -> NDArray[np.uint8]:
 
 def _draw_map(img: NDArray[np.uint8], camera: PinholeCamera, gmap: GammaMap,
               T_cam_ref: NDArray[np.float64] | None, style: ArStyle,
-              tool_mask: NDArray[np.bool_] | None = None) -> None:
+              tool_mask: NDArray[np.bool_] | None = None, top_tbr: float | None = None
+              ) -> None:
+    """Paint one map's cells above ``show_above_tbr`` times its background.
+
+    Colours run up to ``top_tbr`` times the background (default: the map's highest cell).
+    """
     values = gmap.values()
     bg = gmap.background()
     if not math.isfinite(bg) or bg <= 0:
@@ -80,8 +86,9 @@ def _draw_map(img: NDArray[np.uint8], camera: PinholeCamera, gmap: GammaMap,
     s = gmap.step
     level = np.zeros((h // s + 1, w // s + 1), np.float32)
     cover = np.zeros_like(level)
+    top = float(np.nanmax(values[ok])) / bg if top_tbr is None else top_tbr
     scaled = np.clip((values[ok] / bg - style.show_above_tbr)
-                     / max(np.nanmax(values[ok]) / bg - style.show_above_tbr, 1e-6), 0, 1)
+                     / max(top - style.show_above_tbr, 1e-6), 0, 1)
     u = np.clip((px[inside, 0] / s).astype(int), 0, level.shape[1] - 1)
     v = np.clip((px[inside, 1] / s).astype(int), 0, level.shape[0] - 1)
     np.maximum.at(level, (v, u), scaled[inside].astype(np.float32))
@@ -121,7 +128,8 @@ def _label(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float
 def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
             tip_mm: NDArray[np.float64] | None, sensing: SensingResult | None,
             footprint: Footprint | None, rate_cps: float | None,
-            gamma_map: GammaMap | None = None, hot_spots: list[HotSpot] | None = None,
+            gamma_map: GammaMap | GammaMosaic | None = None,
+            hot_spots: list[HotSpot] | None = None,
             T_cam_ref: NDArray[np.float64] | None = None, style: ArStyle | None = None,
             tool_mask: NDArray[np.bool_] | None = None,
             background_cps: float | None = None) -> NDArray[np.uint8]:
@@ -135,8 +143,9 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
         sensing: The sensing point, when computed.
         footprint: The collimator footprint, when computed.
         rate_cps: The current count rate (None: no reading yet).
-        gamma_map: The accumulated map (drawn under everything else).
-        hot_spots: Hot spots of the map (reference frame).
+        gamma_map: The accumulated map (drawn under everything else); of a mosaic, every
+            patch's part in view, on one colour scale.
+        hot_spots: Hot spots of the map (reference frame: a mosaic's tissue frame).
         T_cam_ref: (4, 4) reference to current camera (None: the camera has not moved).
         style: Styling.
         tool_mask: (H, W) True on instruments: the gamma map is not drawn there.
@@ -149,7 +158,14 @@ def draw_ar(rgb: NDArray[np.uint8], camera: PinholeCamera, detected: bool,
     st = style or ArStyle()
     img = rgb.copy()
     h, w = img.shape[:2]
-    if gamma_map is not None:
+    if isinstance(gamma_map, GammaMosaic):
+        top = gamma_map.max_tbr
+        T = np.eye(4) if T_cam_ref is None else T_cam_ref
+        for patch, T_tissue_patch in zip(gamma_map.patches, gamma_map.T_tissue_patch,
+                                         strict=True):
+            _draw_map(img, camera, patch, T @ T_tissue_patch, st, tool_mask,
+                      top if math.isfinite(top) else None)
+    elif gamma_map is not None:
         _draw_map(img, camera, gamma_map, T_cam_ref, st, tool_mask)
     for k, hs in enumerate(hot_spots or []):
         p = hs.position_mm if T_cam_ref is None else T_cam_ref[:3, :3] @ hs.position_mm + \

@@ -165,10 +165,11 @@ def run_live_camera(cam: CameraOptions, options: SessionOptions) -> None:
                        "backend": options.backend},
             "counts": counts_info, "events": controls.events, "recording_paused": paused,
             "frames": stats.processed, "end_reason": stats.end_reason})
-    if pipe.gamma_map is not None:
+    explored = pipe.explored_map
+    if explored is not None:
         from radioguide.gamma.export import save_gamma_map
 
-        stats.written += save_gamma_map(pipe.gamma_map, options.out)
+        stats.written += save_gamma_map(explored, options.out)
     summary: dict[str, Any] = {
         "mode": "live", "camera": cam.camera, "camera_right": cam.camera_right,
         "side_by_side": cam.side_by_side, **options.model_summary(learned), **stats.summary(),

@@ -65,10 +65,11 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
                                 progress=lambda done: update(done, n),
                                 controls=RecordedControls(session.events))
     written = [out / "ar.mp4", out / "frames.jsonl"]
-    if pipe.gamma_map is not None:
+    explored = pipe.explored_map
+    if explored is not None:
         from radioguide.gamma.export import save_gamma_map
 
-        written += save_gamma_map(pipe.gamma_map, out)
+        written += save_gamma_map(explored, out)
     summary: dict[str, Any] = {
         "mode": "replay", "replay_of": str(folder), "frames": stats.processed,
         "detected": stats.detected, "readings_counts": int(session.counts.sum()),

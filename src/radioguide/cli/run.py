@@ -91,8 +91,9 @@ def demo(out: Path = typer.Option(Path("demo_out"), help="Output folder."),
     write_text_atomic(out / "frames.jsonl",
                       "".join(dumps_clean(o.to_json()) + "\n" for o in res.outputs))
     summary = write_demo_report(res, out / "report.html")
-    if res.pipeline.gamma_map is not None:
-        save_gamma_map(res.pipeline.gamma_map, out)
+    explored = res.pipeline.explored_map
+    if explored is not None:
+        save_gamma_map(explored, out)
     write_text_atomic(out / "summary.json", dumps_clean(summary, indent=2) + "\n")
     rows = [("frames", str(summary["frames"])),
             ("probe detected", f"{summary['detection_rate']:.1%}"),
@@ -296,10 +297,11 @@ def _run_recording(left: Path, right: Path | None, counts: Path | None,
         if streamer is not None:
             summary["igtl"] = igtl_summary(streamer, options)
     written = [out / "ar.mp4", out / "frames.jsonl"]
-    if pipe.gamma_map is not None:
+    explored = pipe.explored_map
+    if explored is not None:
         from radioguide.gamma.export import save_gamma_map
 
-        written += save_gamma_map(pipe.gamma_map, out)
+        written += save_gamma_map(explored, out)
     n_done, detected, hot = stats.processed, stats.detected, stats.hot_spots
     used = aligned.used(n_done)
     decoding = decoding_notes(left, src_l.count, n_done, stats.interrupted)

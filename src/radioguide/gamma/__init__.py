@@ -3,6 +3,7 @@
 from radioguide.gamma.counts import TC99M_HALF_LIFE_S, CountModel, SourceInCamera, decay_factor
 from radioguide.gamma.export import save_gamma_map
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
+from radioguide.gamma.mosaic import GammaMosaic
 from radioguide.gamma.readings import (
     CountReading,
     FrameCounts,
@@ -19,6 +20,7 @@ __all__ = [
     "CountReading",
     "FrameCounts",
     "GammaMap",
+    "GammaMosaic",
     "HotSpot",
     "SourceInCamera",
     "align_to_frames",

@@ -7,7 +7,9 @@ cell by cell in the box around it (two coarse cells wider each way), but the coa
 looks only in a window about the cell the axis hit (the whole grid when the footprint reaches
 the window's edge, or the hit is off the grid), and the weight is read from a table of
 ``R(arccos c)^k`` over the cosine ``c`` (linear interpolation on 8 192 intervals: relative
-error below 1e-8). So a reading costs its box, about 2 700 cells on the long-session bench's
+error below 1e-8). Each also adds to the coverage layer what a source below each cell of its
+footprint would have given it (the count model's distance term and angular response, read from
+a second table). So a reading costs its box, about 2 700 cells on the long-session bench's
 plane, not the whole coarse grid and an ``arccos`` per cell: an hour's 90 000 readings are
 spread again in about a second (``bench/long_session.py``).
 """
@@ -59,9 +61,20 @@ def _coarse_extent(points, coarse, r0, r1, c0, c1, tx, ty, tz, ax, ay, az, cos_h
     return rmin, rmax, cmin, cmax
 
 
+@nb.njit(cache=True, inline="always")
+def _lookup(table, lo, c):
+    """Linear interpolation of a table over cosines ``linspace(lo, 1)`` at cosine ``c``."""
+    x = (c - lo) * (TABLE_INTERVALS / (1.0 - lo))
+    k = int(x)
+    if k >= TABLE_INTERVALS:
+        return table[TABLE_INTERVALS]
+    return table[k] + (x - k) * (table[k + 1] - table[k])
+
+
 @nb.njit(cache=True)
-def deposit(points, weight, weighted_rate, weighted_counts, exposure, intrinsics, step, coarse,
-            window_cells, cos_half, table, tips, axes, hits, values):
+def deposit(points, normals, weight, weighted_rate, weighted_counts, exposure, sensitivity,
+            intrinsics, step, coarse, window_cells, cos_half, table, coverage, response,
+            tips, axes, hits, values):
     """Spread readings over the cells; returns which readings reached any cell.
 
     Args:
@@ -70,17 +83,25 @@ def deposit(points, weight, weighted_rate, weighted_counts, exposure, intrinsics
         weighted_rate: (rows, cols) accumulated weighted normalised rates.
         weighted_counts: (rows, cols) accumulated weighted counts.
         exposure: (rows, cols) accumulated weighted dwell times the distance term, s.
+        sensitivity: (rows, cols) accumulated dwell times the count model's distance term
+            and angular response for a source ``coverage[0]`` mm below the cell along its
+            inward normal, s (the coverage layer).
+        normals: (rows, cols, 3) cells' outward unit normals.
         intrinsics: (4,) fx, fy, cx, cy of the reference camera, px.
         step: Cell spacing, px.
         coarse: The coarse search's stride, cells.
         window_cells: (n,) half-width of each reading's coarse search window, cells.
         cos_half: Cosine of half the FWHM (the footprint's edge).
         table: (TABLE_INTERVALS + 1,) weight at cosines ``linspace(cos_half, 1)``.
+        coverage: (3,) the coverage source's depth, mm, the count model's ``d0``, mm, and
+            the cosine of the widest angle the response table holds.
+        response: (TABLE_INTERVALS + 1,) the angular response at cosines
+            ``linspace(coverage[2], 1)``.
         tips: (n, 3) probe tips, reference frame, mm.
         axes: (n, 3) unit probe axes.
         hits: (n, 3) sensing points, mm.
-        values: (n, 3) what each reading adds per unit weight: normalised rate, counts and
-            dwell times the distance term.
+        values: (n, 4) what each reading adds per unit weight: normalised rate, counts and
+            dwell times the distance term; and its dwell, s.
 
     Returns:
         (n,) bool.
@@ -88,7 +109,7 @@ def deposit(points, weight, weighted_rate, weighted_counts, exposure, intrinsics
     rows, cols = weight.shape
     crows = (rows - 1) // coarse + 1
     ccols = (cols - 1) // coarse + 1
-    scale = TABLE_INTERVALS / (1.0 - cos_half)
+    depth, d0, cos_wide = coverage[0], coverage[1], coverage[2]
     touched = np.zeros(len(tips), np.bool_)
     for r in range(len(tips)):
         tx, ty, tz = tips[r, 0], tips[r, 1], tips[r, 2]
@@ -116,26 +137,30 @@ def deposit(points, weight, weighted_rate, weighted_counts, exposure, intrinsics
             rmin, rmax, cmin, cmax = _coarse_extent(points, coarse, 0, crows - 1, 0, ccols - 1,
                                                     tx, ty, tz, ax, ay, az, cos_half)
         if rmin >= 0:
-            b0, b1 = max(0, (rmin - 2) * coarse), min(rows, (rmax + 3) * coarse)
-            d0, d1 = max(0, (cmin - 2) * coarse), min(cols, (cmax + 3) * coarse)
+            row0, row1 = max(0, (rmin - 2) * coarse), min(rows, (rmax + 3) * coarse)
+            col0, col1 = max(0, (cmin - 2) * coarse), min(cols, (cmax + 3) * coarse)
         else:  # too small for the coarse cells: the whole grid
-            b0, b1, d0, d1 = 0, rows, 0, cols
-        rate, counts, expo = values[r, 0], values[r, 1], values[r, 2]
-        for i in range(b0, b1):
-            for j in range(d0, d1):
+            row0, row1, col0, col1 = 0, rows, 0, cols
+        rate, counts, expo, dwell = values[r, 0], values[r, 1], values[r, 2], values[r, 3]
+        for i in range(row0, row1):
+            for j in range(col0, col1):
                 c = _cos_to(points, i, j, tx, ty, tz, ax, ay, az)
                 if c < cos_half:
                     continue
-                x = (c - cos_half) * scale
-                k = int(x)
-                if k >= TABLE_INTERVALS:
-                    w = table[TABLE_INTERVALS]
-                else:
-                    w = table[k] + (x - k) * (table[k + 1] - table[k])
+                w = _lookup(table, cos_half, c)
                 if w > 0.0:
                     touched[r] = True
                     weight[i, j] += w
                     weighted_rate[i, j] += w * rate
                     weighted_counts[i, j] += w * counts
                     exposure[i, j] += w * expo
+                # a source ``depth`` below the cell, as the count model sees it
+                sx = points[i, j, 0] - depth * normals[i, j, 0] - tx
+                sy = points[i, j, 1] - depth * normals[i, j, 1] - ty
+                sz = points[i, j, 2] - depth * normals[i, j, 2] - tz
+                ds = math.sqrt(sx * sx + sy * sy + sz * sz)
+                cs = (sx * ax + sy * ay + sz * az) / max(ds, 1e-9)
+                if cs >= cos_wide:
+                    sensitivity[i, j] += (dwell * d0 * d0 / ((ds + d0) * (ds + d0))
+                                          * _lookup(response, cos_wide, cs))
     return touched

@@ -65,11 +65,14 @@ class GammaMap(HotSpotSearch):
             readings aimed straight at the cell (each weighs 1 there, less towards its
             footprint's rim): cells that few readings reached stay near the background instead
             of taking their rate in full.
+        coverage_depth_mm: Depth below the surface of the source that the coverage layer
+            (:meth:`coverage`) asks about, mm.
     """
 
     def __init__(self, surface: SurfaceEstimate, model: CountModel | None = None, step: int = 4,
                  tissue_mask: NDArray[np.bool_] | None = None, sharpness: float = 4.0,
-                 prior_weight: float = 4.0, background_cps: float | None = None) -> None:
+                 prior_weight: float = 4.0, background_cps: float | None = None,
+                 coverage_depth_mm: float = 5.0) -> None:
         if prior_weight < 0:
             raise ConfigError("prior_weight must be >= 0")
         if background_cps is not None and not background_cps > 0:
@@ -102,6 +105,8 @@ class GammaMap(HotSpotSearch):
         self.weighted_rate = np.zeros(n)
         self.weighted_counts = np.zeros(n)
         self.exposure = np.zeros(n)
+        self.sensitivity = np.zeros(n)  # the coverage layer's sum, see coverage()
+        self.coverage_depth_mm = float(coverage_depth_mm)
         self._readings = ReadingLog()  # reference frame
         self._stale = False  # cells moved since readings were deposited: rebuild spreads them
         cos_half = math.cos(0.5 * math.radians(self.model.fwhm_deg))
@@ -109,6 +114,11 @@ class GammaMap(HotSpotSearch):
         cosines = np.linspace(cos_half, 1.0, deposit_kernels.TABLE_INTERVALS + 1)
         self._weight_table = self.model.angular_response(
             np.arccos(np.minimum(cosines, 1.0))) ** self.sharpness
+        # the coverage source's response, out to the full FWHM from the axis (R >= 1/16)
+        cos_wide = math.cos(math.radians(self.model.fwhm_deg))
+        wide = np.linspace(cos_wide, 1.0, deposit_kernels.TABLE_INTERVALS + 1)
+        self._response_table = self.model.angular_response(np.arccos(np.minimum(wide, 1.0)))
+        self._coverage_args = np.array([self.coverage_depth_mm, self.model.d0_mm, cos_wide])
 
     def update_surface(self, surface: SurfaceEstimate,
                        tissue_mask: NDArray[np.bool_] | None = None) -> None:
@@ -183,15 +193,16 @@ class GammaMap(HotSpotSearch):
             (n,) which readings reached a cell.
         """
         g = self.model.geometric(np.linalg.norm(hits - tips, axis=1))
-        values = np.stack([counts / dwell_s / g, counts, dwell_s * g], axis=1)
+        values = np.stack([counts / dwell_s / g, counts, dwell_s * g, dwell_s], axis=1)
         reach_mm = np.linalg.norm(hits - tips, axis=1) * math.tan(
             0.5 * math.radians(self.model.fwhm_deg))
         window = (2.0 * reach_mm / max(self._spacing_mm(), 1e-6)).astype(np.int64) + 2 * _COARSE
         cam = self.camera.K
         intrinsics = np.array([cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]])
         return deposit_kernels.deposit(
-            self.points, self.weight, self.weighted_rate, self.weighted_counts, self.exposure,
-            intrinsics, self.step, _COARSE, window, self._cos_half, self._weight_table,
+            self.points, self.normals, self.weight, self.weighted_rate, self.weighted_counts,
+            self.exposure, self.sensitivity, intrinsics, self.step, _COARSE, window,
+            self._cos_half, self._weight_table, self._coverage_args, self._response_table,
             np.ascontiguousarray(tips), np.ascontiguousarray(axes),
             np.ascontiguousarray(hits), values)
 
@@ -209,7 +220,8 @@ class GammaMap(HotSpotSearch):
         """
         if counts is None and not self._stale:
             return  # every reading was spread on the cells as they are
-        for arr in (self.weight, self.weighted_rate, self.weighted_counts, self.exposure):
+        for arr in (self.weight, self.weighted_rate, self.weighted_counts, self.exposure,
+                    self.sensitivity):
             arr[:] = 0.0
         self._fits.clear()
         self._levels.clear()
@@ -225,6 +237,20 @@ class GammaMap(HotSpotSearch):
         self._readings.clear()
         self._stale = True
         self.rebuild()
+
+    def coverage(self, activity_mbq: float = 1.0) -> NDArray[np.float64]:
+        """(rows, cols) counts a source would have given the session's readings, per cell.
+
+        The "could we have missed it" layer: a source of ``activity_mbq`` ``coverage_depth_mm``
+        below each cell (along its inward normal), seen through the count model by every
+        reading whose footprint reached the cell (its angular response out to the full FWHM
+        from the axis; attenuated along the depth). Where this is low, a source there would
+        have counted little above the background: the tissue was not scanned well enough to
+        rule one out. 0 on cells no reading reached, NaN on unknown cells.
+        """
+        out = (activity_mbq * self.model.sensitivity_cps_per_mbq
+               * math.exp(-self.model.mu_per_mm * self.coverage_depth_mm) * self.sensitivity)
+        return np.where(self.known, out, np.nan)
 
     @property
     def readings_nbytes(self) -> int:

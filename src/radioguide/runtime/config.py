@@ -33,6 +33,9 @@ class PipelineConfig:
             10 mm; the right view costs about 20 ms more on the frames that need it.
         camera_moves: Register every frame to the map's reference view (ORB + PnP) so the
             map stays on the tissue; the surface is then recomputed, not fused.
+        grow_map: With ``camera_moves``, each keyframe that shows new tissue adds its surface
+            to the map (:class:`~radioguide.gamma.mosaic.GammaMosaic`), so readings land on
+            any tissue seen; False keeps the reference view's map alone.
         surface_async: Compute the surfaces in a background thread, the first one too:
             frames go on with the last surface until the new one is ready (before the first,
             without a sensing point; an update that falls due while one is running is
@@ -68,6 +71,7 @@ class PipelineConfig:
     draw: bool = True
     stereo_tracking: bool = True
     camera_moves: bool = False
+    grow_map: bool = True
     surface_async: bool = False
     update_depth_margin: float | None = 0.25
     update_cross_check: bool = True

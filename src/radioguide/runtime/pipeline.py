@@ -31,6 +31,7 @@ from radioguide.errors import ConfigError, DataError
 from radioguide.gamma.anchoring import FrameAnchor
 from radioguide.gamma.counts import CountModel
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
+from radioguide.gamma.mosaic import GammaMosaic
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import invert_transform
 from radioguide.geometry.stereo import StereoRig
@@ -48,6 +49,10 @@ from radioguide.tracking import MarkerTracker, TrackResult
 __all__ = ["ArPipeline", "FrameOutput", "PipelineConfig"]
 
 STAGES = ("track", "surface", "sensing", "gamma", "overlay")
+# the camera rests on a site (see ArPipeline._grow_map): moved under these over these frames
+_REST_FRAMES = 10
+_REST_MM = 3.0
+_REST_DEG = 2.0
 
 
 def _probe_silhouette(camera_shape: tuple[int, int], res: TrackResult, camera: PinholeCamera,
@@ -130,12 +135,15 @@ class ArPipeline:
         self.anchor: FrameAnchor | None = None
         self.T_ref_cam: NDArray[np.float64] | None = None
         self.surface = surface
-        self.gamma_map: GammaMap | None = None
+        self.gamma_map: GammaMap | None = None  # the reference view's map
+        self.mosaic: GammaMosaic | None = None  # with camera_moves: every site's patches
         self.hot_spots: list[HotSpot] = []
         self.segmenter = segmenter
         self._n = 0
         self._worker: ThreadPoolExecutor | None = None
         self._keyframe_inliers = 0  # RANSAC inliers just after the last keyframe
+        self._recent_T: deque[NDArray[np.float64]] = deque(maxlen=_REST_FRAMES)
+        self._last_patch_try = 0  # the frame the mosaic last tried a new patch
         self._recent: deque[tuple[float, int, float]] = deque()  # (time, counts, dwell)
         self._schedule = dict(surface_schedule) if surface_schedule is not None else None
         self._installed_from: int | None = None  # the frame this frame's new surface is from
@@ -178,6 +186,8 @@ class ArPipeline:
                                       background_cps=cfg.background_cps)
             if cfg.camera_moves:
                 self.anchor = FrameAnchor(left, self.surface, tissue)
+                if cfg.grow_map:
+                    self.mosaic = GammaMosaic(self.gamma_map)
         elif not cfg.camera_moves:
             self.gamma_map.update_surface(self.surface, tissue)
 
@@ -199,10 +209,33 @@ class ArPipeline:
             return
         if self._keyframe_inliers == 0:
             self._keyframe_inliers = anchor.last_inliers
-        elif anchor.last_inliers < 0.5 * self._keyframe_inliers:
+        elif anchor.last_inliers < 0.7 * self._keyframe_inliers:
             tissue = ~_probe_silhouette(left.shape[:2], res, self.camera, self.design.radius_mm)
             if anchor.add_view(left, self.surface, T_ref_cam, tissue):
                 self._keyframe_inliers = 0  # the next registration sets the new level
+
+    def _grow_map(self, T_ref_cam: NDArray[np.float64], tracked_probe: NDArray[np.bool_]
+                  ) -> None:
+        """Add the view's surface to the mosaic once the camera rests on tissue it shows newly.
+
+        The camera rests when its registration moved under ``_REST_MM`` and ``_REST_DEG`` over
+        the last ``_REST_FRAMES`` registered frames: a site's view, not a frame of a pan (its
+        keyframes register the frames; a patch per pan keyframe would cut a site into strips).
+        Tried at most every ``_REST_FRAMES`` frames.
+        """
+        if self.mosaic is None or self.surface is None:
+            return
+        self._recent_T.append(T_ref_cam)
+        if (len(self._recent_T) < _REST_FRAMES
+                or self._n - self._last_patch_try < _REST_FRAMES):
+            return
+        motion = invert_transform(self._recent_T[0]) @ T_ref_cam
+        angle = math.degrees(math.acos(float(np.clip((np.trace(motion[:3, :3]) - 1) / 2,
+                                                     -1.0, 1.0))))
+        if np.linalg.norm(motion[:3, 3]) > _REST_MM or angle > _REST_DEG:
+            return
+        self._last_patch_try = self._n
+        self.mosaic.add_patch(self.surface, T_ref_cam, ~tracked_probe)
 
     def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
                         res: TrackResult) -> None:
@@ -309,10 +342,13 @@ class ArPipeline:
             anchored = T is not None
             self.T_ref_cam = T if T is not None else self.T_ref_cam
             self._keyframe(left, res, T)
-        if (self.gamma_map is not None and sensing is not None and sensing.found
-                and dwell_s > 0 and anchored):
-            self.gamma_map.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir,
-                                       sensing.distance_mm, self.T_ref_cam)
+            if T is not None:
+                self._grow_map(T, tracked_probe)
+        target = self.explored_map
+        if target is not None and sensing is not None and sensing.found and dwell_s > 0 \
+                and anchored:
+            target.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir, sensing.distance_mm,
+                               self.T_ref_cam)
         if self._n % self.config.hot_every == 0:
             # the subtraction pass is kept for the end of the session: it costs ~0.3 s
             self._refresh_hot_spots()
@@ -331,7 +367,7 @@ class ArPipeline:
                 if self.segmenter is not None:
                     tools |= np.asarray(self.segmenter.predict_mask(left), dtype=bool)
             out.image = draw_ar(left, cam, res.detected, res.tip_mm if res.detected else None,
-                                sensing, footprint, out.window_rate_cps, self.gamma_map,
+                                sensing, footprint, out.window_rate_cps, self.explored_map,
                                 self.hot_spots, T_cam_ref, self.config.style, tools,
                                 self.config.background_cps)
         lat["overlay"] = time.perf_counter() - t0
@@ -371,23 +407,31 @@ class ArPipeline:
             return rate
         return None
 
+    @property
+    def explored_map(self) -> GammaMap | GammaMosaic | None:
+        """The map over everything explored: the mosaic when the camera moves, else the map."""
+        return self.mosaic if self.mosaic is not None else self.gamma_map
+
     def set_background(self, cps: float | None) -> None:
         """Use a measured background rate from now on (None: estimated from the map)."""
         self.config = replace(self.config, background_cps=cps)
-        if self.gamma_map is not None:
-            self.gamma_map.background_cps = cps
+        target = self.explored_map
+        if target is not None:
+            target.background_cps = cps
         self._refresh_hot_spots()
 
     def clear_map(self) -> None:
         """Forget every reading deposited so far (the map starts again on this surface)."""
-        if self.gamma_map is not None:
-            self.gamma_map.clear()
+        target = self.explored_map
+        if target is not None:
+            target.clear()
         self.hot_spots = []
 
     def _refresh_hot_spots(self) -> None:
-        if self.gamma_map is not None:
-            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha,
-                                                      second_pass=False)
+        target = self.explored_map
+        if target is not None:
+            self.hot_spots = target.hot_spots(self.config.tbr, self.config.alpha,
+                                              second_pass=False)
 
     def finish(self) -> list[HotSpot]:
         """Final hot spots over everything read (all readings spread on the final surface)."""
@@ -395,8 +439,9 @@ class ArPipeline:
         if self._worker is not None:
             self._worker.shutdown()
             self._worker = None
-        if self.gamma_map is not None:
+        target = self.explored_map
+        if target is not None:
             if self.surface_source is not None:
-                self.gamma_map.rebuild()
-            self.hot_spots = self.gamma_map.hot_spots(self.config.tbr, self.config.alpha)
+                target.rebuild()
+            self.hot_spots = target.hot_spots(self.config.tbr, self.config.alpha)
         return self.hot_spots

@@ -142,19 +142,29 @@ def load_surface(folder: str | os.PathLike[str]) -> SurfaceEstimate:
 
 
 def write_ply(path: str | os.PathLike[str], points: NDArray[np.float64],
-              colours: NDArray[np.uint8] | None = None) -> None:
-    """Write a binary little-endian PLY point cloud (mm), optionally with RGB colours."""
+              colours: NDArray[np.uint8] | None = None,
+              scalars: dict[str, NDArray[np.float64]] | None = None) -> None:
+    """Write a binary little-endian PLY point cloud (mm), optionally with RGB colours.
+
+    ``scalars`` adds a float property per name, one value per point (e.g. a map's rate and
+    coverage, which 3D Slicer and CloudCompare show as scalar fields).
+    """
     pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
     fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
     props = "property float x\nproperty float y\nproperty float z\n"
     if colours is not None:
         fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
         props += "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+    for name in scalars or {}:
+        fields.append((name, "<f4"))
+        props += f"property float {name}\n"
     rec = np.empty(len(pts), dtype=fields)
     rec["x"], rec["y"], rec["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
     if colours is not None:
         c = np.asarray(colours, dtype=np.uint8).reshape(-1, 3)
         rec["red"], rec["green"], rec["blue"] = c[:, 0], c[:, 1], c[:, 2]
+    for name, values in (scalars or {}).items():
+        rec[name] = np.asarray(values, dtype=np.float32).reshape(-1)
     header = (f"ply\nformat binary_little_endian 1.0\ncomment units mm, left camera frame\n"
               f"element vertex {len(pts)}\n{props}end_header\n").encode("ascii")
     with atomic_path(path) as tmp:
