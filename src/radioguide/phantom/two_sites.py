@@ -259,6 +259,6 @@ def run_two_sites(cfg: TwoSiteConfig | None = None) -> TwoSiteResult:
         drawn_b = _drawn_apart(kept, poses, T_cam0_tissue, range(*segments[2][1:]),
                                near_b.position_mm, above[1])
     mosaic = pipeline.mosaic
-    return TwoSiteResult(errors, np.array(reg), loop, drawn_b,
-                         0 if mosaic is None else len(mosaic.patches), stats.processed,
+    patches = len(mosaic.patches) if mosaic is not None else int(pipeline.gamma_map is not None)
+    return TwoSiteResult(errors, np.array(reg), loop, drawn_b, patches, stats.processed,
                          kept.outputs)
