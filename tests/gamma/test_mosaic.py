@@ -70,3 +70,20 @@ def test_two_sites_each_keep_their_hot_spot_in_the_tissue_frame(tmp_path):
     n_vertices = int(header.split("element vertex ")[1].split()[0])
     read = sum(int(np.isfinite(p.values()).sum()) for p in mosaic.patches)
     assert n_vertices == read
+
+
+def test_a_registered_view_fills_what_the_first_view_could_not_see():
+    """A hole of the reference view (the probe hid the tissue) takes the tissue a later view
+    from another pose shows there, on the plane; cells elsewhere do not move."""
+    depth = np.full((256, 320), 110.0, np.float32)
+    depth[100:150, 120:180] = 0.0  # hidden in the first view
+    mosaic = GammaMosaic(GammaMap(SurfaceEstimate(depth, CAM, "holed"), CountModel(), step=4))
+    first = mosaic.first
+    hole = ~first.known.copy()
+    before = first.points.copy()
+    second, T = _plane_view(10.0)
+    filled = mosaic.fill_holes(second, T)
+    assert filled == hole.sum() and first.known.all()
+    np.testing.assert_allclose(first.points[hole][:, 2], 110.0, atol=1e-4)
+    np.testing.assert_array_equal(first.points[~hole], before[~hole])
+    assert mosaic.add_patch(second, T) is None  # a shifted view of the same site: no patch

@@ -25,9 +25,11 @@ def test_both_sites_have_a_hot_spot_over_their_source(session, baseline):
     assert session.n_patches == 2  # site B's view joined the map, once
     error_a, error_b = session.source_errors_mm
     assert error_a < 5.0
-    # site B: found (the 5 mm is not met yet: ~3 mm of it is the registration's drift
-    # over the pan, see docs/ar.md); without the mosaic its readings fell off the map
+    # site B: found, and drawn over its source where the surgeon looks at it; in the tissue
+    # frame it also carries the registration's error over the pan (the 5 mm is not
+    # met there yet on every seed, see docs/ar.md); without the mosaic it was not found
     assert error_b < 10.0
+    assert np.median(session.drawn_b_mm) < 5.0
     assert baseline.source_errors_mm[1] > 50.0
 
 

@@ -35,8 +35,7 @@ from radioguide.surface.depth_map import SurfaceEstimate
 __all__ = ["GammaMosaic"]
 
 _SEPARATION_MM = 12.0  # hot spots of two patches closer than this are one (hot_spots's)
-_MIN_NEW_SHARE = 0.3  # a view adds a patch when this share of its cells is new tissue (not
-# only what the probe hid in the earlier views: a patch per filled hole would cut a site up)
+_MIN_NEW_SHARE = 0.3  # a view adds a patch when this share of its cells no patch's view shows
 
 
 class GammaMosaic:
@@ -59,9 +58,16 @@ class GammaMosaic:
         """The reference view's patch."""
         return self.patches[0]
 
-    def _held(self, points_tissue: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """(N,) whether an earlier patch holds a cell within ``overlap_mm`` of each point."""
+    def _held(self, points_tissue: NDArray[np.float64]
+              ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Per point (N, 3), tissue frame: held by a patch, and seen by a patch's view.
+
+        Held: a patch has a known cell within ``overlap_mm`` where the point projects into
+        its view. Seen: the point projects into a patch's image (held or in one of its holes:
+        what its probe or a stereo gap hid there is not new tissue).
+        """
         held = np.zeros(len(points_tissue), bool)
+        seen = np.zeros(len(points_tissue), bool)
         for gm, T in zip(self.patches, self.T_tissue_patch, strict=True):
             T_patch_tissue = invert_transform(T)
             p = points_tissue @ T_patch_tissue[:3, :3].T + T_patch_tissue[:3, 3]
@@ -73,12 +79,13 @@ class GammaMosaic:
             i[ok] = np.round((px[ok, 1] - gm.step // 2) / gm.step).astype(int)
             j[ok] = np.round((px[ok, 0] - gm.step // 2) / gm.step).astype(int)
             ok &= (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+            seen |= ok
             near = np.zeros(len(p), bool)
             cells = gm.points[i[ok], j[ok]]
             with np.errstate(invalid="ignore"):
                 near[ok] = np.linalg.norm(cells - p[ok], axis=1) <= self.overlap_mm
             held |= near
-        return held
+        return held, seen
 
     def add_patch(self, surface: SurfaceEstimate, T_tissue_cam: NDArray[np.float64],
                   tissue_mask: NDArray[np.bool_] | None = None) -> GammaMap | None:
@@ -90,7 +97,9 @@ class GammaMosaic:
             tissue_mask: Optional (H, W) tissue pixels (tools excluded).
 
         Returns:
-            The new patch, or None when under 30 % of its cells were new.
+            The new patch, or None when under 30 % of its cells lie outside every patch's
+            view (holes of a view, where its probe or a stereo gap hid the tissue, are not
+            new: a patch per filled hole would cut a site up).
         """
         first = self.first
         candidate = GammaMap(surface, first.model, first.step, tissue_mask, first.sharpness,
@@ -100,8 +109,8 @@ class GammaMosaic:
         pts = candidate.points[known]
         if not len(pts):
             return None
-        held = self._held(pts @ T_tissue_cam[:3, :3].T + T_tissue_cam[:3, 3])
-        if np.mean(~held) < _MIN_NEW_SHARE:
+        held, seen = self._held(pts @ T_tissue_cam[:3, :3].T + T_tissue_cam[:3, 3])
+        if np.mean(~seen) < _MIN_NEW_SHARE:
             return None
         mask = np.ones(surface.depth.shape, bool) if tissue_mask is None else tissue_mask.copy()
         px = candidate.pixels[known][held].astype(np.intp)
@@ -111,6 +120,61 @@ class GammaMosaic:
         self.patches.append(patch)
         self.T_tissue_patch.append(np.asarray(T_tissue_cam, np.float64).copy())
         return patch
+
+    def fill_holes(self, surface: SurfaceEstimate, T_tissue_cam: NDArray[np.float64],
+                   tissue_mask: NDArray[np.bool_] | None = None) -> int:
+        """Give the patches' unknown cells the tissue a registered view shows there.
+
+        A patch's view has holes where its probe (or a stereo gap) hid the tissue; a source
+        under one could only be marked beside it. The view's surface points (``tissue_mask``:
+        tools excluded) that fall on a patch's unknown cell, and that no other patch holds,
+        become that cell (at the point's depth along the cell's ray).
+
+        Args:
+            surface: The view's surface, in its own camera.
+            T_tissue_cam: (4, 4) its registration.
+            tissue_mask: Optional (H, W) tissue pixels.
+
+        Returns:
+            Cells filled.
+        """
+        step = self.first.step
+        h, w = surface.depth.shape
+        vs, us = np.mgrid[step // 2:h:step, step // 2:w:step]
+        depth = surface.depth[vs, us].astype(np.float64)
+        ok = depth > 0
+        if tissue_mask is not None:
+            ok &= tissue_mask[vs, us]
+        if not ok.any():
+            return 0
+        pix = np.stack([us[ok], vs[ok]], axis=-1).astype(np.float64)
+        pts = surface.camera.backproject(pix, depth[ok]) @ T_tissue_cam[:3, :3].T \
+            + T_tissue_cam[:3, 3]
+        held, _ = self._held(pts)
+        pts = pts[~held]
+        filled = 0
+        for gm, T in zip(self.patches, self.T_tissue_patch, strict=True):
+            T_patch_tissue = invert_transform(T)
+            p = pts @ T_patch_tissue[:3, :3].T + T_patch_tissue[:3, 3]
+            px = gm.camera.project(p)
+            good = np.all(np.isfinite(px), axis=1) & (p[:, 2] > 0)
+            i = np.round((px[good, 1] - gm.step // 2) / gm.step).astype(int)
+            j = np.round((px[good, 0] - gm.step // 2) / gm.step).astype(int)
+            rows, cols = gm.grid_shape
+            inside = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+            i, j, z = i[inside], j[inside], p[good][inside, 2]
+            hole = ~gm.known[i, j]
+            if not hole.any():
+                continue
+            view = np.zeros((gm.camera.height, gm.camera.width), np.float32)
+            mask = np.zeros(view.shape, bool)
+            cell_px = gm.pixels[i[hole], j[hole]].astype(np.intp)
+            view[cell_px[:, 1], cell_px[:, 0]] = z[hole]
+            mask[cell_px[:, 1], cell_px[:, 0]] = True
+            before = int(gm.known.sum())
+            gm.update_surface(SurfaceEstimate(view, gm.camera, "filled"), mask)
+            filled += int(gm.known.sum()) - before
+        return filled
 
     def add_reading(self, counts: int, dwell_s: float, tip_mm: NDArray[np.float64],
                     axis_dir: NDArray[np.float64], distance_mm: float,

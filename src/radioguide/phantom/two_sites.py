@@ -63,6 +63,7 @@ class TwoSiteConfig:
         return_frames: Frames back at site A after the return.
         camera_distance_mm: Camera to site, mm.
         probe_tilt_deg: The probe's axis from the tissue normal, degrees.
+        scan_half_mm: Half-size (x, y) of each site's Lissajous scan, mm.
         source_depth_mm: Depth of each site's source, mm.
         activity_mbq: Activity of each source, MBq.
         grow_map: The pipeline's ``grow_map`` (False: the reference view's map alone, the
@@ -75,10 +76,11 @@ class TwoSiteConfig:
     fps: float = 25.0
     pan_mm: float = 150.0
     scan_frames: int = 100
-    pan_frames: int = 60
+    pan_frames: int = 120
     return_frames: int = 30
     camera_distance_mm: float = 110.0
     probe_tilt_deg: float = 30.0
+    scan_half_mm: tuple[float, float] = (15.0, 10.0)
     source_depth_mm: float = 5.0
     activity_mbq: float = 2.0
     grow_map: bool = True
@@ -132,8 +134,8 @@ def two_site_poses(scene: Scene, cfg: TwoSiteConfig
 
     def probe(site: int, k: int, n: int) -> NDArray[np.float64]:
         w = 2 * np.pi / max(n, 1)
-        x = sites[site, 0] + 15.0 * math.sin(w * k)
-        y = sites[site, 1] + 10.0 * math.sin(1.5 * w * k + phase[site])
+        x = sites[site, 0] + cfg.scan_half_mm[0] * math.sin(w * k)
+        y = sites[site, 1] + cfg.scan_half_mm[1] * math.sin(1.5 * w * k + phase[site])
         target = np.array([x, y, float(surf.height(x, y))])
         n_vec = np.asarray(surf.normal(x, y), np.float64)
         view = looks[site] - eyes[site]

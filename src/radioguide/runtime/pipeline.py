@@ -218,6 +218,8 @@ class ArPipeline:
                   ) -> None:
         """Add the view's surface to the mosaic once the camera rests on tissue it shows newly.
 
+        On a rest the view also fills the patches' holes (what their probe hid).
+
         The camera rests when its registration moved under ``_REST_MM`` and ``_REST_DEG`` over
         the last ``_REST_FRAMES`` registered frames: a site's view, not a frame of a pan (its
         keyframes register the frames; a patch per pan keyframe would cut a site into strips).
@@ -235,6 +237,7 @@ class ArPipeline:
         if np.linalg.norm(motion[:3, 3]) > _REST_MM or angle > _REST_DEG:
             return
         self._last_patch_try = self._n
+        self.mosaic.fill_holes(self.surface, T_ref_cam, ~tracked_probe)
         self.mosaic.add_patch(self.surface, T_ref_cam, ~tracked_probe)
 
     def _update_surface(self, left: NDArray[np.uint8], right: NDArray[np.uint8] | None,
