@@ -91,3 +91,21 @@ def test_no_map_no_message():
     with IgtlServer(port=0) as server:
         s = PipelineStreamer(server, gamma_map=lambda: None)
         assert not s.send_map() and s.maps_sent == 0
+
+
+def test_a_mosaic_sends_every_patch_in_the_tissue_frame():
+    from radioguide.gamma import CountModel, GammaMap, GammaMosaic
+    from tests.gamma.test_mosaic import SHIFT_MM, _plane_view
+
+    first, _ = _plane_view(0.0)
+    mosaic = GammaMosaic(GammaMap(first, CountModel(), step=4))
+    second, T_b = _plane_view(SHIFT_MM)
+    patch = mosaic.add_patch(second, T_b)
+    points, polygons, _, _, data = _parse(GammaMapMessage(mosaic)._pack_content())
+    n0, n1 = int(mosaic.first.known.sum()), int(patch.known.sum())
+    assert len(points) == n0 + n1 == len(data[1])
+    np.testing.assert_allclose(points[:n0], mosaic.first.points[mosaic.first.known], rtol=1e-6)
+    np.testing.assert_allclose(points[n0:], patch.points[patch.known] + T_b[:3, 3], rtol=1e-6)
+    # the second patch's triangles index its own points, after the first's
+    assert polygons[:, 1:].max() == len(points) - 1
+    assert (polygons[:, 1:].min(axis=1) >= n0).sum() > 0

@@ -143,7 +143,8 @@ def run(
         help="Seconds of the counts file when the probe counted over normal tissue: their "
              "rate is the background."),
     camera_moves: bool = typer.Option(False, help="Register every frame to the first (the "
-                                                  "camera moves; stereo only)."),
+                                                  "camera moves; stereo only); the map grows "
+                                                  "with the tissue the camera rests on."),
     depth_model: Path | None = typer.Option(None, help="A trained depth checkpoint (`radioguide "
                                                        "depth train`) as the surface source."),
     network_baseline_mm: float | None = typer.Option(

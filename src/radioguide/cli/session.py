@@ -157,7 +157,7 @@ def igtl_streamer(stack: ExitStack, options: SessionOptions, pipeline: Any = Non
     server = stack.enter_context(IgtlServer(options.igtl_port, options.igtl_host))
     typer.echo(f"OpenIGTLink server on {server.host}:{server.port}", err=True)
     return PipelineStreamer(server, image_every=options.igtl_image_every,
-                            gamma_map=(lambda: pipeline.gamma_map) if pipeline is not None
+                            gamma_map=(lambda: pipeline.explored_map) if pipeline is not None
                             else None)
 
 

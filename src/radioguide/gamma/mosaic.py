@@ -2,10 +2,11 @@
 
 A :class:`~radioguide.gamma.gamma_map.GammaMap` holds the surface of one view. When the surgeon
 moves the camera to the next site, that view's cells no longer lie under the probe. The mosaic
-adds a patch for each keyframe that shows new tissue: the keyframe's surface (stereo or learned
-depth, in its own camera) becomes a map of its own, placed in the tissue frame with the
-keyframe's registration ``T_tissue_cam`` (:class:`~radioguide.gamma.anchoring.FrameAnchor`:
-image features lifted to 3D with the surface). The tissue frame is the first patch's camera
+adds a patch for a view that shows new tissue (the pipeline offers it the views the camera
+rests on): the view's surface (stereo or learned depth, in its own camera) becomes a map of its
+own, placed in the tissue frame with the view's registration ``T_tissue_cam``
+(:class:`~radioguide.gamma.anchoring.FrameAnchor`: image features lifted to 3D with the
+surface). The tissue frame is the first patch's camera
 frame, the session's reference view. A new patch keeps only cells that no earlier patch holds
 (no earlier patch's known cell where the new cell projects into that patch's view, within
 ``overlap_mm``), so each piece of tissue has its cells in one patch and no reading counts twice
@@ -89,10 +90,10 @@ class GammaMosaic:
 
     def add_patch(self, surface: SurfaceEstimate, T_tissue_cam: NDArray[np.float64],
                   tissue_mask: NDArray[np.bool_] | None = None) -> GammaMap | None:
-        """Add a keyframe's surface as a patch where it shows tissue no patch holds.
+        """Add a view's surface as a patch where it shows tissue no patch holds.
 
         Args:
-            surface: The keyframe's surface, in its own camera.
+            surface: The view's surface, in its own camera.
             T_tissue_cam: (4, 4) its registration: its camera to the tissue frame.
             tissue_mask: Optional (H, W) tissue pixels (tools excluded).
 

@@ -1,7 +1,8 @@
 """The tissue surface with the gamma map as colours, as an OpenIGTLink POLYDATA message.
 
 The map's cells are the mesh's points (mm, the map's reference camera frame: the left camera of
-the first surface), each grid square with four known corners two triangles. Two point
+the first surface), each grid square with four known corners two triangles; a mosaic (a map
+over several sites) gives every patch's mesh in the tissue frame, on one colour scale. Two point
 attributes: ``GammaRate`` (scalar, contact-equivalent cps, 0 where unread) and ``GammaColour``
 (RGBA in [0, 1]: the colours of ``gamma_map.ply``; unread cells grey and half transparent), so
 3D Slicer shows the map on the tissue in 3D. Packed after the OpenIGTLink POLYDATA
@@ -20,25 +21,45 @@ from pyigtl.messages import PolyDataMessage
 
 from radioguide.gamma.export import map_colours
 from radioguide.gamma.gamma_map import GammaMap
+from radioguide.gamma.mosaic import GammaMosaic
 
 __all__ = ["GammaMapMessage", "map_mesh"]
 
 _POINT_SCALARS, _POINT_RGBA = 0x00, 0x04
 
 
-def map_mesh(gamma_map: GammaMap) -> tuple[NDArray[np.float64], NDArray[np.int64],
-                                           NDArray[np.float64], NDArray[np.float64]]:
+def map_mesh(gamma_map: GammaMap | GammaMosaic
+             ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64],
+                        NDArray[np.float64]]:
     """The map as a triangle mesh.
 
     Returns:
         points (P, 3) mm, triangles (T, 3) point indices, rates (P,) cps (NaN unread) and
         colours (P, 4) RGBA in [0, 1], for the cells the surface covers.
     """
+    if isinstance(gamma_map, GammaMap):
+        return _patch_mesh(gamma_map, np.eye(4), None)
+    tops = [float(np.nanmax(v)) for v in (p.values() for p in gamma_map.patches)
+            if np.isfinite(v).any()]
+    high = max(tops) if tops else None
+    parts = [_patch_mesh(p, T, high)
+             for p, T in zip(gamma_map.patches, gamma_map.T_tissue_patch, strict=True)]
+    offsets = np.cumsum([0] + [len(part[0]) for part in parts[:-1]])
+    return (np.concatenate([part[0] for part in parts]),
+            np.concatenate([part[1] + off for part, off in zip(parts, offsets, strict=True)]),
+            np.concatenate([part[2] for part in parts]),
+            np.concatenate([part[3] for part in parts]))
+
+
+def _patch_mesh(gamma_map: GammaMap, T_tissue_patch: NDArray[np.float64], high: float | None
+                ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64],
+                           NDArray[np.float64]]:
+    """One map's mesh, its points brought into the tissue frame; colours up to ``high``."""
     rows, cols = gamma_map.grid_shape
     known = gamma_map.known.reshape(rows, cols)
     index = np.full((rows, cols), -1, np.int64)
     index[known] = np.arange(int(known.sum()))
-    rates, rgb = map_colours(gamma_map)
+    rates, rgb = map_colours(gamma_map, high)
     a, b = index[:-1, :-1], index[:-1, 1:]
     c, d = index[1:, :-1], index[1:, 1:]
     full = (a >= 0) & (b >= 0) & (c >= 0) & (d >= 0)
@@ -47,19 +68,21 @@ def map_mesh(gamma_map: GammaMap) -> tuple[NDArray[np.float64], NDArray[np.int64
     colours = np.concatenate([rgb[known] / 255.0, np.ones((int(known.sum()), 1))], axis=1)
     unread = ~np.isfinite(rates[known])
     colours[unread] = (0.6, 0.6, 0.6, 0.5)
-    return (gamma_map.points.reshape(rows, cols, 3)[known], triangles, rates[known], colours)
+    points = gamma_map.points.reshape(rows, cols, 3)[known]
+    points = points @ T_tissue_patch[:3, :3].T + T_tissue_patch[:3, 3]
+    return points, triangles, rates[known], colours
 
 
 class GammaMapMessage(PolyDataMessage):
     """POLYDATA of the gamma map (see the module's docstring).
 
     Args:
-        gamma_map: The map.
+        gamma_map: The map (of a mosaic, every patch).
         timestamp: Seconds since 1970.
         device_name: The device (Slicer's node name).
     """
 
-    def __init__(self, gamma_map: GammaMap, timestamp: float | None = None,
+    def __init__(self, gamma_map: GammaMap | GammaMosaic, timestamp: float | None = None,
                  device_name: str = "GammaMap") -> None:
         points, triangles, rates, colours = map_mesh(gamma_map)
         cells = np.concatenate([np.full((len(triangles), 1), 3), triangles], axis=1)

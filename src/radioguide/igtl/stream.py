@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from pyigtl.messages import ImageMessage, MessageBase, PointMessage, StringMessage, TransformMessage
 
 from radioguide.gamma.gamma_map import GammaMap
+from radioguide.gamma.mosaic import GammaMosaic
 from radioguide.igtl.polydata import GammaMapMessage
 from radioguide.igtl.server import IgtlServer, check_device_name
 from radioguide.runtime.frame import Frame, FrameOutput
@@ -82,14 +83,14 @@ class PipelineStreamer:
         names: Device names.
         image_every: Send the AR view every this many frames (0: never).
         T_probe_tip: (4, 4) the tip in the probe frame (identity: frame P's origin is the tip).
-        gamma_map: Gives the session's gamma map (e.g. ``lambda: pipeline.gamma_map``; None:
-            no map is sent).
+        gamma_map: Gives the session's gamma map (e.g. ``lambda: pipeline.explored_map``;
+            None: no map is sent).
         map_every: Send the map every this many frames (and when the session ends).
     """
 
     def __init__(self, server: IgtlServer, names: IgtlNames | None = None, image_every: int = 5,
                  T_probe_tip: NDArray[np.float64] | None = None,
-                 gamma_map: Callable[[], GammaMap | None] | None = None,
+                 gamma_map: Callable[[], GammaMap | GammaMosaic | None] | None = None,
                  map_every: int = 25) -> None:
         self.server, self.names, self.image_every = server, names or IgtlNames(), image_every
         self.gamma_map, self.map_every = gamma_map, map_every
