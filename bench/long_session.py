@@ -141,6 +141,7 @@ def run(minutes: float, final_until: float) -> list[dict[str, float]]:
                      "add_ms": 1e3 * float(np.mean(add_times[-1000:])),
                      "hot_ms_p99": 1e3 * float(np.percentile(live, 99)),
                      "hot_ms_max": 1e3 * float(np.max(live)),
+                     "hot_ms_mean": 1e3 * float(np.mean(live)),
                      "hot_exact_ms": 1e3 * float(np.median(exact)),
                      "agree_mm": agree, "bytes": per_reading, "final_s": final,
                      "final_moved_s": final_moved, "spots": len(spots), "sites_mm": max(near)})
@@ -203,16 +204,19 @@ def main() -> None:
     rows = run(args.minutes, args.final_until)
     extra = others(args.minutes)
     head = (f"{'minute':>6} {'readings':>9} {'add_reading':>12} {'refresh p99 / max':>18} "
-            f"{'exact (baseline)':>17} {'apart':>8} {'gamma/frame':>12} {'bytes/reading':>14} "
+            f"{'exact (baseline)':>17} {'apart':>8} {'gamma/frame mean, p99':>22} "
+            f"{'bytes/reading':>14} "
             f"{'final':>7} {'final, moved':>13} {'sources':>8}")
     print(head)
     for r in rows:
         # the gamma stage per frame: a reading, and a hot-spot refresh every HOT_EVERY frames
-        stage = r["add_ms"] + r["hot_ms_p99"] / HOT_EVERY
+        # (the refresh's mean, and its p99 as if every refresh took that)
+        stage = r["add_ms"] + r["hot_ms_mean"] / HOT_EVERY
+        stage_p99 = r["add_ms"] + r["hot_ms_p99"] / HOT_EVERY
         print(f"{r['minute']:>6.0f} {r['readings']:>9d} {r['add_ms']:>9.2f} ms "
               f"{r['hot_ms_p99']:>8.1f} / {r['hot_ms_max']:>5.1f} ms "
               f"{r['hot_exact_ms']:>14.1f} ms "
-              f"{r['agree_mm']:>5.2f} mm {stage:>9.1f} ms {r['bytes']:>14.0f} "
+              f"{r['agree_mm']:>5.2f} mm {stage:>9.2f}, {stage_p99:>5.2f} ms {r['bytes']:>14.0f} "
               f"{r['final_s']:>5.1f} s {r['final_moved_s']:>11.1f} s {r['sites_mm']:>5.1f} mm")
     print("refresh: the live hot-spot update every 10 readings since the previous checkpoint; "
           "target p99 <= 20 ms at every point; gamma stage at minute 60 within 1.5x of minute "

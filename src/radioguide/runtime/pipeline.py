@@ -8,7 +8,8 @@ segmenter. Each frame: track the probe; update the surface (on the first frame a
 ``surface_every`` frames, fused over time); find the sensing point
 and footprint; deposit the frame's counts on the gamma map (anchored to the first surface's
 view; with ``camera_moves`` each frame is registered to it, and to keyframes once the view has
-drifted from it); refresh the hot spots; draw the
+drifted from it, and the map grows with each view the camera rests on that shows new tissue:
+:class:`~radioguide.gamma.mosaic.GammaMosaic`); refresh the hot spots; draw the
 overlay. Every stage is
 timed.
 """
@@ -218,12 +219,11 @@ class ArPipeline:
                   ) -> None:
         """Add the view's surface to the mosaic once the camera rests on tissue it shows newly.
 
-        On a rest the view also fills the patches' holes (what their probe hid).
-
         The camera rests when its registration moved under ``_REST_MM`` and ``_REST_DEG`` over
         the last ``_REST_FRAMES`` registered frames: a site's view, not a frame of a pan (its
         keyframes register the frames; a patch per pan keyframe would cut a site into strips).
-        Tried at most every ``_REST_FRAMES`` frames.
+        Tried at most every ``_REST_FRAMES`` frames. On a rest the view also fills the
+        patches' holes (the tissue their probe hid).
         """
         if self.mosaic is None or self.surface is None:
             return
@@ -353,7 +353,8 @@ class ArPipeline:
             target.add_reading(counts, dwell_s, res.tip_mm, res.axis_dir, sensing.distance_mm,
                                self.T_ref_cam)
         if self._n % self.config.hot_every == 0:
-            # the subtraction pass is kept for the end of the session: it costs ~0.3 s
+            # the subtraction pass is kept for the end of the session: it spreads every
+            # reading again
             self._refresh_hot_spots()
         lat["gamma"] = time.perf_counter() - t0
         t0 = time.perf_counter()
