@@ -26,10 +26,11 @@ from numpy.typing import NDArray
 
 from radioguide.gamma.gamma_map import GammaMap
 from radioguide.gamma.mosaic import GammaMosaic
+from radioguide.geometry.se3 import apply_transform
 from radioguide.surface.depth_map import write_ply
 from radioguide.utils.atomic import atomic_path, write_bytes_atomic
 
-__all__ = ["MAP_FILES", "map_colours", "rate_colours", "save_gamma_map"]
+__all__ = ["MAP_FILES", "highest_rate", "map_colours", "rate_colours", "save_gamma_map"]
 
 MAP_FILES = ("gamma_map.npz", "gamma_map.ply", "gamma_map.png")
 
@@ -58,6 +59,12 @@ def map_colours(gamma_map: GammaMap, high: float | None = None
     return rates, rate_colours(rates, low, high)
 
 
+def highest_rate(maps: list[GammaMap]) -> float | None:
+    """The highest cell rate over several maps, cps (None: none read): one colour scale."""
+    tops = [float(np.nanmax(v)) for v in (m.values() for m in maps) if np.isfinite(v).any()]
+    return max(tops) if tops else None
+
+
 def save_gamma_map(gamma_map: GammaMap | GammaMosaic, folder: str | os.PathLike[str]
                    ) -> list[Path]:
     """Write :data:`MAP_FILES` into ``folder`` (each atomically); the paths written."""
@@ -65,8 +72,7 @@ def save_gamma_map(gamma_map: GammaMap | GammaMosaic, folder: str | os.PathLike[
     patches = ([(gamma_map, np.eye(4))] if isinstance(gamma_map, GammaMap)
                else list(zip(gamma_map.patches, gamma_map.T_tissue_patch, strict=True)))
     first = patches[0][0]
-    tops = [float(np.nanmax(v)) for v in (p.values() for p, _ in patches) if np.isfinite(v).any()]
-    high = max(tops) if tops else None
+    high = highest_rate([p for p, _ in patches])
     rates, colours = map_colours(first, high)
     background = first.background()
     read = np.isfinite(rates)
@@ -80,7 +86,7 @@ def save_gamma_map(gamma_map: GammaMap | GammaMosaic, folder: str | os.PathLike[
     cloud, cloud_colours, cloud_rates, cloud_coverage = [], [], [], []
     for k, (patch, T) in enumerate(patches):
         patch_rates, patch_colours = map_colours(patch, high)
-        points = patch.points @ T[:3, :3].T + T[:3, 3]
+        points = apply_transform(T, patch.points)
         coverage = patch.coverage()
         if len(patches) > 1:
             arrays.update({f"patch{k}_points_mm": points, f"patch{k}_rate_cps": patch_rates,

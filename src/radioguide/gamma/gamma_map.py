@@ -192,10 +192,10 @@ class GammaMap(HotSpotSearch):
         Returns:
             (n,) which readings reached a cell.
         """
-        g = self.model.geometric(np.linalg.norm(hits - tips, axis=1))
+        distance = np.linalg.norm(hits - tips, axis=1)
+        g = self.model.geometric(distance)
         values = np.stack([counts / dwell_s / g, counts, dwell_s * g, dwell_s], axis=1)
-        reach_mm = np.linalg.norm(hits - tips, axis=1) * math.tan(
-            0.5 * math.radians(self.model.fwhm_deg))
+        reach_mm = distance * math.tan(0.5 * math.radians(self.model.fwhm_deg))
         window = (2.0 * reach_mm / max(self._spacing_mm(), 1e-6)).astype(np.int64) + 2 * _COARSE
         cam = self.camera.K
         intrinsics = np.array([cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]])

@@ -30,13 +30,49 @@ from numpy.typing import NDArray
 
 from radioguide.gamma.gamma_map import GammaMap
 from radioguide.gamma.hot_spots import HotSpot
-from radioguide.geometry.se3 import invert_transform
+from radioguide.geometry.se3 import apply_transform, invert_transform
 from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["GammaMosaic"]
 
 _SEPARATION_MM = 12.0  # hot spots of two patches closer than this are one (hot_spots's)
 _MIN_NEW_SHARE = 0.3  # a view adds a patch when this share of its cells no patch's view shows
+
+
+def _view_cells(surface: SurfaceEstimate, step: int, tissue_mask: NDArray[np.bool_] | None
+                ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """A view's would-be cells (every ``step``-th pixel, as ``GammaMap`` takes them) with depth.
+
+    Returns:
+        (N, 2) their pixels (u, v) and (N, 3) their surface points, the view's camera frame.
+    """
+    h, w = surface.depth.shape
+    vs, us = np.mgrid[step // 2:h:step, step // 2:w:step]
+    depth = surface.depth[vs, us].astype(np.float64)
+    ok = depth > 0
+    if tissue_mask is not None:
+        ok &= tissue_mask[vs, us]
+    pixels = np.stack([us[ok], vs[ok]], axis=-1).astype(np.intp)
+    return pixels, surface.camera.backproject(pixels.astype(np.float64), depth[ok])
+
+
+def _cells_at(gm: GammaMap, points: NDArray[np.float64]
+              ) -> tuple[NDArray[np.bool_], NDArray[np.intp], NDArray[np.intp]]:
+    """The grid cell each point (N, 3, the map's camera frame) projects to.
+
+    Returns:
+        (N,) whether it falls on the grid in front of the camera, and its row and column
+        (-1 where not).
+    """
+    px = gm.camera.project(points)
+    ok = np.all(np.isfinite(px), axis=1) & (points[:, 2] > 0)
+    i = np.full(len(points), -1, np.intp)
+    j = np.full(len(points), -1, np.intp)
+    i[ok] = np.round((px[ok, 1] - gm.step // 2) / gm.step).astype(np.intp)
+    j[ok] = np.round((px[ok, 0] - gm.step // 2) / gm.step).astype(np.intp)
+    rows, cols = gm.grid_shape
+    ok &= (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+    return ok, i, j
 
 
 class GammaMosaic:
@@ -70,21 +106,13 @@ class GammaMosaic:
         held = np.zeros(len(points_tissue), bool)
         seen = np.zeros(len(points_tissue), bool)
         for gm, T in zip(self.patches, self.T_tissue_patch, strict=True):
-            T_patch_tissue = invert_transform(T)
-            p = points_tissue @ T_patch_tissue[:3, :3].T + T_patch_tissue[:3, 3]
-            px = gm.camera.project(p)
-            ok = np.all(np.isfinite(px), axis=1) & (p[:, 2] > 0)
-            rows, cols = gm.grid_shape
-            i = np.full(len(p), -1)
-            j = np.full(len(p), -1)
-            i[ok] = np.round((px[ok, 1] - gm.step // 2) / gm.step).astype(int)
-            j[ok] = np.round((px[ok, 0] - gm.step // 2) / gm.step).astype(int)
-            ok &= (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+            p = apply_transform(invert_transform(T), points_tissue)
+            ok, i, j = _cells_at(gm, p)
             seen |= ok
             near = np.zeros(len(p), bool)
-            cells = gm.points[i[ok], j[ok]]
             with np.errstate(invalid="ignore"):
-                near[ok] = np.linalg.norm(cells - p[ok], axis=1) <= self.overlap_mm
+                near[ok] = np.linalg.norm(gm.points[i[ok], j[ok]] - p[ok], axis=1) \
+                    <= self.overlap_mm
             held |= near
         return held, seen
 
@@ -103,19 +131,14 @@ class GammaMosaic:
             new: a patch per filled hole would cut a site up).
         """
         first = self.first
-        candidate = GammaMap(surface, first.model, first.step, tissue_mask, first.sharpness,
-                             first.prior_weight, first.background_cps,
-                             first.coverage_depth_mm)
-        known = candidate.known
-        pts = candidate.points[known]
-        if not len(pts):
+        pixels, points = _view_cells(surface, first.step, tissue_mask)
+        if not len(points):
             return None
-        held, seen = self._held(pts @ T_tissue_cam[:3, :3].T + T_tissue_cam[:3, 3])
+        held, seen = self._held(apply_transform(T_tissue_cam, points))
         if np.mean(~seen) < _MIN_NEW_SHARE:
             return None
         mask = np.ones(surface.depth.shape, bool) if tissue_mask is None else tissue_mask.copy()
-        px = candidate.pixels[known][held].astype(np.intp)
-        mask[px[:, 1], px[:, 0]] = False
+        mask[pixels[held, 1], pixels[held, 0]] = False
         patch = GammaMap(surface, first.model, first.step, mask, first.sharpness,
                          first.prior_weight, first.background_cps, first.coverage_depth_mm)
         self.patches.append(patch)
@@ -139,31 +162,17 @@ class GammaMosaic:
         Returns:
             Cells filled.
         """
-        step = self.first.step
-        h, w = surface.depth.shape
-        vs, us = np.mgrid[step // 2:h:step, step // 2:w:step]
-        depth = surface.depth[vs, us].astype(np.float64)
-        ok = depth > 0
-        if tissue_mask is not None:
-            ok &= tissue_mask[vs, us]
-        if not ok.any():
+        _, points = _view_cells(surface, self.first.step, tissue_mask)
+        if not len(points):
             return 0
-        pix = np.stack([us[ok], vs[ok]], axis=-1).astype(np.float64)
-        pts = surface.camera.backproject(pix, depth[ok]) @ T_tissue_cam[:3, :3].T \
-            + T_tissue_cam[:3, 3]
+        pts = apply_transform(T_tissue_cam, points)
         held, _ = self._held(pts)
         pts = pts[~held]
         filled = 0
         for gm, T in zip(self.patches, self.T_tissue_patch, strict=True):
-            T_patch_tissue = invert_transform(T)
-            p = pts @ T_patch_tissue[:3, :3].T + T_patch_tissue[:3, 3]
-            px = gm.camera.project(p)
-            good = np.all(np.isfinite(px), axis=1) & (p[:, 2] > 0)
-            i = np.round((px[good, 1] - gm.step // 2) / gm.step).astype(int)
-            j = np.round((px[good, 0] - gm.step // 2) / gm.step).astype(int)
-            rows, cols = gm.grid_shape
-            inside = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
-            i, j, z = i[inside], j[inside], p[good][inside, 2]
+            p = apply_transform(invert_transform(T), pts)
+            ok, i, j = _cells_at(gm, p)
+            i, j, z = i[ok], j[ok], p[ok, 2]
             hole = ~gm.known[i, j]
             if not hole.any():
                 continue
@@ -211,8 +220,8 @@ class GammaMosaic:
         found = []
         for gm, T in zip(self.patches, self.T_tissue_patch, strict=True):
             for hs in gm.hot_spots(tbr, alpha, second_pass=second_pass):
-                found.append(replace(hs, position_mm=T[:3, :3] @ hs.position_mm + T[:3, 3],
-                                     source_mm=T[:3, :3] @ hs.source_mm + T[:3, 3]))
+                found.append(replace(hs, position_mm=apply_transform(T, hs.position_mm),
+                                     source_mm=apply_transform(T, hs.source_mm)))
         kept: list[HotSpot] = []
         for hs in sorted(found, key=lambda s: -s.peak_cps):
             if all(np.linalg.norm(hs.position_mm - k.position_mm) > _SEPARATION_MM

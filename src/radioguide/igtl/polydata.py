@@ -19,9 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pyigtl.messages import PolyDataMessage
 
-from radioguide.gamma.export import map_colours
+from radioguide.gamma.export import highest_rate, map_colours
 from radioguide.gamma.gamma_map import GammaMap
 from radioguide.gamma.mosaic import GammaMosaic
+from radioguide.geometry.se3 import apply_transform
 
 __all__ = ["GammaMapMessage", "map_mesh"]
 
@@ -39,9 +40,7 @@ def map_mesh(gamma_map: GammaMap | GammaMosaic
     """
     if isinstance(gamma_map, GammaMap):
         return _patch_mesh(gamma_map, np.eye(4), None)
-    tops = [float(np.nanmax(v)) for v in (p.values() for p in gamma_map.patches)
-            if np.isfinite(v).any()]
-    high = max(tops) if tops else None
+    high = highest_rate(gamma_map.patches)
     parts = [_patch_mesh(p, T, high)
              for p, T in zip(gamma_map.patches, gamma_map.T_tissue_patch, strict=True)]
     offsets = np.cumsum([0] + [len(part[0]) for part in parts[:-1]])
@@ -68,8 +67,7 @@ def _patch_mesh(gamma_map: GammaMap, T_tissue_patch: NDArray[np.float64], high: 
     colours = np.concatenate([rgb[known] / 255.0, np.ones((int(known.sum()), 1))], axis=1)
     unread = ~np.isfinite(rates[known])
     colours[unread] = (0.6, 0.6, 0.6, 0.5)
-    points = gamma_map.points.reshape(rows, cols, 3)[known]
-    points = points @ T_tissue_patch[:3, :3].T + T_tissue_patch[:3, 3]
+    points = apply_transform(T_tissue_patch, gamma_map.points.reshape(rows, cols, 3)[known])
     return points, triangles, rates[known], colours
 
 

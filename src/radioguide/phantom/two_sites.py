@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.gamma.counts import CountModel
-from radioguide.geometry.se3 import invert_transform, look_at, make_transform
+from radioguide.geometry.se3 import apply_transform, invert_transform, look_at, make_transform
 from radioguide.marker.design import MarkerDesign
 from radioguide.phantom.demo import RenderedFrames
 from radioguide.phantom.scan import measure_background, scan_counts, sources_in_camera
@@ -40,6 +40,7 @@ from radioguide.runtime import (
     run_session,
 )
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
+from radioguide.sim.motion import probe_pose
 from radioguide.sim.render import FramePose
 from radioguide.sim.sources import GammaSource
 
@@ -142,11 +143,7 @@ def two_site_poses(scene: Scene, cfg: TwoSiteConfig
         lean = np.cross(view, n_vec)  # across the line of sight: the camera sees the side
         lean = lean - (lean @ n_vec) * n_vec
         axis = -(math.cos(tilt) * n_vec + math.sin(tilt) * lean / np.linalg.norm(lean))
-        tip = target - 25.0 * axis
-        helper = np.array([1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.array([0, 1.0, 0])
-        xa = np.cross(helper, axis)
-        xa /= np.linalg.norm(xa)
-        return make_transform(np.column_stack([xa, np.cross(axis, xa), axis]), tip)
+        return probe_pose(axis, target - 25.0 * axis, 0.0)
 
     poses: list[FramePose] = []
     segments: list[tuple[str, int, int]] = []
@@ -203,9 +200,9 @@ def _drawn_apart(kept: _Registrations, poses: list[FramePose], T_cam0_tissue: ND
         if T_est is None:
             continue
         T_true = T_cam0_tissue @ poses[k].T_tissue_cam
-        drawn = invert_transform(T_est) @ np.append(drawn_mm, 1.0)
-        truth = invert_transform(T_true) @ np.append(true_mm, 1.0)
-        out.append(float(np.linalg.norm(drawn[:3] - truth[:3])))
+        drawn = apply_transform(invert_transform(T_est), drawn_mm)
+        truth = apply_transform(invert_transform(T_true), true_mm)
+        out.append(float(np.linalg.norm(drawn - truth)))
     return np.array(out)
 
 
@@ -245,8 +242,7 @@ def run_two_sites(cfg: TwoSiteConfig | None = None) -> TwoSiteResult:
         p = np.asarray(frames.true_mm[k], np.float64)
         if not np.all(np.isfinite(p)):
             continue
-        reg.append(float(np.linalg.norm((T_est[:3, :3] - T_true[:3, :3]) @ p
-                                         + T_est[:3, 3] - T_true[:3, 3])))
+        reg.append(float(np.linalg.norm(apply_transform(T_est, p) - apply_transform(T_true, p))))
     # the loop: site A's hot spot as found before the pan, drawn back at A
     spots_a = kept.outputs[segments[0][2] - 1].hot_spots
     loop = np.zeros(0)

@@ -34,7 +34,7 @@ from radioguide.gamma.counts import CountModel
 from radioguide.gamma.gamma_map import GammaMap, HotSpot
 from radioguide.gamma.mosaic import GammaMosaic
 from radioguide.geometry.camera import PinholeCamera
-from radioguide.geometry.se3 import invert_transform
+from radioguide.geometry.se3 import invert_transform, rotation_angle
 from radioguide.geometry.stereo import StereoRig
 from radioguide.marker.design import MarkerDesign
 from radioguide.runtime.config import PipelineConfig
@@ -232,9 +232,8 @@ class ArPipeline:
                 or self._n - self._last_patch_try < _REST_FRAMES):
             return
         motion = invert_transform(self._recent_T[0]) @ T_ref_cam
-        angle = math.degrees(math.acos(float(np.clip((np.trace(motion[:3, :3]) - 1) / 2,
-                                                     -1.0, 1.0))))
-        if np.linalg.norm(motion[:3, 3]) > _REST_MM or angle > _REST_DEG:
+        if (np.linalg.norm(motion[:3, 3]) > _REST_MM
+                or math.degrees(rotation_angle(motion[:3, :3])) > _REST_DEG):
             return
         self._last_patch_try = self._n
         self.mosaic.fill_holes(self.surface, T_ref_cam, ~tracked_probe)

@@ -24,7 +24,7 @@ from radioguide.geometry.se3 import (
 from radioguide.sim.render import FramePose
 from radioguide.sim.scene import Scene
 
-__all__ = ["PoseRanges", "pivot_poses", "random_poses", "rotation_stage_poses",
+__all__ = ["PoseRanges", "pivot_poses", "probe_pose", "random_poses", "rotation_stage_poses",
            "sweep_trajectory"]
 
 
@@ -64,7 +64,7 @@ def _tilted(normal: NDArray, max_tilt: float, rng: np.random.Generator) -> NDArr
     return cos_t * normal + sin_t * (np.cos(phi) * e1 + np.sin(phi) * e2)
 
 
-def _probe_pose(axis: NDArray, tip: NDArray, roll: float) -> NDArray:
+def probe_pose(axis: NDArray, tip: NDArray, roll: float) -> NDArray:
     """Probe pose with +z along ``axis``, rolled by ``roll`` about it."""
     helper = np.array([1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.array([0, 1.0, 0])
     x = np.cross(helper, axis)
@@ -152,7 +152,7 @@ def _one_pose(scene: Scene, rng: np.random.Generator, ranges: PoseRanges,
         axis = -_tilted(n, np.deg2rad(ranges.probe_tilt_deg), rng)
         dist = rng.uniform(*ranges.probe_distance_mm)
         tip = target - dist * axis
-        T_tp = _probe_pose(axis, tip, rng.uniform(0, 2 * np.pi))
+        T_tp = probe_pose(axis, tip, rng.uniform(0, 2 * np.pi))
         view_dir = _tilted(np.array([0, 0, 1.0]), np.deg2rad(ranges.camera_tilt_deg), rng)
         if abs(float(view_dir @ axis)) > np.cos(np.deg2rad(25)):
             continue  # seen end-on
@@ -300,7 +300,7 @@ def sweep_trajectory(scene: Scene, count: int, rng: np.random.Generator, fps: fl
         s = surf.intersect_ray(tip, axis)
         if np.isfinite(s):
             tip = tip + (s - probe_distance_mm) * axis
-        T_tp = _probe_pose(axis, tip, 0.4 * np.sin(0.5 * w1 * t))
+        T_tp = probe_pose(axis, tip, 0.4 * np.sin(0.5 * w1 * t))
         drift = camera_motion_mm * np.array([np.sin(0.3 * w1 * t), np.cos(0.2 * w1 * t) - 1, 0])
         T_tc = look_at(eye0 + drift, centre + np.array([0, 0, 15.0]), np.array([0, 1.0, 0]))
         poses.append(FramePose(T_tissue_cam=T_tc, T_tissue_probe=T_tp, time_s=t))
@@ -362,6 +362,6 @@ def pivot_poses(scene: Scene, count: int, rng: np.random.Generator, cone_deg: fl
         axis = -_tilted(normal, np.deg2rad(cone_deg), rng)
         if abs(float(view @ axis)) > np.cos(np.deg2rad(25.0)):
             continue
-        poses.append(FramePose(T_tissue_cam=T_tc, T_tissue_probe=_probe_pose(
+        poses.append(FramePose(T_tissue_cam=T_tc, T_tissue_probe=probe_pose(
             axis, divot, rng.uniform(0, 2 * np.pi)), time_s=len(poses) / 25.0))
     return poses
