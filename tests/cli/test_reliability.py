@@ -136,6 +136,26 @@ def test_numba_system_error_of_a_ctrl_c_counts_as_the_interrupt():
     assert not _is_interrupt(SystemError("another"))
 
 
+def test_an_error_a_ctrl_c_caused_in_a_class_body_counts_as_the_interrupt():
+    """A Ctrl-C while a lazily imported package makes its classes: Python's RuntimeError."""
+    from radioguide.cli.common import _is_interrupt
+
+    try:
+        class Lazy:
+            class Descriptor:
+                def __set_name__(self, owner, name):
+                    raise KeyboardInterrupt
+
+            attribute = Descriptor()
+    except RuntimeError as exc:
+        err = exc
+    assert "__set_name__" in str(err) and _is_interrupt(err)
+    wrapped = ValueError("later")
+    wrapped.__context__ = err
+    assert _is_interrupt(wrapped)
+    assert not _is_interrupt(RuntimeError("a bug"))
+
+
 def test_a_corrected_protocol_is_accepted_where_a_bad_one_failed_to_start(tmp_path):
     from radioguide.acquisition import AcquisitionProtocol, run_protocol
     from radioguide.acquisition.backends import open_devices

@@ -97,3 +97,14 @@ def test_the_demo_writes_inputs_that_radioguide_run_redoes(tmp_path):
     assert len(both) >= 0.8 * len(first)
     gaps = [np.linalg.norm(np.subtract(a["point_cam_mm"], b["point_cam_mm"])) for a, b in both]
     assert np.median(gaps) < 1.5  # the same session, through lossy mp4
+
+
+def test_a_demo_cut_short_by_ctrl_c_raises_the_interrupt_even_before_its_first_frame():
+    """The session ends as interrupted however early; the demo gives no partial result."""
+    from radioguide.phantom.demo import DemoConfig, run_demo
+
+    def ctrl_c(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_demo(DemoConfig(frames=3, width=320, height=256, revisits=0), progress=ctrl_c)

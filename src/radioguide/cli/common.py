@@ -58,10 +58,19 @@ def interrupt_said() -> bool:
 
 
 def _is_interrupt(exc: BaseException) -> bool:
-    """A KeyboardInterrupt, or the SystemError numba raises when Ctrl-C hits compiled code."""
-    return isinstance(exc, KeyboardInterrupt) or (
-        isinstance(exc, SystemError)
-        and isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt))
+    """A KeyboardInterrupt, or an error a Ctrl-C caused.
+
+    Ctrl-C in compiled code or in a class body being made comes back wrapped: numba raises a
+    SystemError, Python a RuntimeError ("Error calling __set_name__", e.g. while a lazily
+    imported package defines its classes), each caused by the KeyboardInterrupt.
+    """
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__  # type: ignore[assignment]
+    return False
 
 
 def handle_errors(func: F) -> F:
@@ -89,7 +98,7 @@ def handle_errors(func: F) -> F:
         except OSError as exc:
             where = f"{exc.filename}: " if exc.filename else ""
             raise fail(f"{where}{exc.strerror or exc}") from None
-        except (KeyboardInterrupt, SystemError) as exc:
+        except (KeyboardInterrupt, Exception) as exc:
             if not _is_interrupt(exc):
                 raise
             raise interrupted() from None

@@ -255,6 +255,9 @@ def run_demo(config: DemoConfig | None = None,
 
     Returns:
         The outputs and the truth.
+
+    Raises:
+        KeyboardInterrupt: If Ctrl-C ended the session (the sinks' files are kept).
     """
     cfg = config or DemoConfig()
     model = CountModel()
@@ -270,6 +273,8 @@ def run_demo(config: DemoConfig | None = None,
                         FrameCountsSource(counts, np.full(len(poses), dwell)),
                         progress=None if progress is None
                         else lambda done: progress(done, len(poses)))
+    if stats.interrupted:  # a demo cut short is no demo (and may not have a first frame)
+        raise KeyboardInterrupt
     assert frames.first is not None
     return DemoResult(kept.outputs, frames.first, frames.true_px, frames.true_mm,
                       session.above_mm, np.array(cfg.source_depths_mm, dtype=np.float64),
