@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from radioguide.errors import ConfigError
 from radioguide.gamma import deposit_kernels
 from radioguide.gamma.counts import CountModel
-from radioguide.gamma.grid_ops import grid_normals
+from radioguide.gamma.grid_ops import SmoothedGrid, grid_normals
 from radioguide.gamma.hot_spots import HotSpot, HotSpotSearch
 from radioguide.gamma.reading_log import ReadingLog
 from radioguide.surface.depth_map import SurfaceEstimate
@@ -98,7 +98,9 @@ class GammaMap(HotSpotSearch):
         self.normals = grid_normals(pts)
         self._spacing: float | None = None  # see _spacing_mm
         self._fits: dict[tuple[int, int, int | None], tuple[int, float, float]] = {}
-        self._smoothings: dict[tuple[object, ...], NDArray[np.float64]] = {}
+        # the hot-spot search's smoothed maps of the live accumulation, kept between
+        # refreshes (grid_ops.SmoothedGrid)
+        self._smoothings: dict[float, SmoothedGrid] = {}
         self._levels: dict[tuple[object, ...], tuple[float, float]] = {}  # _unexplained's
         n = vs.shape
         self.weight = np.zeros(n)
@@ -140,6 +142,7 @@ class GammaMap(HotSpotSearch):
         self._spacing = None
         self._fits.clear()
         self._levels.clear()
+        self._smoothings.clear()  # the cell spacing, and so each sigma, may have changed
         self._stale = self._readings.n > 0
         self.known |= ok
         # normals change on the changed rows and their neighbours (central differences)

@@ -12,10 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-__all__ = ["evenly", "grid_normals", "smoothed", "smoothed_over", "thinned", "widened"]
-
-_KEPT_SMOOTHINGS = 32  # smoothed boxes kept by smoothed_over's memo (two per hot region)
-
+__all__ = ["SmoothedGrid", "evenly", "grid_normals", "smoothed", "smoothed_over", "thinned",
+           "widened"]
 
 def grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Unit normals of a grid of surface points (central differences), towards the camera.
@@ -54,37 +52,84 @@ def widened(box: tuple[slice, slice], margin: int, shape: tuple[int, ...]
             slice(max(0, cs.start - margin), min(shape[1], cs.stop + margin)))
 
 
-def smoothed_over(v: NDArray[np.float64], sigma_cells: float, labels: NDArray[np.int32],
-                   boxes: list[tuple[slice, slice] | None],
-                   memo: dict[tuple[object, ...], NDArray[np.float64]] | None = None
-                   ) -> NDArray[np.float64]:
-    """``smoothed(v)`` on the labelled cells (-inf elsewhere), smoothing only about them.
+class SmoothedGrid:
+    """``smoothed(v)`` on a grid's known cells, kept, and redone next time only where ``v`` changed.
 
-    Each labelled region's box, widened by the Gaussian's reach, is smoothed on its own: the
-    values on the region are those of the whole grid smoothed, at a cost that follows the
-    regions' size, not the grid's. With ``memo`` a box whose values are those of a box smoothed
-    before (a region no new reading reached) takes that result; at most ``_KEPT_SMOOTHINGS``
-    are kept.
+    Exact on the known (finite) cells: a smoothed cell depends only on the input within the
+    Gaussian's reach (scipy's ``truncate=4``), so the cells that change lie in the changed
+    cells' box widened by the reach, and all they depend on lies in that box widened once more.
+    Only the known cells' box is smoothed, from a domain about it (the box widened by twice the
+    reach, made anew when the known cells outgrow it); the values of unknown cells are left
+    as they come (NaN or stale). New readings change the cells about where they sensed, so
+    after an hour an update costs what it cost after a minute, where smoothing each hot
+    region's box grows with the region.
+
+    Args:
+        sigma_cells: The Gaussian's standard deviation, cells.
     """
-    out = np.full(v.shape, -np.inf)
-    reach = math.ceil(4.0 * sigma_cells) + 2  # scipy's truncate=4 and a rounding
-    for k, box in enumerate(boxes, start=1):
-        if box is None:
-            continue
-        wide = widened(box, reach, v.shape)
-        mine = labels[wide] == k
-        values = v[wide]
-        if memo is None:
-            smooth = smoothed(values, sigma_cells)
+
+    def __init__(self, sigma_cells: float) -> None:
+        self.sigma_cells = float(sigma_cells)
+        self.reach = math.ceil(4.0 * self.sigma_cells) + 2
+        self._values: NDArray[np.float64] | None = None
+        self._smooth: NDArray[np.float64] | None = None
+        self._domain: tuple[slice, slice] | None = None
+
+    def _update(self, v: NDArray[np.float64], box: tuple[slice, slice],
+                known_box: tuple[slice, slice]) -> None:
+        """Smooth again the known cells that a change of the cells in ``box`` reaches."""
+        assert self._smooth is not None and self._domain is not None
+        out = _within(widened(box, self.reach, v.shape), known_box)
+        source = _within(widened(out, self.reach, v.shape), self._domain)
+        part = smoothed(v[source], self.sigma_cells)
+        self._smooth[out] = part[out[0].start - source[0].start:out[0].stop - source[0].start,
+                                 out[1].start - source[1].start:out[1].stop - source[1].start]
+
+    def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(rows, cols) ``smoothed(v)`` on the known cells, a view the next call updates."""
+        known = np.isfinite(v)
+        if not known.any():
+            self._values = None
+            return np.full(v.shape, np.nan)
+        known_box = _box(known)
+        needed = widened(known_box, self.reach, v.shape)
+        if (self._values is None or self._values.shape != v.shape or self._domain is None
+                or _within(needed, self._domain) != needed):
+            self._domain = widened(known_box, 2 * self.reach, v.shape)
+            self._smooth = np.full(v.shape, np.nan)
+            self._update(v, known_box, known_box)
         else:
-            key = (wide[0].start, wide[0].stop, wide[1].start, wide[1].stop, sigma_cells,
-                   hash(values.tobytes()))
-            smooth = memo.pop(key) if key in memo else smoothed(values, sigma_cells)
-            if len(memo) >= _KEPT_SMOOTHINGS:
-                memo.pop(next(iter(memo)))
-            memo[key] = smooth
-        out[wide] = np.where(mine, smooth, out[wide])
-    return out
+            changed = (v != self._values) & ~(np.isnan(v) & np.isnan(self._values))
+            if changed.any():
+                self._update(v, _box(changed), known_box)
+        self._values = v.copy()
+        assert self._smooth is not None
+        return self._smooth
+
+
+def _box(mask: NDArray[np.bool_]) -> tuple[slice, slice]:
+    """The bounding box of a grid's True cells (some must be True)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+def _within(box: tuple[slice, slice], bounds: tuple[slice, slice]) -> tuple[slice, slice]:
+    """``box`` clipped to ``bounds``."""
+    return (slice(max(box[0].start, bounds[0].start), min(box[0].stop, bounds[0].stop)),
+            slice(max(box[1].start, bounds[1].start), min(box[1].stop, bounds[1].stop)))
+
+
+def smoothed_over(v: NDArray[np.float64], sigma_cells: float, labels: NDArray[np.int32],
+                  grids: dict[float, SmoothedGrid]) -> NDArray[np.float64]:
+    """``smoothed(v)`` on the labelled cells (``labels > 0``), -inf elsewhere.
+
+    ``grids`` keeps one :class:`SmoothedGrid` per ``sigma_cells`` between calls, so that a call
+    smooths again only about the cells that changed since the last one.
+    """
+    grid = grids.get(sigma_cells)
+    if grid is None:
+        grid = grids[sigma_cells] = SmoothedGrid(sigma_cells)
+    return np.where(labels > 0, grid(v), -np.inf)
 
 
 def evenly(indices: NDArray[np.intp], most: int | None) -> NDArray[np.intp]:
@@ -94,14 +139,19 @@ def evenly(indices: NDArray[np.intp], most: int | None) -> NDArray[np.intp]:
     return indices[np.round(np.linspace(0, len(indices) - 1, most)).astype(np.intp)]
 
 
-def thinned(cells: NDArray[np.bool_], most: int) -> NDArray[np.intp]:
-    """Flat indices of the cells on the finest sub-grid that keeps at most ``most`` of them.
+def thinned(cells: NDArray[np.intp], width: int, most: int) -> NDArray[np.intp]:
+    """Those of the cells on the finest sub-grid that keeps at most ``most`` of them.
 
     The sub-grid holds every s-th row and column; all cells when they are that few.
+
+    Args:
+        cells: Flat indices of cells of a grid ``width`` columns wide, ascending.
+        width: The grid's columns.
+        most: How many may be kept.
     """
-    rows, cols = np.nonzero(cells)
-    if len(rows) <= most:
-        return rows * cells.shape[1] + cols
+    if len(cells) <= most:
+        return cells
+    rows, cols = np.divmod(cells, width)
     s = math.ceil(math.sqrt(len(rows) / most))
     keep = (rows % s == 0) & (cols % s == 0)
     while keep.sum() > most:
@@ -109,4 +159,4 @@ def thinned(cells: NDArray[np.bool_], most: int) -> NDArray[np.intp]:
         keep = (rows % s == 0) & (cols % s == 0)
     if not keep.any():
         keep[len(rows) // 2] = True
-    return rows[keep] * cells.shape[1] + cols[keep]
+    return cells[keep]

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from scipy import ndimage, stats
 
 from radioguide.gamma.counts import CountModel
-from radioguide.gamma.grid_ops import evenly, smoothed_over, thinned, widened
+from radioguide.gamma.grid_ops import SmoothedGrid, evenly, smoothed_over, thinned, widened
 from radioguide.gamma.reading_log import ReadingLog
 from radioguide.geometry.camera import PinholeCamera
 
@@ -123,7 +123,7 @@ class HotSpotSearch:
     _readings: ReadingLog
     _spacing: float | None
     _fits: dict[tuple[int, int, int | None], tuple[int, float, float]]
-    _smoothings: dict[tuple[object, ...], NDArray[np.float64]]
+    _smoothings: dict[float, SmoothedGrid]
     _levels: dict[tuple[object, ...], tuple[float, float]]
 
     if TYPE_CHECKING:
@@ -193,10 +193,12 @@ class HotSpotSearch:
         shape = (len(_DEPTHS_MM), len(flat))
         return sse.reshape(shape), amp.reshape(shape)
 
-    def _locate(self, cells: NDArray[np.bool_], counts: NDArray[np.float64],
+    def _locate(self, region: NDArray[np.intp], counts: NDArray[np.float64],
                 fit_readings: int | None = None, reuse: bool = False
                 ) -> tuple[int, float, float] | None:
         """The point source that best explains the readings near a region.
+
+        ``region``: the region's cells (flat indices, ascending).
 
         Returns:
             The region's cell (flat index) above the source, the source's depth (mm) and its
@@ -222,8 +224,8 @@ class HotSpotSearch:
         elsewhere (the surgeon at another site) refits only where they landed.
         """
         t_all = self._readings.dwell_s
-        region = np.nonzero(cells.ravel())[0]
-        flat = region if fit_readings is None else thinned(cells, _FIT_CELLS)
+        flat = region if fit_readings is None else thinned(region, self.grid_shape[1],
+                                                           _FIT_CELLS)
         cand = self.points.reshape(-1, 3)[flat]
         # the centre to the millimetre: as a region grows its centre drifts, and each new
         # centre would start the incremental query again over every reading of the session
@@ -231,7 +233,7 @@ class HotSpotSearch:
         near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _PEAK_SEPARATION_MM)
         if len(near) < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
-        key = (hash(cells.tobytes()), len(near), fit_readings)
+        key = (hash(region.tobytes()), len(near), fit_readings)
         if reuse and key in self._fits:
             return self._fits[key]
         near = evenly(near, fit_readings)
@@ -303,7 +305,8 @@ class HotSpotSearch:
         ok = np.isfinite(v)
         return float(np.median(v[ok])) if ok.any() else math.nan
 
-    def _split(self, v: NDArray[np.float64], hot: NDArray[np.bool_]
+    def _split(self, v: NDArray[np.float64], hot: NDArray[np.bool_],
+               grids: dict[float, SmoothedGrid] | None = None
                ) -> tuple[NDArray[np.int32], list[int]]:
         """Label the hot cells, one label per peak.
 
@@ -311,6 +314,12 @@ class HotSpotSearch:
         (Poisson noise makes many raw ones) at least that far apart; a region holding two is
         cut between them, each cell going to its nearest peak on the surface. A region without
         a peak of its own (beside a brighter one) keeps its highest smoothed cell.
+
+        Args:
+            v: (rows, cols) the cells' values, NaN where unread.
+            hot: (rows, cols) the hot cells.
+            grids: The smoothed maps kept between calls (:func:`grid_ops.smoothed_over`;
+                None: smoothed for this call alone).
 
         Returns:
             Labels 1..n (0: not hot) and the peak cell (flat index) of each label.
@@ -321,7 +330,7 @@ class HotSpotSearch:
         r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
         sigma = max(r / 3.0, 1.0)
         boxes = ndimage.find_objects(labels)
-        smooth = smoothed_over(v, sigma, labels, boxes, self._smoothings)
+        smooth = smoothed_over(v, sigma, labels, {} if grids is None else grids)
         # a peak's window of 2 r + 1 cells, each region's box widened by r (the smoothed
         # values of every hot cell are in place: the windows see other regions' cells too)
         is_peak = np.zeros_like(hot)
@@ -355,52 +364,57 @@ class HotSpotSearch:
 
     def _find(self, bg: float, tbr: float, alpha: float, counts: NDArray[np.float64],
               min_area_mm2: float = 0.0, fit_readings: int | None = None,
-              reuse: bool = False) -> list[tuple[HotSpot, float]]:
+              reuse: bool = False, grids: dict[float, SmoothedGrid] | None = None
+              ) -> list[tuple[HotSpot, float]]:
         """Hot spots of the current accumulation with their fitted amplitudes.
 
         Regions smaller than ``min_area_mm2`` are left out; ``fit_readings`` bounds each
-        source fit and ``reuse`` keeps fits nothing new reached (:meth:`_locate`).
+        source fit and ``reuse`` keeps fits nothing new reached (:meth:`_locate`). ``grids``
+        keeps the smoothed maps for the next call (None: the live accumulation's).
         """
+        grids = self._smoothings if grids is None else grids
         v = self._shrunk(bg)
         spacing = max(self._spacing_mm(), 1e-6)
         min_cells = min_area_mm2 / spacing ** 2
         hot = np.isfinite(v) & (v >= tbr * bg)
-        labels, peaks = self._split(v, hot)
+        labels, peaks = self._split(v, hot, grids)
         boxes = ndimage.find_objects(labels)
-        marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, boxes,
-                                   self._smoothings)
+        marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, grids)
         spots: list[tuple[HotSpot, float]] = []
         flat_points = self.points.reshape(-1, 3)
+        width = self.grid_shape[1]
         for k, peak_cell in enumerate(peaks, start=1):
             box = boxes[k - 1]
             if box is None:
                 continue
-            cells = np.zeros(hot.shape, bool)
-            cells[box] = labels[box] == k
-            if cells[box].sum() < min_cells:
+            # the region's cells in its box (flat indices ascending: as np.nonzero of the grid)
+            mine = labels[box] == k
+            if mine.sum() < min_cells:
                 continue
-            observed = float(self.weighted_counts[cells].sum())
-            expected = bg * float(self.exposure[cells].sum())
+            observed = float(self.weighted_counts[box][mine].sum())
+            expected = bg * float(self.exposure[box][mine].sum())
             p = float(stats.poisson.sf(math.floor(observed) - 1, max(expected, 1e-12)))
             if p >= alpha:
                 continue
-            peak = float(v[cells].max())
+            peak = float(v[box][mine].max())
             # fit near the region's (smoothed) peak: a wide region reaches towards other sources
             around = np.linalg.norm(self.points[box] - flat_points[peak_cell], axis=2)
             # candidates where the probe really pointed: the fit must not extrapolate to the
             # scan's edge, where a deep source beyond the readings fits about as well
-            local = np.zeros(hot.shape, bool)
-            local[box] = cells[box] & (around <= _PEAK_SEPARATION_MM)
-            local &= self.weight >= float(np.median(self.weight[local]))
-            found = self._locate(local, counts, fit_readings, reuse)
+            local = mine & (around <= _PEAK_SEPARATION_MM)
+            weight = self.weight[box]
+            local &= weight >= float(np.median(weight[local]))
+            rr, cc = np.nonzero(local)
+            region = (rr + box[0].start) * width + cc + box[1].start
+            found = self._locate(region, counts, fit_readings, reuse)
             if found is None:
                 continue
             best, depth, amp = found
-            source = self.points.reshape(-1, 3)[best] - depth * self.normals.reshape(-1, 3)[best]
-            marker = int(np.argmax(np.where(local, marker_map, -np.inf)))
-            pos = self.points.reshape(-1, 3)[marker].copy()
+            source = flat_points[best] - depth * self.normals.reshape(-1, 3)[best]
+            marker = int(region[np.argmax(marker_map.ravel()[region])])
+            pos = flat_points[marker].copy()
             pix = self.pixels.reshape(-1, 2)[marker].copy()
-            spots.append((HotSpot(pos, pix, peak, peak / bg, p, int(cells.sum()), source,
+            spots.append((HotSpot(pos, pix, peak, peak / bg, p, int(mine.sum()), source,
                                   depth), amp))
         return spots
 
@@ -448,7 +462,8 @@ class HotSpotSearch:
             # what a subtraction leaves is noisy at the edges of the sources it removed: a
             # residual hot spot must be as wide as two sources may be close
             second = self._find(bg, tbr, alpha, residual,
-                                math.pi * (_PEAK_SEPARATION_MM / 2) ** 2, fit_readings)
+                                math.pi * (_PEAK_SEPARATION_MM / 2) ** 2, fit_readings,
+                                grids={})
             # nor may it sit on the ring that a misfit source leaves around itself
             found += [(sp, amp) for sp, amp in second
                       if all(np.linalg.norm(sp.position_mm - f.position_mm)

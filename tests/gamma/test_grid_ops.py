@@ -1,0 +1,60 @@
+"""The map's grid helpers: the incrementally updated smoothing against smoothing from scratch."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from radioguide.gamma.grid_ops import SmoothedGrid, smoothed, smoothed_over
+
+
+def _grid(rng: np.random.Generator, shape: tuple[int, int] = (90, 160)) -> np.ndarray:
+    v = rng.gamma(2.0, 50.0, shape)
+    v[rng.random(shape) < 0.3] = np.nan  # unread cells
+    v[:, 120:] = np.nan  # a part of the view no reading reached yet
+    return v
+
+
+def _same_on_known(got: np.ndarray, v: np.ndarray, sigma: float) -> None:
+    known = np.isfinite(v)
+    np.testing.assert_allclose(got[known], smoothed(v, sigma)[known], rtol=1e-12, atol=1e-9)
+
+
+def test_smoothed_ignores_unread_cells() -> None:
+    """The smoothing of the known cells only: a constant map with holes stays constant."""
+    v = np.full((40, 50), 7.0)
+    v[10:20, 5:30] = np.nan
+    np.testing.assert_allclose(smoothed(v, 3.0), 7.0, rtol=1e-12)
+
+
+def test_smoothed_grid_updates_equal_a_smoothing_from_scratch() -> None:
+    """Local changes (inside, at the edges and corners), cells read for the first time (also
+    beyond the known cells' box), and a change of every cell: on the known cells, each call
+    equals ``smoothed`` of the whole new grid."""
+    rng = np.random.default_rng(3)
+    for sigma in (1.0, 2.4, 5.0):
+        grid = SmoothedGrid(sigma)
+        v = _grid(rng)
+        _same_on_known(grid(v), v, sigma)
+        for r0, c0 in ((40, 70), (0, 0), (85, 110), (0, 114), (60, 0), (30, 125), (84, 151)):
+            v = v.copy()
+            patch = v[r0:r0 + 6, c0:c0 + 9]
+            patch[...] = np.where(np.isnan(patch), rng.gamma(2.0, 50.0, patch.shape),
+                                  patch * 1.5)
+            _same_on_known(grid(v), v, sigma)
+        v = v * 0.9  # the background moved: every cell changes
+        _same_on_known(grid(v), v, sigma)
+        _same_on_known(grid(v), v, sigma)
+
+
+def test_smoothed_over_keeps_one_grid_per_sigma_and_masks_unlabelled_cells() -> None:
+    rng = np.random.default_rng(4)
+    v = _grid(rng)
+    labels, _ = ndimage.label(np.nan_to_num(v) > 150.0)
+    grids: dict[float, SmoothedGrid] = {}
+    for sigma in (1.5, 3.0, 1.5):
+        out = smoothed_over(v, sigma, labels.astype(np.int32), grids)
+        inside = labels > 0
+        np.testing.assert_allclose(out[inside], smoothed(v, sigma)[inside], rtol=1e-12)
+        assert np.all(out[~inside] == -np.inf)
+    assert sorted(grids) == [1.5, 3.0]
