@@ -46,18 +46,21 @@ def _row(name: str, accs: list, seconds: list[float]) -> None:
     med = np.median([a.median_mm for a in accs])
     p90 = np.median([a.p90_mm for a in accs])
     cov = np.mean([a.coverage for a in accs])
+    bias = np.median([a.bias_mm for a in accs])
     fps = len(seconds) / sum(seconds)
-    print(f"{name:<34} | {med:>9.2f} | {p90:>9.2f} | {cov:>8.0%} | {fps:>9.2f}")
+    print(f"{name:<34} | {med:>9.2f} | {p90:>9.2f} | {bias:>+9.2f} | {cov:>8.0%} | "
+          f"{fps:>9.2f}")
 
 
 def depth_part(scene: Scene, renderer: Renderer, n: int, n_sl: int) -> None:
     poses = random_poses(scene, n, np.random.default_rng(7),
                          PoseRanges(camera_distance_mm=(50.0, 150.0)))
     frames = [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]
-    print(f"{'depth method':<34} | {'median mm':>9} | {'p90 mm':>9} | {'coverage':>8} | "
-          f"{'frames/s':>9}")
-    print("-" * 82)
-    for name, cfg in (("SGBM (baseline)", StereoConfig(wls=False)),
+    print(f"{'depth method':<34} | {'median mm':>9} | {'p90 mm':>9} | {'bias mm':>9} | "
+          f"{'coverage':>8} | {'frames/s':>9}")
+    print("-" * 94)
+    for name, cfg in (("SGBM (baseline)", StereoConfig(wls=False, symmetric=False)),
+                      ("SGBM + WLS, matched one way", StereoConfig(symmetric=False)),
                       ("SGBM + WLS", StereoConfig()),
                       ("SGBM + WLS, half resolution", StereoConfig(downscale=2))):
         sd = StereoDepth(scene.rig, cfg)

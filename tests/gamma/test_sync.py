@@ -24,10 +24,14 @@ TRUE_OFFSET_S = 0.15
 
 @pytest.fixture(scope="module")
 def session():
-    """A fast 4 s sweep over two 10 MBq sources (a timing calibration), 320 x 256."""
+    """A fast 4 s sweep over two 10 MBq sources (a timing calibration), 480 x 384.
+
+    At 320 x 256 the sweep's hot spots lay 2-5.3 mm from the sources whatever the offset
+    (seeds 0-2, the offset exact): the resolution's limit, not the timing's.
+    """
     from radioguide.phantom.demo import DemoConfig, run_demo
 
-    cfg = DemoConfig(frames=100, width=320, height=256, seed=0, revisits=0, background_s=0,
+    cfg = DemoConfig(frames=100, width=480, height=384, seed=0, revisits=0, background_s=0,
                      source_activity_mbq=10.0)
     res = run_demo(cfg)
     late = [CountReading(o.time_s + TRUE_OFFSET_S, o.counts, o.dwell_s) for o in res.outputs]

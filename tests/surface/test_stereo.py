@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 
@@ -101,3 +102,32 @@ def test_size_mismatch_is_a_clear_error(vga_scene, vga_frame):
     _, frame = vga_frame
     with pytest.raises(DataError, match="calibration is 640 x 512"):
         StereoDepth(scene.rig).compute(frame.left.rgb[:100], frame.right.rgb)
+
+
+def test_matching_both_ways_up_removes_the_slant_bias():
+    """Tissue seen at a slant (its depth grows up the image): SGBM's downward paths pull each
+    disparity towards the rows above (too large: the depth short); matched upside down as
+    well and averaged, the bias is gone (against the renderer's true disparity)."""
+    from radioguide.phantom.two_sites import TwoSiteConfig, two_site_poses
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
+
+    cfg = TwoSiteConfig(width=480, height=384)
+    scene = Scene(SceneConfig(seed=0, laparoscope=LaparoscopeConfig(width=480, height=384)))
+    poses, _, _ = two_site_poses(scene, cfg)
+    frame = Renderer(scene).render_frame(poses[150], seed=1)  # mid-pan: the probe out of view
+    rig = scene.rig
+    assert np.allclose(rig.R, np.eye(3)) and not np.any(rig.left.dist)  # rectified = raw grid
+    fb = rig.left.K[0, 0] * abs(float(rig.T.ravel()[0]))
+    z = frame.left.depth.astype(np.float64)
+    tissue = (frame.left.part == 1) & (z > 0)
+    true_disp = np.where(tissue, fb / np.maximum(z, 1e-6), np.nan)
+    assert np.nanmedian(np.gradient(true_disp, axis=0)) < -0.01  # nearer down the image
+    gray = [cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) for im in (frame.left.rgb, frame.right.rgb)]
+    bias = {}
+    for symmetric in (False, True):
+        disp = StereoDepth(rig, StereoConfig(symmetric=symmetric))._disparity(*gray)
+        ok = np.isfinite(disp) & tissue
+        assert ok.mean() > 0.6 * tissue.mean()
+        bias[symmetric] = float(np.median(disp[ok] - true_disp[ok]))
+    assert bias[False] > 0.1  # 0.16 px here: the depth ~1 % short at 110 mm
+    assert abs(bias[True]) < 0.06  # 0.03 px

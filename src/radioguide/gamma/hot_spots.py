@@ -349,8 +349,12 @@ class HotSpotSearch:
             own = cells[is_peak.ravel()[cells]]
             if len(own) == 0:
                 own = np.array([int(cells[np.argmax(smooth.ravel()[cells])])])
-            d = np.linalg.norm(flat_points[cells][:, None] - flat_points[own][None], axis=2)
-            out.ravel()[cells] = len(peaks) + 1 + np.argmin(d, axis=1)
+            if len(own) == 1:
+                out.ravel()[cells] = len(peaks) + 1
+            else:
+                d = np.linalg.norm(flat_points[cells][:, None] - flat_points[own][None],
+                                   axis=2)
+                out.ravel()[cells] = len(peaks) + 1 + np.argmin(d, axis=1)
             peaks.extend(int(j) for j in own)
         return out, peaks
 

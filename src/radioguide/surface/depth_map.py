@@ -180,12 +180,14 @@ class DepthAccuracy:
         p90_mm: 90th percentile of the absolute error.
         coverage: Fraction of the truth's valid pixels the estimate covers.
         n_pixels: Pixels compared.
+        bias_mm: Median signed error (estimate minus truth; negative: too near).
     """
 
     median_mm: float
     p90_mm: float
     coverage: float
     n_pixels: int
+    bias_mm: float = float("nan")
 
 
 def depth_accuracy(estimate: SurfaceEstimate, true_depth: NDArray, mask: NDArray | None = None
@@ -206,6 +208,8 @@ def depth_accuracy(estimate: SurfaceEstimate, true_depth: NDArray, mask: NDArray
     n_truth = int(region.sum())
     if not both.any():
         return DepthAccuracy(float("nan"), float("nan"), 0.0, 0)
-    err = np.abs(estimate.depth[both] - truth[both])
+    signed = estimate.depth[both] - truth[both]
+    err = np.abs(signed)
     return DepthAccuracy(float(np.median(err)), float(np.percentile(err, 90)),
-                         float(both.sum() / max(n_truth, 1)), int(both.sum()))
+                         float(both.sum() / max(n_truth, 1)), int(both.sum()),
+                         float(np.median(signed)))

@@ -6,6 +6,14 @@ weighted-least-squares disparity filter of ``cv2.ximgproc`` (D. Min et al., "Fas
 smoothing based on weighted least squares", TIP 2014). The disparity lives on the rectified
 grid; it is resampled at each original left pixel's rectified position and lifted to the
 left camera frame, so the depth map shares the left image's pixels with the tracker.
+
+OpenCV's fast SGBM modes aggregate the matching costs along paths that run down the image
+only (``MODE_SGBM_3WAY``: from above and from the sides), so on tissue whose depth changes
+down the image the smoothness term pulls each disparity towards the rows above it: on the
+phantom's tilted tissue it came out 0.14-0.23 px too large (depth about 1 % short, against
+0.03 px for the eight-path ``MODE_HH`` at five times the cost). With ``symmetric`` the pair is
+matched once more upside down, where the pull is reversed (-0.10 px), and the two are
+averaged (0.03 px, at twice the cost).
 """
 
 from __future__ import annotations
@@ -40,6 +48,10 @@ class StereoConfig:
         wls_sigma: WLS colour sensitivity.
         max_lr_difference_px: Largest left-right disparity disagreement kept, px.
         downscale: Match at 1/downscale of the resolution (1 or 2), for speed.
+        symmetric: Match the pair upside down as well and average the two (module docstring):
+            no bias from the paths' direction, at twice the cost. Where the two differ by
+            more than ``max_lr_difference_px`` the pixel is unknown; where only one matched,
+            it is kept.
     """
 
     min_depth_mm: float = 30.0
@@ -51,6 +63,7 @@ class StereoConfig:
     wls_sigma: float = 1.2
     max_lr_difference_px: float = 1.0
     downscale: int = 1
+    symmetric: bool = True
 
 
 class RectifiedGrid:
@@ -181,19 +194,10 @@ class StereoDepth:
         match_bottom = min(h, -(-(keep_bottom + _BAND_CONTEXT) // step) * step)
         return match_top, match_bottom, keep_top, keep_bottom
 
-    def _disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
-                   depth_range_mm: tuple[float, float] | None = None,
-                   cross_check: bool = True, rows: tuple[int, int] | None = None
-                   ) -> NDArray[np.float32]:
-        """Rectified-grid disparity in full-resolution pixels (NaN where unknown)."""
+    def _match(self, lr: NDArray[np.uint8], rr: NDArray[np.uint8], min_disp: int,
+               num_disp: int, cross_check: bool) -> NDArray[np.float32]:
+        """SGBM (and WLS) disparity of a rectified pair at the matching scale, NaN unmatched."""
         cfg = self.config
-        top, bottom, keep_top, keep_bottom = self._rect_band(rows)
-        ml, mr = self.rect.map_left, self.rect.map_right
-        lr = cv2.remap(left, ml[0][top:bottom], ml[1][top:bottom], cv2.INTER_LINEAR)
-        rr = cv2.remap(right, mr[0][top:bottom], mr[1][top:bottom], cv2.INTER_LINEAR)
-        if cfg.downscale == 2:
-            lr, rr = cv2.pyrDown(lr), cv2.pyrDown(rr)
-        min_disp, num_disp = self._search_range(depth_range_mm)
         matcher = self._matcher(min_disp, num_disp)
         disp_l = matcher.compute(lr, rr)
         unmatched = disp_l < 16 * min_disp
@@ -213,6 +217,29 @@ class StereoDepth:
         else:
             disp = disp_l.astype(np.float32) / 16.0
         disp[unmatched | (disp <= 0)] = np.nan
+        return disp
+
+    def _disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
+                   depth_range_mm: tuple[float, float] | None = None,
+                   cross_check: bool = True, rows: tuple[int, int] | None = None
+                   ) -> NDArray[np.float32]:
+        """Rectified-grid disparity in full-resolution pixels (NaN where unknown)."""
+        cfg = self.config
+        top, bottom, keep_top, keep_bottom = self._rect_band(rows)
+        ml, mr = self.rect.map_left, self.rect.map_right
+        lr = cv2.remap(left, ml[0][top:bottom], ml[1][top:bottom], cv2.INTER_LINEAR)
+        rr = cv2.remap(right, mr[0][top:bottom], mr[1][top:bottom], cv2.INTER_LINEAR)
+        if cfg.downscale == 2:
+            lr, rr = cv2.pyrDown(lr), cv2.pyrDown(rr)
+        min_disp, num_disp = self._search_range(depth_range_mm)
+        disp = self._match(lr, rr, min_disp, num_disp, cross_check)
+        if cfg.symmetric:
+            turned = self._match(lr[::-1].copy(), rr[::-1].copy(), min_disp, num_disp,
+                                 cross_check)[::-1]
+            both = np.isfinite(disp) & np.isfinite(turned)
+            agree = both & (np.abs(disp - turned) <= cfg.max_lr_difference_px / cfg.downscale)
+            disp = np.where(agree, 0.5 * (disp + turned),
+                            np.where(both, np.nan, np.fmax(disp, turned))).astype(np.float32)
         if cfg.downscale == 2:
             disp = cv2.resize(disp, (disp.shape[1] * 2, disp.shape[0] * 2),
                               interpolation=cv2.INTER_NEAREST) * 2.0
