@@ -195,3 +195,28 @@ def test_contact_sheet_cli(tmp_path):
     res = runner.invoke(app, ["sim", "contact-sheet", "--out", str(tmp_path / "b.png"),
                               "--background", str(tmp_path / "missing.png")])
     assert res.exit_code == 2 and "background file not found" in res.stderr
+
+
+def test_the_motion_streak_is_the_same_length_on_the_probe_at_any_distance():
+    """A fixed motion in mm during the exposure: in pixels the streak shrinks as 1 / depth."""
+    size = 81
+    image = np.zeros((size, size, 3), np.float32)
+    probe = np.zeros((size, size), bool)
+    probe[40, 40] = True
+    image[40, 40] = 1.0
+
+    def spread(depth_mm: float) -> float:
+        geo = ops.ProbeGeometry(probe, probe, np.zeros((size, size), np.float32),
+                                np.full((size, size), np.nan, np.float32), depth_mm, 914.0, 1.0)
+        out = ops.motion_blur(image, geo, SEVERITY["moderate"], np.random.default_rng(0))
+        energy = out[..., 0]
+        ys, xs = np.nonzero(energy > 1e-6)
+        w = energy[ys, xs]
+        cov = np.cov(np.vstack([xs, ys]), aweights=w)
+        return float(np.sqrt(np.linalg.eigvalsh(cov).max()))
+
+    near, far = spread(100.0), spread(200.0)
+    # a streak of 1.2 mm: 11 px at 100 mm (std 11 / sqrt(12) = 3.2 px), 5.5 px at 200 mm,
+    # both over the same camera shake
+    assert near == pytest.approx(11.0 / np.sqrt(12.0), rel=0.25)
+    assert near > 1.6 * far

@@ -295,15 +295,19 @@ def _line(length: float, angle: float) -> NDArray[np.float32]:
 
 
 def motion_blur(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Generator) -> Image:
-    """The probe's streak over a slight camera shake: ``1.25 s`` % of the image width.
+    """The probe's streak, ``1.8 s`` mm of its motion, over a slight camera shake.
 
-    5, 11 and 16 px at 1280 px wide (mild, moderate, severe): a probe moving 50-150 mm/s
-    about 100 mm from the lens (f ~ 900 px) during a 10-15 ms exposure. The moving probe is
-    composited over the background it uncovers (filled in from around it):
-    ``blur(probe) + (1 - blur(mask)) background``.
+    0.6, 1.2 and 1.8 mm at mild, moderate and severe: a probe moving 50, 100 and 150 mm/s during
+    a 12 ms exposure. In the image the streak is that length at the strip's depth
+    (``1.8 s f / z`` px: 11 px at moderate 100 mm from a lens of f = 914 px, 5.5 px at 200 mm),
+    so it is the same share of the marker's features at every distance. Without a strip in
+    view the streak is taken at 100 mm. The moving probe is composited over the background it
+    uncovers (filled in from around it): ``blur(probe) + (1 - blur(mask)) background``. The
+    camera's shake, a quarter of the streak at 100 mm, blurs the whole view.
     """
-    w = image.shape[1]
-    length = 0.0125 * s * w
+    at_100 = 1.8 * s * geo.focal_px / 100.0
+    depth = geo.depth_mm if math.isfinite(geo.depth_mm) and geo.depth_mm > 0 else 100.0
+    length = 1.8 * s * geo.focal_px / depth
     out = image
     if geo.probe.any() and length >= 1.0:
         k = _line(length, rng.uniform(0, math.pi))
@@ -316,7 +320,7 @@ def motion_blur(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Gener
         fg = cv2.filter2D(image * m[..., None], -1, k)
         alpha = cv2.filter2D(m, -1, k)[..., None]
         out = (fg + (1.0 - alpha) * background).astype(np.float32)
-    shake = 0.25 * length
+    shake = 0.25 * at_100
     if shake >= 1.0:
         out = cv2.filter2D(out, -1, _line(shake, rng.uniform(0, math.pi)))
     return out
