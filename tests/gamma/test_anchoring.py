@@ -56,3 +56,39 @@ def test_a_keyframe_keeps_the_registration_as_the_camera_drifts_away():
     assert T_kf is not None and anchor.last_inliers > 2 * alone
     assert error(T_kf, 75) < 1.0
     assert T_far is None or error(T_far, 75) < 1.0
+
+
+def test_the_frames_own_depth_steadies_a_pose_the_reprojections_leave_loose():
+    """The map known only in a strip of the view (as after a pan, the last keyframe's tissue
+    at one side), its points and the frame's depth with stereo-like noise (1 % of the depth):
+    the reprojections of a strip leave the pose's tilt and its shift nearly interchangeable,
+    and the frame's own depth in the fit pins it nearer the truth (here 1.31 -> 1.05 mm mean
+    at a tissue point 100 mm in front; with the whole view known both give 0.33 mm)."""
+    scene = Scene(SceneConfig(seed=0, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    poses = sweep_trajectory(scene, 100, np.random.default_rng(0), camera_motion_mm=20.0)
+    rng = np.random.default_rng(5)
+
+    def noisy(frame):
+        z = frame.left.depth
+        return SurfaceEstimate((z * (1.0 + 0.01 * rng.standard_normal(z.shape))).astype(
+            np.float32), scene.rig.left, "noisy")
+
+    ref = renderer.render_frame(poses[0], seed=0)
+    ref_surface = noisy(ref)  # the same map for both
+    strip = np.zeros(ref.left.part.shape, bool)
+    strip[:strip.shape[0] // 3] = True  # the top third of the reference view
+    p = np.array([0.0, 0.0, 100.0, 1.0])
+    errors: dict[bool, list[float]] = {False: [], True: []}
+    for i in (25, 50, 75, 99):
+        f = renderer.render_frame(poses[i], seed=i)
+        T_true = invert_transform(poses[0].T_tissue_cam) @ poses[i].T_tissue_cam
+        own = noisy(f)
+        for with_depth in (False, True):
+            anchor = FrameAnchor(ref.left.rgb, ref_surface, (ref.left.part == 1) & strip,
+                                 depth_sigma=0.01)
+            T = anchor.register(f.left.rgb, f.left.part >= 2, own if with_depth else None)
+            assert T is not None
+            errors[with_depth].append(float(np.linalg.norm((T @ p - T_true @ p)[:3])))
+    assert np.mean(errors[True]) < 0.9 * np.mean(errors[False]), errors

@@ -7,7 +7,12 @@ matched to them (Hamming distance, Lowe's ratio test) and the camera pose is fou
 reference; RANSAC rejects what is left of them. As the camera drifts away from the reference,
 fewer of its features match: a registered frame can then join as a keyframe (:meth:`add_view`),
 its features lifted with its own depth and brought into the reference frame, so the tissue
-it shows newly is matched too.
+it shows newly is matched too. Given the frame's own surface, the pose is then refined on the
+inliers' reprojections and on their depth in that surface together (robust least squares):
+a shallow view of tissue leaves the pose's tilt and its shift across the view nearly
+interchangeable in the reprojections alone, and the errors of keyframe points, which carry
+their keyframe's pose error, added up along a pan (issue 25: on the phantom's 150 mm pans the
+registration's p90 at the sensing point went from 1.2-5.0 to 1.2-3.0 mm over four seeds).
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import least_squares
 
 from radioguide.geometry.se3 import invert_transform, make_transform
 from radioguide.surface.depth_map import SurfaceEstimate
@@ -31,13 +37,19 @@ class FrameAnchor:
         tissue_mask: Optional (H, W) pixels that are tissue (tools excluded).
         n_features: ORB features per frame.
         min_inliers: Fewest RANSAC inliers for a pose.
+        depth_sigma: 1-sigma of a surface's depth as a fraction of it (stereo at 110 mm with
+            a 5 mm baseline and a tenth of a pixel of disparity noise: 0.6 % at 480 px wide),
+            weighing the depth against ``pixel_sigma`` of reprojection in :meth:`register`.
+        pixel_sigma: 1-sigma of a feature's position, px.
     """
 
     def __init__(self, reference_rgb: NDArray[np.uint8], surface: SurfaceEstimate,
                  tissue_mask: NDArray[np.bool_] | None = None, n_features: int = 2000,
-                 min_inliers: int = 30) -> None:
+                 min_inliers: int = 30, depth_sigma: float = 0.006,
+                 pixel_sigma: float = 0.5) -> None:
         self.camera = surface.camera
         self.min_inliers = min_inliers
+        self.depth_sigma, self.pixel_sigma = depth_sigma, pixel_sigma
         self._orb = cv2.ORB.create(n_features)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         mask = surface.valid if tissue_mask is None else surface.valid & tissue_mask
@@ -96,8 +108,8 @@ class FrameAnchor:
         self._views.append(len(xyz_ref))
         return len(xyz_ref)
 
-    def register(self, rgb: NDArray[np.uint8], tool_mask: NDArray[np.bool_] | None = None
-                 ) -> NDArray[np.float64] | None:
+    def register(self, rgb: NDArray[np.uint8], tool_mask: NDArray[np.bool_] | None = None,
+                 surface: SurfaceEstimate | None = None) -> NDArray[np.float64] | None:
         """``T_ref_cam`` of a frame (current camera to reference camera), or None when lost.
 
         Args:
@@ -105,6 +117,8 @@ class FrameAnchor:
             tool_mask: Optional (H, W) pixels of instruments, where no feature is taken (they
                 move with the tools, and a marked probe's high-contrast pattern would take a
                 share of the features); nor within ORB's patch radius (15 px) of them.
+            surface: Optional surface of this frame (its own camera): the pose is refined on
+                the inliers' depth there too (module docstring).
 
         :attr:`last_inliers` then holds the RANSAC inliers (0 when lost early).
         """
@@ -138,6 +152,46 @@ class FrameAnchor:
             return None
         idx = inl.ravel()
         rvec, tvec = cv2.solvePnPRefineLM(obj[idx], img[idx], cam.K, cam.dist, rvec, tvec)
+        if surface is not None:
+            rvec, tvec = _with_depth(obj[idx], img[idx], surface, rvec.reshape(3),
+                                     tvec.reshape(3), self.pixel_sigma, self.depth_sigma)
         self._rvec, self._tvec = rvec.reshape(3), tvec.reshape(3)
         R, _ = cv2.Rodrigues(rvec)
         return invert_transform(make_transform(R, tvec.reshape(3)))  # T_cam_ref -> T_ref_cam
+
+
+def _with_depth(obj: NDArray[np.float64], img: NDArray[np.float64], surface: SurfaceEstimate,
+                rvec: NDArray[np.float64], tvec: NDArray[np.float64], pixel_sigma: float,
+                depth_sigma: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A pose refined on the inliers' reprojections and their depth in the frame's surface.
+
+    Args:
+        obj: (K, 3) the inliers' reference-frame points, mm.
+        img: (K, 2) their pixels in the frame.
+        surface: The frame's surface.
+        rvec: (3,) the PnP pose's rotation (reference to camera, Rodrigues).
+        tvec: (3,) its translation, mm.
+        pixel_sigma: Reprojection 1-sigma, px.
+        depth_sigma: Depth 1-sigma as a fraction of the depth.
+
+    Returns:
+        The refined ``(rvec, tvec)``; the PnP pose when fewer than 10 inliers have depth.
+    """
+    cam = surface.camera
+    iu = np.clip(np.round(img).astype(int), 0, [cam.width - 1, cam.height - 1])
+    z = surface.depth[iu[:, 1], iu[:, 0]].astype(np.float64)
+    has = z > 0
+    if has.sum() < 10:
+        return rvec, tvec
+    z_sigma = depth_sigma * z[has]
+
+    def residuals(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        proj, _ = cv2.projectPoints(obj, x[:3], x[3:], cam.K, cam.dist)
+        R, _ = cv2.Rodrigues(x[:3])
+        z_cam = obj[has] @ R[2] + x[5]
+        return np.concatenate([((proj.reshape(-1, 2) - img) / pixel_sigma).ravel(),
+                               (z_cam - z[has]) / z_sigma])
+
+    # soft_l1 beyond 3 sigma: a feature on a depth edge or a wrong depth counts little
+    fit = least_squares(residuals, np.concatenate([rvec, tvec]), loss="soft_l1", f_scale=3.0)
+    return fit.x[:3].copy(), fit.x[3:].copy()

@@ -340,7 +340,7 @@ class ArPipeline:
         if self.anchor is not None and self._n > 0:
             tracked_probe = _probe_silhouette(left.shape[:2], res, self.camera,
                                               self.design.radius_mm)
-            T = self.anchor.register(left, tracked_probe)
+            T = self.anchor.register(left, tracked_probe, self.surface)
             anchored = T is not None
             self.T_ref_cam = T if T is not None else self.T_ref_cam
             self._keyframe(left, res, T)
