@@ -7,6 +7,14 @@ full-frame search, as after a loss) on the left image: clean, under each factor 
 ``radioguide.sim.degrade`` at each severity, and under all of them at moderate. The same views
 are tracked with the thesis design (no face code) in the same run, as the baseline.
 
+A view counts only when enough of the marker is in it: the issue asks for views down to two
+lines of four features in view, and a random pose often leaves the probe mostly outside the
+image, or turned so that its lines face away. A line feature is in view when it projects
+inside the image (3 px from its edge), faces the camera (within 70 deg) and is what the clean
+render shows at its pixel (the probe's body at its depth: not hidden by the grasper or the
+probe itself); a view is kept with two lines of at least four. Views are drawn until each
+bin has ``--poses`` of them; those left out are counted and not tracked.
+
 Figures per condition: detection rate per bin, tip and axis error medians over the
 detections, and wrong poses: detections more than 5 mm off reported with quality above 0.5 (a
 wrong pose is worse than none). Targets (issue 23): >= 99 % at each single factor at moderate,
@@ -29,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from radioguide.marker import MarkerDesign, write_marker
-from radioguide.sim import LaparoscopeConfig, PoseRanges, Renderer, Scene, SceneConfig
+from radioguide.sim import LaparoscopeConfig, PoseRanges, Renderer, Scene, SceneConfig, kernels
 from radioguide.sim.degrade import FACTORS, SCENE_FACTORS, SEVERITY, Degradations, Degrader
 from radioguide.tracking import ProbeTracker
 
@@ -49,6 +57,29 @@ def _views(config: SceneConfig, poses_per_bin: int, seed: int) -> list[tuple[int
     return out
 
 
+def _enough_in_view(design: MarkerDesign, frame, camera) -> bool:  # noqa: ANN001 - bench helper
+    """Whether two lines of the marker show at least four features each (module docstring)."""
+    T = frame.truth.T_cam_probe
+    feats = [f for f in design.features() if f.line >= 0]
+    xyz = np.array([f.xyz for f in feats]) @ T[:3, :3].T + T[:3, 3]
+    normal = np.array([[math.cos(design.line_angle(f.line)), math.sin(design.line_angle(f.line)),
+                        0.0] for f in feats]) @ T[:3, :3].T
+    facing = np.einsum("nk,nk->n", normal, -xyz / np.linalg.norm(xyz, axis=1, keepdims=True))
+    px = camera.project(xyz)
+    h, w = frame.left.depth.shape
+    inside = (np.all(np.isfinite(px), axis=1) & (px[:, 0] >= 3) & (px[:, 0] < w - 3)
+              & (px[:, 1] >= 3) & (px[:, 1] < h - 3))
+    seen = np.zeros(len(feats), bool)
+    iu = np.round(np.nan_to_num(px)).astype(int)
+    for i in np.nonzero(inside & (facing > math.cos(math.radians(70.0))))[0]:
+        u, v = iu[i]
+        seen[i] = (frame.left.part[v, u] == kernels.PART_PROBE_BODY
+                   and abs(float(frame.left.depth[v, u]) - xyz[i, 2]) < 1.0)
+    per_line = np.bincount([f.line for f, s in zip(feats, seen, strict=True) if s],
+                           minlength=design.n_lines)
+    return int(np.sum(per_line >= 4)) >= 2
+
+
 def _errors(res, truth) -> tuple[float, float]:  # noqa: ANN001 - bench helper
     T = res.T_cam_probe
     tip = float(np.linalg.norm(T[:3, 3] - truth.tip_mm))
@@ -57,18 +88,28 @@ def _errors(res, truth) -> tuple[float, float]:  # noqa: ANN001 - bench helper
 
 
 def run_design(design: MarkerDesign, base: SceneConfig, conditions: list[tuple[str, str]],
-               poses_per_bin: int, seed: int) -> dict[tuple[str, str], list[tuple]]:
-    """Per condition, ``(bin, detected, tip_mm, axis_deg, quality)`` of every view."""
+               poses_per_bin: int, seed: int
+               ) -> tuple[dict[tuple[str, str], list[tuple]], list[int]]:
+    """Per condition, ``(bin, detected, tip_mm, axis_deg, quality)`` of every view kept, and
+    per bin the views left out (too little of the marker in view)."""
     with tempfile.TemporaryDirectory() as tmp:
         write_marker(design, Path(tmp) / "marker")
         config = replace(base, marker_path=str(Path(tmp) / "marker" / "marker.json"))
-        views = _views(config, poses_per_bin, seed)
+        # drawn until each bin has its views with enough of the marker in them
+        views = _views(config, 4 * poses_per_bin, seed)
         scenes: dict[tuple[str, str], Scene] = {}
         results: dict[tuple[str, str], list[tuple]] = {c: [] for c in conditions}
+        left_out, kept = [0] * len(BINS_MM), [0] * len(BINS_MM)
         clean_scene = Scene(config)
         renderer = Renderer(clean_scene)
         for k, (b, pose) in enumerate(views):
+            if kept[b] == poses_per_bin:
+                continue
             clean = renderer.render_frame(pose, seed=k)
+            if not _enough_in_view(design, clean, clean_scene.rig.left):
+                left_out[b] += 1
+                continue
+            kept[b] += 1
             for name, level in conditions:
                 deg = (Degradations(seed=k) if name == "clean" else
                        Degradations.all_at(level, seed=k) if name == "all" else
@@ -86,7 +127,7 @@ def run_design(design: MarkerDesign, base: SceneConfig, conditions: list[tuple[s
                     results[(name, level)].append((b, True, tip, axis, res.quality))
                 else:
                     results[(name, level)].append((b, False, math.nan, math.nan, 0.0))
-    return results
+    return results, left_out
 
 
 def _summary(rows: list[tuple]) -> dict[str, object]:
@@ -115,13 +156,17 @@ def main() -> None:
     base = SceneConfig(seed=args.seed, probe_variant="marker",
                        laparoscope=LaparoscopeConfig(width=args.width, height=args.height))
     t0 = time.perf_counter()
-    ours = run_design(MarkerDesign.for_working_range(), base, conditions, args.poses, args.seed)
-    thesis = run_design(MarkerDesign.for_working_range(face_code=False), base, conditions,
-                        args.poses, args.seed)
+    ours, left_out = run_design(MarkerDesign.for_working_range(), base, conditions, args.poses,
+                                args.seed)
+    thesis, _ = run_design(MarkerDesign.for_working_range(face_code=False), base, conditions,
+                           args.poses, args.seed)
     bins = " / ".join(f"{int(lo)}-{int(hi)}" for lo, hi in BINS_MM)
-    print(f"{args.width} x {args.height}, {args.poses} views per bin, seed {args.seed}, "
-          f"{time.perf_counter() - t0:.0f} s; detection per bin ({bins} mm), tip / axis "
-          "median, wrong poses (> 5 mm at quality > 0.5); thesis design (no face code) beside")
+    skipped = " / ".join(f"{n}" for n in left_out)
+    print(f"{args.width} x {args.height}, {args.poses} views per bin with enough of the marker "
+          f"in view ({skipped} drawn views left out), seed {args.seed}, "
+          f"{time.perf_counter() - t0:.0f} s; detection "
+          f"per bin ({bins} mm), tip / axis median, wrong poses (> 5 mm at quality > 0.5); "
+          "thesis design (no face code) beside")
     print(f"{'condition':<22} {'severity':>16} | {'detected, ours':>16} {'tip mm':>7} "
           f"{'axis deg':>8} {'wrong':>5} | {'thesis design':>16} {'tip mm':>7} {'wrong':>5}")
     for cond in conditions:
