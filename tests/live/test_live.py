@@ -10,10 +10,12 @@ import pytest
 from radioguide.errors import DataError
 from radioguide.live import CameraSource, StereoCamera, run_live
 
+N_FRAMES = 24  # the side-by-side video's: about a second, time for the first surface
+
 
 @pytest.fixture(scope="module")
 def side_by_side(tmp_path_factory):
-    """A side-by-side stereo video of the phantom (12 frames, 25 f/s) and its rig."""
+    """A side-by-side stereo video of the phantom (``N_FRAMES`` frames, 25 f/s) and its rig."""
     from radioguide.geometry.stereo import save_stereo_calibration
     from radioguide.marker import MarkerDesign, write_marker
     from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
@@ -24,7 +26,7 @@ def side_by_side(tmp_path_factory):
     renderer = Renderer(scene)
     writer = cv2.VideoWriter(str(root / "sbs.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 25.0,
                              (1280, 512))
-    for i, pose in enumerate(sweep_trajectory(scene, 12, np.random.default_rng(0))):
+    for i, pose in enumerate(sweep_trajectory(scene, N_FRAMES, np.random.default_rng(0))):
         f = renderer.render_frame(pose, seed=i)
         writer.write(np.ascontiguousarray(np.hstack([f.left.rgb, f.right.rgb])[..., ::-1]))
     writer.release()
@@ -45,9 +47,9 @@ def test_virtual_camera_is_paced_and_keeps_only_the_newest_frame(side_by_side):
         last = got.index
         time.sleep(0.1)  # a slow consumer: 10 f/s against 25 f/s
     elapsed = time.perf_counter() - start
-    assert elapsed > 11 / 25 * 0.8  # paced at the file's rate, not read flat out
-    assert cam.end_reason == "end of the video" and cam.captured == 12
-    assert seen == sorted(seen) and len(seen) < 12 and seen[-1] == 11  # drops, newest kept
+    assert elapsed > (N_FRAMES - 1) / 25 * 0.8  # paced at the file's rate, not flat out
+    assert cam.end_reason == "end of the video" and cam.captured == N_FRAMES
+    assert seen == sorted(seen) and len(seen) < N_FRAMES and seen[-1] == N_FRAMES - 1  # drops
     with pytest.raises(DataError, match="did not open"):
         CameraSource(str(root / "missing.avi"))
 
@@ -65,7 +67,7 @@ def test_preloaded_virtual_camera_gives_the_files_frames(side_by_side):
     while (got := cam.newest(last, timeout=2.0)) is not None:
         seen.append(got)
         last = got.index
-    assert cam.end_reason == "end of the video" and cam.captured == len(expected) == 12
+    assert cam.end_reason == "end of the video" and cam.captured == len(expected) == N_FRAMES
     for frame in seen:  # a fast consumer may still miss one; each frame it sees is exact
         assert np.array_equal(frame.rgb, expected[frame.index])
     with pytest.raises(DataError, match="too long to preload"):
@@ -88,7 +90,7 @@ def test_live_session_runs_records_and_measures_latency(side_by_side, tmp_path):
     sent = []
     stats = run_live(camera, pipe, tmp_path / "out", on_frame=lambda o, t: sent.append(t))
     assert stats.end_reason == "end of the video"
-    assert stats.processed + stats.dropped == 12 and stats.processed == len(sent)
+    assert stats.processed + stats.dropped == N_FRAMES and stats.processed == len(sent)
     assert stats.detected >= stats.processed // 2
     lines = [json.loads(x) for x in (tmp_path / "out" / "frames.jsonl").read_text().splitlines()]
     assert len(lines) == stats.processed
@@ -185,7 +187,7 @@ def test_run_cli_live_with_counts_over_tcp(side_by_side, tmp_path):
     thread.start()
     base = ["run", "--calib", str(root / "rig.yaml"), "--marker",
             str(root / "marker" / "marker.json"), "--no-display", "--camera",
-            str(root / "sbs.avi"), "--side-by-side", "--max-frames", "8"]
+            str(root / "sbs.avi"), "--side-by-side", "--max-frames", "20"]
     runner = CliRunner()
     res = runner.invoke(app, [*base, "--counts", f"tcp://127.0.0.1:{port}?format=counts",
                               "--out", str(tmp_path / "o")])
@@ -221,6 +223,8 @@ def test_run_cli_live_with_counts_over_tcp(side_by_side, tmp_path):
     assert res.exit_code == 2 and "needs --camera" in res.stderr
     # the recording replays to the same frames.jsonl: poses, sensing points, counts, surfaces
     assert (out / "session.json").is_file() and (out / "marker" / "marker.json").is_file()
+    recorded_pipeline = json.loads((out / "session.json").read_text())["pipeline"]
+    assert recorded_pipeline["stereo_symmetric"] is True  # how its surfaces were matched
     res = runner.invoke(app, ["run", "--replay", str(out), "--out", str(tmp_path / "rep")])
     assert res.exit_code == 0, res.stderr
     again = [json.loads(ln) for ln in (tmp_path / "rep" / "frames.jsonl").read_text()

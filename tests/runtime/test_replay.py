@@ -106,6 +106,18 @@ def test_a_replay_installs_each_background_surface_where_the_session_did(recordi
     assert pipe.gamma_map is not None and pipe.gamma_map.n_readings == sum(sensed[8:])
 
 
+def test_a_session_that_ended_before_its_first_surface_replays_without_one(recording):
+    """A live session cut short while its first surface was still being matched installed
+    none (no frame has ``surface_update_from``): its replay installs none either, where it
+    used to install the first surface at frame 0 (seen in a loaded test run)."""
+    counts = FrameCountsSource(np.full(12, 6), np.full(12, 0.04))
+    replayed = OutputList()
+    pipe = _pipeline(recording, schedule={})
+    run_session(_Frames(recording, 0.0), pipe, [replayed], counts)
+    assert pipe.surface is None and len(replayed.outputs) == 12
+    assert all(o.surface_update_from is None and o.sensing is None for o in replayed.outputs)
+
+
 def test_controls_refuse_unknown_requests():
     with pytest.raises(DataError, match="unknown session action"):
         SessionControls().request("self-destruct")

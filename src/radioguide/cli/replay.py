@@ -33,7 +33,6 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
     from radioguide.marker import load_marker
     from radioguide.runtime import (
         FrameCountsSource,
-        PipelineConfig,
         RecordedControls,
         run_session,
     )
@@ -53,7 +52,7 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
         _path(models.get("seg_model")), str(models.get("backend", "torch")),
         *((igtl.igtl, igtl.igtl_port, igtl.igtl_host, igtl.igtl_image_every)
           if igtl is not None else ()))
-    config = PipelineConfig(tbr=options.tbr, background_cps=options.background_cps)
+    config = replay_config(pipe_settings)
     pipe, learned = build_pipeline(rig, marker_file, options, config, session.right is not None,
                                    surface_schedule=session.surface_schedule)
     n = len(session.times_s)
@@ -82,3 +81,19 @@ def run_replay(folder: Path, out: Path, igtl: SessionOptions | None = None) -> N
     typer.echo(f"wrote {', '.join(str(p) for p in written)} and {out / 'summary.json'} "
                f"(replay of {folder}: {stats.processed} frames, probe detected in "
                f"{stats.detected}, {len(stats.hot_spots)} hot spots)")
+
+
+def replay_config(pipeline_settings: dict[str, Any]) -> Any:
+    """The :class:`~radioguide.runtime.PipelineConfig` a session's ``session.json`` recorded.
+
+    Sessions recorded before the stereo was matched both ways up (no ``stereo_symmetric``)
+    matched it one way: replayed so, they give their own surfaces again.
+    """
+    from radioguide.runtime import PipelineConfig
+    from radioguide.surface.stereo import StereoConfig
+
+    background = pipeline_settings.get("background_cps")
+    return PipelineConfig(
+        tbr=float(pipeline_settings.get("tbr", 2.0)),
+        background_cps=None if background is None else float(background),
+        stereo=StereoConfig(symmetric=bool(pipeline_settings.get("stereo_symmetric", False))))

@@ -15,6 +15,7 @@ from scipy import ndimage
 __all__ = ["SmoothedGrid", "evenly", "grid_normals", "smoothed", "smoothed_over", "thinned",
            "widened"]
 
+
 def grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Unit normals of a grid of surface points (central differences), towards the camera.
 

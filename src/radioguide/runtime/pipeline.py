@@ -274,11 +274,13 @@ class ArPipeline:
             return
         self._collect(wait=False)
         install_at = schedule.get(self._n)
-        if install_at is None and (self.surface is not None or self._pending is not None):
-            return  # not an update of the session (nor, while one is pending, the first)
+        if install_at is None:
+            # not an update the session installed; the first too: a session that ended before
+            # its first surface was ready had none on any frame
+            return
         tissue = ~_probe_silhouette(left.shape[:2], res, self.camera, self.design.radius_mm)
         surface = self._depth(left, right, self._update_rows())
-        if install_at is None or install_at <= self._n:
+        if install_at <= self._n:
             self._install(surface, left, tissue, self._n)
             return
         done: Future[SurfaceEstimate] = Future()
@@ -340,7 +342,9 @@ class ArPipeline:
         if self.anchor is not None and self._n > 0:
             tracked_probe = _probe_silhouette(left.shape[:2], res, self.camera,
                                               self.design.radius_mm)
-            T = self.anchor.register(left, tracked_probe, self.surface)
+            # the frame's own depth steadies its pose, when the surface is of this frame
+            own = self.surface if self._installed_from == self._n else None
+            T = self.anchor.register(left, tracked_probe, own)
             anchored = T is not None
             self.T_ref_cam = T if T is not None else self.T_ref_cam
             self._keyframe(left, res, T)
