@@ -26,7 +26,7 @@ TRUE_OFFSET_S = 0.15
 def session():
     """A fast 4 s sweep over two 10 MBq sources (a timing calibration), 480 x 384.
 
-    At 320 x 256 the sweep's hot spots lay 2-5.3 mm from the sources whatever the offset
+    At 320 x 256 the sweep's hot spots lay 2.1-5.2 mm from the sources whatever the offset
     (seeds 0-2, the offset exact): the resolution's limit, not the timing's.
     """
     from radioguide.phantom.demo import DemoConfig, run_demo
