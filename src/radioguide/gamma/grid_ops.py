@@ -58,12 +58,12 @@ class SmoothedGrid:
 
     Exact on the known (finite) cells: a smoothed cell depends only on the input within the
     Gaussian's reach (scipy's ``truncate=4``), so the cells that change lie in the changed
-    cells' box widened by the reach, and all they depend on lies in that box widened once more.
-    Only the known cells' box is smoothed, from a domain about it (the box widened by twice the
-    reach, made anew when the known cells outgrow it); the values of unknown cells are left
-    as they come (NaN or stale). New readings change the cells about where they sensed, so
-    after an hour an update costs what it cost after a minute, where smoothing each hot
-    region's box grows with the region.
+    cells' box widened by the reach, and all they depend on lies in that box widened once more
+    (at the grid's edge both see the same reflection as the whole grid). Only known cells are
+    smoothed again; the values of unknown cells are left as they come (NaN or stale). New
+    readings change the cells about where they sensed, and cells read for the first time are
+    such changes too, so after an hour an update costs what it cost after a minute, where
+    smoothing each hot region's box grows with the region.
 
     Args:
         sigma_cells: The Gaussian's standard deviation, cells.
@@ -74,14 +74,13 @@ class SmoothedGrid:
         self.reach = math.ceil(4.0 * self.sigma_cells) + 2
         self._values: NDArray[np.float64] | None = None
         self._smooth: NDArray[np.float64] | None = None
-        self._domain: tuple[slice, slice] | None = None
 
     def _update(self, v: NDArray[np.float64], box: tuple[slice, slice],
                 known_box: tuple[slice, slice]) -> None:
         """Smooth again the known cells that a change of the cells in ``box`` reaches."""
-        assert self._smooth is not None and self._domain is not None
+        assert self._smooth is not None
         out = _within(widened(box, self.reach, v.shape), known_box)
-        source = _within(widened(out, self.reach, v.shape), self._domain)
+        source = widened(out, self.reach, v.shape)
         part = smoothed(v[source], self.sigma_cells)
         self._smooth[out] = part[out[0].start - source[0].start:out[0].stop - source[0].start,
                                  out[1].start - source[1].start:out[1].stop - source[1].start]
@@ -93,10 +92,7 @@ class SmoothedGrid:
             self._values = None
             return np.full(v.shape, np.nan)
         known_box = _box(known)
-        needed = widened(known_box, self.reach, v.shape)
-        if (self._values is None or self._values.shape != v.shape or self._domain is None
-                or _within(needed, self._domain) != needed):
-            self._domain = widened(known_box, 2 * self.reach, v.shape)
+        if self._values is None or self._values.shape != v.shape:
             self._smooth = np.full(v.shape, np.nan)
             self._update(v, known_box, known_box)
         else:
