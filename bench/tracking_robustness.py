@@ -162,7 +162,10 @@ def main() -> None:
                            args.poses, args.seed)
     bins = " / ".join(f"{int(lo)}-{int(hi)}" for lo, hi in BINS_MM)
     skipped = " / ".join(f"{n}" for n in left_out)
-    print(f"{args.width} x {args.height}, {args.poses} views per bin with enough of the marker "
+    # fewer than --poses in a bin when its drawn views ran out
+    kept = " / ".join(str(sum(1 for row in ours[conditions[0]] if row[0] == b))
+                      for b in range(len(BINS_MM)))
+    print(f"{args.width} x {args.height}, {kept} views per bin with enough of the marker "
           f"in view ({skipped} drawn views left out), seed {args.seed}, "
           f"{time.perf_counter() - t0:.0f} s; detection "
           f"per bin ({bins} mm), tip / axis median, wrong poses (> 5 mm at quality > 0.5); "
