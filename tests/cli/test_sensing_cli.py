@@ -105,3 +105,26 @@ def test_bad_input(trained, tmp_path):
     result = runner.invoke(app, ["sensing", "eval", "--checkpoint", str(ck["reg"]),
                                  "--data", str(tmp_path / "nowhere")])
     assert result.exit_code == 2 and "not found" in result.output
+
+
+def test_predict_with_the_calibration_uses_the_silhouette_axis(trained, tmp_path):
+    data, ck = trained
+    image = str(data / "camera0" / "rgb" / "00000.jpg")
+    args = ["sensing", "predict", "--checkpoint", str(ck["reg"]), "--images", image, "--right",
+            str(data / "camera1" / "rgb" / "00000.jpg"), "--calib",
+            str(data / "calibration.yaml")]
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "r")])
+    assert result.exit_code == 0, result.output
+    rec = json.loads((tmp_path / "r" / "points.jsonl").read_text())
+    assert rec["axis_source"] == "silhouette"
+    from radioguide.geometry.stereo import load_stereo_calibration
+
+    rig = load_stereo_calibration(data / "calibration.yaml")
+    small = tmp_path / "small.png"
+    import cv2
+
+    cv2.imwrite(str(small), cv2.imread(image)[: rig.left.height // 2])
+    result = runner.invoke(app, ["sensing", "predict", "--checkpoint", str(ck["reg"]),
+                                 "--images", str(small), "--calib",
+                                 str(data / "calibration.yaml"), "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2 and "is for" in result.output

@@ -1,4 +1,4 @@
-"""Phantom frames at 640 x 512 for the sensing-area tests."""
+"""Phantom frames at 640 x 512 for the sensing-area tests (marked and plain probe)."""
 
 from __future__ import annotations
 
@@ -25,3 +25,13 @@ def coffbee(tmp_path_factory):
     root = tmp_path_factory.mktemp("coffbee") / "ds"
     write_dataset(DatasetRequest("coffbee", 6, seed=5, scene=small_config(5)), root)
     return root
+
+
+@pytest.fixture(scope="session")
+def plain_views():
+    """Twelve random 640 x 512 views of the plain probe (scene seed 2, poses seed 3)."""
+    scene = Scene(SceneConfig(seed=2, probe_variant="plain",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    renderer = Renderer(scene)
+    poses = random_poses(scene, 12, np.random.default_rng(3))
+    return scene, [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]

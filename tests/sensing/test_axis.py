@@ -15,14 +15,10 @@ from radioguide.sim.export import axis_annotation
 
 
 @pytest.fixture(scope="module")
-def plain_frames():
-    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, random_poses
-
-    scene = Scene(SceneConfig(seed=2, probe_variant="plain",
-                              laparoscope=LaparoscopeConfig(width=640, height=512)))
-    renderer = Renderer(scene)
-    poses = random_poses(scene, 10, np.random.default_rng(3))
-    return scene, [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]
+def plain_frames(plain_views):
+    """The first ten of the shared views."""
+    scene, frames = plain_views
+    return scene, frames[:10]
 
 
 def _true_axis(scene, frame):

@@ -275,10 +275,16 @@ def run_protocol(protocol: AcquisitionProtocol, devices: RigDevices, out: str | 
 
 
 def build_jerry_layout(out: Path, protocol: AcquisitionProtocol) -> tuple[int, list[str]]:
-    """The Jerry / Coffbee layout from the captures; returns (labelled frames, problems)."""
+    """The Jerry / Coffbee layout from the captures; returns (labelled frames, problems).
+
+    Each frame's axis file is the probe's silhouette axis (the rig's calibration is in the
+    session) or, without a calibration, the dark-probe mask's axis.
+    """
+    from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.sensing.axis import axis_points, dark_probe_mask, write_axis_file
     from radioguide.sensing.jerry_folder import grouped_split
     from radioguide.sensing.laser import find_laser_spot
+    from radioguide.sensing.silhouette import silhouette_axis
 
     if not {"light_on", "laser_on", "laser_off"} <= set(protocol.captures):
         return 0, ["no laser labels: the protocol lacks light_on, laser_on or laser_off"]
@@ -300,8 +306,14 @@ def build_jerry_layout(out: Path, protocol: AcquisitionProtocol) -> tuple[int, l
                 continue
             labels[side].append(f"{fid}.jpg, {spot.centre_px[0]:.3f}, {spot.centre_px[1]:.3f}")
             if cam == 0:
-                rgb = cv2.imread(str(out / "left" / "rgb" / f"{fid}.png"))[..., ::-1]
-                axis = axis_points(dark_probe_mask(np.ascontiguousarray(rgb)))
+                rgb = np.ascontiguousarray(
+                    cv2.imread(str(out / "left" / "rgb" / f"{fid}.png"))[..., ::-1])
+                if (out / "calibration.yaml").is_file():
+                    h, w = rgb.shape[:2]
+                    camera = load_stereo_calibration(out / "calibration.yaml", (w, h)).left
+                    axis = silhouette_axis(rgb, camera).points_px
+                else:
+                    axis = axis_points(dark_probe_mask(rgb))
                 if not np.all(np.isfinite(axis)):
                     problems.append(f"{fid}: the probe was not found for its axis")
                     continue

@@ -101,6 +101,9 @@ def predict_cmd(
                               "col' lines); default: segment the probe in each frame."),
     probe_model: Path = typer.Option(None, "--probe-model", help="Probe segmenter checkpoint "
                                      "(default: the classical dark-probe mask)."),
+    calib: Path = typer.Option(None, "--calib", help="Rig YAML (M1 D1 M2 D2 R T) of the "
+                               "frames: the axis from the probe's silhouette and diameter "
+                               "(camera M1 D1)."),
     out: Path = typer.Option(..., "--out", help="Output folder: points.txt, points.jsonl."),
     overlay: bool = typer.Option(False, "--overlay", help="Also draw axis and point: "
                                  "OUT/overlay/NAME.png."),
@@ -116,8 +119,17 @@ def predict_cmd(
     from radioguide.utils.jsonio import dumps_clean
 
     check_output(out, folder=True, overwrite=overwrite)
-    predictor = SensingPredictor(checkpoint, probe_segmenter=probe_model)
     lefts = read_frames(images)
+    camera = None
+    if calib is not None and lefts:
+        from radioguide.geometry.stereo import load_stereo_calibration
+
+        h, w = lefts[0][1].shape[:2]
+        camera = load_stereo_calibration(calib, (w, h)).left
+        if (camera.width, camera.height) != (w, h):
+            raise DataError(f"{calib} is for {camera.width} x {camera.height} images, "
+                            f"{images} holds {w} x {h}")
+    predictor = SensingPredictor(checkpoint, probe_segmenter=probe_model, camera=camera)
     rights = read_frames(right) if right is not None else None
     if rights is not None and len(rights) != len(lefts):
         raise DataError(f"{images} has {len(lefts)} frames but {right} has {len(rights)}")

@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 from radioguide.errors import DataError
 from radioguide.utils.atomic import write_text_atomic
 
-__all__ = ["axis_points", "dark_probe_mask", "order_axis_points", "read_axis_file",
-           "write_axis_file"]
+__all__ = ["axis_points", "dark_probe_mask", "dark_probe_masks", "open_to_thickness",
+           "order_axis_points", "read_axis_file", "write_axis_file"]
 
 
 def dark_probe_mask(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: float = 0.2,
@@ -48,25 +48,54 @@ def dark_probe_mask(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: fl
         max_redness: Largest (R - G) / V of a probe pixel.
         min_area_px: Smallest blob accepted as the probe.
     """
+    found = dark_probe_masks(rgb, max_value, max_redness, min_area_px, most=1)
+    return found[0] if found else np.zeros(rgb.shape[:2], bool)
+
+
+def dark_probe_masks(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: float = 0.2,
+                     min_area_px: int = 200, most: int = 4) -> list[NDArray[np.bool_]]:
+    """Up to ``most`` dark blobs, largest first, each as :func:`dark_probe_mask` makes one.
+
+    The largest dark blob is not always the probe: a dark fold or cavity beside it can be
+    larger. A method that can tell the probe (:func:`radioguide.sensing.silhouette_axis`) tries
+    each.
+    """
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise DataError(f"expected an H x W x 3 RGB image, got shape {rgb.shape}")
     img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (7, 7), 2.0).astype(np.float32)
-    value = img.max(axis=2)
-    redness = (img[..., 0] - img[..., 1]) / np.maximum(value, 1.0)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    value = np.maximum(np.maximum(r, g), b)  # (a reduction over the last axis is 25x slower)
+    redness = (r - g) / np.maximum(value, 1.0)
     dark = ((value <= max_value) & (redness <= max_redness)).astype(np.uint8)
     dark = cv2.morphologyEx(dark, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
-    blob = _largest(dark, min_area_px)
-    if blob is None:
-        return np.zeros(value.shape, bool)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    order = 1 + np.argsort(-areas, kind="stable")
+    out: list[NDArray[np.bool_]] = []
+    for label in order[areas[order - 1] >= min_area_px][:most]:
+        probe = _largest(open_to_thickness((labels == label).astype(np.uint8)), min_area_px)
+        if probe is not None:
+            out.append(probe.astype(bool))
+    return out
+
+
+def open_to_thickness(blob: NDArray[np.uint8], factor: float = 1.2) -> NDArray[np.uint8]:
+    """``blob`` opened with a disc ``factor`` times its own radius.
+
+    The radius is the blob's distance-transform maximum: what is much thinner than the blob's
+    thickest part (a cable, a grasper) goes.
+
+    Args:
+        blob: (H, W) uint8 0/1 mask.
+        factor: Disc diameter over the blob's radius.
+    """
     # the image border bounds the blob too (a blob filling the image has no zero pixel, and the
     # distance transform then gives FLT_MAX)
     bordered = cv2.copyMakeBorder(blob, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
     radius = float(cv2.distanceTransform(bordered, cv2.DIST_L2, 5).max())
-    size = max(3, int(round(1.2 * radius)) | 1)
-    core = cv2.morphologyEx(blob, cv2.MORPH_OPEN,
+    size = max(3, int(round(factor * radius)) | 1)
+    return cv2.morphologyEx(blob, cv2.MORPH_OPEN,
                             cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
-    probe = _largest(core, min_area_px)
-    return probe.astype(bool) if probe is not None else np.zeros(value.shape, bool)
 
 
 def _largest(mask: NDArray[np.uint8], min_area_px: int) -> NDArray[np.uint8] | None:

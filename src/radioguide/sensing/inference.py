@@ -1,9 +1,12 @@
 """A trained sensing-point detector on new laser-off frames (``radioguide sensing predict``).
 
 The regression network (:class:`~radioguide.sensing.learned.SensingAreaNet`) needs the probe's
-axis points: read from an axis file, or found in the frame by segmenting the probe (a trained
-probe segmenter, or the classical dark-probe mask) and sampling its PCA axis. The U-Net spot
-baseline needs only the image. Frames where the axis cannot be found give no point.
+axis points: read from an axis file, or found in the frame. With the camera's calibration the
+axis is the probe's silhouette axis (:func:`~radioguide.sensing.silhouette.silhouette_axis`:
+its two straight edges and known diameter, a trained probe segmenter's mask as the guide if
+given); without it, a probe mask (the segmenter's, or the classical dark-probe mask) and its
+principal axis. The U-Net spot baseline needs only the image. Frames where the axis cannot be
+found give no point.
 """
 
 from __future__ import annotations
@@ -16,9 +19,11 @@ import torch
 from numpy.typing import NDArray
 
 from radioguide.errors import DataError
+from radioguide.geometry.camera import PinholeCamera
 from radioguide.learn.checkpoint import load_checkpoint, load_model
 from radioguide.sensing.axis import axis_points, dark_probe_mask
 from radioguide.sensing.jerry_folder import fit_image, normalised_to_pixels, pixels_to_normalised
+from radioguide.sensing.silhouette import silhouette_axis
 from radioguide.sensing.spot import spot_pixel
 
 __all__ = ["SensingPrediction", "SensingPredictor"]
@@ -32,7 +37,8 @@ class SensingPrediction:
         found: Whether a point was predicted.
         point_px: (2,) (x, y) in the frame's pixels, NaN when not found.
         axis_px: (n, 2) the axis points used (back to tip), None for the spot baseline.
-        axis_source: ``file``, ``segmenter``, ``dark_probe`` or ``none``.
+        axis_source: ``file``, ``silhouette``, ``segmenter`` (its mask's axis, or with a
+            calibration its mask guiding the silhouette axis), ``dark_probe`` or ``none``.
         reason: Why there is no point ("" when found).
     """
 
@@ -51,10 +57,12 @@ class SensingPredictor:
         probe_segmenter: Optional segmentation checkpoint trained on probe masks, used for
             the axis when no axis points are given (else the classical dark-probe mask).
         device: Torch device.
+        camera: The frames' calibration: the axis is then found from the probe's silhouette
+            (the segmenter's mask, if given, as its guide).
     """
 
     def __init__(self, checkpoint: str | Path, probe_segmenter: str | Path | None = None,
-                 device: str = "cpu") -> None:
+                 device: str = "cpu", camera: PinholeCamera | None = None) -> None:
         cfg = load_checkpoint(checkpoint).get("train_config", {})
         self.model = load_model(checkpoint, device, kind="sensing")
         self.size = (int(cfg.get("height", 224)), int(cfg.get("width", 224)))
@@ -62,6 +70,7 @@ class SensingPredictor:
         self.stereo = bool(getattr(self.model.config, "stereo", False))
         self.n_points = int(getattr(self.model.config, "n_points", 50))
         self.device = device
+        self.camera = camera
         self._segmenter = None
         if probe_segmenter is not None:
             from radioguide.segmentation.inference import NetworkSegmenter
@@ -74,9 +83,13 @@ class SensingPredictor:
         return self.model.name == "sensing"
 
     def find_axis(self, rgb: NDArray[np.uint8]) -> tuple[NDArray[np.float64], str]:
-        """The probe's axis points in a frame, and which segmenter found them."""
-        if self._segmenter is not None:
-            return axis_points(self._segmenter.predict_mask(rgb), self.n_points), "segmenter"
+        """The probe's axis points in a frame (NaN if not found), and what found them."""
+        mask = self._segmenter.predict_mask(rgb) if self._segmenter is not None else None
+        if self.camera is not None:
+            found = silhouette_axis(rgb, self.camera, self.n_points, mask=mask)
+            return found.points_px, "segmenter" if mask is not None else "silhouette"
+        if mask is not None:
+            return axis_points(mask, self.n_points), "segmenter"
         return axis_points(dark_probe_mask(rgb), self.n_points), "dark_probe"
 
     @torch.no_grad()

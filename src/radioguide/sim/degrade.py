@@ -17,7 +17,10 @@ from the view's depth and the true probe pose):
 - ``fluid``: blood or fluid over 8-25 % of the strip; ``jaws``: a grasper's jaws across the
   strip, 2.3-7 mm wide.
 
-The scene: ``instrument``, a second instrument behind the probe; ``haze``, smoke; and
+The scene: ``instrument``, a second instrument behind the probe; ``shadow``, the instruments'
+shadow from a light beside the lens, and ``dark_surround``, dark tissue along one side of the
+probe (:mod:`radioguide.sim.degrade_light`: the renderer lights from the lens, so neither is
+in its images); ``haze``, smoke; and
 ``background`` (a user's tissue image or video, :class:`Background`) in place of the phantom's
 tissue. The optics: ``defocus`` (depth of field focused on the tissue) and ``motion_blur``
 (the probe's streak). The sensor: ``exposure`` (auto-exposure 0.5-1.5 EV off), ``noise``
@@ -43,6 +46,7 @@ from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError, DataError
 from radioguide.geometry.camera import PinholeCamera
+from radioguide.sim import degrade_light as light
 from radioguide.sim import degrade_ops as ops
 from radioguide.sim.render import RenderedFrame
 from radioguide.sim.scene import Scene, SceneConfig
@@ -53,8 +57,8 @@ SEVERITY: dict[str, float] = {"off": 0.0, "mild": 1.0 / 3.0, "moderate": 2.0 / 3
                               "severe": 1.0}
 # the image factors in the order they are applied (the marker, the scene, optics, sensor)
 FACTORS: tuple[str, ...] = ("paper", "print_blur", "glare", "fluid", "jaws", "instrument",
-                            "haze", "defocus", "motion_blur", "exposure", "colour_cast",
-                            "noise", "compression")
+                            "shadow", "dark_surround", "haze", "defocus", "motion_blur",
+                            "exposure", "colour_cast", "noise", "compression")
 SCENE_FACTORS: tuple[str, ...] = ("distortion", "seam")
 
 
@@ -63,8 +67,9 @@ class Degradations:
     """How far each factor departs from the clean render: 0 off, 1 severe.
 
     Attributes:
-        paper, print_blur, glare, fluid, jaws, instrument, haze, defocus, motion_blur,
-        exposure, colour_cast, noise, compression: The image factors (module docstring).
+        paper, print_blur, glare, fluid, jaws, instrument, shadow, dark_surround, haze,
+        defocus, motion_blur, exposure, colour_cast, noise, compression: The image factors
+            (module docstring).
         distortion, seam: The scene factors (:meth:`scene_config`).
         background: A tissue image or video in place of the phantom's tissue (None: the
             phantom's).
@@ -77,6 +82,8 @@ class Degradations:
     fluid: float = 0.0
     jaws: float = 0.0
     instrument: float = 0.0
+    shadow: float = 0.0
+    dark_surround: float = 0.0
     haze: float = 0.0
     defocus: float = 0.0
     motion_blur: float = 0.0
@@ -245,6 +252,10 @@ class Degrader:
             "fluid": lambda im: ops.fluid(im, geo, d.fluid, shared),
             "jaws": lambda im: ops.jaws(im, geo, d.jaws, shared),
             "instrument": lambda im: ops.instrument(im, rendered.part, d.instrument, shared),
+            "shadow": lambda im: light.shadow(im, rendered.depth, rendered.part, camera, T,
+                                              probe, d.shadow, shared),
+            "dark_surround": lambda im: light.dark_surround(im, rendered.part, camera, T, probe,
+                                                            d.dark_surround, shared),
             "haze": lambda im: ops.haze(im, d.haze, shared),
             "defocus": lambda im: ops.defocus(im, rendered.depth, rendered.part, camera,
                                               d.defocus),

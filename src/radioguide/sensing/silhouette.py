@@ -1,0 +1,397 @@
+"""The plain probe's axis from its silhouette: two straight edges and the known diameter.
+
+The thesis (ch. 7) takes the axis as the principal direction of a segmented probe mask. A mask
+is a poor ruler: under the laparoscope's light the lit side of a black cylinder is grey and a
+dark threshold keeps only the unlit part, the grasper's jaws and the cable join the blob, and
+a dark background beside the probe joins it too. This module measures the axis on the image
+instead, with the mask only as a guide:
+
+1. **Candidate regions** (:mod:`radioguide.sensing.probe_region`): grey pixels about each of
+   the largest dark cores, opened at the probe's thickness (the largest dark blob is not
+   always the probe). A learned segmenter's mask can replace them.
+2. **Straight edges** (:mod:`radioguide.sensing.edge_lines`): across the region's outline, the
+   step of the tissue's redness ``R - G``; across the dark core's outline, a sharp step of
+   brightness (where a grey grasper lies beside the probe the region takes it in, the core
+   does not); sub-pixel; RANSAC lines, up to six, each facing out of the region.
+3. **The cylinder** of each pair of edges facing apart: each image line back-projects to a
+   plane through the camera centre tangent to the probe (undistorted with the calibration).
+   The axis lies in the plane that bisects the two, at ``radius / sin(alpha)`` from the
+   camera (``2 alpha`` the angle between them), along their intersection. Its image is the
+   projected axis, exact in perspective (the bisector of the two image edges is not).
+4. **Checks**, so that a leaking or wrong mask is caught rather than fitted: the distance must
+   be plausible; the region must fill the band between the edges; most of the dark core must
+   lie inside the cylinder; the straight edges, measured along the 3D axis, must not be longer
+   than the probe; and a region wholly in view must not be much shorter than it.
+5. **The choice**: within a region the pair with the longest shorter edge; between regions a
+   probe seen whole first (another black instrument's shaft is a cylinder too, but the image
+   border cuts it). A second probe-like cylinder elsewhere halves the quality. When no pair
+   passes, nothing is returned (``found`` False, with the commonest reason).
+
+References: the tangent-plane construction of a cylinder's apparent contour, as in
+R. Hartley, A. Zisserman, *Multiple View Geometry*, 2nd ed., ch. 8 (the contour generator
+and back-projected planes); RANSAC, M. A. Fischler, R. C. Bolles, CACM 24(6), 1981.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from radioguide.errors import DataError
+from radioguide.geometry.camera import PinholeCamera
+from radioguide.sensing.axis import dark_probe_masks
+from radioguide.sensing.edge_lines import (
+    StraightEdge,
+    edge_steps,
+    outline,
+    outward_normals,
+    straight_edges,
+)
+from radioguide.sensing.probe_region import probe_regions
+
+__all__ = ["SilhouetteAxis", "SilhouetteConfig", "silhouette_axis"]
+
+
+@dataclass(frozen=True)
+class SilhouetteConfig:
+    """Settings of :func:`silhouette_axis`.
+
+    Attributes:
+        radius_mm: The probe's radius (SENSEI: 6 mm).
+        length_mm: The probe body's length (SENSEI: about 35 mm).
+        distance_mm: Plausible distances of the axis from the camera centre, mm.
+        max_redness: Largest ``(R - G) / V`` of a probe pixel.
+        max_saturation: Largest HSV saturation (0-1) of a probe pixel.
+        max_value: Largest HSV value of a probe pixel (a saturated highlight is not kept).
+        min_step: Smallest step of ``R - G`` per pixel across an edge (8-bit levels).
+        line_tolerance_px: RANSAC inlier distance.
+        min_edge_points: Fewest points on an edge line.
+        min_fill: Smallest share of the band between the edges inside the region.
+        seed: Seeds RANSAC (so a frame's result does not change between runs).
+    """
+
+    radius_mm: float = 6.0
+    length_mm: float = 35.0
+    distance_mm: tuple[float, float] = (10.0, 400.0)
+    max_redness: float = 0.2
+    max_saturation: float = 0.35
+    max_value: float = 230.0
+    min_step: float = 4.0
+    line_tolerance_px: float = 0.7
+    min_edge_points: int = 8
+    min_fill: float = 0.9
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SilhouetteAxis:
+    """The probe's axis found from its silhouette.
+
+    Attributes:
+        found: Whether an axis was found.
+        points_px: (n, 2) points on the projected axis, (x, y) pixels, back of the probe (the
+            end nearer the image border) to the tip; NaN when not found.
+        point_cam: (3,) the point of the 3D axis nearest the camera centre, camera frame, mm.
+        direction_cam: (3,) unit direction of the 3D axis, camera frame, towards the tip end.
+        distance_mm: Distance of the axis from the camera centre, mm.
+        edge_points: (2,) arrays (k, 2) of the edge points each side, pixels.
+        fill: Share of the band between the edges inside the probe's region.
+        quality: In [0, 1]: the share of the visible axis's length that the shorter edge was
+            seen along, times the fill, times the share of the region inside the cylinder.
+        whole: Whether the whole probe is in view: its region is not cut by the image border
+            and is as long as the probe (between 0.75 and 1 + 4 radius / length of it).
+        rivals: Other probe-like cylinders found elsewhere in the image (another black
+            instrument); where there are any, the quality is halved.
+        reason: Why nothing was found ("" when found).
+    """
+
+    found: bool
+    points_px: NDArray[np.float64]
+    point_cam: NDArray[np.float64] = field(default_factory=lambda: np.full(3, np.nan))
+    direction_cam: NDArray[np.float64] = field(default_factory=lambda: np.full(3, np.nan))
+    distance_mm: float = math.nan
+    edge_points: tuple[NDArray[np.float64], ...] = ()
+    fill: float = math.nan
+    quality: float = 0.0
+    whole: bool = False
+    rivals: int = 0
+    reason: str = ""
+
+
+def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
+                    mask: NDArray[np.bool_] | None = None,
+                    config: SilhouetteConfig | None = None) -> SilhouetteAxis:
+    """The plain probe's axis in one image, from its two silhouette edges.
+
+    Args:
+        rgb: (H, W, 3) uint8 laser-off image.
+        camera: The image's calibration (intrinsics and distortion).
+        n: Number of axis points (50 in the thesis).
+        mask: (H, W) the probe's pixels from another segmenter (a learned one); None: found by
+            :func:`grey_probe_mask`. Only a guide: the edges are measured on the image.
+        config: Settings.
+
+    Returns:
+        The axis; ``found`` False with a reason where the checks reject every pair of edges.
+    """
+    cfg = config or SilhouetteConfig()
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise DataError(f"expected an H x W x 3 RGB image, got shape {rgb.shape}")
+    none = np.full((n, 2), np.nan)
+    if mask is not None:
+        region = np.asarray(mask, bool)
+        if region.shape != rgb.shape[:2]:
+            raise DataError(f"mask shape {region.shape} is not the image's {rgb.shape[:2]}")
+        cores = dark_probe_masks(rgb)
+        dark = np.logical_or.reduce(cores) if cores else np.zeros(region.shape, bool)
+        candidates = [(region, dark & region)]
+    else:
+        candidates = probe_regions(rgb, cfg.max_redness, cfg.max_saturation, cfg.max_value)
+    rng = np.random.default_rng(cfg.seed)
+    found: list[tuple[float, SilhouetteAxis]] = []
+    reasons: list[str] = []
+    for region, core in candidates:
+        if region.sum() < 50:
+            reasons.append("no probe region")
+            continue
+        pair = _best_pair(rgb, region, core, camera, cfg, n, rng, reasons)
+        if pair is not None:
+            found.append(pair)
+    if not found:
+        reason = max(set(reasons), key=reasons.count) if reasons else "no probe region"
+        return SilhouetteAxis(False, none, reason=reason)
+    # between regions: a probe seen whole and as long as it is, before one cut by the border
+    # (another black instrument's shaft is a cylinder too); then the longer pair of edges (a
+    # dark fold's outline has straight pieces, but short ones)
+    best = max(found, key=lambda f: (f[1].whole, f[0]))[1]
+    rivals = sum(not _same_axis(best, other) for _, other in found)
+    if rivals:  # another probe-like cylinder elsewhere in view: the choice is doubtful
+        best = replace(best, quality=0.5 * best.quality, rivals=rivals)
+    return best
+
+
+def _same_axis(a: SilhouetteAxis, b: SilhouetteAxis) -> bool:
+    """Whether two found axes are the same line in the image (within 5 px and 3 deg)."""
+    da = a.points_px[-1] - a.points_px[0]
+    db = b.points_px[-1] - b.points_px[0]
+    cos = abs(float(da @ db)) / max(float(np.linalg.norm(da) * np.linalg.norm(db)), 1e-9)
+    normal = np.array([-da[1], da[0]]) / max(float(np.linalg.norm(da)), 1e-9)
+    offset = float(np.abs((b.points_px - a.points_px[0]) @ normal).max())
+    return cos >= math.cos(math.radians(3.0)) and offset <= 5.0
+
+
+def _best_pair(rgb: NDArray[np.uint8], region: NDArray[np.bool_], core: NDArray[np.bool_],
+               camera: PinholeCamera, cfg: SilhouetteConfig, n: int, rng: np.random.Generator,
+               reasons: list[str]) -> tuple[float, SilhouetteAxis] | None:
+    """The best pair of edges about one candidate region that passes the checks, and its score.
+
+    The score is the shorter edge's point count; the reasons the other pairs fail are added to
+    ``reasons``.
+    """
+    lines = _edge_lines(rgb, region, core, cfg, rng)
+    pairs = [(a, b) for i, a in enumerate(lines) for b in lines[i + 1:] if _facing(a, b)]
+    if not pairs:
+        reasons.append("no two straight edges facing each other")
+        return None
+    contour = outline(region)
+    ys, xs = np.nonzero(core)
+    stride = max(1, len(xs) // 2000)
+    core_px = np.column_stack([xs[::stride], ys[::stride]]).astype(np.float64)
+    best: tuple[float, SilhouetteAxis] | None = None
+    for a, b in pairs:
+        middle = 0.5 * (a.points.mean(axis=0) + b.points.mean(axis=0))
+        inside = np.append(_undistort(middle[None], camera)[0], 1.0)
+        n1, n2 = _plane(a.points, camera, inside), _plane(b.points, camera, inside)
+        result = _check_pair(a.points, b.points, n1, n2, region, contour, core_px, camera,
+                             cfg, n)
+        if not result.found:
+            reasons.append(result.reason)
+            continue
+        score = float(min(len(a.points), len(b.points)))
+        if best is None or score > best[0]:
+            best = (score, result)
+    return best
+
+
+def _facing(a: StraightEdge, b: StraightEdge) -> bool:
+    """Whether two edges can be a cylinder's two sides: facing apart, each inside the other."""
+    if a.outward @ b.outward > -0.5:
+        return False
+    ca, cb = a.points.mean(axis=0), b.points.mean(axis=0)
+    return bool((cb - ca) @ a.outward < 0 and (ca - cb) @ b.outward < 0)
+
+
+def _edge_lines(rgb: NDArray[np.uint8], region: NDArray[np.bool_], core: NDArray[np.bool_],
+                cfg: SilhouetteConfig, rng: np.random.Generator) -> list[StraightEdge]:
+    """The straight edges about the probe, up to six.
+
+    Edge points come from two outlines, each searched across the outline (along its local
+    normal) on the channel that steps there: the region's (the tissue's redness ``R - G``
+    rises outwards) and the dark core's (the brightness rises outwards: where a grey grasper
+    lies beside the probe, the region takes it in but the core stops at the probe's edge).
+    """
+    img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (0, 0), 1.0).astype(np.float32)
+    channels = (np.ascontiguousarray(img[..., 0] - img[..., 1]),
+                (img[..., 0] + img[..., 1] + img[..., 2]) / 3.0)
+    h, w = region.shape
+    points, normals = [], []
+    for mask, channel, sharpness in ((region, channels[0], 0.0), (core, channels[1], 0.6)):
+        if mask.sum() < 50:
+            continue
+        c = outline(mask)
+        outward = outward_normals(c, mask)
+        keep = (c[:, 0] > 2) & (c[:, 1] > 2) & (c[:, 0] < w - 3) & (c[:, 1] < h - 3)
+        found, which = edge_steps(channel, c[keep], outward[keep], cfg.min_step, sharpness)
+        points.append(found)
+        normals.append(outward[keep][which])
+    if not points:
+        return []
+    return straight_edges(np.concatenate(points), np.concatenate(normals), rng,
+                          cfg.line_tolerance_px, cfg.min_edge_points)
+
+
+def _undistort(points_px: NDArray[np.float64], camera: PinholeCamera) -> NDArray[np.float64]:
+    return cv2.undistortPoints(points_px.reshape(-1, 1, 2).astype(np.float64), camera.K,
+                               camera.dist).reshape(-1, 2)
+
+
+def _plane(edge_px: NDArray[np.float64], camera: PinholeCamera, inside: NDArray[np.float64]
+           ) -> NDArray[np.float64]:
+    """Unit normal of the back-projected plane of an edge line, pointing towards ``inside``."""
+    u = _undistort(edge_px, camera)
+    vx, vy, x0, y0 = cv2.fitLine(u.astype(np.float32), cv2.DIST_L2, 0, 1e-7, 1e-7).ravel()
+    normal = np.array([-vy, vx, vy * x0 - vx * y0], np.float64)
+    normal /= np.linalg.norm(normal)
+    return normal if normal @ inside > 0 else -normal
+
+
+def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.float64],
+                n2: NDArray[np.float64], region: NDArray[np.bool_],
+                contour: NDArray[np.float64], core_px: NDArray[np.float64],
+                camera: PinholeCamera, cfg: SilhouetteConfig, n: int) -> SilhouetteAxis:
+    """The cylinder of one pair of edges, or why it is not the probe."""
+    none = np.full((n, 2), np.nan)
+    two_alpha = math.acos(float(np.clip(-n1 @ n2, -1.0, 1.0)))
+    distance = cfg.radius_mm / max(math.sin(two_alpha / 2.0), 1e-12)
+    if not cfg.distance_mm[0] <= distance <= cfg.distance_mm[1]:
+        return SilhouetteAxis(False, none, reason="edges imply an implausible distance")
+    u = np.cross(n1, n2)
+    u /= np.linalg.norm(u)
+    bisector = (n1 + n2) / np.linalg.norm(n1 + n2)
+    q = distance * bisector  # the axis's point nearest the camera centre
+    fill = _band_fill(a, b, region)
+    if fill < cfg.min_fill:
+        return SilhouetteAxis(False, none, fill=fill, reason="the region does not fill the band")
+    if len(core_px) and np.mean(_along_axis(core_px, camera, q, u, sort=False)[1]
+                                <= 1.15 * cfg.radius_mm) < 0.5:
+        return SilhouetteAxis(False, none, fill=fill,
+                              reason="the dark core lies outside the cylinder")
+    # the straight edges run along the body only: their extent on the 3D axis (a few points
+    # where a grasper's edge runs on in line are not counted)
+    e_lo, e_hi = np.percentile(_along_axis(np.concatenate([a, b]), camera, q, u)[0], [3, 97])
+    if e_hi - e_lo > 1.15 * cfg.length_mm:
+        return SilhouetteAxis(False, none, fill=fill, reason="straight edges longer than the probe")
+    # the axis's ends: the region's outline (not where the image border cuts it) whose rays
+    # pass through the cylinder, within a diameter of the edges' extent (not a grasper's shaft
+    # or the cable beyond the probe's back)
+    h, w = region.shape
+    cut = (contour[:, 0] <= 1) | (contour[:, 1] <= 1) | (contour[:, 0] >= w - 2) \
+        | (contour[:, 1] >= h - 2)
+    along, off = _along_axis(contour[~cut], camera, q, u, sort=False)
+    near = (off <= 1.25 * cfg.radius_mm) & (along >= e_lo - 2.0 * cfg.radius_mm) \
+        & (along <= e_hi + 2.0 * cfg.radius_mm)
+    lo, hi = (float(along[near].min()), float(along[near].max())) if near.any() \
+        else (float(e_lo), float(e_hi))
+    lo, hi = min(lo, float(e_lo)), max(hi, float(e_hi))
+    if not cut.any() and hi - lo < 0.6 * cfg.length_mm:
+        return SilhouetteAxis(False, none, fill=fill,
+                              reason="the whole probe in view is shorter than the probe")
+    ends = np.array([q + lo * u, q + hi * u])
+    pixels = cv2.projectPoints(ends, np.zeros(3), np.zeros(3), camera.K,
+                               camera.dist)[0].reshape(-1, 2)
+    border = [min(x, y, w - 1 - x, h - 1 - y) for x, y in pixels]
+    back, tip = (ends[0], ends[1]) if border[0] <= border[1] else (ends[1], ends[0])
+    along = np.linspace(0.0, 1.0, n)[:, None]
+    points = cv2.projectPoints(back + along * (tip - back), np.zeros(3), np.zeros(3), camera.K,
+                               camera.dist)[0].reshape(-1, 2)
+    direction = (tip - back) / np.linalg.norm(tip - back)
+    # edge points come about one per pixel of outline: their count over the visible axis's
+    # length is the share of each side that a straight edge was seen along
+    seen = min(len(a), len(b)) / max(float(np.linalg.norm(points[-1] - points[0])), 1.0)
+    # the share of the region this cylinder explains (a region that took in a dark fold or an
+    # instrument is explained in part; a region that is not a probe, hardly)
+    ys, xs = np.nonzero(region)
+    stride = max(1, len(xs) // 3000)
+    s_r, off_r = _along_axis(np.column_stack([xs[::stride], ys[::stride]]).astype(np.float64),
+                             camera, q, u, sort=False)
+    explained = float(np.mean((off_r <= 1.15 * cfg.radius_mm) & (s_r >= lo - cfg.radius_mm)
+                              & (s_r <= hi + cfg.radius_mm)))
+    quality = float(np.clip(seen, 0.0, 1.0)) * fill * explained
+    whole = not cut.any() and 0.75 * cfg.length_mm <= hi - lo <= cfg.length_mm \
+        + 4.0 * cfg.radius_mm
+    return SilhouetteAxis(True, points.astype(np.float64), q, direction, distance,
+                          (a, b), fill, quality, whole)
+
+
+def _along_axis(points_px: NDArray[np.float64], camera: PinholeCamera,
+                q: NDArray[np.float64], u: NDArray[np.float64], sort: bool = True
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where each pixel's ray passes nearest the 3D axis ``q + s u``: ``s`` (mm) and how far.
+
+    Returns:
+        (k,) ``s`` (sorted if ``sort``) and (k,) the ray's distance from the axis there, mm.
+    """
+    rays = np.column_stack([_undistort(points_px, camera), np.ones(len(points_px))])
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    uv = rays @ u
+    parallel = np.abs(1.0 - uv ** 2) < 1e-12
+    s = np.where(parallel, 0.0, (uv * (rays @ q) - q @ u) / np.where(parallel, 1.0, 1.0 - uv ** 2))
+    nearest = q[None] + s[:, None] * u[None]
+    off = np.linalg.norm(nearest - (rays @ q + s * uv)[:, None] * rays, axis=1)
+    off[parallel] = np.inf
+    if sort:
+        order = np.argsort(s)
+        return s[order], off[order]
+    return s, off
+
+
+def _image_direction(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The mean direction of the two edge lines, unit.
+
+    (A wide, short silhouette's points spread more across than along, so their principal
+    direction would not do.)
+    """
+    va, vb = _fit(a)[1], _fit(b)[1]
+    mean = va + (vb if va @ vb >= 0 else -vb)
+    return mean / np.linalg.norm(mean)
+
+
+def _band_fill(a: NDArray[np.float64], b: NDArray[np.float64], region: NDArray[np.bool_]
+               ) -> float:
+    """Share of samples between the two edges (20-80 % across, over both's extent) in region."""
+    direction = _image_direction(a, b)
+    (pa, va), (pb, vb) = (_fit(a), _fit(b))
+    ta, tb = (a - pa) @ direction, (b - pa) @ direction
+    lo, hi = max(ta.min(), tb.min()), min(ta.max(), tb.max())
+    if hi - lo < 2.0:
+        lo, hi = min(ta.min(), tb.min()), max(ta.max(), tb.max())
+    h, w = region.shape
+    samples = []
+    for t in np.linspace(lo, hi, 25):  # the points of each line at this coordinate along
+        on_a = pa + t / (va @ direction) * va
+        on_b = pb + (t - (pb - pa) @ direction) / (vb @ direction) * vb
+        samples.append(on_a[None] + np.linspace(0.2, 0.8, 7)[:, None] * (on_b - on_a)[None])
+    q = np.round(np.concatenate(samples)).astype(int)
+    inside = (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
+    if not inside.any():
+        return 0.0
+    return float(region[q[inside, 1], q[inside, 0]].mean())
+
+
+def _fit(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    vx, vy, x0, y0 = cv2.fitLine(points.astype(np.float32), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
+    return np.array([x0, y0], np.float64), np.array([vx, vy], np.float64)
