@@ -97,6 +97,7 @@ def _axis_table(tmp: Path, plain: Path, ids: list[str], minutes: float) -> str:
     from radioguide.geometry.stereo import load_stereo_calibration
     from radioguide.segmentation.inference import NetworkSegmenter
     from radioguide.sensing.axis import axis_points, dark_probe_mask
+    from radioguide.sensing.silhouette import silhouette_axis
     from radioguide.sim.export import axis_annotation
     from radioguide.sim.probe import ProbeModel
 
@@ -115,16 +116,17 @@ def _axis_table(tmp: Path, plain: Path, ids: list[str], minutes: float) -> str:
     rig = load_stereo_calibration(plain / "calibration.yaml")
     gt = {json.loads(ln)["id"]: json.loads(ln) for ln in
           (plain / "gt.jsonl").read_text().splitlines()}
-    off: dict[str, list[float]] = {"dark-probe mask (classical)": [], "U-Net probe segmenter": []}
+    off: dict[str, list[float]] = {"dark-probe mask (classical)": [], "U-Net probe segmenter": [],
+                                   "silhouette + diameter (calibrated)": []}
     for fid in ids:
         rgb = cv2.cvtColor(cv2.imread(str(plain / "camera0" / "rgb" / f"{fid}.jpg")),
                            cv2.COLOR_BGR2RGB)
         true = axis_annotation(np.array(gt[fid]["T_cam_probe"]), rig.left.K, rig.left.dist,
                                ProbeModel().length_mm)
         d = (true[-1] - true[0]) / np.linalg.norm(true[-1] - true[0])
-        for name, mask in zip(off, (dark_probe_mask(rgb), segmenter.predict_mask(rgb)),
-                              strict=True):
-            pts = axis_points(mask)
+        found = (axis_points(dark_probe_mask(rgb)), axis_points(segmenter.predict_mask(rgb)),
+                 silhouette_axis(rgb, rig.left).points_px)
+        for name, pts in zip(off, found, strict=True):
             err = np.abs((pts - true[0]) @ np.array([-d[1], d[0]]))
             off[name].append(float(np.max(err)) if np.all(np.isfinite(pts)) else np.inf)
     lines = ["| probe axis | within 2 px | median max off-axis (px) |", "|---|---|---|"]

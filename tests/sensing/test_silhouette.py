@@ -166,3 +166,32 @@ def test_a_learned_mask_only_guides(plain_views):
     assert ours.found and default.found
     assert _phantom_errors(scene, frame, ours.points_px)[0] <= 3.0
     assert SilhouetteConfig().radius_mm == RADIUS
+
+
+def test_a_hazy_view_whose_refit_loses_its_line_does_not_raise():
+    """Found by ``bench/plain_axis.py``: in this hazy view a RANSAC line's refit kept fewer
+    points than a line needs (``cv2.fitLine`` then raised)."""
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, random_poses
+    from radioguide.sim.degrade import Degradations, Degrader
+
+    scene = Scene(SceneConfig(seed=2, probe_variant="plain",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    pose = random_poses(scene, 55, np.random.default_rng(0))[54]
+    frame = Renderer(scene).render_frame(pose, seed=54)
+    rgb = Degrader(scene, Degradations.only("haze", "moderate", seed=0)).apply(frame, "left", 54)
+    found = silhouette_axis(rgb, scene.rig.left)
+    assert found.found or found.reason
+
+
+def test_straight_edges_on_scattered_points():
+    """Random points with random normals: whatever it returns is a set of straight runs."""
+    from radioguide.sensing.edge_lines import straight_edges
+
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        points = rng.uniform(0, 60, (rng.integers(0, 80), 2))
+        angle = rng.uniform(0, 2 * np.pi, len(points))
+        normals = np.column_stack([np.cos(angle), np.sin(angle)])
+        for edge in straight_edges(points, normals, rng, 0.7, 8):
+            v = edge.points - edge.points.mean(axis=0)
+            assert np.linalg.svd(v, compute_uv=False)[-1] / np.sqrt(len(v)) < 0.7

@@ -131,9 +131,10 @@ def straight_edges(points: NDArray[np.float64], normals: NDArray[np.float64],
         offset = np.einsum("ij,ij->i", normal_t, points[pick[:, 0]])
         off = np.abs(normal_t @ points.T - offset[:, None])
         members = (off <= tolerance) & free[None] & (normal_t @ normals.T >= cos_limit)
-        best: NDArray[np.bool_] | None = members[int(members.sum(axis=1).argmax())]
-        if best is None or best.sum() < min_points:
+        sampled = members[int(members.sum(axis=1).argmax())]
+        if sampled.sum() < min_points:
             break
+        best, normal = sampled, normal_t[int(members.sum(axis=1).argmax())]
         for _ in range(2):  # least squares on the inliers, then the inliers of that line
             vx, vy, x0, y0 = cv2.fitLine(points[best].astype(np.float32), cv2.DIST_L2, 0,
                                          0.01, 0.01).ravel()
@@ -143,7 +144,9 @@ def straight_edges(points: NDArray[np.float64], normals: NDArray[np.float64],
             near = (np.abs((points - [x0, y0]) @ normal) <= tolerance) & free \
                 & (normals @ normal >= cos_limit)
             best = _longest_run(points, near, np.array([vx, vy], np.float64), max_gap)
-        free &= ~best
+            if best.sum() < min_points:  # the refit lost the line
+                break
+        free &= ~(best | sampled)
         if best.sum() >= min_points:
             found.append(StraightEdge(points[best], normal))
     return found
