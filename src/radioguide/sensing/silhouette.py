@@ -24,8 +24,10 @@ instead, with the mask only as a guide:
    than the probe; and a region wholly in view must not be much shorter than it.
 5. **The choice**: within a region the pair with the longest shorter edge; between regions a
    probe seen whole first (another black instrument's shaft is a cylinder too, but the image
-   border cuts it). A second probe-like cylinder elsewhere halves the quality. When no pair
-   passes, nothing is returned (``found`` False, with the commonest reason).
+   border cuts it). A second probe-like cylinder elsewhere halves the quality.
+6. **Smoke**: when no pair passes, the same again on the image with the smoke's veil taken
+   off (the dark channel prior, :mod:`radioguide.utils.dehaze`); when that fails too, nothing
+   is returned (``found`` False, with the commonest reason).
 
 References: the tangent-plane construction of a cylinder's apparent contour, as in
 R. Hartley, A. Zisserman, *Multiple View Geometry*, 2nd ed., ch. 8 (the contour generator
@@ -52,6 +54,7 @@ from radioguide.sensing.edge_lines import (
     straight_edges,
 )
 from radioguide.sensing.probe_region import probe_regions
+from radioguide.utils.dehaze import dehaze
 
 __all__ = ["SilhouetteAxis", "SilhouetteConfig", "silhouette_axis"]
 
@@ -72,6 +75,9 @@ class SilhouetteConfig:
         min_edge_points: Fewest points on an edge line.
         min_fill: Smallest share of the band between the edges inside the region.
         seed: Seeds RANSAC (so a frame's result does not change between runs).
+        dehaze: Where no pair of edges passes, try again with smoke taken off the image
+            (:func:`radioguide.utils.dehaze.dehaze`): smoke lifts the probe's blacks and
+            takes the colour out of the tissue.
     """
 
     radius_mm: float = 6.0
@@ -85,6 +91,7 @@ class SilhouetteConfig:
     min_edge_points: int = 8
     min_fill: float = 0.9
     seed: int = 0
+    dehaze: bool = True
 
 
 @dataclass(frozen=True)
@@ -106,6 +113,7 @@ class SilhouetteAxis:
             and is as long as the probe (between 0.75 and 1 + 4 radius / length of it).
         rivals: Other probe-like cylinders found elsewhere in the image (another black
             instrument); where there are any, the quality is halved.
+        dehazed: Whether it was found only on the image with smoke taken off.
         reason: Why nothing was found ("" when found).
     """
 
@@ -119,6 +127,7 @@ class SilhouetteAxis:
     quality: float = 0.0
     whole: bool = False
     rivals: int = 0
+    dehazed: bool = False
     reason: str = ""
 
 
@@ -163,6 +172,10 @@ def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
             found.append(pair)
     if not found:
         reason = max(set(reasons), key=reasons.count) if reasons else "no probe region"
+        if cfg.dehaze:
+            again = silhouette_axis(dehaze(rgb), camera, n, mask, replace(cfg, dehaze=False))
+            if again.found:
+                return replace(again, dehazed=True)
         return SilhouetteAxis(False, none, reason=reason)
     # between regions: a probe seen whole and as long as it is, before one cut by the border
     # (another black instrument's shaft is a cylinder too); then the longer pair of edges (a
