@@ -4,9 +4,10 @@ K. He, J. Sun, X. Tang, "Single image haze removal using dark channel prior", CV
 33(12), 2011). In a clear image most patches hold a pixel dark in some channel; the tissue's
 blue and green are low. Smoke adds a veil of airlight ``A`` over the view, weighted by
 ``1 - t``: ``I = J t + A (1 - t)``. ``A`` is taken grey, from the brightest of the most veiled
-pixels. The patch minimum of ``I / A`` over the channels estimates ``1 - t``; the transmission is refined with a guided filter (K. He, J. Sun, X. Tang, "Guided
-image filtering", ECCV 2010; OpenCV's ``ximgproc``) and the scene is recovered as
-``J = (I - A) / max(t, t0) + A``.
+pixels. The patch minimum of ``I / A`` over the channels estimates ``1 - t``; the
+transmission is refined with a guided filter (K. He, J. Sun, X. Tang, "Guided image
+filtering", ECCV 2010; OpenCV's ``ximgproc``) and the scene is recovered as
+``J = (I - A) / max(t, t_min) + A``.
 """
 
 from __future__ import annotations
