@@ -146,9 +146,11 @@ def straight_edges(points: NDArray[np.float64], normals: NDArray[np.float64],
             best = _longest_run(points, near, np.array([vx, vy], np.float64), max_gap)
             if best.sum() < min_points:  # the refit lost the line
                 break
-        free &= ~(best | sampled)
         if best.sum() >= min_points:
             found.append(StraightEdge(points[best], normal))
+            free &= ~best
+        else:  # the points that led to it are spent all the same
+            free &= ~(best | sampled)
     return found
 
 
