@@ -17,7 +17,7 @@ CAMERA = PinholeCamera.from_fov(640, 512, 70.0)
 RADIUS, LENGTH = 6.0, 35.0
 
 
-def _cylinder_image(tip, direction, dark_beside=False, seed=0):
+def _cylinder_image(tip, direction, dark_beside=False, seed=0, shade=(70.0, 50.0)):
     """A 640 x 512 image of a capped 12 mm cylinder over red tissue, drawn at 4x and averaged.
 
     The probe is shaded across its width from black to mid grey (a cylinder lit from one
@@ -49,7 +49,7 @@ def _cylinder_image(tip, direction, dark_beside=False, seed=0):
     across = np.array([-along[1], along[0]])
     half_width = RADIUS * CAMERA.K[0, 0] / (float(tip[2]) - 0.5 * LENGTH * u[2])
     side = ((xs - mid[0]) * across[0] + (ys - mid[1]) * across[1]) / half_width  # -1..1
-    grey = np.clip(70 + 50 * side, 20, 120)[..., None] * np.ones(3)
+    grey = np.clip(shade[0] + shade[1] * side, 20, 140)[..., None] * np.ones(3)
     if dark_beside:  # an irregular black region (a fold out of the light) at the lit side
         field = cv2.GaussianBlur(rng.normal(0.0, 1.0, (512, 640)).astype(np.float32), (0, 0), 4)
         centre = mid + 2.8 * half_width * across
@@ -105,6 +105,15 @@ def test_a_dark_region_beside_the_probe_is_not_fitted(seed):
     found = silhouette_axis(rgb, CAMERA)
     assert found.found, found.reason
     assert _off_px(found.points_px, _true_axis_px(tip, direction)) < 1.5
+
+
+def test_a_probe_lit_grey_all_over_has_no_dark_core_and_is_found():
+    tip, direction = (10.0, 5.0, 100.0), (-1.0, -0.3, 0.4)
+    rgb = _cylinder_image(tip, direction, shade=(125.0, 12.0))  # 113-137: nothing below 90
+    assert not dark_probe_masks(rgb)
+    found = silhouette_axis(rgb, CAMERA)
+    assert found.found, found.reason
+    assert _off_px(found.points_px, _true_axis_px(tip, direction)) < 0.5
 
 
 def test_no_probe_and_bad_input():

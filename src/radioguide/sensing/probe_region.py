@@ -46,7 +46,8 @@ def probe_regions(rgb: NDArray[np.uint8], max_redness: float = 0.2,
     The largest dark blob is not always the probe (a dark fold beside it can be larger), so
     each of the ``most`` largest is tried, twice: with the grey pixels connected to it, and
     without the other dark blobs (a dark region touching the probe would otherwise join it;
-    but the shaded sides of one probe, parted by its highlight, are two blobs too).
+    but the shaded sides of one probe, parted by its highlight, are two blobs too). Then the
+    two largest grey blobs, opened the same way: a probe lit grey all over has no dark core.
 
     Args:
         rgb: (H, W, 3) uint8 image.
@@ -59,8 +60,6 @@ def probe_regions(rgb: NDArray[np.uint8], max_redness: float = 0.2,
         ``(region, dark pixels in it)`` pairs of (H, W) bool masks, distinct regions only.
     """
     cores = dark_probe_masks(rgb, most=most)
-    if not cores:
-        return []
     img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (7, 7), 2.0).astype(np.float32)
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     value = np.maximum(np.maximum(r, g), b)  # (a reduction over the last axis is 25x slower)
@@ -70,7 +69,7 @@ def probe_regions(rgb: NDArray[np.uint8], max_redness: float = 0.2,
     grey = ((value <= max_value) & (redness <= max_redness)
             & (saturation <= max_saturation)).astype(np.uint8)
     grey = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
-    dark = np.logical_or.reduce(cores)
+    dark = np.logical_or.reduce(cores) if cores else np.zeros(rgb.shape[:2], bool)
     out: list[tuple[NDArray[np.bool_], NDArray[np.bool_]]] = []
     seen: set[tuple[int, int]] = set()
     for core in cores:
@@ -85,6 +84,21 @@ def probe_regions(rgb: NDArray[np.uint8], max_redness: float = 0.2,
             if key[0] > 0 and key not in seen:
                 seen.add(key)
                 out.append((region, own_dark & region))
+    # a probe lit grey all over has no dark core: the largest grey blobs too
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(grey, connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    for label in (1 + np.argsort(-areas, kind="stable"))[:2]:
+        if stats[label, cv2.CC_STAT_AREA] < 400:
+            break
+        opened = open_to_thickness((labels == label).astype(np.uint8))
+        parts, part_labels, part_stats, _ = cv2.connectedComponentsWithStats(opened)
+        if parts <= 1:
+            continue
+        region = part_labels == 1 + int(np.argmax(part_stats[1:, cv2.CC_STAT_AREA]))
+        key = (int(region.sum()), int(np.argmax(region)))
+        if key not in seen:
+            seen.add(key)
+            out.append((region, dark & region))
     return out
 
 

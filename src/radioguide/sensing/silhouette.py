@@ -8,7 +8,8 @@ instead, with the mask only as a guide:
 
 1. **Candidate regions** (:mod:`radioguide.sensing.probe_region`): grey pixels about each of
    the largest dark cores, opened at the probe's thickness (the largest dark blob is not
-   always the probe). A learned segmenter's mask can replace them.
+   always the probe), and the largest grey blobs (a probe lit grey all over has no dark
+   core). A learned segmenter's mask can replace them.
 2. **Straight edges** (:mod:`radioguide.sensing.edge_lines`): across the region's outline, the
    step of the tissue's redness ``R - G``; across the dark core's outline, a sharp step of
    brightness (where a grey grasper lies beside the probe the region takes it in, the core
