@@ -141,8 +141,9 @@ def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
         rgb: (H, W, 3) uint8 laser-off image.
         camera: The image's calibration (intrinsics and distortion).
         n: Number of axis points (50 in the thesis).
-        mask: (H, W) the probe's pixels from another segmenter (a learned one); None: found by
-            :func:`grey_probe_mask`. Only a guide: the edges are measured on the image.
+        mask: (H, W) the probe's pixels from another segmenter (a learned one); None: the
+            candidates of :func:`~radioguide.sensing.probe_region.probe_regions`. Only a
+            guide: the edges are measured on the image.
         config: Settings.
 
     Returns:
