@@ -11,7 +11,7 @@ from radioguide.errors import DataError
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.sensing.axis import dark_probe_masks
 from radioguide.sensing.probe_region import grey_probe_mask
-from radioguide.sensing.silhouette import SilhouetteConfig, silhouette_axis
+from radioguide.sensing.silhouette import silhouette_axis
 
 CAMERA = PinholeCamera.from_fov(640, 512, 70.0)
 RADIUS, LENGTH = 6.0, 35.0
@@ -174,7 +174,7 @@ def test_a_learned_mask_only_guides(plain_views):
     default = silhouette_axis(frame.left.rgb, scene.rig.left)
     assert ours.found and default.found
     assert _phantom_errors(scene, frame, ours.points_px)[0] <= 3.0
-    assert SilhouetteConfig().radius_mm == RADIUS
+    assert _phantom_errors(scene, frame, default.points_px)[0] <= 3.0
 
 
 def test_a_hazy_view_whose_refit_loses_its_line_does_not_raise():

@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 from radioguide.errors import DataError
 from radioguide.utils.atomic import write_text_atomic
 
-__all__ = ["axis_points", "dark_probe_mask", "dark_probe_masks", "open_to_thickness",
-           "order_axis_points", "read_axis_file", "write_axis_file"]
+__all__ = ["axis_points", "colour_cues", "dark_blobs", "dark_probe_mask", "dark_probe_masks",
+           "open_to_thickness", "order_axis_points", "read_axis_file", "write_axis_file"]
 
 
 def dark_probe_mask(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: float = 0.2,
@@ -52,6 +52,31 @@ def dark_probe_mask(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: fl
     return found[0] if found else np.zeros(rgb.shape[:2], bool)
 
 
+def colour_cues(rgb: NDArray[np.uint8]
+                ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """HSV value, redness ``(R - G) / V`` and saturation of the smoothed image.
+
+    Smoothed over a few pixels (7 x 7 Gaussian, sigma 2) so that sensor noise averages out.
+
+    Args:
+        rgb: (H, W, 3) uint8 image.
+
+    Returns:
+        (H, W) float32 each: value (0-255), redness and saturation (0-1).
+
+    Raises:
+        DataError: If ``rgb`` is not H x W x 3.
+    """
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise DataError(f"expected an H x W x 3 RGB image, got shape {rgb.shape}")
+    img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (7, 7), 2.0).astype(np.float32)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    value = np.maximum(np.maximum(r, g), b)  # (a reduction over the last axis is 25x slower)
+    safe = np.maximum(value, 1.0)
+    saturation = (value - np.minimum(np.minimum(r, g), b)) / safe
+    return value, (r - g) / safe, saturation
+
+
 def dark_probe_masks(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: float = 0.2,
                      min_area_px: int = 200, most: int = 4) -> list[NDArray[np.bool_]]:
     """Up to ``most`` dark blobs, largest first, each as :func:`dark_probe_mask` makes one.
@@ -60,12 +85,23 @@ def dark_probe_masks(rgb: NDArray[np.uint8], max_value: int = 90, max_redness: f
     larger. A method that can tell the probe (:func:`radioguide.sensing.silhouette_axis`) tries
     each.
     """
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise DataError(f"expected an H x W x 3 RGB image, got shape {rgb.shape}")
-    img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (7, 7), 2.0).astype(np.float32)
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    value = np.maximum(np.maximum(r, g), b)  # (a reduction over the last axis is 25x slower)
-    redness = (r - g) / np.maximum(value, 1.0)
+    value, redness, _ = colour_cues(rgb)
+    return dark_blobs(value, redness, max_value, max_redness, min_area_px, most)
+
+
+def dark_blobs(value: NDArray[np.float32], redness: NDArray[np.float32], max_value: float = 90,
+               max_redness: float = 0.2, min_area_px: int = 200, most: int = 4
+               ) -> list[NDArray[np.bool_]]:
+    """:func:`dark_probe_masks` from the image's :func:`colour_cues` (already computed).
+
+    Args:
+        value: (H, W) HSV value.
+        redness: (H, W) ``(R - G) / V``.
+        max_value: Largest value of a probe pixel.
+        max_redness: Largest redness of a probe pixel.
+        min_area_px: Smallest blob accepted.
+        most: Most blobs.
+    """
     dark = ((value <= max_value) & (redness <= max_redness)).astype(np.uint8)
     dark = cv2.morphologyEx(dark, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     count, labels, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=8)

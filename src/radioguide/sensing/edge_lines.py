@@ -31,7 +31,7 @@ class StraightEdge:
 
 
 def outward_normals(contour: NDArray[np.float64], mask: NDArray[np.bool_], reach: int = 3
-                     ) -> NDArray[np.float64]:
+                    ) -> NDArray[np.float64]:
     """(k, 2) unit normals of a closed outline, pointing out of ``mask``."""
     tangent = np.roll(contour, -reach, axis=0) - np.roll(contour, reach, axis=0)
     normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])
@@ -53,9 +53,9 @@ def outline(region: NDArray[np.bool_]) -> NDArray[np.float64]:
 
 
 def edge_steps(channel: NDArray[np.float32], points: NDArray[np.float64],
-                outward: NDArray[np.float64], min_step: float, min_sharpness: float = 0.0,
-                half_px: float = 5.0, step_px: float = 0.25
-                ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+               outward: NDArray[np.float64], min_step: float, min_sharpness: float = 0.0,
+               half_px: float = 5.0, step_px: float = 0.25
+               ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Where ``channel`` rises most steeply along each point's ``outward`` (k, 2) normal.
 
     ``min_sharpness``: the least share of the rise over 8 px that must happen within 3 px of

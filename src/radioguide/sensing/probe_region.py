@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from radioguide.sensing.axis import dark_probe_masks, open_to_thickness
+from radioguide.sensing.axis import colour_cues, dark_blobs, open_to_thickness
 
 __all__ = ["grey_probe_mask", "probe_regions"]
 
@@ -59,13 +59,8 @@ def probe_regions(rgb: NDArray[np.uint8], max_redness: float = 0.2,
     Returns:
         ``(region, dark pixels in it)`` pairs of (H, W) bool masks, distinct regions only.
     """
-    cores = dark_probe_masks(rgb, most=most)
-    img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (7, 7), 2.0).astype(np.float32)
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    value = np.maximum(np.maximum(r, g), b)  # (a reduction over the last axis is 25x slower)
-    safe = np.maximum(value, 1.0)
-    redness = (r - g) / safe
-    saturation = (value - np.minimum(np.minimum(r, g), b)) / safe
+    value, redness, saturation = colour_cues(rgb)
+    cores = dark_blobs(value, redness, most=most)
     grey = ((value <= max_value) & (redness <= max_redness)
             & (saturation <= max_saturation)).astype(np.uint8)
     grey = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))

@@ -163,13 +163,14 @@ def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
     else:
         candidates = probe_regions(rgb, cfg.max_redness, cfg.max_saturation, cfg.max_value)
     rng = np.random.default_rng(cfg.seed)
+    channels = _step_channels(rgb)
     found: list[tuple[float, SilhouetteAxis]] = []
     reasons: list[str] = []
     for region, core in candidates:
         if region.sum() < 50:
             reasons.append("no probe region")
             continue
-        pair = _best_pair(rgb, region, core, camera, cfg, n, rng, reasons)
+        pair = _best_pair(channels, region, core, camera, cfg, n, rng, reasons)
         if pair is not None:
             found.append(pair)
     if not found:
@@ -199,30 +200,29 @@ def _same_axis(a: SilhouetteAxis, b: SilhouetteAxis) -> bool:
     return cos >= math.cos(math.radians(3.0)) and offset <= 5.0
 
 
-def _best_pair(rgb: NDArray[np.uint8], region: NDArray[np.bool_], core: NDArray[np.bool_],
-               camera: PinholeCamera, cfg: SilhouetteConfig, n: int, rng: np.random.Generator,
-               reasons: list[str]) -> tuple[float, SilhouetteAxis] | None:
+def _best_pair(channels: tuple[NDArray[np.float32], NDArray[np.float32]],
+               region: NDArray[np.bool_], core: NDArray[np.bool_], camera: PinholeCamera,
+               cfg: SilhouetteConfig, n: int, rng: np.random.Generator, reasons: list[str]
+               ) -> tuple[float, SilhouetteAxis] | None:
     """The best pair of edges about one candidate region that passes the checks, and its score.
 
     The score is the shorter edge's point count; the reasons the other pairs fail are added to
     ``reasons``.
     """
-    lines = _edge_lines(rgb, region, core, cfg, rng)
+    lines = _edge_lines(channels, region, core, cfg, rng)
     pairs = [(a, b) for i, a in enumerate(lines) for b in lines[i + 1:] if _facing(a, b)]
     if not pairs:
         reasons.append("no two straight edges facing each other")
         return None
     contour = outline(region)
-    ys, xs = np.nonzero(core)
-    stride = max(1, len(xs) // 2000)
-    core_px = np.column_stack([xs[::stride], ys[::stride]]).astype(np.float64)
+    core_px, region_px = _sampled(core, 2000), _sampled(region, 3000)
     best: tuple[float, SilhouetteAxis] | None = None
     for a, b in pairs:
         middle = 0.5 * (a.points.mean(axis=0) + b.points.mean(axis=0))
         inside = np.append(_undistort(middle[None], camera)[0], 1.0)
         n1, n2 = _plane(a.points, camera, inside), _plane(b.points, camera, inside)
-        result = _check_pair(a.points, b.points, n1, n2, region, contour, core_px, camera,
-                             cfg, n)
+        result = _check_pair(a.points, b.points, n1, n2, region, contour, core_px, region_px,
+                             camera, cfg, n)
         if not result.found:
             reasons.append(result.reason)
             continue
@@ -240,8 +240,26 @@ def _facing(a: StraightEdge, b: StraightEdge) -> bool:
     return bool((cb - ca) @ a.outward < 0 and (ca - cb) @ b.outward < 0)
 
 
-def _edge_lines(rgb: NDArray[np.uint8], region: NDArray[np.bool_], core: NDArray[np.bool_],
-                cfg: SilhouetteConfig, rng: np.random.Generator) -> list[StraightEdge]:
+def _sampled(mask: NDArray[np.bool_], most: int) -> NDArray[np.float64]:
+    """(k, 2) pixels (x, y) of a mask, every few taken so that there are about ``most``."""
+    ys, xs = np.nonzero(mask)
+    stride = max(1, len(xs) // most)
+    return np.column_stack([xs[::stride], ys[::stride]]).astype(np.float64)
+
+
+def _step_channels(rgb: NDArray[np.uint8]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """The channels edges are found on: the tissue's redness ``R - G`` and the brightness.
+
+    Both of the image smoothed by a 1 px Gaussian.
+    """
+    img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (0, 0), 1.0).astype(np.float32)
+    return (np.ascontiguousarray(img[..., 0] - img[..., 1]),
+            (img[..., 0] + img[..., 1] + img[..., 2]) / 3.0)
+
+
+def _edge_lines(channels: tuple[NDArray[np.float32], NDArray[np.float32]],
+                region: NDArray[np.bool_], core: NDArray[np.bool_], cfg: SilhouetteConfig,
+                rng: np.random.Generator) -> list[StraightEdge]:
     """The straight edges about the probe, up to six.
 
     Edge points come from two outlines, each searched across the outline (along its local
@@ -249,9 +267,6 @@ def _edge_lines(rgb: NDArray[np.uint8], region: NDArray[np.bool_], core: NDArray
     rises outwards) and the dark core's (the brightness rises outwards: where a grey grasper
     lies beside the probe, the region takes it in but the core stops at the probe's edge).
     """
-    img = cv2.GaussianBlur(np.ascontiguousarray(rgb), (0, 0), 1.0).astype(np.float32)
-    channels = (np.ascontiguousarray(img[..., 0] - img[..., 1]),
-                (img[..., 0] + img[..., 1] + img[..., 2]) / 3.0)
     h, w = region.shape
     points, normals = [], []
     for mask, channel, sharpness in ((region, channels[0], 0.0), (core, channels[1], 0.6)):
@@ -287,7 +302,8 @@ def _plane(edge_px: NDArray[np.float64], camera: PinholeCamera, inside: NDArray[
 def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.float64],
                 n2: NDArray[np.float64], region: NDArray[np.bool_],
                 contour: NDArray[np.float64], core_px: NDArray[np.float64],
-                camera: PinholeCamera, cfg: SilhouetteConfig, n: int) -> SilhouetteAxis:
+                region_px: NDArray[np.float64], camera: PinholeCamera, cfg: SilhouetteConfig,
+                n: int) -> SilhouetteAxis:
     """The cylinder of one pair of edges, or why it is not the probe."""
     none = np.full((n, 2), np.nan)
     two_alpha = math.acos(float(np.clip(-n1 @ n2, -1.0, 1.0)))
@@ -330,19 +346,16 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
                                camera.dist)[0].reshape(-1, 2)
     border = [min(x, y, w - 1 - x, h - 1 - y) for x, y in pixels]
     back, tip = (ends[0], ends[1]) if border[0] <= border[1] else (ends[1], ends[0])
-    along = np.linspace(0.0, 1.0, n)[:, None]
-    points = cv2.projectPoints(back + along * (tip - back), np.zeros(3), np.zeros(3), camera.K,
-                               camera.dist)[0].reshape(-1, 2)
+    fractions = np.linspace(0.0, 1.0, n)[:, None]
+    points = cv2.projectPoints(back + fractions * (tip - back), np.zeros(3), np.zeros(3),
+                               camera.K, camera.dist)[0].reshape(-1, 2)
     direction = (tip - back) / np.linalg.norm(tip - back)
     # edge points come about one per pixel of outline: their count over the visible axis's
     # length is the share of each side that a straight edge was seen along
     seen = min(len(a), len(b)) / max(float(np.linalg.norm(points[-1] - points[0])), 1.0)
     # the share of the region this cylinder explains (a region that took in a dark fold or an
     # instrument is explained in part; a region that is not a probe, hardly)
-    ys, xs = np.nonzero(region)
-    stride = max(1, len(xs) // 3000)
-    s_r, off_r = _along_axis(np.column_stack([xs[::stride], ys[::stride]]).astype(np.float64),
-                             camera, q, u, sort=False)
+    s_r, off_r = _along_axis(region_px, camera, q, u, sort=False)
     explained = float(np.mean((off_r <= 1.15 * cfg.radius_mm) & (s_r >= lo - cfg.radius_mm)
                               & (s_r <= hi + cfg.radius_mm)))
     quality = float(np.clip(seen, 0.0, 1.0)) * fill * explained
