@@ -315,3 +315,31 @@ def test_a_pose_slid_by_a_row_along_the_axis_is_not_kept(marker_scene, monkeypat
             assert max(errors) < 1.0
         else:
             assert np.median(errors) > 1.0
+
+
+def test_a_motion_streak_is_taken_off_before_the_features_are_found(marker_scene, monkeypatch):
+    """A probe moving at 100 mm/s (the phantom's moderate motion blur: a 1.2 mm streak, two
+    thirds of a checker square) hides most vertices and dots from the detectors; the tracker
+    finds the streak in the cepstrum, removes it and detects the features where they are."""
+    from radioguide.sim.degrade import Degradations, Degrader
+
+    scene, renderer, design = marker_scene
+    poses = random_poses(scene, 8, np.random.default_rng(5),
+                         PoseRanges(camera_distance_mm=(60.0, 120.0)))
+    images, truths = [], []
+    for i, pose in enumerate(poses):
+        frame = renderer.render_frame(pose, seed=i)
+        images.append(Degrader(scene, Degradations.only("motion_blur", "moderate", seed=i))
+                      .apply(frame, "left", i))
+        truths.append(frame.truth)
+    found = []
+    for image, truth in zip(images, truths, strict=True):
+        res = ProbeTracker(scene.rig.left, design).process(image)
+        if res.detected:
+            found.append(_errors(res, truth)[0])
+    monkeypatch.setattr(ProbeTracker, "_from_deblurred", lambda self, rgb: None)
+    unrestored = sum(ProbeTracker(scene.rig.left, design).process(image).detected
+                     for image in images)
+    # measured: 7 of 8 found (tips 0.17-0.75 mm), 2 of 8 without the restoration
+    assert len(found) >= 6 and len(found) >= unrestored + 3, (len(found), unrestored)
+    assert max(found) < 1.0

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.sim import kernels
+from radioguide.utils.deblur import line_kernel
 
 __all__ = ["ProbeGeometry", "colour_cast", "defocus", "exposure", "fluid", "glare", "haze",
            "instrument", "jaws", "jpeg", "motion_blur", "noise", "paper", "print_blur",
@@ -280,20 +281,6 @@ def defocus(image: Image, depth: NDArray[np.float32], part: NDArray[np.uint8],
     return out
 
 
-def _line(length: float, angle: float) -> NDArray[np.float32]:
-    """A normalised streak kernel ``length`` px long: points along it, splatted bilinearly."""
-    n = int(math.ceil(length / 2)) + 1
-    k = np.zeros((2 * n + 1, 2 * n + 1), np.float32)
-    t = np.linspace(-0.5, 0.5, max(2, int(math.ceil(4 * length)) + 1))
-    x, y = n + length * t * math.cos(angle), n + length * t * math.sin(angle)
-    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
-    fx, fy = x - x0, y - y0
-    for dx, dy, wgt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)),
-                        (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
-        np.add.at(k, (y0 + dy, x0 + dx), wgt.astype(np.float32))
-    return k / max(float(k.sum()), 1e-9)
-
-
 def motion_blur(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Generator) -> Image:
     """The probe's streak, ``1.8 s`` mm of its motion, over a slight camera shake.
 
@@ -310,7 +297,7 @@ def motion_blur(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Gener
     length = 1.8 * s * geo.focal_px / depth
     out = image
     if geo.probe.any() and length >= 1.0:
-        k = _line(length, rng.uniform(0, math.pi))
+        k = line_kernel(length, rng.uniform(0, math.pi))
         m = geo.probe.astype(np.float32)
         spread = max(3.0, 2.0 * length)
         fill_w = cv2.GaussianBlur(1.0 - m, (0, 0), spread)
@@ -322,7 +309,7 @@ def motion_blur(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Gener
         out = (fg + (1.0 - alpha) * background).astype(np.float32)
     shake = 0.25 * at_100
     if shake >= 1.0:
-        out = cv2.filter2D(out, -1, _line(shake, rng.uniform(0, math.pi)))
+        out = cv2.filter2D(out, -1, line_kernel(shake, rng.uniform(0, math.pi)))
     return out
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.errors import ConfigError, DataError
+from radioguide.utils.srgb import linear_to_srgb_u8, srgb_to_linear
 
 __all__ = [
     "encode_texture_u8",
@@ -32,19 +33,6 @@ _DARK_RED = np.array([0.36, 0.07, 0.06], dtype=np.float32)
 _FAT = np.array([0.80, 0.60, 0.26], dtype=np.float32)
 _ARTERY = np.array([0.30, 0.03, 0.04], dtype=np.float32)
 _VEIN = np.array([0.26, 0.07, 0.13], dtype=np.float32)
-
-
-def srgb_to_linear(image_u8: NDArray[np.uint8]) -> NDArray[np.float32]:
-    """Convert an 8-bit sRGB image to linear light in [0, 1] (IEC 61966-2-1)."""
-    x = image_u8.astype(np.float32) / 255.0
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
-def linear_to_srgb_u8(linear: NDArray) -> NDArray[np.uint8]:
-    """Encode linear light in [0, 1] as 8-bit sRGB (IEC 61966-2-1)."""
-    x = np.clip(linear, 0.0, 1.0)
-    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1.0 / 2.4) - 0.055)
-    return np.floor(y * 255.0 + 0.5).astype(np.uint8)
 
 
 def encode_texture_u8(texture: NDArray[np.float32]) -> NDArray[np.uint8]:

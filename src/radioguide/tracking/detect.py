@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from radioguide.tracking.chess import chess_corners
 from radioguide.tracking.lines import axis_direction
 
-__all__ = ["Detections", "DetectorParams", "detect_features", "green_mask"]
+__all__ = ["Detections", "DetectorParams", "detect_features", "green_mask", "marker_boxes"]
 
 
 @dataclass(frozen=True)
@@ -223,6 +223,57 @@ def _vertices(gray: NDArray[np.uint8], radii: tuple[float, ...]) -> NDArray[np.f
     return found
 
 
+def _marker_regions(hsv: NDArray[np.uint8], p: DetectorParams
+                    ) -> tuple[NDArray[np.bool_], list[NDArray[np.int32]]]:
+    """The marker's white background and the outer contours of its regions.
+
+    White is bright and unsaturated; a region has at least ``p.min_marker_area`` px, and its
+    holes (the dots and squares) belong to it.
+    """
+    white = (hsv[..., 2] >= p.white_min_value) & (hsv[..., 1] <= p.white_max_saturation)
+    white_u8 = cv2.morphologyEx(white.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    contours, _ = cv2.findContours(white_u8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    return white, [c for c in contours if cv2.contourArea(c) >= p.min_marker_area]
+
+
+def marker_boxes(rgb: NDArray[np.uint8], params: DetectorParams | None = None
+                 ) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]] | None:
+    """The box of the marker-white region with the most printed pattern, and of its pattern.
+
+    The pattern is a region's holes (its dots and squares). A far marker is smaller than the
+    grasper's shaft beside it, which is as white; the region with the most holes is taken, and
+    one without any (a white grasper, a highlight) only when nothing has holes. The region can
+    take in the grasper or the cable beside the strip, whose long straight edges would dominate
+    any analysis of its box: hence the pattern's own box.
+
+    Args:
+        rgb: (H, W, 3) uint8 RGB image.
+        params: Detector settings (the white thresholds, the least area).
+
+    Returns:
+        ``(region, pattern)``, each ``(x0, y0, x1, y1)``, px, exclusive ends; None without a
+        white region.
+    """
+    white, contours = _marker_regions(cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV),
+                                      params or DetectorParams())
+    best: tuple[int, tuple[int, int, int, int], tuple[int, int, int, int]] | None = None
+    for contour in contours:
+        x, y, w, h = cv2.boundingRect(contour)
+        filled = np.zeros((h, w), np.uint8)
+        cv2.drawContours(filled, [contour], -1, 1, thickness=cv2.FILLED, offset=(-x, -y))
+        holes = (cv2.erode(filled, np.ones((3, 3), np.uint8)).astype(bool)
+                 & ~white[y:y + h, x:x + w])
+        ys, xs = np.nonzero(holes)
+        region = (x, y, x + w, y + h)
+        pattern = region if len(xs) < 20 else (x + int(xs.min()), y + int(ys.min()),
+                                                x + int(xs.max()) + 1, y + int(ys.max()) + 1)
+        score = len(xs) if len(xs) >= 20 else 0
+        if best is None or score > best[0] or (score == best[0] == 0 and w * h > (
+                best[1][2] - best[1][0]) * (best[1][3] - best[1][1])):
+            best = (score, region, pattern)
+    return None if best is None else (best[1], best[2])
+
+
 def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | None = None,
                     params: DetectorParams | None = None) -> Detections:
     """Detect dots, vertices and the green stripe.
@@ -245,14 +296,10 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
         return empty
     crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
     hsv = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)
-    white = (hsv[..., 2] >= p.white_min_value) & (hsv[..., 1] <= p.white_max_saturation)
-    white_u8 = cv2.morphologyEx(white.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
-    # the marker: white regions with their holes (the dots, the squares) filled in
-    contours, _ = cv2.findContours(white_u8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    contours = [c for c in contours if cv2.contourArea(c) >= p.min_marker_area]
+    white, contours = _marker_regions(hsv, p)
     if not contours:
         return empty
-    filled = np.zeros_like(white_u8)
+    filled = np.zeros(white.shape, np.uint8)
     cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
     near = cv2.dilate(filled, np.ones((7, 7), np.uint8)) > 0
     # the green stripe borders the white region: look for it in a generous box around it

@@ -18,7 +18,13 @@ from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
 from radioguide.marker.design import FACE_KINDS, MarkerDesign
-from radioguide.tracking.detect import Detections, DetectorParams, detect_features, green_mask
+from radioguide.tracking.detect import (
+    Detections,
+    DetectorParams,
+    detect_features,
+    green_mask,
+    marker_boxes,
+)
 from radioguide.tracking.face import estimate_face_pose, face_rings
 from radioguide.tracking.flow import follow_features
 from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
@@ -33,6 +39,8 @@ from radioguide.tracking.pose import (
 )
 from radioguide.tracking.refine import MIN_FACING, features_near
 from radioguide.tracking.result import TrackResult
+from radioguide.utils.deblur import deblur_region, estimate_line_blur
+from radioguide.utils.srgb import srgb_to_linear
 
 __all__ = ["ProbeTracker"]
 
@@ -47,6 +55,10 @@ _MIN_STRIPE = 0.2  # stripe score a detected pose needs (see pose.stripe_score)
 # near-planar solutions fitted at 0.7-2 px and stayed there for tens of frames in the demo)
 _SUSPECT_ERR_PX = 0.45
 _CONFIDENT_ERR_PX = 0.6  # a full-frame pose this good that finds all it expects ends the search
+_MIN_STREAK_PX = 3.0  # a shorter streak leaves the features to the detector as they are
+# a cepstral peak shallower than this is the image's own structure, not a streak (on phantom
+# views the true streak stood 9-48 robust deviations deep, the deepest value elsewhere 3-5)
+_MIN_STREAK_DEPTH = 6.0
 
 
 def _pattern(kinds: NDArray[np.str_]) -> str:
@@ -394,11 +406,51 @@ class ProbeTracker:
             est = unconfirmed
         if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
             return est, "detection"
+        est = self._from_deblurred(rgb)
+        if est is not None:
+            return est, "detection"
         if flow is None and guide is not None:
             flow = self._followed(gray)
         if flow is not None and flow.reproj_err_px < 2.0:
             return flow, "optical_flow"
         return None, "none"
+
+    def _from_deblurred(self, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
+        """A confirmed pose from the marker's region with its motion streak taken off.
+
+        A probe moving at 100 mm/s smears each feature by two thirds of a checker square over a
+        12 ms exposure: the ChESS ring and the blob detector no longer see vertices and dots.
+        The streak is found in the cepstrum of the largest marker-white region and removed by a
+        Wiener filter (:mod:`radioguide.utils.deblur`); the features are then detected as in a
+        sharp image, where they are, since a streak is symmetric about its centre.
+        """
+        boxes = marker_boxes(rgb, self.params)
+        if boxes is None:
+            return None
+        h, w = rgb.shape[:2]
+
+        def padded(box: tuple[int, int, int, int], pad: int) -> tuple[int, int, int, int]:
+            return (max(0, box[0] - pad), max(0, box[1] - pad), min(w, box[2] + pad),
+                    min(h, box[3] + pad))
+
+        x0, y0, x1, y1 = padded(boxes[1], 10)
+        region = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2GRAY)
+        blur = estimate_line_blur(srgb_to_linear(region))
+        if blur is None or blur.length_px < _MIN_STREAK_PX or blur.depth < _MIN_STREAK_DEPTH:
+            return None
+        # the region about the pattern: the stripe beside it, the features' streaks beyond it
+        # (not all of a region that took in the tissue under glare or overexposure)
+        reach = 10 + int(blur.length_px)
+        around = padded(boxes[1], reach + int(0.3 * max(boxes[1][2] - boxes[1][0],
+                                                        boxes[1][3] - boxes[1][1])))
+        region = padded(boxes[0], reach)
+        roi = (max(region[0], around[0]), max(region[1], around[1]), min(region[2], around[2]),
+               min(region[3], around[3]))
+        sharp = deblur_region(rgb, roi, blur)
+        est = self._from_detections(detect_features(sharp, roi, self.params), sharp)
+        if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
+            return est
+        return None
 
     def process(self, rgb: NDArray[np.uint8], guide_T: NDArray[np.float64] | None = None,
                 time_s: float | None = None) -> TrackResult:
