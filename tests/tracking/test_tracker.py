@@ -322,6 +322,7 @@ def test_a_motion_streak_is_taken_off_before_the_features_are_found(marker_scene
     thirds of a checker square) hides most vertices and dots from the detectors; the tracker
     finds the streak in the cepstrum, removes it and detects the features where they are."""
     from radioguide.sim.degrade import Degradations, Degrader
+    from radioguide.tracking.detect import DetectorParams
 
     scene, renderer, design = marker_scene
     poses = random_poses(scene, 8, np.random.default_rng(5),
@@ -332,14 +333,21 @@ def test_a_motion_streak_is_taken_off_before_the_features_are_found(marker_scene
         images.append(Degrader(scene, Degradations.only("motion_blur", "moderate", seed=i))
                       .apply(frame, "left", i))
         truths.append(frame.truth)
-    found = []
-    for image, truth in zip(images, truths, strict=True):
-        res = ProbeTracker(scene.rig.left, design).process(image)
-        if res.detected:
-            found.append(_errors(res, truth)[0])
-    monkeypatch.setattr(ProbeTracker, "_from_deblurred", lambda self, rgb: None)
-    unrestored = sum(ProbeTracker(scene.rig.left, design).process(image).detected
-                     for image in images)
-    # measured: 7 of 8 found (tips 0.17-0.75 mm), 2 of 8 without the restoration
-    assert len(found) >= 6 and len(found) >= unrestored + 3, (len(found), unrestored)
-    assert max(found) < 1.0
+
+    def tips(params=None):
+        found = []
+        for image, truth in zip(images, truths, strict=True):
+            res = ProbeTracker(scene.rig.left, design, params).process(image)
+            if res.detected:
+                found.append(_errors(res, truth)[0])
+        return found
+
+    streak_only = tips(DetectorParams(wide_chess_radii=()))  # no second, wide-ring search
+    both = tips()
+    monkeypatch.setattr(ProbeTracker, "_from_blurred", lambda self, rgb: None)
+    neither = tips()
+    # measured: 7 of 8 found with the streak taken off (tips 0.17-0.75 mm), the same 7 with
+    # the wide ring beside it (0.17-1.18 mm), 2 of 8 with neither
+    assert len(streak_only) >= 6 and len(streak_only) >= len(neither) + 3
+    assert max(streak_only) < 1.0
+    assert len(both) >= len(streak_only) and max(both) < 1.5

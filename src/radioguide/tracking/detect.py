@@ -37,6 +37,10 @@ class DetectorParams:
         min_marker_area: Smallest white region (px) taken as part of the marker.
         use_dots: Detect the circular dots (False: vertices only, for the validation study).
         use_vertices: Detect the chessboard vertices (False: dots only).
+        wide_chess_radii: Ring radii of a second search, made only when the first gives no
+            confirmed pose: a blur circle wider than the small ring (defocus, the printer's
+            blur, a streak) leaves it inside one grey smear, while a wider ring still sees the
+            vertex's four sectors. Empty: no second search.
     """
 
     chess_radii: tuple[float, ...] = (3.0,)
@@ -50,6 +54,7 @@ class DetectorParams:
     min_marker_area: float = 40.0
     use_dots: bool = True
     use_vertices: bool = True
+    wide_chess_radii: tuple[float, ...] = (6.0,)
 
 
 @dataclass
@@ -240,19 +245,19 @@ def marker_boxes(rgb: NDArray[np.uint8], params: DetectorParams | None = None
                  ) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]] | None:
     """The box of the marker-white region with the most printed pattern, and of its pattern.
 
-    The pattern is a region's holes (its dots and squares). A far marker is smaller than the
-    grasper's shaft beside it, which is as white; the region with the most holes is taken, and
-    one without any (a white grasper, a highlight) only when nothing has holes. The region can
-    take in the grasper or the cable beside the strip, whose long straight edges would dominate
-    any analysis of its box: hence the pattern's own box.
+    The pattern is a region's holes (its dots and squares, at least 20 px). A far marker is
+    smaller than the grasper's shaft beside it, which is as white: hence the most holes, not
+    the largest region. The region can take in the grasper or the cable beside the strip,
+    whose long straight edges would dominate any analysis of its box: hence the pattern's own
+    box.
 
     Args:
         rgb: (H, W, 3) uint8 RGB image.
         params: Detector settings (the white thresholds, the least area).
 
     Returns:
-        ``(region, pattern)``, each ``(x0, y0, x1, y1)``, px, exclusive ends; None without a
-        white region.
+        ``(region, pattern)``, each ``(x0, y0, x1, y1)``, px, exclusive ends; None when no
+        white region has a pattern.
     """
     white, contours = _marker_regions(cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV),
                                       params or DetectorParams())
@@ -264,13 +269,10 @@ def marker_boxes(rgb: NDArray[np.uint8], params: DetectorParams | None = None
         holes = (cv2.erode(filled, np.ones((3, 3), np.uint8)).astype(bool)
                  & ~white[y:y + h, x:x + w])
         ys, xs = np.nonzero(holes)
-        region = (x, y, x + w, y + h)
-        pattern = region if len(xs) < 20 else (x + int(xs.min()), y + int(ys.min()),
-                                                x + int(xs.max()) + 1, y + int(ys.max()) + 1)
-        score = len(xs) if len(xs) >= 20 else 0
-        if best is None or score > best[0] or (score == best[0] == 0 and w * h > (
-                best[1][2] - best[1][0]) * (best[1][3] - best[1][1])):
-            best = (score, region, pattern)
+        if len(xs) >= 20 and (best is None or len(xs) > best[0]):
+            best = (len(xs), (x, y, x + w, y + h),
+                    (x + int(xs.min()), y + int(ys.min()), x + int(xs.max()) + 1,
+                     y + int(ys.max()) + 1))
     return None if best is None else (best[1], best[2])
 
 

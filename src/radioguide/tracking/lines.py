@@ -61,13 +61,17 @@ def _gap_steps(gaps: NDArray[np.float64]) -> NDArray[np.intp]:
     """Rows spanned by each gap (2 where a feature was missed), robust to perspective.
 
     Perspective makes the spacing change steadily along a line, so each gap is compared with
-    its neighbours' (the smallest gap among the two on either side), not with one global unit.
+    the spacing on either side of it (on each side the smaller of the two nearest gaps, which
+    may themselves skip a row), averaged over the two sides: across a long gap, the jaws of the
+    grasper over five rows of the strip, the spacing grew from 15 to 23 px on one phantom view,
+    and the smaller side alone counted 8 rows for 6.
     """
     n = len(gaps)
     out = np.ones(n, dtype=np.intp)
     for i in range(n):
-        near = np.concatenate([gaps[max(0, i - 2):i], gaps[i + 1:i + 3]])
-        local = float(near.min()) if near.size else float(gaps[i])
+        sides = [float(side.min()) for side in (gaps[max(0, i - 2):i], gaps[i + 1:i + 3])
+                 if side.size]
+        local = float(np.mean(sides)) if sides else float(gaps[i])
         out[i] = max(1, round(gaps[i] / local))
     return out
 

@@ -278,9 +278,10 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
             for d in _plausible_shifts(cam, design, xy, steps, n_a, img_ab):
                 rows0 = steps + np.repeat([0, d], [n_a, len(rows_b)])
                 rows = rows0[None] + o_a[:, None]  # (labellings, features)
-                keep = (rows >= 0) & (rows < design.rows)
-                n_kept = keep.sum(1)
+                on_marker = (rows >= 0) & (rows < design.rows)
                 for R, tv, sq_res, valid in _ippe(cam, design, xy, rows0, img_ab):
+                    keep = _without_stray(on_marker, sq_res)
+                    n_kept = keep.sum(1)
                     ok = (n_kept >= 6) & np.all(valid | ~keep, axis=1)
                     err = np.sqrt((keep * sq_res).sum(1) / np.maximum(n_kept, 1))
                     shifted = tv + (o_a * design.square_mm)[:, None] * R[:, 2]
@@ -355,6 +356,32 @@ def _plausible_shifts(cam: PinholeCamera, design: MarkerDesign, xy: NDArray, ste
     keep = set(order[:_KEPT_SHIFTS].tolist()) | set(
         np.nonzero(score <= 1.5 * score[order[0]] + 1e-3)[0].tolist())
     return [int(_SHIFTS[i]) for i in sorted(keep)]
+
+
+def _without_stray(keep: NDArray[np.bool_], sq_res: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Per labelling, the features it keeps less one that sits far off the others' fit.
+
+    A feature cut by an occluder's edge (the grasper's jaws over the strip, the image border)
+    is found pixels from where it is. Kept, it spoils the true labelling's fit, which then loses
+    to a labelling that happens to put the stray feature off the marker's end, with the stripe
+    in the wrong place (the jaws over the first rows: 7 of 20 views at 50-100 mm lost).
+
+    Args:
+        keep: (L, N) the features each labelling keeps on the marker.
+        sq_res: (N,) squared residuals of the class's pose, px^2.
+
+    Returns:
+        (L, N) ``keep`` less, per labelling of at least 7 features, the worst one where its
+        residual exceeds 1 px and 3 times the RMS of the rest.
+    """
+    n = keep.sum(1)
+    worst = np.argmax(np.where(keep, sq_res[None], -1.0), axis=1)
+    worst_sq = sq_res[worst]
+    rest = ((keep * sq_res[None]).sum(1) - worst_sq) / np.maximum(n - 1, 1)
+    stray = (n >= 7) & (worst_sq > np.maximum(1.0, 9.0 * rest))
+    out = keep.copy()
+    out[np.nonzero(stray)[0], worst[stray]] = False
+    return out
 
 
 def _competing(n_points: NDArray[np.intp], errors: NDArray[np.float64]) -> NDArray[np.bool_]:

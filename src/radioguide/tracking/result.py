@@ -24,7 +24,8 @@ class TrackResult:
         reproj_err_px: RMS reprojection error (NaN when not detected).
         pattern: Patterns used: ``"dots"``, ``"vertices"``, ``"both"`` or ``"none"``.
         n_features: Number of features the pose rests on.
-        quality: In [0, 1]: support, fit and stripe agreement together (0 when lost).
+        quality: In [0, 1]: support, fit, stripe agreement and how tightly the features fix
+            the tip (first-order spread) together (0 when lost).
         image_points: (N, 2) the features used.
     """
 

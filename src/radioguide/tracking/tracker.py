@@ -59,6 +59,10 @@ _MIN_STREAK_PX = 3.0  # a shorter streak leaves the features to the detector as 
 # a cepstral peak shallower than this is the image's own structure, not a streak (on phantom
 # views the true streak stood 9-48 robust deviations deep, the deepest value elsewhere 3-5)
 _MIN_STREAK_DEPTH = 6.0
+# a pose whose tip the features fix to this first-order standard deviation gets half the quality
+# (0.2-0.5 mm near; 1-2 mm at 200 mm on two lines of features, where a 2.5 px blur moved
+# phantom poses by 3-8 mm)
+_TIP_SD_SCALE_MM = 1.0
 
 
 def _pattern(kinds: NDArray[np.str_]) -> str:
@@ -404,9 +408,7 @@ class ProbeTracker:
             est = self._from_detections(detect_features(rgb, None, self.params), rgb)
         if est is None:
             est = unconfirmed
-        if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
-            return est, "detection"
-        est = self._from_deblurred(rgb)
+        est = self._confirmed(est) or self._from_blurred(rgb)
         if est is not None:
             return est, "detection"
         if flow is None and guide is not None:
@@ -415,18 +417,52 @@ class ProbeTracker:
             return flow, "optical_flow"
         return None, "none"
 
-    def _from_deblurred(self, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
+    @staticmethod
+    def _confirmed(est: PoseEstimate | None) -> PoseEstimate | None:
+        """The pose if it fits and its stripe confirms it, else None."""
+        if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
+            return est
+        return None
+
+    def _from_blurred(self, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
+        """A confirmed pose from a blurred marker, when nothing else gave one.
+
+        Two ways, and the better fit of them: the whole frame again with the wide ChESS ring
+        (:attr:`~radioguide.tracking.detect.DetectorParams.wide_chess_radii`; defocus, the
+        printer's blur), and the marker's region with a motion streak taken off
+        (:meth:`_from_deblurred`). On a streaked view the wide ring alone finds poses too, but
+        on features smeared off their place: 1.2-1.8 mm off where the streak's removal gave
+        0.3-0.8 mm (three phantom views at 60-120 mm).
+        """
+        boxes = marker_boxes(rgb, self.params)
+        if boxes is None:  # no white region with a printed pattern: nothing to restore
+            return None
+        wide = (replace(self.params, chess_radii=self.params.wide_chess_radii)
+                if self.params.wide_chess_radii and self.params.use_vertices else None)
+        found = [self._from_deblurred(rgb, boxes, wide)]
+        if wide is not None:
+            found.append(self._confirmed(self._from_detections(detect_features(rgb, None, wide),
+                                                               rgb)))
+        posed = [e for e in found if e is not None]
+        return min(posed, key=lambda e: e.reproj_err_px) if posed else None
+
+    def _from_deblurred(self, rgb: NDArray[np.uint8],
+                        boxes: tuple[tuple[int, int, int, int], tuple[int, int, int, int]],
+                        wide: DetectorParams | None) -> PoseEstimate | None:
         """A confirmed pose from the marker's region with its motion streak taken off.
 
         A probe moving at 100 mm/s smears each feature by two thirds of a checker square over a
         12 ms exposure: the ChESS ring and the blob detector no longer see vertices and dots.
-        The streak is found in the cepstrum of the largest marker-white region and removed by a
-        Wiener filter (:mod:`radioguide.utils.deblur`); the features are then detected as in a
-        sharp image, where they are, since a streak is symmetric about its centre.
+        The streak is found in the cepstrum of the marker's pattern and removed by
+        Richardson-Lucy (:mod:`radioguide.utils.deblur`); the features are then detected as in
+        a sharp image (with the small ring, then the wide one), where they are, since a streak
+        is symmetric about its centre.
+
+        Args:
+            rgb: The image.
+            boxes: The marker's region and its pattern (:func:`marker_boxes`).
+            wide: Detector settings with the wide ring (None: the small ring only).
         """
-        boxes = marker_boxes(rgb, self.params)
-        if boxes is None:
-            return None
         h, w = rgb.shape[:2]
 
         def padded(box: tuple[int, int, int, int], pad: int) -> tuple[int, int, int, int]:
@@ -443,13 +479,16 @@ class ProbeTracker:
         reach = 10 + int(blur.length_px)
         around = padded(boxes[1], reach + int(0.3 * max(boxes[1][2] - boxes[1][0],
                                                         boxes[1][3] - boxes[1][1])))
-        region = padded(boxes[0], reach)
-        roi = (max(region[0], around[0]), max(region[1], around[1]), min(region[2], around[2]),
-               min(region[3], around[3]))
+        region_box = padded(boxes[0], reach)
+        roi = (max(region_box[0], around[0]), max(region_box[1], around[1]),
+               min(region_box[2], around[2]), min(region_box[3], around[3]))
         sharp = deblur_region(rgb, roi, blur)
-        est = self._from_detections(detect_features(sharp, roi, self.params), sharp)
-        if est is not None and est.reproj_err_px < 2.0 and est.stripe > _MIN_STRIPE:
-            return est
+        for params in (self.params, wide):
+            if params is not None:
+                est = self._confirmed(self._from_detections(detect_features(sharp, roi, params),
+                                                            sharp))
+                if est is not None:
+                    return est
         return None
 
     def process(self, rgb: NDArray[np.uint8], guide_T: NDArray[np.float64] | None = None,
@@ -484,8 +523,12 @@ class ProbeTracker:
         self._prev, self._last, self._last_gray = self._last, est, gray
         self._pose_times = (self._pose_times[1], time_s)
         n = len(est.image_points)
+        # how loosely the features fix the tip counts too: far off, two lines of features leave
+        # the depth and the tilt loose, and a slight blur then moves the pose by millimetres
+        _, tip_sd = pose_spread(self.camera, est)
         quality = float(np.clip(n / 20.0, 0, 1) * np.exp(-est.reproj_err_px / 1.5)
-                        * (0.5 + 0.5 * np.clip(est.stripe, 0, 1)))
+                        * (0.5 + 0.5 * np.clip(est.stripe, 0, 1))
+                        / (1.0 + (tip_sd / _TIP_SD_SCALE_MM) ** 2))
         return TrackResult(detected=True, tracked_by=how, T_cam_probe=_to_T(est),
                            reproj_err_px=est.reproj_err_px, pattern=_pattern(est.kinds),
                            n_features=n, quality=quality, image_points=est.image_points)
