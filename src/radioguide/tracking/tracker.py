@@ -235,8 +235,25 @@ class ProbeTracker:
         green_mask = _green_mask(det, shape)
         units = sorted(zip(lines[:-1], lines[1:], strict=True),
                        key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
+        posed = self._pose_units(units[:3], det, green_mask)
+        if not any(e.stripe > _MIN_STRIPE for e in posed):
+            # a spurious line between two true ones (the checker squares of a vertex line
+            # washed out by glare, found as dots every other row) parts every true unit: try
+            # the lines of one kind two apart across it
+            skips = sorted(((a, b) for a, b in zip(lines[:-2], lines[2:], strict=True)
+                            if a.kind == b.kind),
+                           key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
+            posed += self._pose_units(skips[:2], det, green_mask)
+        return _choose(posed)
+
+    def _pose_units(self, units: list[tuple[FeatureLine, FeatureLine]], det: Detections,
+                    green_mask: NDArray[np.bool_]) -> list[PoseEstimate]:
+        """The refined poses of units of two lines that fit and are supported, in order.
+
+        The search ends at a pose that finds every feature it expects with its stripe confirmed.
+        """
         posed: list[PoseEstimate] = []
-        for a, b in units[:3]:
+        for a, b in units:
             est = estimate_unit_pose(self.camera, self.design, a, b, green_mask)
             if est is None:
                 continue
@@ -257,7 +274,7 @@ class ProbeTracker:
             if (est.stripe >= 0.6 and est.reproj_err_px <= _CONFIDENT_ERR_PX
                     and len(est.image_points) >= expected):
                 break  # every feature it expects found, the stripe confirmed: no other unit
-        return _choose(posed)
+        return posed
 
     def _predicted(self, time_s: float | None) -> PoseEstimate | None:
         """The last pose moved on by the last frame's motion (constant velocity).
