@@ -44,7 +44,7 @@ def test_quick_study_writes_a_report(tmp_path):
     path = write_tracking_report(results, tmp_path, {"width": 640, "height": 512, "seed": 0})
     text = path.read_text()
     for heading in ("Pose error at 100 mm", "AX = YB", "Detection limits", "Detection rates",
-                    "Occlusion", "Projection error"):
+                    "Occlusion", "Projection error", "Real imaging conditions"):
         assert heading in text
     assert "1.78 ± 0.81" in text  # the thesis's number is beside ours
     data = json.loads((tmp_path / "results.json").read_text())
@@ -56,6 +56,13 @@ def test_quick_study_writes_a_report(tmp_path):
     end_on = data["results"]["limits"]["end_on"]
     assert set(end_on) == {"90", "270"} and end_on["90"]["angles_deg"] == [80.0, 90.0, 100.0]
     assert "End-on views" in text and "| 90° (tip towards the camera) | 80–100° by 10° |" in text
+    # on by default: every factor at moderate and all together, one view per distance bin
+    cond = data["results"]["conditions"]
+    assert cond["level"] == "moderate"
+    assert set(cond["by_condition"]) >= {"clean", "glare", "motion_blur", "seam", "all"}
+    clean = cond["by_condition"]["clean"]
+    assert clean["views"] == [1, 1, 1] and sum(clean["detected"]) >= 2
+    assert "| motion blur |" in text
 
 
 def test_end_on_rows_bound_the_blind_zone():
@@ -66,3 +73,16 @@ def test_end_on_rows_bound_the_blind_zone():
                                 "detected": hit, "tip_mm": [0.1, 0.5, 0, 0, 0, 2.0, 0.2],
                                 "axis_deg": [0.2, 1.0, 0, 0, 0, 3.5, 0.3]}})[0]
     assert "268°, 270°, 272°" in row and "| 4–8° |" in row and "2.0 mm / 3.5°" in row
+
+
+def test_the_conditions_can_be_left_out(monkeypatch):
+    from dataclasses import replace
+
+    ran = []
+    for part in ("_pose_error", "_limits", "_rates", "_occlusion", "_projection",
+                 "_conditions"):
+        monkeypatch.setattr(TrackingStudy, part, lambda self, name=part: ran.append(name))
+    TrackingStudy(replace(TrackingStudyConfig.quick(), conditions=False)).run()
+    assert "_conditions" not in ran and len(ran) == 5
+    TrackingStudy(TrackingStudyConfig.quick()).run()
+    assert ran[-1] == "_conditions"

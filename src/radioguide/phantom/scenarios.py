@@ -6,14 +6,19 @@ fixed distance behind it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
+from radioguide.geometry.camera import PinholeCamera
 from radioguide.geometry.se3 import look_at, make_transform, rotation_y, rotation_z
-from radioguide.sim.render import FramePose
+from radioguide.marker.design import MarkerDesign
+from radioguide.sim import kernels
+from radioguide.sim.render import FramePose, RenderedFrame
 from radioguide.sim.scene import Scene
 
-__all__ = ["camera_frame_pose", "pose_in_view", "wobble_poses"]
+__all__ = ["camera_frame_pose", "marker_in_view", "pose_in_view", "wobble_poses"]
 
 # Probe orientation at roll = pitch = yaw = 0: axis along the image's +x, seam towards the lens.
 _R0 = np.column_stack([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -81,3 +86,42 @@ def wobble_poses(n: int, wobble_deg: float, rng: np.random.Generator, distance_m
             T[:3, 3] = poses[0][:3, 3]
         poses.append(T)
     return poses
+
+
+
+def marker_in_view(design: MarkerDesign, frame: RenderedFrame, camera: PinholeCamera,
+                   lines: int = 2, per_line: int = 4) -> bool:
+    """Whether enough of the marker shows for a pose: ``lines`` lines of ``per_line`` features.
+
+    A line feature shows when it projects inside the image (3 px from its edge), faces the
+    camera within 70 degrees and is what the render shows at its pixel (the probe's body at its
+    depth: not hidden by the grasper or the probe itself). Issue 23 asks for views down to two
+    lines of four features; a random pose often leaves the probe mostly outside the image, or
+    turned so that its lines face away.
+
+    Args:
+        design: The marker.
+        frame: The clean render (its truth, depth and part maps).
+        camera: The camera it was rendered for.
+        lines: Lines needed.
+        per_line: Features each of them needs.
+    """
+    T = frame.truth.T_cam_probe
+    feats = [f for f in design.features() if f.line >= 0]
+    xyz = np.array([f.xyz for f in feats]) @ T[:3, :3].T + T[:3, 3]
+    normal = np.array([[math.cos(design.line_angle(f.line)), math.sin(design.line_angle(f.line)),
+                        0.0] for f in feats]) @ T[:3, :3].T
+    facing = np.einsum("nk,nk->n", normal, -xyz / np.linalg.norm(xyz, axis=1, keepdims=True))
+    px = camera.project(xyz)
+    h, w = frame.left.depth.shape
+    inside = (np.all(np.isfinite(px), axis=1) & (px[:, 0] >= 3) & (px[:, 0] < w - 3)
+              & (px[:, 1] >= 3) & (px[:, 1] < h - 3))
+    seen = np.zeros(len(feats), bool)
+    iu = np.round(np.nan_to_num(px)).astype(int)
+    for i in np.nonzero(inside & (facing > math.cos(math.radians(70.0))))[0]:
+        u, v = iu[i]
+        seen[i] = (frame.left.part[v, u] == kernels.PART_PROBE_BODY
+                   and abs(float(frame.left.depth[v, u]) - xyz[i, 2]) < 1.0)
+    per = np.bincount([f.line for f, s in zip(feats, seen, strict=True) if s],
+                      minlength=design.n_lines)
+    return int(np.sum(per >= per_line)) >= lines

@@ -75,6 +75,31 @@ def _end_on_rows(end_on: dict[str, Any]) -> list[str]:
     return rows
 
 
+def _condition_rows(conditions: dict[str, Any] | None) -> list[str]:
+    """The real-imaging-conditions section (issue 23's targets beside), or nothing."""
+    if not conditions:
+        return []
+    bins = " / ".join(f"{lo:.0f}–{hi:.0f}" for lo, hi in conditions["bins_mm"])
+    views = next(iter(conditions["by_condition"].values()))["views"]
+    lines = [
+        f"## Real imaging conditions (the phantom's degradations at {conditions['level']})", "",
+        "Random working views with at least two lines of four features in view "
+        f"({' / '.join(map(str, views))} per bin; "
+        f"{' / '.join(map(str, conditions['left_out']))} drawn views left out), each tracked",
+        "from scratch on the left image. Targets (issue 23): ≥ 99 % under each factor at",
+        "moderate, ≥ 97 % under all of them, tip ≤ 0.5 mm, axis ≤ 0.5°, no wrong pose (more",
+        "than 5 mm off with a quality above 0.5). docs/phantom.md describes each factor.", "",
+        f"| condition | detected {bins} mm | tip (mm) | axis (deg) | wrong poses |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for name, v in conditions["by_condition"].items():
+        rates = " / ".join("—" if r != r else f"{100 * r:.0f} %" for r in v["rates"])
+        tip = "—" if v["tip_mm"] != v["tip_mm"] else f"{v['tip_mm']:.2f}"
+        axis = "—" if v["axis_deg"] != v["axis_deg"] else f"{v['axis_deg']:.2f}"
+        lines.append(f"| {name.replace('_', ' ')} | {rates} | {tip} | {axis} | {v['wrong']} |")
+    return [*lines, ""]
+
+
 def _plot_limits(limits: dict[str, Any], path: Path) -> None:
     fig, axes = plt.subplots(1, 4, figsize=(14, 2.8))
     axes[0].step(limits["distance_mm"], np.asarray(limits["distance_detected"], int), where="mid")
@@ -186,6 +211,7 @@ def write_tracking_report(results: dict[str, Any], out: str | Path, config: dict
         f"| distance between consecutive tips (mm) | {_fmt(proj['tip_distance_mm'])}, "
         f"{proj['detected']}/{proj['frames']} frames detected | {THESIS['projection']} |", "",
     ]
+    lines += _condition_rows(results.get("conditions"))
     report = folder / "report.md"
     write_text_atomic(report, "\n".join(lines))
     json.loads((folder / "results.json").read_text())  # written strictly: must parse back

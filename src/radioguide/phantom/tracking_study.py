@@ -10,7 +10,11 @@ Every number comes from rendering the phantom with a known probe pose and runnin
 - detection limits: a distance sweep and roll, pitch and yaw sweeps at 100 mm (Table 3.3);
 - detection rates at near, middle and far range;
 - occlusion by a stripe across the marker, with and without optical flow;
-- the projection error: the tip held fixed while the probe rotates (Table 3.2).
+- the projection error: the tip held fixed while the probe rotates (Table 3.2);
+- real imaging conditions (on by default; issue 23): detection rates, tip and axis error on
+  random working views under each of the phantom's degradations at one severity and under all
+  of them together (:mod:`radioguide.phantom.conditions`). The parts above use clean renders,
+  as the thesis's tables compare a method, not a camera.
 
 The marker's roll is known only up to its symmetry (a turn by two lines); where a full rotation
 is compared (AX = YB) the estimate is first turned by the multiple of 90 degrees nearest the
@@ -35,7 +39,9 @@ from radioguide.geometry.se3 import (
     rotation_z,
 )
 from radioguide.marker.design import MarkerDesign
+from radioguide.phantom.conditions import BINS_MM, summarise, track_conditions, working_views
 from radioguide.phantom.scenarios import camera_frame_pose, pose_in_view, wobble_poses
+from radioguide.sim.degrade import FACTORS, SCENE_FACTORS
 from radioguide.sim.motion import PoseRanges, random_poses
 from radioguide.sim.render import Renderer
 from radioguide.sim.scene import LaparoscopeConfig, Scene, SceneConfig
@@ -65,6 +71,10 @@ class TrackingStudyConfig:
         end_on_span_deg: How far those sweeps reach either side of end-on.
         distance_step_mm: Step of the distance sweep.
         n_sequence: Frames of the occlusion and projection-error sequences.
+        conditions: Run the real-imaging-conditions part.
+        n_conditions: Views per distance bin in it.
+        condition_level: The severity of each factor there (``"mild"``, ``"moderate"``,
+            ``"severe"``).
     """
 
     seed: int = 0
@@ -77,13 +87,16 @@ class TrackingStudyConfig:
     end_on_span_deg: float = 20.0
     distance_step_mm: float = 10.0
     n_sequence: int = 30
+    conditions: bool = True
+    n_conditions: int = 6
+    condition_level: str = "moderate"
 
     @classmethod
     def quick(cls) -> TrackingStudyConfig:
         """A small study for tests and smoke runs."""
         return cls(width=640, height=512, n_pose=12, n_rate=6, sweep_step_deg=60.0,
                    end_on_step_deg=10.0, end_on_span_deg=10.0, distance_step_mm=60.0,
-                   n_sequence=6)
+                   n_sequence=6, n_conditions=1)
 
 
 def pose_errors(T_est: NDArray[np.float64], T_true: NDArray[np.float64]) -> tuple[float, float]:
@@ -143,6 +156,8 @@ class TrackingStudy:
         steps = [("pose error", self._pose_error), ("detection limits", self._limits),
                  ("detection rates", self._rates), ("occlusion", self._occlusion),
                  ("projection error", self._projection)]
+        if self.config.conditions:
+            steps.append(("imaging conditions", self._conditions))
         for name, fn in steps:
             if progress is not None:
                 progress(name)
@@ -283,3 +298,16 @@ class TrackingStudy:
         self.results["projection_error"] = {"frames": len(tips),
                                             "detected": sum(t is not None for t in tips),
                                             "tip_distance_mm": _mean_std(dists)}
+
+    def _conditions(self) -> None:
+        cfg = self.config
+        views, left_out = working_views(self.scene, self.design, cfg.n_conditions, cfg.seed)
+        conditions = [("clean", "off"), *((f, cfg.condition_level)
+                                          for f in (*FACTORS, *SCENE_FACTORS)),
+                      ("all", cfg.condition_level)]
+        found = track_conditions(self.scene, self.design, views, conditions)
+        self.results["conditions"] = {
+            "level": cfg.condition_level, "bins_mm": [list(b) for b in BINS_MM],
+            "left_out": left_out,
+            "by_condition": {name: summarise(found[(name, level)])
+                             for name, level in conditions}}
