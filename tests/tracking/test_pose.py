@@ -159,3 +159,16 @@ def test_pose_spread_matches_monte_carlo_and_falls_with_a_third_line():
         assert 0.8 < axis_deg / mc_axis < 1.25 and 0.8 < tip_mm / mc_tip < 1.25
         spreads[lines] = axis_deg
     assert spreads[(0, 1, 2)] < 0.9 * spreads[(0, 1)]  # a third line helps (0.17 vs 0.22 deg)
+
+
+def test_a_stray_feature_at_an_occluders_edge_does_not_shift_the_labelling():
+    """The jaws over the strip's first rows cut the first visible dot: found 5 px off, it used
+    to spoil the true labelling, which lost to one dropping that dot off the marker's end."""
+    cam, design, T = _setup(seed=1)
+    rows = list(range(4, 10))
+    la, lb = _line(design, cam, T, 0, rows), _line(design, cam, T, 1, rows)
+    la.points[0] += [4.0, 3.0]
+    est = estimate_unit_pose(cam, design, la, lb, _green_mask(cam, design, T))
+    assert est is not None and est.stripe > 0.5
+    assert np.linalg.norm(est.tvec - T[:3, 3]) < 0.5
+    assert len(est.image_points) == len(rows) * 2 - 1  # the stray dot is left out

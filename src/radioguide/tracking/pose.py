@@ -364,7 +364,8 @@ def _without_stray(keep: NDArray[np.bool_], sq_res: NDArray[np.float64]) -> NDAr
     A feature cut by an occluder's edge (the grasper's jaws over the strip, the image border)
     is found pixels from where it is. Kept, it spoils the true labelling's fit, which then loses
     to a labelling that happens to put the stray feature off the marker's end, with the stripe
-    in the wrong place (the jaws over the first rows: 7 of 20 views at 50-100 mm lost).
+    in the wrong place (a dot 5 px off at the jaws' edge: one of the 7 of 20 phantom views at
+    50-100 mm that the jaws had lost).
 
     Args:
         keep: (L, N) the features each labelling keeps on the marker.

@@ -56,12 +56,13 @@ _MIN_STRIPE = 0.2  # stripe score a detected pose needs (see pose.stripe_score)
 _SUSPECT_ERR_PX = 0.45
 _CONFIDENT_ERR_PX = 0.6  # a full-frame pose this good that finds all it expects ends the search
 _MIN_STREAK_PX = 3.0  # a shorter streak leaves the features to the detector as they are
-# a cepstral peak shallower than this is the image's own structure, not a streak (on phantom
-# views the true streak stood 9-48 robust deviations deep, the deepest value elsewhere 3-5)
+# a cepstral peak shallower than this is taken for the image's own structure (streaks on the
+# phantom's views stood 8-53 robust deviations deep; a sharp marker's pattern makes peaks of
+# 3-25 too, so this spares only the flattest views, and the pose checks catch a wrong streak)
 _MIN_STREAK_DEPTH = 6.0
 # a pose whose tip the features fix to this first-order standard deviation gets half the quality
-# (0.2-0.5 mm near; 1-2 mm at 200 mm on two lines of features, where a 2.5 px blur moved
-# phantom poses by 3-8 mm)
+# (clean phantom views: 0.02-0.16 mm at 50-100 mm, 0.07-0.38 at 100-150, 0.24-1.17 at 150-220;
+# there a 2.5 px blur moved poses by 3-8 mm at spreads of 0.9-2.2 mm)
 _TIP_SD_SCALE_MM = 1.0
 
 
