@@ -117,7 +117,8 @@ def track_conditions(scene: Scene, design: MarkerDesign, views: list[WorkingView
     Returns:
         Per condition, one result per view, in the views' order.
     """
-    scenes: dict[tuple[str, str], Scene] = {}
+    # a scene factor's own scene and its renderer, made once (a renderer tiles its texture)
+    scenes: dict[tuple[str, str], tuple[Scene, Renderer]] = {}
     renderer = Renderer(scene)
     results: dict[tuple[str, str], list[ConditionResult]] = {c: [] for c in conditions}
     for view in views:
@@ -127,9 +128,10 @@ def track_conditions(scene: Scene, design: MarkerDesign, views: list[WorkingView
             where, frame = scene, clean
             if any(getattr(deg, f) > 0 for f in SCENE_FACTORS):
                 if (name, level) not in scenes:
-                    scenes[(name, level)] = Scene(deg.scene_config(scene.config))
-                where = scenes[(name, level)]
-                frame = Renderer(where).render_frame(view.pose, seed=view.seed)
+                    own = Scene(deg.scene_config(scene.config))
+                    scenes[(name, level)] = (own, Renderer(own))
+                where, own_renderer = scenes[(name, level)]
+                frame = own_renderer.render_frame(view.pose, seed=view.seed)
             image = Degrader(where, deg).apply(frame, "left", view.seed)
             res = ProbeTracker(where.rig.left, design, use_optical_flow=False).process(image)
             if res.detected:
