@@ -14,6 +14,9 @@ the normal (the working poses' limit), then the probe taken back to the two plac
 count rate (over 0.5 s, with the background reading as the floor) was highest, 3 s of a
 10 mm rose about each (``count_guided_revisits``), the camera 115 mm from the patch (the
 others: 100 mm); ``40deg 8s`` is its sweep alone;
+``demo anywhere`` and ``40deg anywhere`` the same with the sources anywhere in the swept
+patch (``scatter_sources``), not where the sweep passes most often: a sweep's lines may pass
+either side of a source, which the map's peak alone then marks on the nearer line;
 ``60-70deg 8s`` the sweep leaning 60-70 degrees in nearly one direction (the demo's before),
 ``+fulcrum`` the same about a trocar 150 mm back; ``40deg 30s`` a 30 s scan leaning 40
 degrees about the fulcrum; ``20deg 30s`` likewise at 20 degrees. The error is the distance
@@ -61,11 +64,14 @@ class Protocol:
     tilt_deg: float | None
     revisits: int = 0
     camera_mm: float = 100.0
+    anywhere: bool = False
 
 
 PROTOCOLS = (
     Protocol("demo", 200, None, 40.0, 2, 115.0),
+    Protocol("demo anywhere", 200, None, 40.0, 2, 115.0, anywhere=True),
     Protocol("40deg 8s", 200, None, 40.0, 0, 115.0),
+    Protocol("40deg anywhere", 200, None, 40.0, 0, 115.0, anywhere=True),
     Protocol("60-70deg 8s", 200, None, None),
     Protocol("+fulcrum", 200, 150.0, None),
     Protocol("40deg 30s", 750, 150.0, 40.0),
@@ -125,7 +131,8 @@ def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
                                       camera_distance_mm=protocol.camera_mm,
                                       fulcrum_mm=protocol.fulcrum_mm,
                                       probe_tilt_deg=protocol.tilt_deg,
-                                      revisits=protocol.revisits), model)
+                                      revisits=protocol.revisits,
+                                      sources_anywhere=protocol.anywhere), model)
     noise = np.random.default_rng([seed, 7])  # the tracking noise
     gm = simulate_scan_map(session.scene, session.poses, model, noise, 1.0 / 25.0, TIP_NOISE_MM,
                            AXIS_NOISE_RAD, session.counts)
@@ -156,7 +163,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"hot spots over {args.seeds} seeds; sources 2 MBq at 5 and 10 mm; error to the surface "
           "point above the source, mm (target <= 5)")
-    print(f"{'protocol':<14} {'depth':>5}  {'hot spots, background reading':<44} "
+    print(f"{'protocol':<15} {'depth':>5}  {'hot spots, background reading':<44} "
           f"{'hot spots, background from the scan':<44} {'baseline: map peak':<40}"
           f" false r/s  s/scan  exact apart")
     for protocol in PROTOCOLS:
@@ -169,7 +176,7 @@ def main() -> None:
                      for name in ("reading", "median", "baseline")]
             apart = max(r.exact_apart_mm for r in rows)
             tail = f" {false:>9}  {per_scan:6.1f}  {apart:6.2f} mm" if k == 0 else ""
-            print(f"{protocol.name:<14} {depth:>3} mm  {cells[0]:<44} {cells[1]:<44} "
+            print(f"{protocol.name:<15} {depth:>3} mm  {cells[0]:<44} {cells[1]:<44} "
                   f"{cells[2]:<40}{tail}")
 
 

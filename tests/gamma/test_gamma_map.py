@@ -250,3 +250,37 @@ def test_a_fit_is_reused_only_while_nothing_new_reached_it():
             for a, b in zip(again, fresh, strict=True):
                 np.testing.assert_allclose(a.position_mm, b.position_mm, atol=1e-9)
                 np.testing.assert_allclose(a.source_mm, b.source_mm, atol=1e-9)
+
+
+def _lines_scan(ys, sources, seed):
+    """Passes along x at the given y (mm) over the flat tissue, the probe straight down."""
+    surf = SurfaceEstimate(np.full((256, 320), 120.0, np.float32), CAM, "plane")
+    model = CountModel()
+    gm = GammaMap(surf, model, step=2, background_cps=model.background_cps)
+    rng = np.random.default_rng(seed)
+    axis = np.array([0.0, 0.0, 1.0])
+    for y in ys:
+        for x in np.linspace(-30.0, 30.0, 60):
+            tip = np.array([x, y, 120.0]) - 25.0 * axis
+            gm.add_reading(model.sample(model.rate(tip, axis, sources), 0.1, rng), 0.1, tip,
+                           axis, 25.0)
+    return gm
+
+
+def test_a_source_between_two_passes_is_marked_between_them_not_on_the_nearer():
+    """Passes 4 mm on one side of a 5 mm deep source and 10 mm on the other: the map's peak
+    (smoothed as the marker's) sits by the nearer pass; the fit, fused with it, moves the
+    marker towards the source (seeds 0-5: 1.5-3.9 mm against 3.4-3.9 mm, never further)."""
+    from radioguide.gamma.grid_ops import smoothed
+
+    source = _src(0.0, 0.0, 5.0)
+    above = source.position_mm - [0, 0, source.depth_mm]
+    gains = []
+    for seed in range(6):
+        gm = _lines_scan((-14.0, -4.0, 10.0, 20.0), [source], seed)
+        (spot,) = gm.hot_spots()
+        v = smoothed(gm.values(), 2.5 / gm._spacing_mm())
+        v[~np.isfinite(gm.values())] = -np.inf
+        peak = gm.points.reshape(-1, 3)[int(np.argmax(v))]
+        gains.append(np.linalg.norm(peak - above) - np.linalg.norm(spot.position_mm - above))
+    assert np.mean(gains) >= 0.5 and min(gains) >= 0.0

@@ -97,7 +97,7 @@ class GammaMap(HotSpotSearch):
         self.points = pts
         self.normals = grid_normals(pts)
         self._spacing: float | None = None  # see _spacing_mm
-        self._fits: dict[tuple[int, int, int | None], tuple[int, float, float]] = {}
+        self._fits = {}
         # the hot-spot search's smoothed maps of the live accumulation, kept between
         # refreshes (grid_ops.SmoothedGrid)
         self._smoothings: dict[float, SmoothedGrid] = {}

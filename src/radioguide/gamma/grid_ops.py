@@ -136,7 +136,7 @@ def evenly(indices: NDArray[np.intp], most: int | None) -> NDArray[np.intp]:
     return indices[np.round(np.linspace(0, len(indices) - 1, most)).astype(np.intp)]
 
 
-def thinned(cells: NDArray[np.intp], width: int, most: int) -> NDArray[np.intp]:
+def thinned(cells: NDArray[np.intp], width: int, most: int) -> tuple[NDArray[np.intp], int]:
     """Those of the cells on the finest sub-grid that keeps at most ``most`` of them.
 
     The sub-grid holds every s-th row and column; all cells when they are that few.
@@ -145,9 +145,12 @@ def thinned(cells: NDArray[np.intp], width: int, most: int) -> NDArray[np.intp]:
         cells: Flat indices of cells of a grid ``width`` columns wide, ascending.
         width: The grid's columns.
         most: How many may be kept.
+
+    Returns:
+        The cells kept and the sub-grid's step s (1: all).
     """
     if len(cells) <= most:
-        return cells
+        return cells, 1
     rows, cols = np.divmod(cells, width)
     s = math.ceil(math.sqrt(len(rows) / most))
     keep = (rows % s == 0) & (cols % s == 0)
@@ -156,4 +159,4 @@ def thinned(cells: NDArray[np.intp], width: int, most: int) -> NDArray[np.intp]:
         keep = (rows % s == 0) & (cols % s == 0)
     if not keep.any():
         keep[len(rows) // 2] = True
-    return cells[keep]
+    return cells[keep], s

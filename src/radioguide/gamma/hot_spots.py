@@ -39,14 +39,18 @@ _MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
 # (the demo, seed 1: 12.4 mm from a deep source fitted too shallow); sources really found by
 # the subtraction pass sat 15.5-18.9 mm from the bright one (tests: 18 mm apart)
 _RESIDUAL_EXCLUSION_MM = 14.0
-# the hot-spot marker is the peak of the map smoothed this much; the point-source fit's cell is
-# no better on oblique scans, where depth and lateral position trade off along the probe's axis
-# (bench/hot_spots.py, 8 seeds, a prior of 4 towards zero: sources within 5 mm on the demo's
-# and a 40-degree scan, fit 13/16 and 14/16, smoothed peak 13/16 and 15/16)
-_MARKER_SMOOTH_MM = 2.5
+_MARKER_SMOOTH_MM = 2.5  # the map's peak is that of the map smoothed this much
+_FIT_RADIUS_MM = 15.0  # a source is fitted below the covered cells this near the map's peak
+_LIKELY = 1e-3  # a sub-grid's cells this likely (of the best) are refitted cell by cell
+_BAND_READINGS = 1600  # readings in that refit, at most
+# the map's peak's uncertainty each way, fused with the fit's place (_locate); with 2 mm the
+# sources within 5 mm on bench/hot_spots.py's scans were as many as with the peak alone, and
+# more where the sources lie anywhere under the sweep (docs/ar.md)
+_MAP_PEAK_SD_MM = 2.0
 # a hot spot's point-source fit, bounded: readings that take part and candidate cells
 _FIT_READINGS = 400
 _FIT_CELLS = 400
+_KERNEL_ENTRIES = 4_000_000  # a fit's kernel is computed this many entries at a time, at most
 _CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
 _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
 
@@ -56,17 +60,16 @@ class HotSpot:
     """A region of high activity on the tissue.
 
     Attributes:
-        position_mm: (3,) the marker: the region's peak of the smoothed map, a surface point in
-            the reference camera frame.
+        position_mm: (3,) the marker: the map's peak fused with the source fit's place
+            (``HotSpotSearch._locate``), a surface point in the reference camera frame.
         pixel: (2,) its reference-image pixel.
         peak_cps: Highest normalised rate in the region (contact-equivalent cps).
         tbr: Peak over background.
         p_value: Poisson probability of the region's counts under the background alone.
         n_cells: Cells in the region.
-        source_mm: (3,) the point source fitted to the readings near the peak (below a
-            surface cell near ``position_mm``, along the tissue's inward normal), reference
-            camera frame.
-        depth_mm: Its fitted depth below the surface, mm (0, 4, 8 or 12).
+        source_mm: (3,) the point source that best fits the readings near the marker (below
+            a surface cell, along the tissue's inward normal), reference camera frame.
+        depth_mm: Its depth below the surface, mm (the fit's mean over 0, 4, 8 and 12).
     """
 
     position_mm: NDArray[np.float64]
@@ -83,6 +86,10 @@ class HotSpot:
         return {"position_mm": self.position_mm, "pixel": self.pixel, "tbr": self.tbr,
                 "peak_cps": self.peak_cps, "p_value": self.p_value,
                 "source_mm": self.source_mm, "depth_mm": self.depth_mm}
+
+
+# a hot spot, its source's fitted amplitude and the surface point straight above the source
+_Fitted = tuple[HotSpot, float, NDArray[np.float64]]
 
 
 class HotSpotSearch:
@@ -122,7 +129,9 @@ class HotSpotSearch:
     sharpness: float
     _readings: ReadingLog
     _spacing: float | None
-    _fits: dict[tuple[int, int, int | None], tuple[int, float, float]]
+    _fits: dict[tuple[int, int, int, int | None],
+                tuple[NDArray[np.float64], NDArray[np.float64],
+                      NDArray[np.float64], float, float]]
     _smoothings: dict[float, SmoothedGrid]
     _levels: dict[tuple[object, ...], tuple[float, float]]
 
@@ -146,12 +155,17 @@ class HotSpotSearch:
                                                 ) ** self.sharpness
         return w
 
-    def _kernel(self, sources: NDArray[np.float64], near: NDArray[np.bool_] | NDArray[np.intp]
-                ) -> NDArray[np.float64]:
-        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta)`` of sources for some readings.
+    def _kernel(self, sources: NDArray[np.float64], near: NDArray[np.bool_] | NDArray[np.intp],
+                surface: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta) exp(-mu path)`` for some readings.
 
-        ``near`` picks the readings: a mask or indices. Distances and axial components come
-        from matrix products (``|s - t|^2 = |s|^2 - 2 s.t + |t|^2`` about the tips' mean, and
+        ``near`` picks the readings: a mask or indices. ``surface`` (S, 3): the surface point
+        straight above each source along the tissue's normal (None: no attenuation); the
+        tissue path towards a tip is the depth over the cosine to that normal (at least 0.2),
+        as the count model has it: on an oblique scan it changes with the probe's pose (by
+        ~10 % for a source 5 mm deep seen 70 degrees from the normal), so it moves the fitted
+        place, not only ``A``. Distances and axial components come from matrix products
+        (``|s - t|^2 = |s|^2 - 2 s.t + |t|^2`` about the tips' mean, and
         ``(s - t).a = s.a - t.a``), and the angle and the Gaussian response in float32
         (relative error ~1e-6, far below the counts' Poisson noise): a fit's 1 600
         candidate sources against 400 readings, where ``arccos`` in float64 took most of the
@@ -168,18 +182,41 @@ class HotSpotSearch:
         cos = np.clip(along / np.maximum(d, 1e-9), -1.0, 1.0).astype(np.float32)
         theta = np.arccos(cos) * np.float32(1.0 / self.model.sigma_rad)
         response = np.exp(np.float32(-0.5) * theta * theta)
-        return self.model.geometric(d) * response
+        kernel = self.model.geometric(d) * response
+        if surface is not None and self.model.mu_per_mm > 0:
+            up = surface - sources  # depth times the outward normal
+            depth = np.linalg.norm(up, axis=1)
+            # (t - s).up / (d depth): the cosine to the normal; path = depth / cosine
+            toward = (tip @ up.T).T - (src * up).sum(axis=1)[:, None]
+            cos_n = np.maximum(toward / np.maximum(d * depth[:, None], 1e-9), 0.2)
+            kernel *= np.exp(-self.model.mu_per_mm * depth[:, None] / cos_n)
+        return kernel
 
     def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
-             t: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+             t: NDArray[np.float64], depths: tuple[float, ...] = _DEPTHS_MM
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Least-squares fits of point sources below cells to readings (see :meth:`_locate`).
 
         Returns:
-            (D, C) residual sums of squares and amplitudes, per depth and cell.
+            (D, C) residual sums of squares and amplitudes, per depth (mm) and cell.
         """
         cand = self.points.reshape(-1, 3)[flat]
         inward = -self.normals.reshape(-1, 3)[flat]
-        k = self._kernel(np.concatenate([cand + z * inward for z in _DEPTHS_MM]), near)
+        sources = np.concatenate([cand + z * inward for z in depths])
+        tops = np.tile(cand, (len(depths), 1))
+        sse, amp = np.zeros(len(sources)), np.zeros(len(sources))
+        block = max(1, _KERNEL_ENTRIES // max(len(near), 1))  # the exact search's memory
+        for i in range(0, len(sources), block):
+            part = slice(i, i + block)
+            sse[part], amp[part] = self._least_squares(
+                self._kernel(sources[part], near, tops[part]), c, t)
+        shape = (len(depths), len(flat))
+        return sse.reshape(shape), amp.reshape(shape)
+
+    @staticmethod
+    def _least_squares(k: NDArray[np.float64], c: NDArray[np.float64], t: NDArray[np.float64]
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R)."""
         tk = t[None] * k
         # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
         s_tt, s_ty = float(t @ t), float(t @ c)
@@ -190,67 +227,114 @@ class HotSpotSearch:
         amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
         bgr = (s_ty - s_tk * amp) / s_tt
         sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
-        shape = (len(_DEPTHS_MM), len(flat))
-        return sse.reshape(shape), amp.reshape(shape)
+        return sse, amp
 
-    def _locate(self, region: NDArray[np.intp], counts: NDArray[np.float64],
+    def _locate(self, region: NDArray[np.intp], map_peak: int, counts: NDArray[np.float64],
                 fit_readings: int | None = None, reuse: bool = False
-                ) -> tuple[int, float, float] | None:
-        """The point source that best explains the readings near a region.
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                           float, float] | None:
+        """The point source that best explains the readings near a map's peak, and the marker.
 
-        ``region``: the region's cells (flat indices, ascending).
+        Args:
+            region: The candidate cells (flat indices, ascending): the covered cells within
+                ``_FIT_RADIUS_MM`` of the peak.
+            map_peak: The smoothed map's peak (flat index).
+            counts: Every reading's counts.
+            fit_readings: At most this many readings take part (None: all).
+            reuse: Keep a fit until its cells or readings change.
 
         Returns:
-            The region's cell (flat index) above the source, the source's depth (mm) and its
-            fitted amplitude (cps at unit kernel); None when fewer than ``_MIN_READINGS``
-            readings sensed the region.
+            The marker (3,), the source (3,), the surface point above it (3,), its depth (mm)
+            and its amplitude (cps at unit kernel): the likelihood's means; None when fewer
+            than ``_MIN_READINGS`` readings sensed the neighbourhood.
 
         For each candidate the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over the
         readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are fitted
-        by least squares. Candidates lie on the surface and 4, 8 and 12 mm below it along the
-        tissue's normal; each cell keeps its best depth. The cell returned is the one nearest
-        the likelihood-weighted mean of the cells (weights ``exp(-(SSE - SSE_min) / 2 s^2)``,
-        ``s^2`` the residual variance of the best fit): the posterior mean is steadier than the
-        best cell alone, which a deep source's flat likelihood lets wander. Attenuation is left
-        out: it scales ``A``, not the place. Only readings that sensed the candidates'
-        neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take part,
-        so another source elsewhere does not pull the fit.
+        by least squares. Candidates lie below each cell at ``_DEPTHS_MM`` along the tissue's
+        inward normal, with a uniform prior over cells and depths; the likelihood is
+        ``exp(-(SSE - SSE_min) / 2 s^2)``, ``s^2`` the best fit's residual variance. Its mean
+        and covariance over the cells are fused (a product of Gaussians) with the map's peak,
+        taken as ``_MAP_PEAK_SD_MM`` uncertain each way: where the probe kept one lean the
+        fit cannot tell a deep source from a shallow one further along the lean (its
+        covariance is long that way) and the map's peak decides along that line, while
+        across it, and wherever the probe looked from several directions, the fit decides:
+        a scan that passed the source once or twice (a short one) leaves the map's peak on
+        its path, not over the source. The marker is the fused point on the tangent plane
+        of the cell nearest it (not that cell: a point half-way between two cells would move
+        a whole cell with the readings' last digit); the source is the likelihood's mean,
+        its amplitude fitted again there. Only readings that sensed the candidates'
+        neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take
+        part, so another source elsewhere does not pull the fit.
 
         With ``fit_readings`` the cost is bounded however long the session: at most that many
         of those readings take part (evenly spread over the session), and the candidates are
-        the region's cells on a sub-grid of at most ``_FIT_CELLS``; the cell returned is still
-        the region's cell nearest the mean. With ``reuse`` (the measured counts) a fit is kept
-        until the region's cells or the readings near it change: a search after readings
-        elsewhere (the surgeon at another site) refits only where they landed.
+        the cells on a sub-grid of at most ``_FIT_CELLS``; the cell returned is still the
+        candidate nearest the fused point. With ``reuse`` (the measured counts) a fit is kept
+        until its cells or the readings near it change: a search after readings elsewhere
+        (the surgeon at another site) refits only where they landed.
         """
         t_all = self._readings.dwell_s
-        flat = region if fit_readings is None else thinned(region, self.grid_shape[1],
-                                                           _FIT_CELLS)
-        cand = self.points.reshape(-1, 3)[flat]
+        width = self.grid_shape[1]
+        flat, step = (region, 1) if fit_readings is None else thinned(region, width,
+                                                                      _FIT_CELLS)
+        points = self.points.reshape(-1, 3)
         # the centre to the millimetre: as a region grows its centre drifts, and each new
         # centre would start the incremental query again over every reading of the session
-        centre = np.round(self.points.reshape(-1, 3)[region].mean(0) / _CENTRE_GRID_MM)
+        centre = np.round(points[region].mean(0) / _CENTRE_GRID_MM)
         near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _PEAK_SEPARATION_MM)
         if len(near) < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
-        key = (hash(region.tobytes()), len(near), fit_readings)
+        key = (hash(region.tobytes()), map_peak, len(near), fit_readings)
         if reuse and key in self._fits:
             return self._fits[key]
-        near = evenly(near, fit_readings)
+        near_all, near = near, evenly(near, fit_readings)
         c, t = counts[near], t_all[near]
-        sse, amp = self._fit(flat, near, c, t)
-        cell_sse = sse.min(axis=0)
-        var = max(float(cell_sse.min()) / max(len(c) - 3, 1), 1e-12)
-        w = np.exp(-(cell_sse - cell_sse.min()) / (2.0 * var))
-        mean = (w[:, None] * cand).sum(axis=0) / w.sum()
-        cell = int(region[np.argmin(np.linalg.norm(self.points.reshape(-1, 3)[region] - mean,
-                                                   axis=1))])
-        j = int(np.argmin(np.abs(flat - cell)))
-        if flat[j] != cell:  # a cell between the sub-grid's: its own depths fitted
-            sse, amp = self._fit(np.array([cell]), near, c, t)
-            j = 0
-        depth = int(sse[:, j].argmin())
-        fit = (cell, float(_DEPTHS_MM[depth]), float(amp[depth, j]))
+        sse, amps = self._fit(flat, near, c, t)
+        area = np.ones(len(flat))  # the cells each candidate stands for
+        if len(near) < len(near_all):
+            # a likelihood sharper than these readings tell: every cell where it is high,
+            # with up to _BAND_READINGS readings
+            flat = self._band(region, flat, step, sse, len(c))
+            near = evenly(near_all, _BAND_READINGS)
+            c, t = counts[near], t_all[near]
+            sse, amps = self._fit(flat, near, c, t)
+            area = np.ones(len(flat))
+        elif step > 1:
+            # a likelihood sharper than the sub-grid: every cell where it is high, and the
+            # sub-grid's others for the tails (each standing for step^2 cells)
+            band = self._band(region, flat, step, sse, len(c))
+            fine = np.setdiff1d(band, flat, assume_unique=True)
+            fine_sse, fine_amps = self._fit(fine, near, c, t)
+            area = np.where(np.isin(flat, band), 1.0, float(step * step))
+            flat = np.concatenate([flat, fine])
+            sse = np.concatenate([sse, fine_sse], axis=1)
+            amps = np.concatenate([amps, fine_amps], axis=1)
+            area = np.concatenate([area, np.ones(len(fine))])
+        cand = points[flat]
+        least = float(sse.min())
+        var = max(least / max(len(c) - 3, 1), 1e-12)
+        joint = area * np.exp(-(sse - least) / (2.0 * var))  # (D, C)
+        joint /= joint.sum()
+        w = joint.sum(axis=0)  # per cell, over its depths
+        mean = w @ cand
+        off = cand - mean
+        # the cells' own spacing as the least spread: a sharp likelihood is one cell wide
+        cov = (w[:, None] * off).T @ off + (self._spacing_mm() ** 2 / 12.0) * np.eye(3)
+        peak_info = np.eye(3) / _MAP_PEAK_SD_MM ** 2
+        fit_info = np.linalg.inv(cov)
+        fused = np.linalg.solve(fit_info + peak_info, fit_info @ mean
+                                + peak_info @ points[map_peak])
+        # the marker: the fused point on the tangent plane of the cell nearest it
+        cell = int(region[np.argmin(np.linalg.norm(points[region] - fused, axis=1))])
+        normal = self.normals.reshape(-1, 3)[cell]
+        marker = fused - float((fused - points[cell]) @ normal) * normal
+        # the source: the likelihood's mean, below the fit's mean surface point
+        depths = np.asarray(_DEPTHS_MM)
+        depth = float(joint.sum(axis=1) @ depths)
+        inward = -self.normals.reshape(-1, 3)[flat]
+        source = mean + (depths @ joint) @ inward
+        _, amp = self._least_squares(self._kernel(source[None], near, mean[None]), c, t)
+        fit = (marker, source, mean, depth, float(amp[0]))
         if reuse:
             if len(self._fits) >= _KEPT_FITS:
                 self._fits.pop(next(iter(self._fits)))
@@ -358,6 +442,50 @@ class HotSpotSearch:
             peaks.extend(int(j) for j in own)
         return out, peaks
 
+    def _band(self, region: NDArray[np.intp], flat: NDArray[np.intp], step: int,
+              sse: NDArray[np.float64], n_readings: int) -> NDArray[np.intp]:
+        """The region's cells where a sub-grid's fit (:meth:`_locate`) is likely.
+
+        Every cell within ``step - 1`` rows and columns of a sub-grid cell whose likelihood is
+        at least ``_LIKELY`` of the best (at most ``_FIT_CELLS``, thinned again if more).
+
+        Args:
+            region: The candidates (flat indices, ascending).
+            flat: The sub-grid's cells of them.
+            step: The sub-grid's step.
+            sse: (D, len(flat)) the sub-grid's SSE per depth.
+            n_readings: Readings in that fit.
+        """
+        width = self.grid_shape[1]
+        least = float(sse.min())
+        var = max(least / max(n_readings - 3, 1), 1e-12)
+        likely = np.exp(-(sse.min(axis=0) - least) / (2.0 * var)) >= _LIKELY
+        rows, cols = np.divmod(region, width)
+        r0, c0 = int(rows.min()), int(cols.min())
+        seed = np.zeros((int(rows.max()) - r0 + 1, int(cols.max()) - c0 + 1), bool)
+        fr, fc = np.divmod(flat[likely], width)
+        seed[fr - r0, fc - c0] = True
+        if step > 1:
+            seed = ndimage.binary_dilation(seed, np.ones((2 * step - 1, 2 * step - 1), bool))
+        band, _ = thinned(region[seed[rows - r0, cols - c0]], width, _FIT_CELLS)
+        return band
+
+    def _covered_near(self, cell: int, radius_mm: float) -> NDArray[np.intp]:
+        """Flat indices (ascending) of the covered cells within ``radius_mm`` of a cell.
+
+        Looked for in a window of the grid about the cell (twice as wide as the radius over
+        the median cell spacing: the surface is smooth at that scale).
+        """
+        h, w = self.grid_shape
+        i, j = divmod(int(cell), w)
+        m = math.ceil(2.0 * radius_mm / max(self._spacing_mm(), 1e-6)) + 2
+        box = (slice(max(0, i - m), min(h, i + m + 1)), slice(max(0, j - m), min(w, j + m + 1)))
+        with np.errstate(invalid="ignore"):
+            near = self.covered[box] & (np.linalg.norm(
+                self.points[box] - self.points.reshape(-1, 3)[cell], axis=2) <= radius_mm)
+        rr, cc = np.nonzero(near)
+        return ((rr + box[0].start) * w + cc + box[1].start).astype(np.intp)
+
     def _spacing_mm(self) -> float:
         """Median distance between neighbouring cells, mm (kept until the cells move)."""
         if self._spacing is None:
@@ -369,8 +497,8 @@ class HotSpotSearch:
     def _find(self, bg: float, tbr: float, alpha: float, counts: NDArray[np.float64],
               min_area_mm2: float = 0.0, fit_readings: int | None = None,
               reuse: bool = False, grids: dict[float, SmoothedGrid] | None = None
-              ) -> list[tuple[HotSpot, float]]:
-        """Hot spots of the current accumulation with their fitted amplitudes.
+              ) -> list[_Fitted]:
+        """Hot spots of the current accumulation with their sources' amplitudes and cells.
 
         Regions smaller than ``min_area_mm2`` are left out; ``fit_readings`` bounds each
         source fit and ``reuse`` keeps fits nothing new reached (:meth:`_locate`). ``grids``
@@ -384,7 +512,7 @@ class HotSpotSearch:
         labels, peaks = self._split(v, hot, grids)
         boxes = ndimage.find_objects(labels)
         marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, grids)
-        spots: list[tuple[HotSpot, float]] = []
+        spots: list[_Fitted] = []
         flat_points = self.points.reshape(-1, 3)
         width = self.grid_shape[1]
         for k, peak_cell in enumerate(peaks, start=1):
@@ -401,25 +529,21 @@ class HotSpotSearch:
             if p >= alpha:
                 continue
             peak = float(v[box][mine].max())
-            # fit near the region's (smoothed) peak: a wide region reaches towards other sources
+            # the smoothed map's peak near the region's peak (a wide region reaches towards
+            # other sources), and the source fitted about it
             around = np.linalg.norm(self.points[box] - flat_points[peak_cell], axis=2)
-            # candidates where the probe really pointed: the fit must not extrapolate to the
-            # scan's edge, where a deep source beyond the readings fits about as well
-            local = mine & (around <= _PEAK_SEPARATION_MM)
-            weight = self.weight[box]
-            local &= weight >= float(np.median(weight[local]))
-            rr, cc = np.nonzero(local)
-            region = (rr + box[0].start) * width + cc + box[1].start
-            found = self._locate(region, counts, fit_readings, reuse)
+            rr, cc = np.nonzero(mine & (around <= _PEAK_SEPARATION_MM))
+            local = (rr + box[0].start) * width + cc + box[1].start
+            map_peak = int(local[np.argmax(marker_map.ravel()[local])])
+            found = self._locate(self._covered_near(map_peak, _FIT_RADIUS_MM), map_peak,
+                                 counts, fit_readings, reuse)
             if found is None:
                 continue
-            best, depth, amp = found
-            source = flat_points[best] - depth * self.normals.reshape(-1, 3)[best]
-            marker = int(region[np.argmax(marker_map.ravel()[region])])
-            pos = flat_points[marker].copy()
-            pix = self.pixels.reshape(-1, 2)[marker].copy()
+            marker, source, above, depth, amp = found
+            pos = marker.copy()
+            pix = np.asarray(self.camera.project(pos), np.float64).reshape(2)
             spots.append((HotSpot(pos, pix, peak, peak / bg, p, int(mine.sum()), source,
-                                  depth), amp))
+                                  depth), amp, above))
         return spots
 
     def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3, second_pass: bool = True,
@@ -457,8 +581,8 @@ class HotSpotSearch:
         if first and second_pass:
             t = self._readings.dwell_s
             everyone = np.ones(len(counts), bool)
-            expected = sum(amp * t * self._kernel(sp.source_mm[None], everyone)[0]
-                           for sp, amp in first)
+            expected = sum(amp * t * self._kernel(sp.source_mm[None], everyone, top[None])[0]
+                           for sp, amp, top in first)
             saved = [a.copy() for a in (self.weight, self.weighted_rate, self.weighted_counts,
                                         self.exposure)]
             residual = np.maximum(counts - expected, 0.0)
@@ -469,11 +593,11 @@ class HotSpotSearch:
                                 math.pi * (_PEAK_SEPARATION_MM / 2) ** 2, fit_readings,
                                 grids={})
             # nor may it sit on the ring that a misfit source leaves around itself
-            found += [(sp, amp) for sp, amp in second
-                      if all(np.linalg.norm(sp.position_mm - f.position_mm)
-                             > _RESIDUAL_EXCLUSION_MM for f, _ in first)]
+            found += [fitted for fitted in second
+                      if all(np.linalg.norm(fitted[0].position_mm - f.position_mm)
+                             > _RESIDUAL_EXCLUSION_MM for f, _, _ in first)]
             self.weight, self.weighted_rate, self.weighted_counts, self.exposure = saved
-        spots = sorted((sp for sp, _ in found), key=lambda s: -s.peak_cps)
+        spots = sorted((sp for sp, _, _ in found), key=lambda s: -s.peak_cps)
         # two peaks of one broad region, or a source found in both passes: keep the stronger
         kept: list[HotSpot] = []
         for sp in spots:
@@ -482,9 +606,9 @@ class HotSpotSearch:
                 kept.append(sp)
         return kept
 
-    def _unexplained(self, spots: list[tuple[HotSpot, float]], counts: NDArray[np.float64],
+    def _unexplained(self, spots: list[_Fitted], counts: NDArray[np.float64],
                      bg: float, tbr: float, fit_readings: int | None = None
-                     ) -> list[tuple[HotSpot, float]]:
+                     ) -> list[_Fitted]:
         """The first pass's spots (hottest first) that hotter ones' fitted sources do not explain.
 
         The tails of two bright sources add up between them, and a bright source's rim can
@@ -496,17 +620,18 @@ class HotSpotSearch:
         reaches ``tbr`` times ``bg``. With ``fit_readings`` that share is measured on at most
         that many of the readings that reach there (evenly spread over the session).
         """
-        kept: list[tuple[HotSpot, float]] = []
+        kept: list[_Fitted] = []
         t = self._readings.dwell_s
-        for sp, amp in spots:
+        for sp, amp, top in spots:
             if kept:  # only the readings that reach the spot's neighbourhood count there
                 idx = evenly(self._reaching(sp.position_mm, _MARKER_SMOOTH_MM), fit_readings)
                 key = (sp.position_mm.tobytes(), len(idx), bg,
-                       tuple((k.source_mm.tobytes(), a) for k, a in kept))
+                       tuple((k.source_mm.tobytes(), a) for k, a, _ in kept))
                 levels = self._levels.pop(key, None)
                 if levels is None:  # not the same spot, readings and sources as before
-                    expected = sum(a * t[idx] * self._kernel(k.source_mm[None], idx)[0]
-                                   for k, a in kept)
+                    expected = sum(a * t[idx] * self._kernel(k.source_mm[None], idx,
+                                                                 above[None])[0]
+                                   for k, a, above in kept)
                     left, full = self._levels_near(sp.position_mm, idx, (
                         np.maximum(counts[idx] - expected, 0.0), counts[idx]), bg)
                     levels = (left, full)
@@ -516,7 +641,7 @@ class HotSpotSearch:
                 left, full = levels
                 if not sp.peak_cps * left / full >= tbr * bg:
                     continue
-            kept.append((sp, amp))
+            kept.append((sp, amp, top))
         return kept
 
     def _cells_within(self, position: NDArray[np.float64], radius_mm: float

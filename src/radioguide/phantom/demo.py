@@ -27,6 +27,7 @@ from radioguide.phantom.scan import (
     measure_background,
     place_sources,
     scan_counts,
+    scatter_sources,
     sources_in_camera,
 )
 from radioguide.runtime import (
@@ -73,6 +74,9 @@ class DemoConfig:
             rate was highest (:func:`count_guided_revisits`) and circles each
             (``sweep_trajectory``'s ``revisit_xy``; 0: the sweep alone).
         revisit_frames: Frames of each revisit's circling (a three-petal rose of 10 mm).
+        sources_anywhere: The sources anywhere in the swept patch
+            (:func:`~radioguide.phantom.scan.scatter_sources`), not where the sweep passes
+            most often.
         background_s: Before the scan the probe counts this long over normal tissue (the
             background reading of gamma-probe practice; :func:`measure_background`), and the
             map takes that rate as its background. 0: the map estimates the background from
@@ -93,6 +97,7 @@ class DemoConfig:
     background_s: float = 10.0
     revisits: int = 2
     revisit_frames: int = 75
+    sources_anywhere: bool = False
 
 
 @dataclass
@@ -153,7 +158,8 @@ class ScanSession:
 def plan_session(cfg: DemoConfig, model: CountModel | None = None) -> ScanSession:
     """The demo's session without its images: sources, background reading, sweep, revisits.
 
-    The sweep comes first; the sources are placed where it passes most often; the background
+    The sweep comes first; the sources are placed where it passes most often (or anywhere in
+    the swept patch, ``cfg.sources_anywhere``); the background
     reading and the sweep's counts are drawn; the places the sweep counted highest are
     revisited (``cfg.revisits``) and their counts drawn. The same seed gives the same sweep,
     with or without revisits after it.
@@ -181,7 +187,13 @@ def plan_session(cfg: DemoConfig, model: CountModel | None = None) -> ScanSessio
 
     poses = scan()
     aimed = np.array([p.T_tissue_probe[:3, 3] + 25.0 * p.T_tissue_probe[:3, 2] for p in poses])
-    scene.sources = place_sources(scene, aimed, cfg.source_depths_mm, cfg.source_activity_mbq)
+    if cfg.sources_anywhere:
+        scene.sources = scatter_sources(scene, aimed, cfg.source_depths_mm,
+                                        cfg.source_activity_mbq,
+                                        np.random.default_rng([cfg.seed, 8]))
+    else:
+        scene.sources = place_sources(scene, aimed, cfg.source_depths_mm,
+                                      cfg.source_activity_mbq)
     T_cam_tissue = invert_transform(poses[0].T_tissue_cam)
     sources_cam, above = sources_in_camera(scene, T_cam_tissue)
     rng = np.random.default_rng([cfg.seed, 6])

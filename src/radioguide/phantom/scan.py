@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from radioguide.errors import ConfigError
 from radioguide.gamma.counts import CountModel, SourceInCamera
 from radioguide.gamma.gamma_map import GammaMap
 from radioguide.geometry.se3 import invert_transform
@@ -22,7 +23,7 @@ from radioguide.sim.sources import GammaSource
 from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["count_guided_revisits", "measure_background", "place_sources", "scan_counts",
-           "simulate_scan_map", "sources_in_camera"]
+           "scatter_sources", "simulate_scan_map", "sources_in_camera"]
 
 
 def place_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[float, ...],
@@ -57,6 +58,42 @@ def place_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[f
         z = float(scene.surface.height(x, y)) - depth
         out.append(GammaSource((x, y, z), depth, 2.0, activity_mbq))
     return out
+
+
+def scatter_sources(scene: Scene, targets: NDArray[np.float64], depths_mm: tuple[float, ...],
+                    activity_mbq: float, rng: np.random.Generator, separation_mm: float = 35.0,
+                    margin_mm: float = 8.0) -> list[GammaSource]:
+    """Sources anywhere in the swept patch, at least ``separation_mm`` apart.
+
+    Uniform over the box of the points the probe aimed at, shrunk by ``margin_mm``: unlike
+    :func:`place_sources` the sweep may pass between two of its lines over a source, which
+    the count-guided revisits (:func:`count_guided_revisits`) then find, or not.
+
+    Args:
+        scene: The phantom (its surface).
+        targets: (N, 3) points the probe aimed at, tissue frame, mm.
+        depths_mm: One source per depth below the surface, mm.
+        activity_mbq: Activity of each source, MBq.
+        rng: Draws the places.
+        separation_mm: Least distance between sources, mm.
+        margin_mm: The box's margin inside the aimed points, mm.
+
+    Returns:
+        The sources (2 mm radius), tissue frame.
+    """
+    lo = targets[:, :2].min(axis=0) + margin_mm
+    hi = np.maximum(targets[:, :2].max(axis=0) - margin_mm, lo)
+    for _ in range(1000):  # every place drawn again until all are apart
+        chosen = rng.uniform(lo, hi, (len(depths_mm), 2))
+        apart = np.linalg.norm(chosen[:, None] - chosen[None], axis=2)
+        if np.all(apart[np.triu_indices(len(chosen), 1)] >= separation_mm):
+            break
+    else:
+        raise ConfigError(f"no room for {len(depths_mm)} sources {separation_mm} mm apart "
+                          "in the swept patch")
+    return [GammaSource((float(x), float(y), float(scene.surface.height(x, y)) - depth), depth,
+                        2.0, activity_mbq)
+            for (x, y), depth in zip(chosen, depths_mm, strict=True)]
 
 
 def measure_background(scene: Scene, T_cam_tissue: NDArray[np.float64],
