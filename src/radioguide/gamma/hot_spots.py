@@ -42,14 +42,14 @@ _RESIDUAL_EXCLUSION_MM = 14.0
 _MARKER_SMOOTH_MM = 2.5  # the map's peak is that of the map smoothed this much
 _FIT_RADIUS_MM = 15.0  # a source is fitted below the covered cells this near the map's peak
 _LIKELY = 1e-3  # a sub-grid's cells this likely (of the best) are refitted cell by cell
-_BAND_READINGS = 1600  # readings in that refit, at most
+_BAND_READINGS = 800  # readings in that refit, at most
 # the map's peak's uncertainty each way, fused with the fit's place (_locate); with 2 mm the
 # sources within 5 mm on bench/hot_spots.py's scans were as many as with the peak alone, and
 # more where the sources lie anywhere under the sweep (docs/ar.md)
 _MAP_PEAK_SD_MM = 2.0
 # a hot spot's point-source fit, bounded: readings that take part and candidate cells
 _FIT_READINGS = 400
-_FIT_CELLS = 400
+_FIT_CELLS = 200
 _KERNEL_ENTRIES = 4_000_000  # a fit's kernel is computed this many entries at a time, at most
 _CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
 _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
@@ -129,7 +129,7 @@ class HotSpotSearch:
     sharpness: float
     _readings: ReadingLog
     _spacing: float | None
-    _fits: dict[tuple[int, int, int, int | None],
+    _fits: dict[tuple[int, int, int | None],
                 tuple[NDArray[np.float64], NDArray[np.float64],
                       NDArray[np.float64], float, float]]
     _smoothings: dict[float, SmoothedGrid]
@@ -166,30 +166,33 @@ class HotSpotSearch:
         ~10 % for a source 5 mm deep seen 70 degrees from the normal), so it moves the fitted
         place, not only ``A``. Distances and axial components come from matrix products
         (``|s - t|^2 = |s|^2 - 2 s.t + |t|^2`` about the tips' mean, and
-        ``(s - t).a = s.a - t.a``), and the angle and the Gaussian response in float32
-        (relative error ~1e-6, far below the counts' Poisson noise): a fit's 1 600
-        candidate sources against 400 readings, where ``arccos`` in float64 took most of the
-        time.
+        ``(s - t).a = s.a - t.a``), all in float32 about the tips' mean (relative error
+        ~1e-6, far below the counts' Poisson noise): a fit's 800 candidate sources against
+        400 readings, where ``arccos`` in float64 took most of the time.
         """
         tips = self._readings.tips[near]
         axes = self._readings.axes[near]
         centre = tips.mean(axis=0) if len(tips) else np.zeros(3)
-        src, tip = sources - centre, tips - centre
-        d2 = ((src * src).sum(axis=1)[:, None] - 2.0 * (src @ tip.T)
+        f4 = np.float32
+        src, tip = (sources - centre).astype(f4), (tips - centre).astype(f4)
+        d2 = ((src * src).sum(axis=1)[:, None] - f4(2.0) * (src @ tip.T)
               + (tip * tip).sum(axis=1)[None])
-        d = np.sqrt(np.maximum(d2, 0.0))
-        along = src @ axes.T - np.einsum("ik,ik->i", tip, axes)[None]
-        cos = np.clip(along / np.maximum(d, 1e-9), -1.0, 1.0).astype(np.float32)
-        theta = np.arccos(cos) * np.float32(1.0 / self.model.sigma_rad)
-        response = np.exp(np.float32(-0.5) * theta * theta)
-        kernel = self.model.geometric(d) * response
+        d = np.sqrt(np.maximum(d2, f4(0.0)))
+        along = src @ axes.T.astype(f4) - np.einsum("ik,ik->i", tip, axes.astype(f4))[None]
+        cos = np.clip(along / np.maximum(d, f4(1e-9)), f4(-1.0), f4(1.0))
+        theta = np.arccos(cos) * f4(1.0 / self.model.sigma_rad)
+        d0 = f4(self.model.d0_mm)
+        kernel = d0 * d0 / (d + d0) ** 2 * np.exp(f4(-0.5) * theta * theta)
         if surface is not None and self.model.mu_per_mm > 0:
-            up = surface - sources  # depth times the outward normal
+            up = (surface - sources).astype(f4)  # depth times the outward normal
             depth = np.linalg.norm(up, axis=1)
+            deep = depth > 0  # no path for a source on the surface
+            up, depth = up[deep], depth[deep]
             # (t - s).up / (d depth): the cosine to the normal; path = depth / cosine
-            toward = (tip @ up.T).T - (src * up).sum(axis=1)[:, None]
-            cos_n = np.maximum(toward / np.maximum(d * depth[:, None], 1e-9), 0.2)
-            kernel *= np.exp(-self.model.mu_per_mm * depth[:, None] / cos_n)
+            toward = up @ tip.T - (src[deep] * up).sum(axis=1)[:, None]
+            cos_n = np.maximum(toward / np.maximum(d[deep] * depth[:, None], f4(1e-9)),
+                               f4(0.2))
+            kernel[deep] *= np.exp(f4(-self.model.mu_per_mm) * depth[:, None] / cos_n)
         return kernel
 
     def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
@@ -217,28 +220,31 @@ class HotSpotSearch:
     def _least_squares(k: NDArray[np.float64], c: NDArray[np.float64], t: NDArray[np.float64]
                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R)."""
-        tk = t[None] * k
         # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
-        s_tt, s_ty = float(t @ t), float(t @ c)
-        s_tk = tk @ t
-        s_kk = np.einsum("ji,ji->j", tk, tk)
-        s_ky = tk @ c
+        # from sums in float64 (the SSE from them too: it cancels ~25x, far within float64)
+        k = np.asarray(k, np.float64)
+        tt = t * t
+        s_tt, s_ty, s_yy = float(t @ t), float(t @ c), float(c @ c)
+        s_tk = k @ tt
+        s_kk = (k * k) @ tt
+        s_ky = k @ (t * c)
         det = np.maximum(s_tt * s_kk - s_tk ** 2, 1e-12)
         amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
         bgr = (s_ty - s_tk * amp) / s_tt
-        sse = np.sum((c[None] - bgr[:, None] * t[None] - amp[:, None] * tk) ** 2, axis=1)
+        sse = (s_yy + bgr * bgr * s_tt + amp * amp * s_kk - 2.0 * bgr * s_ty
+               - 2.0 * amp * s_ky + 2.0 * amp * bgr * s_tk)
+        sse = np.maximum(sse, 0.0)
         return sse, amp
 
-    def _locate(self, region: NDArray[np.intp], map_peak: int, counts: NDArray[np.float64],
+    def _locate(self, map_peak: int, counts: NDArray[np.float64],
                 fit_readings: int | None = None, reuse: bool = False
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                            float, float] | None:
         """The point source that best explains the readings near a map's peak, and the marker.
 
         Args:
-            region: The candidate cells (flat indices, ascending): the covered cells within
-                ``_FIT_RADIUS_MM`` of the peak.
-            map_peak: The smoothed map's peak (flat index).
+            map_peak: The smoothed map's peak (flat index); the candidates are the covered
+                cells within ``_FIT_RADIUS_MM`` of it.
             counts: Every reading's counts.
             fit_readings: At most this many readings take part (None: all).
             reuse: Keep a fit until its cells or readings change.
@@ -268,32 +274,35 @@ class HotSpotSearch:
 
         With ``fit_readings`` the cost is bounded however long the session: at most that many
         of those readings take part (evenly spread over the session), and the candidates are
-        the cells on a sub-grid of at most ``_FIT_CELLS``; the cell returned is still the
-        candidate nearest the fused point. With ``reuse`` (the measured counts) a fit is kept
+        the cells on a sub-grid of at most ``_FIT_CELLS``. The cells where that fit is likely
+        (:meth:`_band`) are then fitted one by one: with up to ``_BAND_READINGS`` readings when
+        there were more than ``fit_readings``, else with the same readings, the sub-grid's
+        other cells standing for the tails. With ``reuse`` (the measured counts) a fit is kept
         until its cells or the readings near it change: a search after readings elsewhere
         (the surgeon at another site) refits only where they landed.
         """
         t_all = self._readings.dwell_s
         width = self.grid_shape[1]
-        flat, step = (region, 1) if fit_readings is None else thinned(region, width,
-                                                                      _FIT_CELLS)
         points = self.points.reshape(-1, 3)
-        # the centre to the millimetre: as a region grows its centre drifts, and each new
-        # centre would start the incremental query again over every reading of the session
-        centre = np.round(points[region].mean(0) / _CENTRE_GRID_MM)
+        # the centre to the millimetre: as the peak moves, each new centre would start the
+        # incremental query again over every reading of the session
+        centre = np.round(points[map_peak] / _CENTRE_GRID_MM)
         near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _PEAK_SEPARATION_MM)
         if len(near) < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
-        key = (hash(region.tobytes()), map_peak, len(near), fit_readings)
+        key = (map_peak, len(near), fit_readings)  # the same peak and readings: the same fit
         if reuse and key in self._fits:
             return self._fits[key]
+        region = self._covered_near(map_peak, _FIT_RADIUS_MM)
+        flat, step = (region, 1) if fit_readings is None else thinned(region, width,
+                                                                      _FIT_CELLS)
         near_all, near = near, evenly(near, fit_readings)
         c, t = counts[near], t_all[near]
         sse, amps = self._fit(flat, near, c, t)
         area = np.ones(len(flat))  # the cells each candidate stands for
         if len(near) < len(near_all):
             # a likelihood sharper than these readings tell: every cell where it is high,
-            # with up to _BAND_READINGS readings
+            # with up to _BAND_READINGS readings (the tails' share is then negligible)
             flat = self._band(region, flat, step, sse, len(c))
             near = evenly(near_all, _BAND_READINGS)
             c, t = counts[near], t_all[near]
@@ -535,8 +544,7 @@ class HotSpotSearch:
             rr, cc = np.nonzero(mine & (around <= _PEAK_SEPARATION_MM))
             local = (rr + box[0].start) * width + cc + box[1].start
             map_peak = int(local[np.argmax(marker_map.ravel()[local])])
-            found = self._locate(self._covered_near(map_peak, _FIT_RADIUS_MM), map_peak,
-                                 counts, fit_readings, reuse)
+            found = self._locate(map_peak, counts, fit_readings, reuse)
             if found is None:
                 continue
             marker, source, above, depth, amp = found
@@ -624,7 +632,11 @@ class HotSpotSearch:
         t = self._readings.dwell_s
         for sp, amp, top in spots:
             if kept:  # only the readings that reach the spot's neighbourhood count there
-                idx = evenly(self._reaching(sp.position_mm, _MARKER_SMOOTH_MM), fit_readings)
+                # about the marker to the millimetre (the query goes on incrementally while
+                # the marker moves within that; widened by the rounding's reach)
+                grid = np.round(sp.position_mm / _CENTRE_GRID_MM) * _CENTRE_GRID_MM
+                idx = evenly(self._reaching(grid, _MARKER_SMOOTH_MM + 0.87 * _CENTRE_GRID_MM),
+                             fit_readings)
                 key = (sp.position_mm.tobytes(), len(idx), bg,
                        tuple((k.source_mm.tobytes(), a) for k, a, _ in kept))
                 levels = self._levels.pop(key, None)
