@@ -298,7 +298,7 @@ class HotSpotSearch:
                                                                       _FIT_CELLS)
         near_all, near = near, evenly(near, fit_readings)
         c, t = counts[near], t_all[near]
-        sse, amps = self._fit(flat, near, c, t)
+        sse, _ = self._fit(flat, near, c, t)
         area = np.ones(len(flat))  # the cells each candidate stands for
         if len(near) < len(near_all):
             # a likelihood sharper than these readings tell: every cell where it is high,
@@ -306,18 +306,17 @@ class HotSpotSearch:
             flat = self._band(region, flat, step, sse, len(c))
             near = evenly(near_all, _BAND_READINGS)
             c, t = counts[near], t_all[near]
-            sse, amps = self._fit(flat, near, c, t)
+            sse, _ = self._fit(flat, near, c, t)
             area = np.ones(len(flat))
         elif step > 1:
             # a likelihood sharper than the sub-grid: every cell where it is high, and the
             # sub-grid's others for the tails (each standing for step^2 cells)
             band = self._band(region, flat, step, sse, len(c))
             fine = np.setdiff1d(band, flat, assume_unique=True)
-            fine_sse, fine_amps = self._fit(fine, near, c, t)
+            fine_sse, _ = self._fit(fine, near, c, t)
             area = np.where(np.isin(flat, band), 1.0, float(step * step))
             flat = np.concatenate([flat, fine])
             sse = np.concatenate([sse, fine_sse], axis=1)
-            amps = np.concatenate([amps, fine_amps], axis=1)
             area = np.concatenate([area, np.ones(len(fine))])
         cand = points[flat]
         least = float(sse.min())
