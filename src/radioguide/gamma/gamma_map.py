@@ -19,11 +19,11 @@ a rate measured over normal tissue when one is given, else the median of the cel
 connected region of cells at ``tbr`` times the background or more whose weighted counts are
 significant against the background's Poisson expectation (``p < alpha``). A region with two
 peaks is cut between them (watershed), and a region that the hotter spots' fitted sources
-explain (two sources' tails adding up between them) is dropped. A hot spot is marked at the
-region's peak of the map smoothed over ``_MARKER_SMOOTH_MM``; below it, the point source that
-best explains the readings near the peak under the count model gives the depth and activity
-(and the subtraction that finds sources hidden on a brighter one's shoulder). It needs enough
-readings to be trusted.
+explain (two sources' tails adding up between them) is dropped. A hot spot's marker fuses the
+region's peak of the map smoothed over ``_MARKER_SMOOTH_MM`` with the place of the point source
+that best explains the readings near it under the count model (``HotSpotSearch._locate``),
+which also gives the depth and activity (and the subtraction that finds sources hidden on a
+brighter one's shoulder). It needs enough readings to be trusted.
 """
 
 from __future__ import annotations
