@@ -27,16 +27,26 @@ TABLE_INTERVALS = 8192  # the weight table: R(arccos c)^k at linspace(cos_half, 
 
 
 @nb.njit(cache=True, inline="always")
-def _cos_to(points, i, j, tx, ty, tz, ax, ay, az):
-    """Cosine of the angle between the axis and the tip-to-cell vector (-2: unknown cell)."""
+def _cos_within(points, i, j, tx, ty, tz, ax, ay, az, cos_half):
+    """Cosine of the angle between the axis and the tip-to-cell vector, or -2 outside the cone.
+
+    -2 too for an unknown cell. For a cone narrower than a half-space (``cos_half > 0``) the
+    test ``c >= cos_half`` is made on squares (``v.a > 0`` and ``(v.a)^2 >= cos_half^2 |v|^2``)
+    so that a cell outside costs neither a square root nor a division: most of a footprint's
+    box is outside.
+    """
     px = points[i, j, 0]
     if px != px:
         return -2.0
     vx = px - tx
     vy = points[i, j, 1] - ty
     vz = points[i, j, 2] - tz
-    d = math.sqrt(vx * vx + vy * vy + vz * vz)
-    return (vx * ax + vy * ay + vz * az) / max(d, 1e-9)
+    along = vx * ax + vy * ay + vz * az
+    d2 = vx * vx + vy * vy + vz * vz
+    if cos_half > 0.0 and (along <= 0.0 or along * along < cos_half * cos_half * d2):
+        return -2.0
+    c = along / max(math.sqrt(d2), 1e-9)
+    return c if c >= cos_half else -2.0
 
 
 @nb.njit(cache=True)
@@ -49,7 +59,8 @@ def _coarse_extent(points, coarse, r0, r1, c0, c1, tx, ty, tz, ax, ay, az, cos_h
     rmin, rmax, cmin, cmax = -1, -1, -1, -1
     for ci in range(r0, r1 + 1):
         for cj in range(c0, c1 + 1):
-            if _cos_to(points, ci * coarse, cj * coarse, tx, ty, tz, ax, ay, az) >= cos_half:
+            if _cos_within(points, ci * coarse, cj * coarse, tx, ty, tz, ax, ay, az,
+                           cos_half) >= cos_half:
                 if rmin < 0 or ci < rmin:
                     rmin = ci
                 if ci > rmax:
@@ -74,7 +85,7 @@ def _lookup(table, lo, c):
 @nb.njit(cache=True)
 def deposit(points, normals, weight, weighted_rate, weighted_counts, exposure, sensitivity,
             intrinsics, step, coarse, window_cells, cos_half, table, coverage, response,
-            tips, axes, hits, values):
+            tips, axes, hits, values, counts_only):
     """Spread readings over the cells; returns which readings reached any cell.
 
     Args:
@@ -102,6 +113,9 @@ def deposit(points, normals, weight, weighted_rate, weighted_counts, exposure, s
         hits: (n, 3) sensing points, mm.
         values: (n, 4) what each reading adds per unit weight: normalised rate, counts and
             dwell times the distance term; and its dwell, s.
+        counts_only: Add to ``weighted_rate`` and ``weighted_counts`` alone (the others
+            depend only on where the readings and cells are: spreading other counts of the
+            same readings on the same cells leaves them as they are).
 
     Returns:
         (n,) bool.
@@ -144,16 +158,20 @@ def deposit(points, normals, weight, weighted_rate, weighted_counts, exposure, s
         rate, counts, expo, dwell = values[r, 0], values[r, 1], values[r, 2], values[r, 3]
         for i in range(row0, row1):
             for j in range(col0, col1):
-                c = _cos_to(points, i, j, tx, ty, tz, ax, ay, az)
+                c = _cos_within(points, i, j, tx, ty, tz, ax, ay, az, cos_half)
                 if c < cos_half:
                     continue
                 w = _lookup(table, cos_half, c)
                 if w > 0.0:
                     touched[r] = True
-                    weight[i, j] += w
                     weighted_rate[i, j] += w * rate
                     weighted_counts[i, j] += w * counts
+                    if counts_only:
+                        continue
+                    weight[i, j] += w
                     exposure[i, j] += w * expo
+                elif counts_only:
+                    continue
                 # a source ``depth`` below the cell, as the count model sees it
                 sx = points[i, j, 0] - depth * normals[i, j, 0] - tx
                 sy = points[i, j, 1] - depth * normals[i, j, 1] - ty

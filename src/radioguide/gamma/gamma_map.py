@@ -101,7 +101,8 @@ class GammaMap(HotSpotSearch):
         # the hot-spot search's smoothed maps of the live accumulation, kept between
         # refreshes (grid_ops.SmoothedGrid)
         self._smoothings: dict[float, SmoothedGrid] = {}
-        self._levels: dict[tuple[object, ...], tuple[float, float]] = {}  # _unexplained's
+        # _unexplained's gains, per spot and readings (hot_spots._level_gains)
+        self._gains: dict[tuple[bytes, int, int], tuple[NDArray[np.float64], float] | None] = {}
         n = vs.shape
         self.weight = np.zeros(n)
         self.weighted_rate = np.zeros(n)
@@ -141,7 +142,7 @@ class GammaMap(HotSpotSearch):
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
         self._spacing = None
         self._fits.clear()
-        self._levels.clear()
+        self._gains.clear()
         self._smoothings.clear()  # the cell spacing, and so each sigma, may have changed
         self._stale = self._readings.n > 0
         self.known |= ok
@@ -184,13 +185,15 @@ class GammaMap(HotSpotSearch):
 
     def _deposit(self, counts: NDArray[np.float64], dwell_s: NDArray[np.float64],
                  tips: NDArray[np.float64], axes: NDArray[np.float64],
-                 hits: NDArray[np.float64]) -> NDArray[np.bool_]:
+                 hits: NDArray[np.float64], counts_only: bool = False) -> NDArray[np.bool_]:
         """Spread readings (tips, unit axes, sensing points (n, 3)) over their footprints.
 
         Each is weighed on the cells of its footprint (:mod:`~radioguide.gamma.deposit_kernels`:
         found on every ``_COARSE``-th cell first, in a window about the sensing point twice
         the footprint's radius on a surface facing the probe, then cell by cell in the box
-        around it). Unknown cells (NaN points) weigh 0.
+        around it). Unknown cells (NaN points) weigh 0. With ``counts_only`` only the
+        weighted rates and counts are added to (the same readings spread on the same cells
+        with other counts).
 
         Returns:
             (n,) which readings reached a cell.
@@ -207,7 +210,7 @@ class GammaMap(HotSpotSearch):
             self.exposure, self.sensitivity, intrinsics, self.step, _COARSE, window,
             self._cos_half, self._weight_table, self._coverage_args, self._response_table,
             np.ascontiguousarray(tips), np.ascontiguousarray(axes),
-            np.ascontiguousarray(hits), values)
+            np.ascontiguousarray(hits), values, counts_only)
 
     def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
         """Deposit every reading again on the current cells.
@@ -223,21 +226,26 @@ class GammaMap(HotSpotSearch):
         """
         if counts is None and not self._stale:
             return  # every reading was spread on the cells as they are
-        for arr in (self.weight, self.weighted_rate, self.weighted_counts, self.exposure,
-                    self.sensitivity):
+        # other counts on the cells the readings were spread on: the weights, exposures and
+        # coverage stay (they depend only on where the readings and cells are)
+        counts_only = not self._stale
+        for arr in (self.weighted_rate, self.weighted_counts) if counts_only else (
+                self.weight, self.weighted_rate, self.weighted_counts, self.exposure,
+                self.sensitivity):
             arr[:] = 0.0
-        self._fits.clear()
-        self._levels.clear()
+        self._fits.clear()  # the counts changed (the gains depend on the geometry alone)
         log = self._readings
         c = log.counts if counts is None else np.asarray(counts, dtype=np.float64)
         if log.n:
-            self._deposit(c.copy(), log.dwell_s.copy(), log.tips, log.axes, log.hits)
+            self._deposit(c.copy(), log.dwell_s.copy(), log.tips, log.axes, log.hits,
+                          counts_only)
         if counts is None:
             self._stale = False
 
     def clear(self) -> None:
         """Forget every reading (the cells and the surface stay)."""
         self._readings.clear()
+        self._gains.clear()
         self._stale = True
         self.rebuild()
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,7 +50,9 @@ _MAP_PEAK_SD_MM = 2.0
 # a hot spot's point-source fit, bounded: readings that take part and candidate cells
 _FIT_READINGS = 400
 _FIT_CELLS = 200
-_KERNEL_ENTRIES = 4_000_000  # a fit's kernel is computed this many entries at a time, at most
+# a fit's kernel is computed this many entries at a time, at most: its arrays then stay in the
+# CPU's cache (a 696 x 400 fit took 2.5 ms in one piece, 1.3 ms in pieces of 65 536)
+_KERNEL_ENTRIES = 65_536
 _CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
 _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
 
@@ -90,6 +92,15 @@ class HotSpot:
 
 # a hot spot, its source's fitted amplitude and the surface point straight above the source
 _Fitted = tuple[HotSpot, float, NDArray[np.float64]]
+
+
+class _ReadingRows(NamedTuple):
+    """Some readings' rows for the kernel's matrix products (float32, about their tips' mean)."""
+
+    centre: NDArray[np.float64]  # (3,) the tips' mean, mm
+    distance: NDArray[np.float32]  # (5, R) [-2 t, 1, |t|^2]
+    axial: NDArray[np.float32]  # (4, R) [a, -t.a]
+    normal: NDArray[np.float32]  # (4, R) [1, t]
 
 
 class HotSpotSearch:
@@ -133,7 +144,7 @@ class HotSpotSearch:
                 tuple[NDArray[np.float64], NDArray[np.float64],
                       NDArray[np.float64], float, float]]
     _smoothings: dict[float, SmoothedGrid]
-    _levels: dict[tuple[object, ...], tuple[float, float]]
+    _gains: dict[tuple[bytes, int, int], tuple[NDArray[np.float64], float] | None]
 
     if TYPE_CHECKING:
         def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
@@ -145,9 +156,11 @@ class HotSpotSearch:
 
         The angular response raised to ``sharpness``, zero beyond half the FWHM (the footprint).
         """
-        v = points[None] - tips[:, None]
-        d = np.linalg.norm(v, axis=2)
-        cos = np.einsum("rck,rk->rc", v, axes) / np.maximum(d, 1e-9)
+        # |p - t|^2 and (p - t).a from matrix products (float64: far within its precision)
+        d2 = ((points * points).sum(axis=1)[None] - 2.0 * (tips @ points.T)
+              + (tips * tips).sum(axis=1)[:, None])
+        cos = ((axes @ points.T - np.einsum("rk,rk->r", tips, axes)[:, None])
+               / np.sqrt(np.maximum(d2, 1e-18)))
         with np.errstate(invalid="ignore"):  # unknown cells (NaN) are outside
             inside = cos >= math.cos(0.5 * math.radians(self.model.fwhm_deg))
         w = np.zeros(cos.shape)
@@ -155,44 +168,62 @@ class HotSpotSearch:
                                                 ) ** self.sharpness
         return w
 
-    def _kernel(self, sources: NDArray[np.float64], near: NDArray[np.bool_] | NDArray[np.intp],
-                surface: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta) exp(-mu path)`` for some readings.
+    def _rows(self, near: NDArray[np.bool_] | NDArray[np.intp]) -> _ReadingRows:
+        """Some readings' rows for :meth:`_kernel` (``near``: a mask or indices)."""
+        f4 = np.float32
+        tips = self._readings.tips[near]
+        axes = self._readings.axes[near].astype(f4)
+        centre = tips.mean(axis=0) if len(tips) else np.zeros(3)
+        tip = (tips - centre).astype(f4)
+        ones = np.ones((len(tip), 1), f4)
+        return _ReadingRows(
+            centre,
+            np.ascontiguousarray(np.hstack([f4(-2.0) * tip, ones,
+                                            (tip * tip).sum(axis=1, keepdims=True)]).T),
+            np.ascontiguousarray(np.hstack([axes, -(tip * axes).sum(axis=1, keepdims=True)]).T),
+            np.ascontiguousarray(np.hstack([ones, tip]).T))
 
-        ``near`` picks the readings: a mask or indices. ``surface`` (S, 3): the surface point
+    def _kernel(self, sources: NDArray[np.float64], rows: _ReadingRows,
+                surface: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
+        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta) exp(-mu path)`` for R readings.
+
+        ``rows``: the readings (:meth:`_rows`). ``surface`` (S, 3): the surface point
         straight above each source along the tissue's normal (None: no attenuation); the
         tissue path towards a tip is the depth over the cosine to that normal (at least 0.2),
         as the count model has it: on an oblique scan it changes with the probe's pose (by
         ~10 % for a source 5 mm deep seen 70 degrees from the normal), so it moves the fitted
-        place, not only ``A``. Distances and axial components come from matrix products
-        (``|s - t|^2 = |s|^2 - 2 s.t + |t|^2`` about the tips' mean, and
-        ``(s - t).a = s.a - t.a``), all in float32 about the tips' mean (relative error
-        ~1e-6, far below the counts' Poisson noise): a fit's 800 candidate sources against
-        400 readings, where ``arccos`` in float64 took most of the time.
+        place, not only ``A``. Distances, axial and normal components are each one matrix
+        product of augmented rows (``|s - t|^2 = [s, |s|^2, 1] . [-2 t, 1, |t|^2]``,
+        ``(s - t).a = [s, 1] . [a, -t.a]``), in float32 about the tips' mean (relative error
+        ~1e-6, far below the counts' Poisson noise), and the rest is done in place.
         """
-        tips = self._readings.tips[near]
-        axes = self._readings.axes[near]
-        centre = tips.mean(axis=0) if len(tips) else np.zeros(3)
         f4 = np.float32
-        src, tip = (sources - centre).astype(f4), (tips - centre).astype(f4)
-        d2 = ((src * src).sum(axis=1)[:, None] - f4(2.0) * (src @ tip.T)
-              + (tip * tip).sum(axis=1)[None])
-        d = np.sqrt(np.maximum(d2, f4(0.0)))
-        along = src @ axes.T.astype(f4) - np.einsum("ik,ik->i", tip, axes.astype(f4))[None]
-        cos = np.clip(along / np.maximum(d, f4(1e-9)), f4(-1.0), f4(1.0))
-        theta = np.arccos(cos) * f4(1.0 / self.model.sigma_rad)
-        d0 = f4(self.model.d0_mm)
-        kernel = d0 * d0 / (d + d0) ** 2 * np.exp(f4(-0.5) * theta * theta)
+        src = (sources - rows.centre).astype(f4)
+        ones = np.ones((len(src), 1), f4)
+        dist = np.hstack([src, (src * src).sum(axis=1, keepdims=True), ones]) @ rows.distance
+        np.sqrt(np.maximum(dist, f4(0.0), out=dist), out=dist)
+        inv_dist = np.reciprocal(np.maximum(dist, f4(1e-9)))
+        # the exponent: -theta^2 / (2 sigma^2), and the tissue path's -mu depth / cos_n
+        expo = np.hstack([src, ones]) @ rows.axial
+        expo *= inv_dist
+        np.arccos(np.clip(expo, f4(-1.0), f4(1.0), out=expo), out=expo)
+        np.square(expo, out=expo)
+        expo *= f4(-0.5 / self.model.sigma_rad ** 2)
         if surface is not None and self.model.mu_per_mm > 0:
             up = (surface - sources).astype(f4)  # depth times the outward normal
             depth = np.linalg.norm(up, axis=1)
-            deep = depth > 0  # no path for a source on the surface
-            up, depth = up[deep], depth[deep]
-            # (t - s).up / (d depth): the cosine to the normal; path = depth / cosine
-            toward = up @ tip.T - (src[deep] * up).sum(axis=1)[:, None]
-            cos_n = np.maximum(toward / np.maximum(d[deep] * depth[:, None], f4(1e-9)),
-                               f4(0.2))
-            kernel[deep] *= np.exp(f4(-self.model.mu_per_mm) * depth[:, None] / cos_n)
+            unit = up / np.maximum(depth, f4(1e-9))[:, None]  # zero for a source on the surface
+            # cos_n = (t - s).n / d; the path's term -mu depth / max(cos_n, 0.2)
+            cos_n = np.hstack([-(src * unit).sum(axis=1, keepdims=True), unit]) @ rows.normal
+            cos_n *= inv_dist
+            np.reciprocal(np.maximum(cos_n, f4(0.2), out=cos_n), out=cos_n)
+            cos_n *= (f4(-self.model.mu_per_mm) * depth)[:, None]
+            expo += cos_n
+        kernel = np.exp(expo, out=expo)
+        dist += f4(self.model.d0_mm)
+        np.square(dist, out=dist)
+        kernel *= f4(self.model.d0_mm ** 2)
+        kernel /= dist
         return kernel
 
     def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
@@ -208,16 +239,17 @@ class HotSpotSearch:
         sources = np.concatenate([cand + z * inward for z in depths])
         tops = np.tile(cand, (len(depths), 1))
         sse, amp = np.zeros(len(sources)), np.zeros(len(sources))
-        block = max(1, _KERNEL_ENTRIES // max(len(near), 1))  # the exact search's memory
+        rows = self._rows(near)
+        block = max(1, _KERNEL_ENTRIES // max(len(near), 1))
         for i in range(0, len(sources), block):
             part = slice(i, i + block)
             sse[part], amp[part] = self._least_squares(
-                self._kernel(sources[part], near, tops[part]), c, t)
+                self._kernel(sources[part], rows, tops[part]), c, t)
         shape = (len(depths), len(flat))
         return sse.reshape(shape), amp.reshape(shape)
 
     @staticmethod
-    def _least_squares(k: NDArray[np.float64], c: NDArray[np.float64], t: NDArray[np.float64]
+    def _least_squares(k: NDArray[np.floating], c: NDArray[np.float64], t: NDArray[np.float64]
                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R)."""
         # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
@@ -341,7 +373,8 @@ class HotSpotSearch:
         depth = float(joint.sum(axis=1) @ depths)
         inward = -self.normals.reshape(-1, 3)[flat]
         source = mean + (depths @ joint) @ inward
-        _, amp = self._least_squares(self._kernel(source[None], near, mean[None]), c, t)
+        _, amp = self._least_squares(self._kernel(source[None], self._rows(near),
+                                                             mean[None]), c, t)
         fit = (marker, source, mean, depth, float(amp[0]))
         if reuse:
             if len(self._fits) >= _KEPT_FITS:
@@ -587,7 +620,7 @@ class HotSpotSearch:
         found = list(first)
         if first and second_pass:
             t = self._readings.dwell_s
-            everyone = np.ones(len(counts), bool)
+            everyone = self._rows(np.ones(len(counts), bool))
             expected = sum(amp * t * self._kernel(sp.source_mm[None], everyone, top[None])[0]
                            for sp, amp, top in first)
             saved = [a.copy() for a in (self.weight, self.weighted_rate, self.weighted_counts,
@@ -623,33 +656,28 @@ class HotSpotSearch:
         fitted sources are taken from the readings (what CLEAN does in radio astronomy:
         J. A. Hogbom, "Aperture synthesis with a non-regular distribution of interferometer
         baselines", A&AS 1974). A spot is kept when its peak, scaled by the share of the map
-        around it (within ``_MARKER_SMOOTH_MM``) that the kept spots' sources leave, still
-        reaches ``tbr`` times ``bg``. With ``fit_readings`` that share is measured on at most
-        that many of the readings that reach there (evenly spread over the session).
+        around it (within ``_MARKER_SMOOTH_MM`` of the marker rounded to
+        ``_CENTRE_GRID_MM``) that the kept spots' sources leave, still reaches ``tbr`` times
+        ``bg``. With ``fit_readings`` that share is measured on at most that many of the
+        readings that reach there (evenly spread over the session).
         """
         kept: list[_Fitted] = []
         t = self._readings.dwell_s
         for sp, amp, top in spots:
             if kept:  # only the readings that reach the spot's neighbourhood count there
-                # about the marker to the millimetre (the query goes on incrementally while
-                # the marker moves within that; widened by the rounding's reach)
+                # about the marker to the millimetre: the query goes on incrementally, and
+                # the gains are kept, while the marker moves within that
                 grid = np.round(sp.position_mm / _CENTRE_GRID_MM) * _CENTRE_GRID_MM
-                idx = evenly(self._reaching(grid, _MARKER_SMOOTH_MM + 0.87 * _CENTRE_GRID_MM),
-                             fit_readings)
-                key = (sp.position_mm.tobytes(), len(idx), bg,
-                       tuple((k.source_mm.tobytes(), a) for k, a, _ in kept))
-                levels = self._levels.pop(key, None)
-                if levels is None:  # not the same spot, readings and sources as before
-                    expected = sum(a * t[idx] * self._kernel(k.source_mm[None], idx,
-                                                                 above[None])[0]
-                                   for k, a, above in kept)
-                    left, full = self._levels_near(sp.position_mm, idx, (
-                        np.maximum(counts[idx] - expected, 0.0), counts[idx]), bg)
-                    levels = (left, full)
-                if len(self._levels) >= _KEPT_FITS:
-                    self._levels.pop(next(iter(self._levels)))
-                self._levels[key] = levels
-                left, full = levels
+                idx = evenly(self._reaching(grid, _MARKER_SMOOTH_MM), fit_readings)
+                gains = self._level_gains(grid, idx)
+                if gains is None:
+                    continue
+                g, prior = gains
+                rows = self._rows(idx)
+                expected = sum(a * t[idx] * self._kernel(k.source_mm[None], rows, above[None])[0]
+                               for k, a, above in kept)
+                left = float(np.maximum(counts[idx] - expected, 0.0) @ g) + prior * bg
+                full = float(counts[idx] @ g) + prior * bg
                 if not sp.peak_cps * left / full >= tbr * bg:
                     continue
             kept.append((sp, amp, top))
@@ -682,17 +710,30 @@ class HotSpotSearch:
         return self._readings.aimed_within(position, radius_mm,
                                            0.5 * math.radians(self.model.fwhm_deg))
 
-    def _levels_near(self, position: NDArray[np.float64], readings: NDArray[np.intp],
-                     counts: tuple[NDArray[np.float64], ...], bg: float) -> list[float]:
-        """Mean map value within ``_MARKER_SMOOTH_MM`` of ``position``, per set of counts.
+    def _level_gains(self, position: NDArray[np.float64], readings: NDArray[np.intp]
+                     ) -> tuple[NDArray[np.float64], float] | None:
+        """The map's mean value within ``_MARKER_SMOOTH_MM`` of a point as ``counts @ g + c bg``.
 
-        ``readings`` are those that may reach there (:meth:`_reaching`), ``counts`` theirs.
+        ``readings`` are those that may reach there (:meth:`_reaching`). The mean over those
+        cells of each cell's value (its readings' normalised counts weighed by the footprint,
+        with ``prior_weight`` of the background ``bg``) is linear in the counts: ``g`` (R,) and
+        ``c`` depend only on where the readings and cells are, so they are kept for the spots
+        that no new reading reaches (the other sites' while the surgeon scans one). None when
+        no cell is there.
         """
+        key = (position.tobytes(), len(readings), int(readings[-1]) if len(readings) else -1)
+        if key in self._gains:
+            return self._gains[key]
         cells = self._cells_within(position, _MARKER_SMOOTH_MM)
-        if not len(cells):
-            return [math.nan] * len(counts)
-        log = self._readings
-        w = self._footprint_weights(cells, log.tips[readings], log.axes[readings])
-        norm = log.dwell_s[readings] * self.model.geometric(log.distance_mm[readings])
-        den = w.sum(axis=0) + self.prior_weight
-        return [float(np.mean(((c / norm) @ w + self.prior_weight * bg) / den)) for c in counts]
+        gains = None
+        if len(cells):
+            log = self._readings
+            w = self._footprint_weights(cells, log.tips[readings], log.axes[readings])
+            norm = log.dwell_s[readings] * self.model.geometric(log.distance_mm[readings])
+            inv_den = 1.0 / (w.sum(axis=0) + self.prior_weight)  # (cells,)
+            gains = ((w @ inv_den) / (len(cells) * norm),
+                     self.prior_weight * float(inv_den.mean()))
+        if len(self._gains) >= _KEPT_FITS:
+            self._gains.pop(next(iter(self._gains)))
+        self._gains[key] = gains
+        return gains
