@@ -232,6 +232,22 @@ def test_a_search_bounded_for_long_sessions_finds_the_exact_computations_hot_spo
     assert np.linalg.norm(bounded[0].source_mm - exact[0].source_mm) <= 4.5
 
 
+def test_a_sharp_likelihood_places_the_source_between_the_cells_and_depths():
+    """Noiseless counts over a source half a cell from four cells and between two candidate
+    depths: the likelihood is sharper than the grid, and the place is found between them."""
+    probe = _scan([], n=1, noise=False)
+    cells = probe.points.reshape(-1, 3)
+    near4 = cells[np.argsort(np.linalg.norm(cells[:, :2] - [2.0, -3.0], axis=1))[:4]]
+    x, y = near4[:, :2].mean(axis=0)  # the middle of the four cells
+    spacing = float(np.linalg.norm(near4[0] - near4[1:], axis=1).min())
+    gm = _scan([_src(x, y, 6.0)], n=1500, seed=3, noise=False, half_mm=(15.0, 15.0))
+    spot, = gm.hot_spots(fit_readings=None)
+    off = float(np.linalg.norm(spot.position_mm[:2] - [x, y]))
+    assert np.min(np.linalg.norm(cells[:, :2] - [x, y], axis=1)) > 0.3 * spacing
+    assert off < 0.1 * spacing, (off, spacing)
+    assert abs(spot.depth_mm - 6.0) < 1.0
+
+
 def test_a_fit_is_reused_only_while_nothing_new_reached_it():
     """After readings elsewhere the search gives what a map that never searched gives."""
     gm = _scan([_src(-12.0, 0.0, 5.0)], n=800, seed=4, half_mm=(25.0, 20.0),

@@ -1,11 +1,12 @@
-"""The map's grid helpers: the incrementally updated smoothing against smoothing from scratch."""
+"""The map's grid helpers: the incrementally updated smoothing against smoothing from scratch,
+and the sub-grid minimum against an analytic quadratic."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
 
-from radioguide.gamma.grid_ops import SmoothedGrid, smoothed, smoothed_over
+from radioguide.gamma.grid_ops import SmoothedGrid, quadratic_minimum, smoothed, smoothed_over
 
 
 def _grid(rng: np.random.Generator, shape: tuple[int, int] = (90, 160)) -> np.ndarray:
@@ -58,3 +59,36 @@ def test_smoothed_over_keeps_one_grid_per_sigma_and_masks_unlabelled_cells() -> 
         np.testing.assert_allclose(out[inside], smoothed(v, sigma)[inside], rtol=1e-12)
         assert np.all(out[~inside] == -np.inf)
     assert sorted(grids) == [1.5, 3.0]
+
+
+def _samples(spacing: tuple[float, float, float]) -> np.ndarray:
+    """(27, 3) a 3 x 3 x 3 grid about the origin, a little sheared (a tilted surface's cells)."""
+    g = np.stack(np.meshgrid(*[np.arange(-1.0, 2.0) * s for s in spacing], indexing="ij"),
+                 -1).reshape(-1, 3)
+    return g @ np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.05], [0.0, 0.0, 1.0]])
+
+
+def test_quadratic_minimum_finds_a_bowls_minimum_between_the_samples() -> None:
+    rng = np.random.default_rng(4)
+    offsets = _samples((0.6, 0.6, 4.0))
+    for _ in range(20):
+        a = rng.normal(size=(3, 3))
+        hessian = a @ a.T + np.diag([2.0, 2.0, 0.1])  # positive definite
+        truth = rng.uniform(-1.0, 1.0, 3) * np.array([0.3, 0.3, 2.0])
+        off = offsets - truth
+        values = 7.0 + 0.5 * np.einsum("mi,ij,mj->m", off, hessian, off)
+        found = quadratic_minimum(offsets, values, np.array([0.6, 0.6, 4.0]))
+        assert found is not None
+        np.testing.assert_allclose(found, truth, atol=1e-9)
+
+
+def test_quadratic_minimum_refuses_a_saddle_and_a_minimum_out_of_reach() -> None:
+    offsets = _samples((0.6, 0.6, 4.0))
+    x, y, z = offsets.T
+    assert quadratic_minimum(offsets, x * x - y * y + z * z, np.full(3, 5.0)) is None
+    far = (x - 2.0) ** 2 + y * y + z * z  # a bowl whose minimum is 2 mm away
+    assert quadratic_minimum(offsets, far, np.array([0.6, 0.6, 4.0])) is None
+    np.testing.assert_allclose(quadratic_minimum(offsets, far, np.full(3, 3.0)),
+                               [2.0, 0.0, 0.0], atol=1e-9)
+    # too few samples to tell the cross terms: no fit
+    assert quadratic_minimum(offsets[:6], far[:6], np.full(3, 3.0)) is None

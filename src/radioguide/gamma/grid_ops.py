@@ -12,8 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-__all__ = ["SmoothedGrid", "evenly", "grid_normals", "smoothed", "smoothed_over", "thinned",
-           "widened"]
+__all__ = ["SmoothedGrid", "evenly", "grid_normals", "quadratic_minimum", "smoothed",
+           "smoothed_over", "thinned", "widened"]
 
 
 def grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -160,3 +160,36 @@ def thinned(cells: NDArray[np.intp], width: int, most: int) -> tuple[NDArray[np.
     if not keep.any():
         keep[len(rows) // 2] = True
     return cells[keep], s
+
+
+def quadratic_minimum(offsets: NDArray[np.float64], values: NDArray[np.float64],
+                      reach: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The minimum of the quadratic fitted (least squares) to values sampled about a point.
+
+    Sub-grid refinement of a minimum found on a grid (the 3D analogue of the parabolic peak
+    interpolation of image registration, e.g. Q. Tian and M. N. Huhns, "Algorithms for
+    subpixel registration", CVGIP 1986).
+
+    Args:
+        offsets: (M, 3) the samples' places about the grid's best one, M >= 10 spread in all
+            three directions.
+        values: (M,) the values there.
+        reach: (3,) the box the minimum must lie in, each way along each axis.
+
+    Returns:
+        (3,) the minimum's offset, or None when the fit is not a bowl (its Hessian not
+        positive definite) or its minimum is outside ``reach``.
+    """
+    x, y, z = offsets.T
+    design = np.stack([np.ones_like(x), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z], 1)
+    coef, _, rank, _ = np.linalg.lstsq(design, values, rcond=None)
+    if rank < design.shape[1]:
+        return None
+    g = coef[1:4]
+    hessian = np.array([[2 * coef[4], coef[7], coef[8]],
+                        [coef[7], 2 * coef[5], coef[9]],
+                        [coef[8], coef[9], 2 * coef[6]]])
+    if np.any(np.linalg.eigvalsh(hessian) <= 0):
+        return None
+    best = np.linalg.solve(hessian, -g)
+    return best if bool(np.all(np.abs(best) <= reach)) else None

@@ -26,7 +26,14 @@ from numpy.typing import NDArray
 from scipy import ndimage, stats
 
 from radioguide.gamma.counts import CountModel
-from radioguide.gamma.grid_ops import SmoothedGrid, evenly, smoothed_over, thinned, widened
+from radioguide.gamma.grid_ops import (
+    SmoothedGrid,
+    evenly,
+    quadratic_minimum,
+    smoothed_over,
+    thinned,
+    widened,
+)
 from radioguide.gamma.reading_log import ReadingLog
 from radioguide.geometry.camera import PinholeCamera
 
@@ -43,6 +50,8 @@ _MARKER_SMOOTH_MM = 2.5  # the map's peak is that of the map smoothed this much
 _FIT_RADIUS_MM = 15.0  # a source is fitted below the covered cells this near the map's peak
 _LIKELY = 1e-3  # a sub-grid's cells this likely (of the best) are refitted cell by cell
 _BAND_READINGS = 800  # readings in that refit, at most
+_REFINE_READINGS = 2000  # readings in the fit between the cells (_refined), at most
+_REFINE_MOVES = 3  # times that fit moves to a neighbouring cell or depth, at most
 # the map's peak's uncertainty each way, fused with the fit's place (_locate); with 2 mm the
 # sources within 5 mm on bench/hot_spots.py's scans were as many as with the peak alone, and
 # more where the sources lie anywhere under the sweep (docs/ar.md)
@@ -353,13 +362,34 @@ class HotSpotSearch:
         cand = points[flat]
         least = float(sse.min())
         var = max(least / max(len(c) - 3, 1), 1e-12)
-        joint = area * np.exp(-(sse - least) / (2.0 * var))  # (D, C)
+        # the readings that took part stand for all that sensed there: their SSE's rise is
+        # that share of all the readings' (else a subset's broader likelihood would let the
+        # map's peak pull the fused place further than all the readings would)
+        share = len(near_all) / len(near)
+        joint = area * np.exp(-(sse - least) * share / (2.0 * var))  # (D, C)
         joint /= joint.sum()
-        w = joint.sum(axis=0)  # per cell, over its depths
-        mean = w @ cand
-        off = cand - mean
+        inward = -self.normals.reshape(-1, 3)[flat]
         # the cells' own spacing as the least spread: a sharp likelihood is one cell wide
-        cov = (w[:, None] * off).T @ off + (self._spacing_mm() ** 2 / 12.0) * np.eye(3)
+        floor = (self._spacing_mm() ** 2 / 12.0) * np.eye(3)
+        best = np.unravel_index(int(np.argmax(joint)), joint.shape)
+        # sharper than the grid: the place between its cells and depths
+        refined = None
+        if joint[best] > 0.5:  # with up to _REFINE_READINGS readings (a few sources' fit)
+            sharp = evenly(near_all, None if fit_readings is None else _REFINE_READINGS)
+            refined = self._refined(int(flat[best[1]]), int(best[0]), sharp, counts[sharp],
+                                    t_all[sharp])
+        depths = np.asarray(_DEPTHS_MM)
+        if refined is None:
+            w = joint.sum(axis=0)  # per cell, over its depths
+            mean = w @ cand
+            off = cand - mean
+            cov = (w[:, None] * off).T @ off + floor
+            # the source: the likelihood's mean, below the fit's mean surface point
+            depth = float(joint.sum(axis=1) @ depths)
+            source = mean + (depths @ joint) @ inward
+        else:
+            source, mean, depth = refined
+            cov = floor
         peak_info = np.eye(3) / _MAP_PEAK_SD_MM ** 2
         fit_info = np.linalg.inv(cov)
         fused = np.linalg.solve(fit_info + peak_info, fit_info @ mean
@@ -368,11 +398,6 @@ class HotSpotSearch:
         cell = int(region[np.argmin(np.linalg.norm(points[region] - fused, axis=1))])
         normal = self.normals.reshape(-1, 3)[cell]
         marker = fused - float((fused - points[cell]) @ normal) * normal
-        # the source: the likelihood's mean, below the fit's mean surface point
-        depths = np.asarray(_DEPTHS_MM)
-        depth = float(joint.sum(axis=1) @ depths)
-        inward = -self.normals.reshape(-1, 3)[flat]
-        source = mean + (depths @ joint) @ inward
         _, amp = self._least_squares(self._kernel(source[None], self._rows(near),
                                                              mean[None]), c, t)
         fit = (marker, source, mean, depth, float(amp[0]))
@@ -510,6 +535,66 @@ class HotSpotSearch:
             seed = ndimage.binary_dilation(seed, np.ones((2 * step - 1, 2 * step - 1), bool))
         band, _ = thinned(region[seed[rows - r0, cols - c0]], width, _FIT_CELLS)
         return band
+
+    def _refined(self, cell: int, depth_index: int, near: NDArray[np.intp],
+                 c: NDArray[np.float64], t: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
+        """The source between the grid's cells and depths, where its likelihood is sharper.
+
+        With thousands of readings the likelihood is narrower than a cell (0.6 mm at 150 mm)
+        and a depth step: its mean is then its best candidate, and the place moves a cell at
+        a time. The SSE's quadratic fitted over the best candidate's neighbours (the 3 x 3
+        cells about its cell, at its depth and the depths either side, fitted with the same
+        readings) gives the place between them (:func:`grid_ops.quadratic_minimum`).
+
+        Args:
+            cell: The best candidate's cell (flat index).
+            depth_index: Its depth (index into ``_DEPTHS_MM``).
+            near: The readings of the fit (indices).
+            c: (R,) their counts.
+            t: (R,) their dwell times, s.
+
+        Returns:
+            The source (3,), the surface point above it (3,) and its depth (mm); None where
+            the best is at the shallowest or deepest depth or beside an unread cell, or the
+            SSE is not a bowl there, or its minimum stays more than a cell or a depth step
+            away after ``_REFINE_MOVES`` moves to the candidate nearest it.
+        """
+        depths = np.asarray(_DEPTHS_MM)
+        h, w = self.grid_shape
+        for _ in range(_REFINE_MOVES + 1):
+            i, j = divmod(cell, w)
+            if not (0 < depth_index < len(depths) - 1 and 0 < i < h - 1 and 0 < j < w - 1):
+                return None
+            around = (np.arange(i - 1, i + 2)[:, None] * w
+                      + np.arange(j - 1, j + 2)[None]).ravel()
+            if not self.covered.ravel()[around].all():
+                return None
+            points = self.points.reshape(-1, 3)[around]
+            inward = -self.normals.reshape(-1, 3)[around]
+            levels = np.arange(depth_index - 1, depth_index + 2)
+            sse = self._fit(around, near, c, t, tuple(depths[levels]))[0]  # (3, 9)
+            n = inward[4]  # the middle cell's
+            u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+            u /= np.linalg.norm(u)
+            frame = np.stack([u, np.cross(n, u), n])  # two tangents and the inward normal
+            sources = points[None] + depths[levels][:, None, None] * inward[None]
+            base = points[4] + depths[depth_index] * n
+            spacing = float(np.linalg.norm(points[[3, 1]] - points[4], axis=1).max())
+            step = float(depths[depth_index + 1] - depths[depth_index])
+            found = quadratic_minimum((sources.reshape(-1, 3) - base) @ frame.T,
+                                      sse.reshape(-1), np.array([2 * spacing, 2 * spacing,
+                                                                 1.5 * step]))
+            if found is None:
+                return None
+            on_surface = points[4] + found[:2] @ frame[:2]
+            if float(np.linalg.norm(found[:2])) <= spacing and abs(found[2]) <= step:
+                return base + found @ frame, on_surface, float(depths[depth_index] + found[2])
+            # beyond the neighbours about this cell or depth (the grid's best beside the
+            # likelihood's): the fit again about the candidate nearest the minimum
+            nearest = int(np.argmin(np.linalg.norm(points - on_surface, axis=1)))
+            cell, depth_index = int(around[nearest]), depth_index + int(round(found[2] / step))
+        return None
 
     def _covered_near(self, cell: int, radius_mm: float) -> NDArray[np.intp]:
         """Flat indices (ascending) of the covered cells within ``radius_mm`` of a cell.
