@@ -28,7 +28,9 @@ The baseline is the peak of the map (the highest smoothed cell) within 25 mm of 
 the colour map alone shows. ``exact apart``: the largest distance, over the seeds, between the
 hot spots of the map's bounded search (each fit on at most 400 readings and cells, as live and
 in an hour's session) and those of the exact one (``fit_readings=None``), with the background
-reading (target: 0.5 mm).
+reading (target: 0.5 mm): ``live`` as the live refresh finds them (``second_pass=False``: the
+first pass), ``final`` with the second pass (the sources the subtraction of the first pass's
+finds), as at the end of a session.
 Run:
 ``.venv/bin/python bench/hot_spots.py [--seeds N]``.
 """
@@ -105,6 +107,7 @@ class ScanResult:
     false_reading: int
     false_median: int
     exact_apart_mm: float  # the bounded search's spots to the exact search's (background reading)
+    live_apart_mm: float  # the same for the live refresh's first pass (second_pass=False)
 
 
 def _score(spots: list, above: np.ndarray) -> tuple[list[float], int]:
@@ -143,7 +146,9 @@ def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
     spots = gm.hot_spots()
     reading, false_reading = _score(spots, above)
     apart = _apart(spots, gm.hot_spots(fit_readings=None))
-    return ScanResult(reading, median, baseline, false_reading, false_median, apart)
+    live = _apart(gm.hot_spots(second_pass=False),
+                  gm.hot_spots(second_pass=False, fit_readings=None))
+    return ScanResult(reading, median, baseline, false_reading, false_median, apart, live)
 
 
 def _fmt(values: list[float]) -> str:
@@ -165,7 +170,7 @@ def main() -> None:
           "point above the source, mm (target <= 5)")
     print(f"{'protocol':<15} {'depth':>5}  {'hot spots, background reading':<44} "
           f"{'hot spots, background from the scan':<44} {'baseline: map peak':<40}"
-          f" false r/s  s/scan  exact apart")
+          f" false r/s  s/scan  exact apart: live, final")
     for protocol in PROTOCOLS:
         t0 = time.perf_counter()
         rows = [run_protocol(protocol, seed) for seed in range(args.seeds)]
@@ -175,7 +180,9 @@ def main() -> None:
             cells = [_fmt([getattr(r, name)[k] for r in rows])
                      for name in ("reading", "median", "baseline")]
             apart = max(r.exact_apart_mm for r in rows)
-            tail = f" {false:>9}  {per_scan:6.1f}  {apart:6.2f} mm" if k == 0 else ""
+            live = max(r.live_apart_mm for r in rows)
+            tail = (f" {false:>9}  {per_scan:6.1f}  {live:6.2f}, {apart:5.2f} mm" if k == 0
+                    else "")
             print(f"{protocol.name:<15} {depth:>3} mm  {cells[0]:<44} {cells[1]:<44} "
                   f"{cells[2]:<40}{tail}")
 
