@@ -147,6 +147,30 @@ def test_rebuild_on_a_refined_surface_equals_a_map_built_on_it():
     np.testing.assert_allclose(early.weighted_counts, final.weighted_counts, rtol=1e-9)
 
 
+def test_a_rebuild_split_over_threads_spreads_what_one_thread_does(monkeypatch):
+    """Every reading spread again in four parts on their own arrays, added up: the sums one
+    pass gives, for the full rebuild and for other counts on the same cells."""
+    import radioguide.gamma.gamma_map as gamma_map
+
+    gm = _scan([_src(0.0, 0.0, 5.0)], n=400, seed=2)
+    arrays = ("weight", "weighted_rate", "weighted_counts", "exposure", "sensitivity")
+    residual = gm._readings.counts * 0.5 + 1.0
+
+    def spread(counts):
+        gm._stale = counts is None
+        gm.rebuild(counts)
+        return {a: getattr(gm, a).copy() for a in arrays}
+
+    one = [spread(None), spread(residual)]
+    monkeypatch.setattr(gamma_map, "_THREADED_READINGS", 100)
+    monkeypatch.setattr(gamma_map.os, "cpu_count", lambda: 4)
+    split = [spread(None), spread(residual)]
+    assert np.any(one[0]["weighted_counts"] != one[1]["weighted_counts"])
+    for a, b in zip(one, split, strict=True):
+        for name in arrays:
+            np.testing.assert_allclose(b[name], a[name], rtol=1e-12, atol=1e-12, err_msg=name)
+
+
 def test_a_deep_source_on_a_bright_ones_shoulder_is_found_by_subtraction():
     """A 4 MBq source 5 mm deep and a 1 MBq one 10 mm deep, 18 mm apart: one region with one
     peak; subtracting the bright source's fitted counts uncovers the weak one."""

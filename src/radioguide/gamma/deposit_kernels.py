@@ -82,7 +82,7 @@ def _lookup(table, lo, c):
     return table[k] + (x - k) * (table[k + 1] - table[k])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)  # nogil: a long rebuild is spread over threads
 def deposit(points, normals, weight, weighted_rate, weighted_counts, exposure, sensitivity,
             intrinsics, step, coarse, window_cells, cos_half, table, coverage, response,
             tips, axes, hits, values, counts_only):

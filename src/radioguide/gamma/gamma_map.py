@@ -29,6 +29,8 @@ brighter one's shoulder). It needs enough readings to be trusted.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,6 +46,9 @@ from radioguide.surface.depth_map import SurfaceEstimate
 __all__ = ["GammaMap", "HotSpot"]
 
 _COARSE = 4  # cells: a reading's footprint is found on every 4th cell first
+# readings spread at once (a rebuild) beyond this are split over the CPU's cores (at most 4),
+# each part on its own arrays, added up after (the same sums within float rounding)
+_THREADED_READINGS = 20_000
 
 
 class GammaMap(HotSpotSearch):
@@ -205,12 +210,30 @@ class GammaMap(HotSpotSearch):
         window = (2.0 * reach_mm / max(self._spacing_mm(), 1e-6)).astype(np.int64) + 2 * _COARSE
         cam = self.camera.K
         intrinsics = np.array([cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]])
-        return deposit_kernels.deposit(
-            self.points, self.normals, self.weight, self.weighted_rate, self.weighted_counts,
-            self.exposure, self.sensitivity, intrinsics, self.step, _COARSE, window,
-            self._cos_half, self._weight_table, self._coverage_args, self._response_table,
-            np.ascontiguousarray(tips), np.ascontiguousarray(axes),
-            np.ascontiguousarray(hits), values, counts_only)
+        tips, axes, hits = (np.ascontiguousarray(a) for a in (tips, axes, hits))
+        own = (self.weight, self.weighted_rate, self.weighted_counts, self.exposure,
+               self.sensitivity)
+
+        def part(span: slice, out: tuple[NDArray[np.float64], ...]) -> NDArray[np.bool_]:
+            return deposit_kernels.deposit(
+                self.points, self.normals, *out, intrinsics, self.step, _COARSE,
+                window[span], self._cos_half, self._weight_table, self._coverage_args,
+                self._response_table, tips[span], axes[span], hits[span], values[span],
+                counts_only)
+
+        n = len(tips)
+        workers = min(os.cpu_count() or 1, 4, max(1, n // _THREADED_READINGS))
+        if workers == 1:
+            return part(slice(None), own)
+        edges = np.linspace(0, n, workers + 1).astype(int)
+        spans = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+        outs = [own] + [tuple(np.zeros_like(a) for a in own) for _ in spans[1:]]
+        with ThreadPoolExecutor(workers) as pool:
+            touched = list(pool.map(part, spans, outs))
+        for out in outs[1:]:
+            for mine, theirs in zip(own, out, strict=True):
+                mine += theirs
+        return np.concatenate(touched)
 
     def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
         """Deposit every reading again on the current cells.
