@@ -30,7 +30,8 @@ hot spots of the map's bounded search (each fit on at most 400 readings and cell
 in an hour's session) and those of the exact one (``fit_readings=None``), with the background
 reading (target: 0.5 mm): ``live`` as the live refresh finds them (``second_pass=False``: the
 first pass), ``final`` with the second pass (the sources the subtraction of the first pass's
-finds), as at the end of a session.
+finds), as at the end of a session (``exact_readings=0``: bounded, though a session this short
+ends with the exact analysis).
 Run:
 ``.venv/bin/python bench/hot_spots.py [--seeds N]``.
 """
@@ -145,7 +146,7 @@ def run_protocol(protocol: Protocol, seed: int) -> ScanResult:
     gm.background_cps = session.background_cps
     spots = gm.hot_spots()
     reading, false_reading = _score(spots, above)
-    apart = _apart(spots, gm.hot_spots(fit_readings=None))
+    apart = _apart(gm.hot_spots(exact_readings=0), gm.hot_spots(fit_readings=None))
     live = _apart(gm.hot_spots(second_pass=False),
                   gm.hot_spots(second_pass=False, fit_readings=None))
     return ScanResult(reading, median, baseline, false_reading, false_median, apart, live)

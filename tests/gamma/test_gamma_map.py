@@ -250,7 +250,7 @@ def test_a_search_bounded_for_long_sessions_finds_the_exact_computations_hot_spo
     gm = _scan([_src(2.0, -3.0, 6.0)], n=1500, seed=3, half_mm=(15.0, 15.0),
                background_cps=20.0)
     assert len(gm._readings.sensed_within(np.array([2.0, -3.0, 120.0]), 12.0)) > 600
-    bounded, exact = gm.hot_spots(), gm.hot_spots(fit_readings=None)
+    bounded, exact = gm.hot_spots(exact_readings=0), gm.hot_spots(fit_readings=None)
     assert len(bounded) == len(exact) == 1
     assert np.linalg.norm(bounded[0].position_mm - exact[0].position_mm) <= 0.5
     assert np.linalg.norm(bounded[0].source_mm - exact[0].source_mm) <= 4.5

@@ -64,6 +64,9 @@ _FIT_CELLS = 200
 _KERNEL_ENTRIES = 65_536
 _CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
 _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
+# sessions of at most this many readings (3 minutes at 25 /s) end with the exact analysis: with
+# the second pass 0.7-0.9 s warm at 4 500 readings of bench/long_session.py's scan (2 cores)
+_EXACT_SESSION_READINGS = 4500
 
 
 @dataclass(frozen=True)
@@ -672,7 +675,8 @@ class HotSpotSearch:
         return spots
 
     def hot_spots(self, tbr: float = 2.0, alpha: float = 1e-3, second_pass: bool = True,
-                  fit_readings: int | None = _FIT_READINGS) -> list[HotSpot]:
+                  fit_readings: int | None = _FIT_READINGS,
+                  exact_readings: int = _EXACT_SESSION_READINGS) -> list[HotSpot]:
         """Regions at ``tbr`` times the background or more, significant at ``alpha``.
 
         With ``second_pass`` the search looks for sources the first pass hid: the fitted
@@ -686,7 +690,10 @@ class HotSpotSearch:
         Each source fit takes at most ``fit_readings`` of the readings near it and a bounded
         set of candidate cells, so a fit costs the same after an hour as after a minute
         (``bench/long_session.py``); None: every reading and every cell, as exactly as the
-        readings allow.
+        readings allow. The end-of-session analysis (``second_pass``) of a session of at most
+        ``exact_readings`` readings is exact whatever ``fit_readings`` is (its budget is
+        seconds, not a frame's: the bounded fits' residual spots, weak and broad, may land
+        elsewhere or not at all; 0: as ``fit_readings`` says).
 
         Returns:
             The hot spots, hottest first.
@@ -699,6 +706,8 @@ class HotSpotSearch:
         # the regions that no new reading reached
         bg = float(f"{bg:.4g}")
         counts = self._readings.counts
+        if second_pass and len(counts) <= exact_readings:
+            fit_readings = None
         first = self._find(bg, tbr, alpha, counts, fit_readings=fit_readings, reuse=True)
         first.sort(key=lambda pair: -pair[0].peak_cps)
         first = self._unexplained(first, counts, bg, tbr, fit_readings)
