@@ -312,7 +312,10 @@ class HotSpotSearch:
         its path, not over the source. The marker is the fused point on the tangent plane
         of the cell nearest it (not that cell: a point half-way between two cells would move
         a whole cell with the readings' last digit); the source is the likelihood's mean,
-        its amplitude fitted again there. Only readings that sensed the candidates'
+        its amplitude fitted again there. A likelihood sharper than the grid (its best
+        candidate holding more than half of it) is placed between the cells and depths
+        instead (:meth:`_refined`, with up to ``_REFINE_READINGS`` readings), and its spread
+        is the cells' own. Only readings that sensed the candidates'
         neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take
         part, so another source elsewhere does not pull the fit.
 
@@ -547,8 +550,8 @@ class HotSpotSearch:
         With thousands of readings the likelihood is narrower than a cell (0.6 mm at 150 mm)
         and a depth step: its mean is then its best candidate, and the place moves a cell at
         a time. The SSE's quadratic fitted over the best candidate's neighbours (the 3 x 3
-        cells about its cell, at its depth and the depths either side, fitted with the same
-        readings) gives the place between them (:func:`grid_ops.quadratic_minimum`).
+        cells about its cell, at its depth and the depths either side, fitted to the readings
+        given) places the source between them (:func:`grid_ops.quadratic_minimum`).
 
         Args:
             cell: The best candidate's cell (flat index).
