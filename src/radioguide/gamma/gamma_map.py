@@ -198,7 +198,9 @@ class GammaMap(HotSpotSearch):
         the footprint's radius on a surface facing the probe, then cell by cell in the box
         around it). Unknown cells (NaN points) weigh 0. With ``counts_only`` only the
         weighted rates and counts are added to (the same readings spread on the same cells
-        with other counts).
+        with other counts). More than ``_THREADED_READINGS`` readings (a rebuild) are split
+        over the CPU's cores, each part spread on arrays of its own (the kernel releases the
+        GIL), and the parts added up.
 
         Returns:
             (n,) which readings reached a cell.
