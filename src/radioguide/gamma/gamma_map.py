@@ -21,7 +21,7 @@ significant against the background's Poisson expectation (``p < alpha``). A regi
 peaks is cut between them (watershed), and a region that the hotter spots' fitted sources
 explain (two sources' tails adding up between them) is dropped. A hot spot's marker fuses the
 region's peak of the map smoothed over ``_MARKER_SMOOTH_MM`` with the place of the point source
-that best explains the readings near it under the count model (``HotSpotSearch._locate``),
+that best explains the readings near it under the count model (``SourceFit._locate``),
 which also gives the depth and activity (and the subtraction that finds sources hidden on a
 brighter one's shoulder). It needs enough readings to be trusted.
 """

@@ -1,0 +1,447 @@
+"""The point-source fit under a hot spot: the count model's kernel, least squares, the place.
+
+The fitting half of :class:`~radioguide.gamma.hot_spots.HotSpotSearch` (a mixin over the map's
+cells and readings): for a map's peak, point sources at ``_DEPTHS_MM`` under every covered cell
+near it are fitted to the readings that sensed there (``counts ~ dwell (B + A K)``), and the
+likelihood over cells and depths gives the source's place, fused with the peak's. A fit takes a
+bounded number of readings and cells however long the session, and is kept while no new
+reading reaches its region.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from radioguide.gamma.counts import CountModel
+from radioguide.gamma.grid_ops import evenly, quadratic_minimum, thinned
+from radioguide.gamma.reading_log import ReadingLog
+from radioguide.geometry.camera import PinholeCamera
+
+__all__ = ["SourceFit"]
+
+_DEPTHS_MM = (0.0, 4.0, 8.0, 12.0)  # candidate source depths below the surface
+_PEAK_SEPARATION_MM = 12.0  # peaks closer than this are one hot spot
+_MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
+_FIT_RADIUS_MM = 15.0  # a source is fitted below the covered cells this near the map's peak
+_LIKELY = 1e-3  # a sub-grid's cells this likely (of the best) are refitted cell by cell
+_BAND_READINGS = 800  # readings in that refit, at most
+_REFINE_READINGS = 2000  # readings in the fit between the cells (_refined), at most
+_REFINE_MOVES = 3  # times that fit moves to a neighbouring cell or depth, at most
+# the map's peak's uncertainty each way, fused with the fit's place (_locate); with 2 mm the
+# sources within 5 mm on bench/hot_spots.py's scans were as many as with the peak alone, and
+# more where the sources lie anywhere under the sweep (docs/ar.md)
+_MAP_PEAK_SD_MM = 2.0
+# a hot spot's point-source fit, bounded: readings that take part and candidate cells
+_FIT_READINGS = 400
+_FIT_CELLS = 200
+# a fit's kernel is computed this many entries at a time, at most: its arrays then stay in the
+# CPU's cache (a 696 x 400 fit took 2.5 ms in one piece, 1.3 ms in pieces of 65 536)
+_KERNEL_ENTRIES = 65_536
+_CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
+_KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
+
+
+class _ReadingRows(NamedTuple):
+    """Some readings' rows for the kernel's matrix products (float32, about their tips' mean)."""
+
+    centre: NDArray[np.float64]  # (3,) the tips' mean, mm
+    distance: NDArray[np.float32]  # (5, R) [-2 t, 1, |t|^2]
+    axial: NDArray[np.float32]  # (4, R) [a, -t.a]
+    normal: NDArray[np.float32]  # (4, R) [1, t]
+
+
+class SourceFit:
+    """The source fit over a map's cells and readings (mixed into ``GammaMap``).
+
+    Attributes:
+        points: (rows, cols, 3) the cells' surface points, reference frame, mm (NaN: unknown).
+        normals: (rows, cols, 3) their outward unit normals.
+        pixels: (rows, cols, 2) their reference-image pixels.
+        known: (rows, cols) cells on the surface.
+        weight: (rows, cols) response weight the readings gave each cell.
+        weighted_rate: (rows, cols) their normalised rates, weighted.
+        weighted_counts: (rows, cols) their counts, weighted.
+        exposure: (rows, cols) their weighted dwell times the distance term, s.
+        camera: The reference camera.
+        step: Cell spacing, reference pixels.
+        grid_shape: (rows, cols).
+        model: The probe's count model.
+        prior_weight: Weight of the background prior in each cell's mean.
+        background_cps: A measured background rate, cps (None: estimated from the map).
+    """
+
+    points: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    pixels: NDArray[np.float64]
+    known: NDArray[np.bool_]
+    weight: NDArray[np.float64]
+    weighted_rate: NDArray[np.float64]
+    weighted_counts: NDArray[np.float64]
+    exposure: NDArray[np.float64]
+    camera: PinholeCamera
+    step: int
+    grid_shape: tuple[int, ...]
+    model: CountModel
+    prior_weight: float
+    background_cps: float | None
+    sharpness: float
+    _readings: ReadingLog
+    _spacing: float | None
+    _fits: dict[tuple[int, int, int | None],
+                tuple[NDArray[np.float64], NDArray[np.float64],
+                      NDArray[np.float64], float, float]]
+
+    def _rows(self, near: NDArray[np.bool_] | NDArray[np.intp]) -> _ReadingRows:
+        """Some readings' rows for :meth:`_kernel` (``near``: a mask or indices)."""
+        f4 = np.float32
+        tips = self._readings.tips[near]
+        axes = self._readings.axes[near].astype(f4)
+        centre = tips.mean(axis=0) if len(tips) else np.zeros(3)
+        tip = (tips - centre).astype(f4)
+        ones = np.ones((len(tip), 1), f4)
+        return _ReadingRows(
+            centre,
+            np.ascontiguousarray(np.hstack([f4(-2.0) * tip, ones,
+                                            (tip * tip).sum(axis=1, keepdims=True)]).T),
+            np.ascontiguousarray(np.hstack([axes, -(tip * axes).sum(axis=1, keepdims=True)]).T),
+            np.ascontiguousarray(np.hstack([ones, tip]).T))
+
+    def _kernel(self, sources: NDArray[np.float64], rows: _ReadingRows,
+                surface: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
+        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta) exp(-mu path)`` for R readings.
+
+        ``rows``: the readings (:meth:`_rows`). ``surface`` (S, 3): the surface point
+        straight above each source along the tissue's normal (None: no attenuation); the
+        tissue path towards a tip is the depth over the cosine to that normal (at least 0.2),
+        as the count model has it: on an oblique scan it changes with the probe's pose (by
+        ~10 % for a source 5 mm deep seen 70 degrees from the normal), so it moves the fitted
+        place, not only ``A``. Distances, axial and normal components are each one matrix
+        product of augmented rows (``|s - t|^2 = [s, |s|^2, 1] . [-2 t, 1, |t|^2]``,
+        ``(s - t).a = [s, 1] . [a, -t.a]``), in float32 about the tips' mean (relative error
+        ~1e-6, far below the counts' Poisson noise), and the rest is done in place.
+        """
+        f4 = np.float32
+        src = (sources - rows.centre).astype(f4)
+        ones = np.ones((len(src), 1), f4)
+        dist = np.hstack([src, (src * src).sum(axis=1, keepdims=True), ones]) @ rows.distance
+        np.sqrt(np.maximum(dist, f4(0.0), out=dist), out=dist)
+        inv_dist = np.reciprocal(np.maximum(dist, f4(1e-9)))
+        # the exponent: -theta^2 / (2 sigma^2), and the tissue path's -mu depth / cos_n
+        expo = np.hstack([src, ones]) @ rows.axial
+        expo *= inv_dist
+        np.arccos(np.clip(expo, f4(-1.0), f4(1.0), out=expo), out=expo)
+        np.square(expo, out=expo)
+        expo *= f4(-0.5 / self.model.sigma_rad ** 2)
+        if surface is not None and self.model.mu_per_mm > 0:
+            up = (surface - sources).astype(f4)  # depth times the outward normal
+            depth = np.linalg.norm(up, axis=1)
+            unit = up / np.maximum(depth, f4(1e-9))[:, None]  # zero for a source on the surface
+            # cos_n = (t - s).n / d; the path's term -mu depth / max(cos_n, 0.2)
+            cos_n = np.hstack([-(src * unit).sum(axis=1, keepdims=True), unit]) @ rows.normal
+            cos_n *= inv_dist
+            np.reciprocal(np.maximum(cos_n, f4(0.2), out=cos_n), out=cos_n)
+            cos_n *= (f4(-self.model.mu_per_mm) * depth)[:, None]
+            expo += cos_n
+        kernel = np.exp(expo, out=expo)
+        dist += f4(self.model.d0_mm)
+        np.square(dist, out=dist)
+        kernel *= f4(self.model.d0_mm ** 2)
+        kernel /= dist
+        return kernel
+
+    def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
+             t: NDArray[np.float64], depths: tuple[float, ...] = _DEPTHS_MM
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Least-squares fits of point sources below cells to readings (see :meth:`_locate`).
+
+        Returns:
+            (D, C) residual sums of squares and amplitudes, per depth (mm) and cell.
+        """
+        cand = self.points.reshape(-1, 3)[flat]
+        inward = -self.normals.reshape(-1, 3)[flat]
+        sources = np.concatenate([cand + z * inward for z in depths])
+        tops = np.tile(cand, (len(depths), 1))
+        sse, amp = np.zeros(len(sources)), np.zeros(len(sources))
+        rows = self._rows(near)
+        block = max(1, _KERNEL_ENTRIES // max(len(near), 1))
+        for i in range(0, len(sources), block):
+            part = slice(i, i + block)
+            sse[part], amp[part] = self._least_squares(
+                self._kernel(sources[part], rows, tops[part]), c, t)
+        shape = (len(depths), len(flat))
+        return sse.reshape(shape), amp.reshape(shape)
+
+    @staticmethod
+    def _least_squares(k: NDArray[np.floating], c: NDArray[np.float64], t: NDArray[np.float64]
+                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R)."""
+        # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
+        # from sums in float64 (the SSE from them too: it cancels ~25x, far within float64)
+        k = np.asarray(k, np.float64)
+        tt = t * t
+        s_tt, s_ty, s_yy = float(t @ t), float(t @ c), float(c @ c)
+        s_tk = k @ tt
+        s_kk = (k * k) @ tt
+        s_ky = k @ (t * c)
+        det = np.maximum(s_tt * s_kk - s_tk ** 2, 1e-12)
+        amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
+        bgr = (s_ty - s_tk * amp) / s_tt
+        sse = (s_yy + bgr * bgr * s_tt + amp * amp * s_kk - 2.0 * bgr * s_ty
+               - 2.0 * amp * s_ky + 2.0 * amp * bgr * s_tk)
+        sse = np.maximum(sse, 0.0)
+        return sse, amp
+
+    def _locate(self, map_peak: int, counts: NDArray[np.float64],
+                fit_readings: int | None = None, reuse: bool = False
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                           float, float] | None:
+        """The point source that best explains the readings near a map's peak, and the marker.
+
+        Args:
+            map_peak: The smoothed map's peak (flat index); the candidates are the covered
+                cells within ``_FIT_RADIUS_MM`` of it.
+            counts: Every reading's counts.
+            fit_readings: At most this many readings take part (None: all).
+            reuse: Keep a fit until its cells or readings change.
+
+        Returns:
+            The marker (3,), the source (3,), the surface point above it (3,), its depth (mm)
+            and its amplitude (cps at unit kernel): the likelihood's means; None when fewer
+            than ``_MIN_READINGS`` readings sensed the neighbourhood.
+
+        For each candidate the count model's kernel ``K = d0^2/(d+d0)^2 R(theta)`` over the
+        readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are fitted
+        by least squares. Candidates lie below each cell at ``_DEPTHS_MM`` along the tissue's
+        inward normal, with a uniform prior over cells and depths; the likelihood is
+        ``exp(-(SSE - SSE_min) / 2 s^2)``, ``s^2`` the best fit's residual variance. Its mean
+        and covariance over the cells are fused (a product of Gaussians) with the map's peak,
+        taken as ``_MAP_PEAK_SD_MM`` uncertain each way: where the probe kept one lean the
+        fit cannot tell a deep source from a shallow one further along the lean (its
+        covariance is long that way) and the map's peak decides along that line, while
+        across it, and wherever the probe looked from several directions, the fit decides:
+        a scan that passed the source once or twice (a short one) leaves the map's peak on
+        its path, not over the source. The marker is the fused point on the tangent plane
+        of the cell nearest it (not that cell: a point half-way between two cells would move
+        a whole cell with the readings' last digit); the source is the likelihood's mean,
+        its amplitude fitted again there. A likelihood sharper than the grid (its best
+        candidate holding more than half of it) is placed between the cells and depths
+        instead (:meth:`_refined`, with up to ``_REFINE_READINGS`` readings), and its spread
+        is the cells' own. Only readings that sensed the candidates'
+        neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take
+        part, so another source elsewhere does not pull the fit.
+
+        With ``fit_readings`` the cost is bounded however long the session: at most that many
+        of those readings take part (evenly spread over the session), and the candidates are
+        the cells on a sub-grid of at most ``_FIT_CELLS``. The cells where that fit is likely
+        (:meth:`_band`) are then fitted one by one: with up to ``_BAND_READINGS`` readings when
+        there were more than ``fit_readings``, else with the same readings, the sub-grid's
+        other cells standing for the tails. With ``reuse`` (the measured counts) a fit is kept
+        until its cells or the readings near it change: a search after readings elsewhere
+        (the surgeon at another site) refits only where they landed.
+        """
+        t_all = self._readings.dwell_s
+        width = self.grid_shape[1]
+        points = self.points.reshape(-1, 3)
+        # the centre to the millimetre: as the peak moves, each new centre would start the
+        # incremental query again over every reading of the session
+        centre = np.round(points[map_peak] / _CENTRE_GRID_MM)
+        near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _PEAK_SEPARATION_MM)
+        if len(near) < _MIN_READINGS:
+            return None  # too few readings sensed it: not a hot spot to trust
+        key = (map_peak, len(near), fit_readings)  # the same peak and readings: the same fit
+        if reuse and key in self._fits:
+            return self._fits[key]
+        region = self._covered_near(map_peak, _FIT_RADIUS_MM)
+        flat, step = (region, 1) if fit_readings is None else thinned(region, width,
+                                                                      _FIT_CELLS)
+        near_all, near = near, evenly(near, fit_readings)
+        c, t = counts[near], t_all[near]
+        sse, _ = self._fit(flat, near, c, t)
+        area = np.ones(len(flat))  # the cells each candidate stands for
+        if len(near) < len(near_all):
+            # a likelihood sharper than these readings tell: every cell where it is high,
+            # with up to _BAND_READINGS readings (the tails' share is then negligible)
+            flat = self._band(region, flat, step, sse, len(c))
+            near = evenly(near_all, _BAND_READINGS)
+            c, t = counts[near], t_all[near]
+            sse, _ = self._fit(flat, near, c, t)
+            area = np.ones(len(flat))
+        elif step > 1:
+            # a likelihood sharper than the sub-grid: every cell where it is high, and the
+            # sub-grid's others for the tails (each standing for step^2 cells)
+            band = self._band(region, flat, step, sse, len(c))
+            fine = np.setdiff1d(band, flat, assume_unique=True)
+            fine_sse, _ = self._fit(fine, near, c, t)
+            area = np.where(np.isin(flat, band), 1.0, float(step * step))
+            flat = np.concatenate([flat, fine])
+            sse = np.concatenate([sse, fine_sse], axis=1)
+            area = np.concatenate([area, np.ones(len(fine))])
+        cand = points[flat]
+        least = float(sse.min())
+        var = max(least / max(len(c) - 3, 1), 1e-12)
+        # the readings that took part stand for all that sensed there: their SSE's rise is
+        # that share of all the readings' (else a subset's broader likelihood would let the
+        # map's peak pull the fused place further than all the readings would)
+        share = len(near_all) / len(near)
+        joint = area * np.exp(-(sse - least) * share / (2.0 * var))  # (D, C)
+        joint /= joint.sum()
+        inward = -self.normals.reshape(-1, 3)[flat]
+        # the cells' own spacing as the least spread: a sharp likelihood is one cell wide
+        floor = (self._spacing_mm() ** 2 / 12.0) * np.eye(3)
+        best = np.unravel_index(int(np.argmax(joint)), joint.shape)
+        # sharper than the grid: the place between its cells and depths
+        refined = None
+        if joint[best] > 0.5:  # with up to _REFINE_READINGS readings (a few sources' fit)
+            sharp = evenly(near_all, None if fit_readings is None else _REFINE_READINGS)
+            refined = self._refined(int(flat[best[1]]), int(best[0]), sharp, counts[sharp],
+                                    t_all[sharp])
+        depths = np.asarray(_DEPTHS_MM)
+        if refined is None:
+            w = joint.sum(axis=0)  # per cell, over its depths
+            mean = w @ cand
+            off = cand - mean
+            cov = (w[:, None] * off).T @ off + floor
+            # the source: the likelihood's mean, below the fit's mean surface point
+            depth = float(joint.sum(axis=1) @ depths)
+            source = mean + (depths @ joint) @ inward
+        else:
+            source, mean, depth = refined
+            cov = floor
+        peak_info = np.eye(3) / _MAP_PEAK_SD_MM ** 2
+        fit_info = np.linalg.inv(cov)
+        fused = np.linalg.solve(fit_info + peak_info, fit_info @ mean
+                                + peak_info @ points[map_peak])
+        # the marker: the fused point on the tangent plane of the cell nearest it
+        cell = int(region[np.argmin(np.linalg.norm(points[region] - fused, axis=1))])
+        normal = self.normals.reshape(-1, 3)[cell]
+        marker = fused - float((fused - points[cell]) @ normal) * normal
+        _, amp = self._least_squares(self._kernel(source[None], self._rows(near),
+                                                             mean[None]), c, t)
+        fit = (marker, source, mean, depth, float(amp[0]))
+        if reuse:
+            if len(self._fits) >= _KEPT_FITS:
+                self._fits.pop(next(iter(self._fits)))
+            self._fits[key] = fit
+        return fit
+
+    @property
+    def covered(self) -> NDArray[np.bool_]:
+        """Cells that readings have reached with a useful weight."""
+        return self.weight >= 0.25
+
+    def _band(self, region: NDArray[np.intp], flat: NDArray[np.intp], step: int,
+              sse: NDArray[np.float64], n_readings: int) -> NDArray[np.intp]:
+        """The region's cells where a sub-grid's fit (:meth:`_locate`) is likely.
+
+        Every cell within ``step - 1`` rows and columns of a sub-grid cell whose likelihood is
+        at least ``_LIKELY`` of the best (at most ``_FIT_CELLS``, thinned again if more).
+
+        Args:
+            region: The candidates (flat indices, ascending).
+            flat: The sub-grid's cells of them.
+            step: The sub-grid's step.
+            sse: (D, len(flat)) the sub-grid's SSE per depth.
+            n_readings: Readings in that fit.
+        """
+        width = self.grid_shape[1]
+        least = float(sse.min())
+        var = max(least / max(n_readings - 3, 1), 1e-12)
+        likely = np.exp(-(sse.min(axis=0) - least) / (2.0 * var)) >= _LIKELY
+        rows, cols = np.divmod(region, width)
+        r0, c0 = int(rows.min()), int(cols.min())
+        seed = np.zeros((int(rows.max()) - r0 + 1, int(cols.max()) - c0 + 1), bool)
+        fr, fc = np.divmod(flat[likely], width)
+        seed[fr - r0, fc - c0] = True
+        if step > 1:
+            seed = ndimage.binary_dilation(seed, np.ones((2 * step - 1, 2 * step - 1), bool))
+        band, _ = thinned(region[seed[rows - r0, cols - c0]], width, _FIT_CELLS)
+        return band
+
+    def _refined(self, cell: int, depth_index: int, near: NDArray[np.intp],
+                 c: NDArray[np.float64], t: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
+        """The source between the grid's cells and depths, where its likelihood is sharper.
+
+        With thousands of readings the likelihood is narrower than a cell (0.6 mm at 150 mm)
+        and a depth step: its mean is then its best candidate, and the place moves a cell at
+        a time. The SSE's quadratic fitted over the best candidate's neighbours (the 3 x 3
+        cells about its cell, at its depth and the depths either side, fitted to the readings
+        given) places the source between them (:func:`grid_ops.quadratic_minimum`).
+
+        Args:
+            cell: The best candidate's cell (flat index).
+            depth_index: Its depth (index into ``_DEPTHS_MM``).
+            near: The readings of the fit (indices).
+            c: (R,) their counts.
+            t: (R,) their dwell times, s.
+
+        Returns:
+            The source (3,), the surface point above it (3,) and its depth (mm); None where
+            the best is at the shallowest or deepest depth or beside an unread cell, or the
+            SSE is not a bowl there, or its minimum stays more than a cell or a depth step
+            away after ``_REFINE_MOVES`` moves to the candidate nearest it.
+        """
+        depths = np.asarray(_DEPTHS_MM)
+        h, w = self.grid_shape
+        for _ in range(_REFINE_MOVES + 1):
+            i, j = divmod(cell, w)
+            if not (0 < depth_index < len(depths) - 1 and 0 < i < h - 1 and 0 < j < w - 1):
+                return None
+            around = (np.arange(i - 1, i + 2)[:, None] * w
+                      + np.arange(j - 1, j + 2)[None]).ravel()
+            if not self.covered.ravel()[around].all():
+                return None
+            points = self.points.reshape(-1, 3)[around]
+            inward = -self.normals.reshape(-1, 3)[around]
+            levels = np.arange(depth_index - 1, depth_index + 2)
+            sse = self._fit(around, near, c, t, tuple(depths[levels]))[0]  # (3, 9)
+            n = inward[4]  # the middle cell's
+            u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+            u /= np.linalg.norm(u)
+            frame = np.stack([u, np.cross(n, u), n])  # two tangents and the inward normal
+            sources = points[None] + depths[levels][:, None, None] * inward[None]
+            base = points[4] + depths[depth_index] * n
+            spacing = float(np.linalg.norm(points[[3, 1]] - points[4], axis=1).max())
+            step = float(depths[depth_index + 1] - depths[depth_index])
+            found = quadratic_minimum((sources.reshape(-1, 3) - base) @ frame.T,
+                                      sse.reshape(-1), np.array([2 * spacing, 2 * spacing,
+                                                                 1.5 * step]))
+            if found is None:
+                return None
+            on_surface = points[4] + found[:2] @ frame[:2]
+            if float(np.linalg.norm(found[:2])) <= spacing and abs(found[2]) <= step:
+                return base + found @ frame, on_surface, float(depths[depth_index] + found[2])
+            # beyond the neighbours about this cell or depth (the grid's best beside the
+            # likelihood's): the fit again about the candidate nearest the minimum
+            nearest = int(np.argmin(np.linalg.norm(points - on_surface, axis=1)))
+            cell, depth_index = int(around[nearest]), depth_index + int(round(found[2] / step))
+        return None
+
+    def _covered_near(self, cell: int, radius_mm: float) -> NDArray[np.intp]:
+        """Flat indices (ascending) of the covered cells within ``radius_mm`` of a cell.
+
+        Looked for in a window of the grid about the cell (twice as wide as the radius over
+        the median cell spacing: the surface is smooth at that scale).
+        """
+        h, w = self.grid_shape
+        i, j = divmod(int(cell), w)
+        m = math.ceil(2.0 * radius_mm / max(self._spacing_mm(), 1e-6)) + 2
+        box = (slice(max(0, i - m), min(h, i + m + 1)), slice(max(0, j - m), min(w, j + m + 1)))
+        with np.errstate(invalid="ignore"):
+            near = self.covered[box] & (np.linalg.norm(
+                self.points[box] - self.points.reshape(-1, 3)[cell], axis=2) <= radius_mm)
+        rr, cc = np.nonzero(near)
+        return ((rr + box[0].start) * w + cc + box[1].start).astype(np.intp)
+
+    def _spacing_mm(self) -> float:
+        """Median distance between neighbouring cells, mm (kept until the cells move)."""
+        if self._spacing is None:
+            pts = self.points
+            self._spacing = float(np.nanmedian(np.linalg.norm(pts[:, 1:] - pts[:, :-1],
+                                                              axis=2)))
+        return self._spacing
