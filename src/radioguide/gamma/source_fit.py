@@ -218,7 +218,8 @@ class SourceFit:
         readings gives ``counts ~ dwell (B + A K)``; ``A`` and the background ``B`` are fitted
         by least squares. Candidates lie below each cell at ``_DEPTHS_MM`` along the tissue's
         inward normal, with a uniform prior over cells and depths; the likelihood is
-        ``exp(-(SSE - SSE_min) / 2 s^2)``, ``s^2`` the best fit's residual variance. Its mean
+        ``exp(-(SSE - SSE_min) / 2 s^2)``, ``s^2`` the best fit's residual variance (on a
+        subset of the readings, the SSE's rise scaled by all of them over the subset). Its mean
         and covariance over the cells are fused (a product of Gaussians) with the map's peak,
         taken as ``_MAP_PEAK_SD_MM`` uncertain each way: where the probe kept one lean the
         fit cannot tell a deep source from a shallow one further along the lean (its
