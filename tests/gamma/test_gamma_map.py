@@ -324,3 +324,43 @@ def test_a_source_between_two_passes_is_marked_between_them_not_on_the_nearer():
         peak = gm.points.reshape(-1, 3)[int(np.argmax(v))]
         gains.append(np.linalg.norm(peak - above) - np.linalg.norm(spot.position_mm - above))
     assert np.mean(gains) >= 0.5 and min(gains) >= 0.0
+
+
+def _entries_counted(monkeypatch):
+    """A list that grows by the kernel entries of each ``_kernel`` call (sources x readings)."""
+    from radioguide.gamma.source_fit import SourceFit
+
+    counted = []
+    kernel = SourceFit._kernel
+
+    def counting(self, sources, rows, surface=None):
+        counted.append(len(sources) * rows.distance.shape[1])
+        return kernel(self, sources, rows, surface)
+
+    monkeypatch.setattr(SourceFit, "_kernel", counting)
+    return counted
+
+
+def test_a_refresh_after_new_readings_starts_where_the_last_sharp_fit_was_placed(monkeypatch):
+    """Ten readings more over a source 3000 readings placed sharply: the refresh checks the
+    last place on the sub-grid with half the readings and fits between the cells from there
+    (no band of candidates), and marks what a map that never searched marks."""
+    source = _src(2.0, -3.0, 6.0)
+    gm = _scan([source], n=3000, seed=3, half_mm=(15.0, 15.0), background_cps=20.0)
+    gm.hot_spots(second_pass=False)
+    assert len(gm._warm) == 1  # the fit was sharp: its place is kept
+    rng, model, axis = np.random.default_rng(5), CountModel(), np.array([0.0, 0.0, 1.0])
+    for _ in range(10):
+        tip = np.array([rng.uniform(-3.0, 7.0), rng.uniform(-8.0, 2.0), 95.0])
+        gm.add_reading(model.sample(model.rate(tip, axis, [source]), 0.1, rng), 0.1, tip,
+                       axis, 25.0)
+    fresh = _replayed(gm)
+    counted = _entries_counted(monkeypatch)
+    warm, = gm.hot_spots(second_pass=False)
+    warm_entries = sum(counted)
+    counted.clear()
+    cold, = fresh.hot_spots(second_pass=False)
+    spacing = gm._spacing_mm()
+    assert warm_entries < 0.7 * sum(counted), (warm_entries, sum(counted))
+    assert np.linalg.norm(warm.position_mm - cold.position_mm) < 0.2 * spacing
+    assert np.linalg.norm(warm.source_mm - cold.source_mm) < 0.5

@@ -47,5 +47,7 @@ def test_queries_asked_again_see_the_readings_added_since():
             v = point - tips[:n]
             d = np.linalg.norm(v, axis=1)
             angle = np.arccos(np.clip(np.sum(v * axes[:n], axis=1) / d, -1, 1))
-            truth = np.nonzero(angle <= half + np.arcsin(np.minimum(1.0, 2.5 / d)) + 1e-6)[0]
-            assert np.array_equal(log.aimed_within(point, 2.5, half), truth)
+            for radius, cone in ((2.5, half), (40.0, math.radians(110.0))):
+                reach = cone + np.arcsin(np.minimum(1.0, radius / d)) + 1e-6
+                truth = np.nonzero(angle <= reach)[0]
+                assert np.array_equal(log.aimed_within(point, radius, cone), truth)

@@ -41,6 +41,8 @@ from radioguide.gamma.counts import CountModel
 from radioguide.gamma.grid_ops import SmoothedGrid, grid_normals
 from radioguide.gamma.hot_spots import HotSpot, HotSpotSearch
 from radioguide.gamma.reading_log import ReadingLog
+from radioguide.gamma.source_fit import _KEPT_FITS, _WARM_MM
+from radioguide.gamma.warm_starts import WarmStarts
 from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["GammaMap", "HotSpot"]
@@ -103,6 +105,7 @@ class GammaMap(HotSpotSearch):
         self.normals = grid_normals(pts)
         self._spacing: float | None = None  # see _spacing_mm
         self._fits = {}
+        self._warm = WarmStarts(_WARM_MM, _KEPT_FITS)  # the last sharp fits' places
         # the hot-spot search's smoothed maps of the live accumulation, kept between
         # refreshes (grid_ops.SmoothedGrid)
         self._smoothings: dict[float, SmoothedGrid] = {}
@@ -147,6 +150,7 @@ class GammaMap(HotSpotSearch):
         self.points[ok] = self.camera.backproject(self.pixels[ok], depth[ok])
         self._spacing = None
         self._fits.clear()
+        self._warm.clear()
         self._gains.clear()
         self._smoothings.clear()  # the cell spacing, and so each sigma, may have changed
         self._stale = self._readings.n > 0
@@ -271,6 +275,7 @@ class GammaMap(HotSpotSearch):
         """Forget every reading (the cells and the surface stay)."""
         self._readings.clear()
         self._gains.clear()
+        self._warm.clear()
         self._stale = True
         self.rebuild()
 

@@ -10,6 +10,7 @@ background's normalisation) is kept up to date by two heaps instead of sorted an
 from __future__ import annotations
 
 import heapq
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -92,12 +93,21 @@ class ReadingLog:
         The cone: ``half_angle_rad`` about the axis, widened by the angle the radius subtends
         from the tip. Incremental like :meth:`sensed_within`.
         """
+        half = half_angle_rad + 1e-6
+        cos_half, sin_half = math.cos(half), math.sin(half)
+
         def test(start: int) -> NDArray[np.bool_]:
             v = point - self.tips[start:]
             d = np.maximum(np.linalg.norm(v, axis=1), 1e-9)
-            cos = np.clip(np.einsum("rk,rk->r", v, self.axes[start:]) / d, -1.0, 1.0)
-            reach = half_angle_rad + np.arcsin(np.minimum(1.0, radius_mm / d))
-            return np.arccos(cos) <= reach + 1e-6
+            # angle <= half + asin(s), s = min(1, r / d), as cosines (both angles within
+            # [0, pi]; no arccos or arcsin: a query of an hour's readings is a few ms):
+            # cos(half + asin s) = cos(half) sqrt(1 - s^2) - sin(half) s
+            s = np.minimum(1.0, radius_mm / d)
+            root = np.sqrt(1.0 - s * s)
+            least = cos_half * root - sin_half * s
+            if cos_half < 0.0:  # a cone wider than a half-space: the sum may pass pi
+                least[root < -cos_half] = -1.0
+            return np.einsum("rk,rk->r", v, self.axes[start:]) >= least * d
 
         return self._incremental(("aimed", point.tobytes(), radius_mm, half_angle_rad), test)
 

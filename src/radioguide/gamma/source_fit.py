@@ -20,7 +20,9 @@ from scipy import ndimage
 from radioguide.gamma.counts import CountModel
 from radioguide.gamma.grid_ops import evenly, quadratic_minimum, thinned
 from radioguide.gamma.reading_log import ReadingLog
+from radioguide.gamma.warm_starts import WarmStarts
 from radioguide.geometry.camera import PinholeCamera
+from radioguide.utils.fast_arccos import arccos_inplace
 
 __all__ = ["SourceFit"]
 
@@ -44,6 +46,9 @@ _FIT_CELLS = 200
 _KERNEL_ENTRIES = 65_536
 _CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
 _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
+# a sharp fit's place starts the next fit about a map's peak this near (half the peaks' least
+# separation: another hot spot's peak is further)
+_WARM_MM = 0.5 * _PEAK_SEPARATION_MM
 
 
 class _ReadingRows(NamedTuple):
@@ -92,6 +97,7 @@ class SourceFit:
     sharpness: float
     _readings: ReadingLog
     _spacing: float | None
+    _warm: WarmStarts
     _fits: dict[tuple[int, int, int | None],
                 tuple[NDArray[np.float64], NDArray[np.float64],
                       NDArray[np.float64], float, float]]
@@ -134,7 +140,7 @@ class SourceFit:
         # the exponent: -theta^2 / (2 sigma^2), and the tissue path's -mu depth / cos_n
         expo = np.hstack([src, ones]) @ rows.axial
         expo *= inv_dist
-        np.arccos(np.clip(expo, f4(-1.0), f4(1.0), out=expo), out=expo)
+        arccos_inplace(expo)  # a polynomial (numpy's float32 arccos is most of the cost)
         np.square(expo, out=expo)
         expo *= f4(-0.5 / self.model.sigma_rad ** 2)
         if surface is not None and self.model.mu_per_mm > 0:
@@ -260,58 +266,66 @@ class SourceFit:
         region = self._covered_near(map_peak, _FIT_RADIUS_MM)
         flat, step = (region, 1) if fit_readings is None else thinned(region, width,
                                                                       _FIT_CELLS)
-        near_all, near = near, evenly(near, fit_readings)
-        c, t = counts[near], t_all[near]
-        sse, _ = self._fit(flat, near, c, t)
-        area = np.ones(len(flat))  # the cells each candidate stands for
-        if len(near) < len(near_all):
-            # a likelihood sharper than these readings tell: every cell where it is high,
-            # with up to _BAND_READINGS readings (the tails' share is then negligible)
-            flat = self._band(region, flat, step, sse, len(c))
-            near = evenly(near_all, _BAND_READINGS)
+        near_all = near
+        refined = (self._from_warm(points[map_peak], flat, step, near_all, counts, fit_readings)
+                   if reuse else None)
+        if refined is not None:
+            near = evenly(near_all, _BAND_READINGS)  # the amplitude's, as the band's
+            c, t = counts[near], t_all[near]
+        else:
+            near = evenly(near_all, fit_readings)
             c, t = counts[near], t_all[near]
             sse, _ = self._fit(flat, near, c, t)
-            area = np.ones(len(flat))
-        elif step > 1:
-            # a likelihood sharper than the sub-grid: every cell where it is high, and the
-            # sub-grid's others for the tails (each standing for step^2 cells)
-            band = self._band(region, flat, step, sse, len(c))
-            fine = np.setdiff1d(band, flat, assume_unique=True)
-            fine_sse, _ = self._fit(fine, near, c, t)
-            area = np.where(np.isin(flat, band), 1.0, float(step * step))
-            flat = np.concatenate([flat, fine])
-            sse = np.concatenate([sse, fine_sse], axis=1)
-            area = np.concatenate([area, np.ones(len(fine))])
-        cand = points[flat]
-        least = float(sse.min())
-        var = max(least / max(len(c) - 3, 1), 1e-12)
-        # the readings that took part stand for all that sensed there: their SSE's rise is
-        # that share of all the readings' (else a subset's broader likelihood would let the
-        # map's peak pull the fused place further than all the readings would)
-        share = len(near_all) / len(near)
-        joint = area * np.exp(-(sse - least) * share / (2.0 * var))  # (D, C)
-        joint /= joint.sum()
-        inward = -self.normals.reshape(-1, 3)[flat]
+            area = np.ones(len(flat))  # the cells each candidate stands for
+            if len(near) < len(near_all):
+                # a likelihood sharper than these readings tell: every cell where it is high,
+                # with up to _BAND_READINGS readings (the tails' share is then negligible)
+                flat = self._band(region, flat, step, sse, len(c))
+                near = evenly(near_all, _BAND_READINGS)
+                c, t = counts[near], t_all[near]
+                sse, _ = self._fit(flat, near, c, t)
+                area = np.ones(len(flat))
+            elif step > 1:
+                # a likelihood sharper than the sub-grid: every cell where it is high, and the
+                # sub-grid's others for the tails (each standing for step^2 cells)
+                band = self._band(region, flat, step, sse, len(c))
+                fine = np.setdiff1d(band, flat, assume_unique=True)
+                fine_sse, _ = self._fit(fine, near, c, t)
+                area = np.where(np.isin(flat, band), 1.0, float(step * step))
+                flat = np.concatenate([flat, fine])
+                sse = np.concatenate([sse, fine_sse], axis=1)
+                area = np.concatenate([area, np.ones(len(fine))])
+            least = float(sse.min())
+            var = max(least / max(len(c) - 3, 1), 1e-12)
+            # the readings that took part stand for all that sensed there: their SSE's rise
+            # is that share of all the readings' (else a subset's broader likelihood would
+            # let the map's peak pull the fused place further than all the readings would)
+            share = len(near_all) / len(near)
+            joint = area * np.exp(-(sse - least) * share / (2.0 * var))  # (D, C)
+            joint /= joint.sum()
+            best = np.unravel_index(int(np.argmax(joint)), joint.shape)
+            # sharper than the grid: the place between its cells and depths
+            if joint[best] > 0.5:  # with up to _REFINE_READINGS readings (a few sources' fit)
+                sharp = evenly(near_all, None if fit_readings is None else _REFINE_READINGS)
+                refined = self._refined(int(flat[best[1]]), int(best[0]), sharp,
+                                        counts[sharp], t_all[sharp])
         # the cells' own spacing as the least spread: a sharp likelihood is one cell wide
         floor = (self._spacing_mm() ** 2 / 12.0) * np.eye(3)
-        best = np.unravel_index(int(np.argmax(joint)), joint.shape)
-        # sharper than the grid: the place between its cells and depths
-        refined = None
-        if joint[best] > 0.5:  # with up to _REFINE_READINGS readings (a few sources' fit)
-            sharp = evenly(near_all, None if fit_readings is None else _REFINE_READINGS)
-            refined = self._refined(int(flat[best[1]]), int(best[0]), sharp, counts[sharp],
-                                    t_all[sharp])
-        depths = np.asarray(_DEPTHS_MM)
         if refined is None:
+            self._warm.forget(points[map_peak])
             w = joint.sum(axis=0)  # per cell, over its depths
+            cand = points[flat]
             mean = w @ cand
             off = cand - mean
             cov = (w[:, None] * off).T @ off + floor
             # the source: the likelihood's mean, below the fit's mean surface point
+            depths = np.asarray(_DEPTHS_MM)
             depth = float(joint.sum(axis=1) @ depths)
-            source = mean + (depths @ joint) @ inward
+            source = mean + (depths @ joint) @ (-self.normals.reshape(-1, 3)[flat])
         else:
-            source, mean, depth = refined
+            source, mean, depth, place = refined
+            if reuse:
+                self._warm.keep(points[map_peak], place)
             cov = floor
         peak_info = np.eye(3) / _MAP_PEAK_SD_MM ** 2
         fit_info = np.linalg.inv(cov)
@@ -365,7 +379,8 @@ class SourceFit:
 
     def _refined(self, cell: int, depth_index: int, near: NDArray[np.intp],
                  c: NDArray[np.float64], t: NDArray[np.float64]
-                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float,
+                            tuple[int, int]] | None:
         """The source between the grid's cells and depths, where its likelihood is sharper.
 
         With thousands of readings the likelihood is narrower than a cell (0.6 mm at 150 mm)
@@ -382,7 +397,8 @@ class SourceFit:
             t: (R,) their dwell times, s.
 
         Returns:
-            The source (3,), the surface point above it (3,) and its depth (mm); None where
+            The source (3,), the surface point above it (3,), its depth (mm) and the
+            candidate it was placed about (cell, depth index: a start for the next); None where
             the best is at the shallowest or deepest depth or beside an unread cell, or the
             SSE is not a bowl there, or its minimum stays more than a cell or a depth step
             away after ``_REFINE_MOVES`` moves to the candidate nearest it.
@@ -416,12 +432,53 @@ class SourceFit:
                 return None
             on_surface = points[4] + found[:2] @ frame[:2]
             if float(np.linalg.norm(found[:2])) <= spacing and abs(found[2]) <= step:
-                return base + found @ frame, on_surface, float(depths[depth_index] + found[2])
+                return (base + found @ frame, on_surface, float(depths[depth_index] + found[2]),
+                        (cell, depth_index))
             # beyond the neighbours about this cell or depth (the grid's best beside the
             # likelihood's): the fit again about the candidate nearest the minimum
             nearest = int(np.argmin(np.linalg.norm(points - on_surface, axis=1)))
             cell, depth_index = int(around[nearest]), depth_index + int(round(found[2] / step))
         return None
+
+    def _from_warm(self, peak: NDArray[np.float64], flat: NDArray[np.intp], step: int,
+                   near: NDArray[np.intp], counts: NDArray[np.float64],
+                   fit_readings: int | None
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], float,
+                              tuple[int, int]] | None:
+        """The fit between the cells from where the last one about this peak was placed.
+
+        A bounded fit (:meth:`_locate` with ``fit_readings``, a sub-grid or a subset) whose
+        peak kept a place (:class:`~radioguide.gamma.warm_starts.WarmStarts`) checks it on the
+        sub-grid with half the readings: where that fit's best is within a step of the place,
+        :meth:`_refined` starts there (the band's fit about that best would find the same
+        candidate). Readings only add up, so a likelihood once sharper than the grid stays
+        so; near that edge a fit from a kept place is placed between the cells where a fit
+        from nothing would take the likelihood's mean (1500 readings over one source: 0.4 mm
+        apart), and it does not flip between the two from one refresh to the next.
+
+        Args:
+            peak: The map's peak (3,), mm.
+            flat: The sub-grid's cells (flat indices) and...
+            step: ...its step.
+            near: The readings (indices) that sensed the peak's neighbourhood.
+            counts: (N,) every reading's counts.
+            fit_readings: The fit's bound on its readings (None: unbounded, no warm start).
+
+        Returns:
+            As :meth:`_refined`; None where no place is kept, the fit is not bounded, the
+            place is not beside the check's best, or the fit from it fails.
+        """
+        place = self._warm.near(peak)
+        if place is None or fit_readings is None or (len(near) <= fit_readings and step == 1):
+            return None
+        t_all = self._readings.dwell_s
+        check = evenly(near, max(fit_readings // 2, 1))
+        sse, _ = self._fit(flat, check, counts[check], t_all[check])
+        best = int(flat[int(np.argmin(sse.min(axis=0)))])
+        if not WarmStarts.beside(place, best, step, self.grid_shape[1]):
+            return None
+        sharp = evenly(near, _REFINE_READINGS)
+        return self._refined(*place, sharp, counts[sharp], t_all[sharp])
 
     def _covered_near(self, cell: int, radius_mm: float) -> NDArray[np.intp]:
         """Flat indices (ascending) of the covered cells within ``radius_mm`` of a cell.
