@@ -48,6 +48,38 @@ def test_smoothed_grid_updates_equal_a_smoothing_from_scratch() -> None:
         _same_on_known(grid(v), v, sigma)
 
 
+def test_smoothed_grid_of_values_in_parts_follows_their_scale_without_smoothing_again(
+        monkeypatch) -> None:
+    """Values given as base + scale * slope (a map shrunk towards a moving background): each
+    call equals ``smoothed`` of the whole sum; a new scale alone smooths no cell again, and
+    cells read for the first time redo the mask's smoothing."""
+    rng = np.random.default_rng(5)
+    sigma = 2.4
+    grid = SmoothedGrid(sigma)
+    base = _grid(rng)
+    slope = np.where(np.isfinite(base), rng.random(base.shape), np.nan)
+    calls = []
+    real = ndimage.gaussian_filter
+    monkeypatch.setattr(ndimage, "gaussian_filter",
+                        lambda a, s: calls.append(a.shape) or real(a, s))
+
+    def smoothings(scale: float) -> int:
+        calls.clear()
+        got = grid(base, slope, scale)
+        n = len(calls)
+        _same_on_known(got, base + scale * slope, sigma)
+        return n
+
+    assert smoothings(3.0) == 3  # the base's, the slope's and the mask's
+    assert [smoothings(scale) for scale in (3.1, 0.0, 40.0)] == [0, 0, 0]
+    base, slope = base.copy(), slope.copy()
+    base[40:44, 70:75] *= 1.5  # cells read again: their values change
+    assert smoothings(2.0) == 2
+    base[10:13, 125:129] = 80.0  # cells read for the first time
+    slope[10:13, 125:129] = 0.5
+    assert smoothings(2.0) == 3
+
+
 def test_smoothed_over_keeps_one_grid_per_sigma_and_masks_unlabelled_cells() -> None:
     rng = np.random.default_rng(4)
     v = _grid(rng)

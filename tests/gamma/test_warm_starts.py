@@ -7,13 +7,13 @@ from radioguide.gamma.warm_starts import WarmStarts
 
 def test_a_place_is_found_by_the_nearest_peak_within_reach_and_replaced_by_a_near_one():
     starts = WarmStarts(within_mm=6.0, capacity=3)
-    starts.keep(np.array([0.0, 0.0, 100.0]), (10, 1))
-    starts.keep(np.array([20.0, 0.0, 100.0]), (50, 2))
-    assert starts.near(np.array([4.0, 3.0, 100.0])) == (10, 1)  # 5 mm away
+    starts.keep(np.array([0.0, 0.0, 100.0]), (10, 1), 100)
+    starts.keep(np.array([20.0, 0.0, 100.0]), (50, 2), 100)
+    assert starts.near(np.array([4.0, 3.0, 100.0])).place == (10, 1)  # 5 mm away
     assert starts.near(np.array([5.0, 4.0, 100.0])) is None  # 6.4 mm
-    assert starts.near(np.array([17.0, 0.0, 100.0])) == (50, 2)
-    starts.keep(np.array([1.0, 0.0, 100.0]), (11, 1))  # the same hot spot's peak, moved
-    assert len(starts) == 2 and starts.near(np.array([0.0, 0.0, 100.0])) == (11, 1)
+    assert starts.near(np.array([17.0, 0.0, 100.0])).place == (50, 2)
+    starts.keep(np.array([1.0, 0.0, 100.0]), (11, 1), 100)  # the same hot spot's peak, moved
+    assert len(starts) == 2 and starts.near(np.array([0.0, 0.0, 100.0])).place == (11, 1)
     starts.forget(np.array([19.0, 0.0, 100.0]))
     assert starts.near(np.array([20.0, 0.0, 100.0])) is None and len(starts) == 1
 
@@ -21,9 +21,9 @@ def test_a_place_is_found_by_the_nearest_peak_within_reach_and_replaced_by_a_nea
 def test_the_oldest_place_goes_when_full_and_clear_drops_all():
     starts = WarmStarts(within_mm=1.0, capacity=2)
     for i in range(3):
-        starts.keep(np.array([10.0 * i, 0.0, 0.0]), (i, 0))
+        starts.keep(np.array([10.0 * i, 0.0, 0.0]), (i, 0), 100)
     assert len(starts) == 2 and starts.near(np.zeros(3)) is None
-    assert starts.near(np.array([20.0, 0.0, 0.0])) == (2, 0)
+    assert starts.near(np.array([20.0, 0.0, 0.0])).place == (2, 0)
     starts.clear()
     assert len(starts) == 0 and starts.near(np.array([20.0, 0.0, 0.0])) is None
 
@@ -35,3 +35,12 @@ def test_a_place_is_beside_a_best_within_a_step_in_rows_and_columns():
     assert not WarmStarts.beside(place, 64 * width + 80, 3, width)  # four rows
     assert not WarmStarts.beside(place, 60 * width + 76, 3, width)  # four columns
     assert not WarmStarts.beside(place, 60 * width + 79 + width, 0, width)
+
+
+def test_a_place_is_due_for_a_check_once_its_readings_grew_by_the_share():
+    starts = WarmStarts(within_mm=6.0, capacity=3, recheck_growth=0.05)
+    starts.keep(np.zeros(3), (10, 1), 1000)
+    kept = starts.near(np.zeros(3))
+    assert kept.checked_readings == 1000
+    assert not starts.due(kept, 1050) and starts.due(kept, 1051)
+    assert WarmStarts(6.0, 3).due(kept, 1001)  # no share: every fit checks

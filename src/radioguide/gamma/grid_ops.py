@@ -56,14 +56,21 @@ def widened(box: tuple[slice, slice], margin: int, shape: tuple[int, ...]
 class SmoothedGrid:
     """``smoothed(v)`` on a grid's known cells, kept, and redone next time only where ``v`` changed.
 
+    ``v`` may be given as ``base + scale * slope`` (a map's values shrunk towards a background
+    ``scale`` that moves with every reading): the smoothing is linear in the known cells'
+    values, so ``base`` and ``slope`` are smoothed and kept apart and a new ``scale`` costs
+    one sum, where smoothing ``v`` would redo every cell.
+
     Exact on the known (finite) cells: a smoothed cell depends only on the input within the
     Gaussian's reach (scipy's ``truncate=4``), so the cells that change lie in the changed
     cells' box widened by the reach, and all they depend on lies in that box widened once more
-    (at the grid's edge both see the same reflection as the whole grid). Only known cells are
-    smoothed again; the values of unknown cells are left as they come (NaN or stale). New
-    readings change the cells about where they sensed, and cells read for the first time are
-    such changes too, so after an hour an update costs what it cost after a minute, where
-    smoothing each hot region's box grows with the region.
+    (at the grid's edge both see the same reflection as the whole grid). The smoothing's
+    numerators are redone where the values changed, its denominator (the smoothed mask of the
+    known cells) only where cells became known. Only known cells are smoothed again; the
+    values of unknown cells are left as they come (NaN or stale). New readings change the
+    cells about where they sensed, and cells read for the first time are such changes too, so
+    after an hour an update costs what it cost after a minute, where smoothing each hot
+    region's box grows with the region.
 
     Args:
         sigma_cells: The Gaussian's standard deviation, cells.
@@ -72,36 +79,96 @@ class SmoothedGrid:
     def __init__(self, sigma_cells: float) -> None:
         self.sigma_cells = float(sigma_cells)
         self.reach = math.ceil(4.0 * self.sigma_cells) + 2
-        self._values: NDArray[np.float64] | None = None
-        self._smooth: NDArray[np.float64] | None = None
+        # the last call's base and slope, and its known cells' box
+        self._inputs: tuple[NDArray[np.float64], NDArray[np.float64] | None] | None = None
+        self._known_box = (slice(0, 0), slice(0, 0))
+        # the smoothed base and slope over the known cells (zero elsewhere), and the mask's
+        self._numerators: list[NDArray[np.float64]] = []
+        self._denominator: NDArray[np.float64] = np.zeros((0, 0))
 
-    def _update(self, v: NDArray[np.float64], box: tuple[slice, slice],
+    def _update(self, known: NDArray[np.bool_], arrays: list[NDArray[np.float64] | None],
+                outs: list[NDArray[np.float64]], box: tuple[slice, slice],
                 known_box: tuple[slice, slice]) -> None:
-        """Smooth again the known cells that a change of the cells in ``box`` reaches."""
-        assert self._smooth is not None
-        out = _within(widened(box, self.reach, v.shape), known_box)
-        source = widened(out, self.reach, v.shape)
-        part = smoothed(v[source], self.sigma_cells)
-        self._smooth[out] = part[out[0].start - source[0].start:out[0].stop - source[0].start,
-                                 out[1].start - source[1].start:out[1].stop - source[1].start]
+        """Smooth again, where a change in ``box`` reaches, the known cells of ``arrays``.
 
-    def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(rows, cols) ``smoothed(v)`` on the known cells, a view the next call updates."""
-        known = np.isfinite(v)
+        Each array is taken on the ``known`` cells, zero elsewhere (None: the mask itself).
+        """
+        shape = known.shape
+        out = _within(widened(box, self.reach, shape), known_box)
+        source = widened(out, self.reach, shape)
+        inner = (slice(out[0].start - source[0].start, out[0].stop - source[0].start),
+                 slice(out[1].start - source[1].start, out[1].stop - source[1].start))
+        mask = known[source]
+        for array, kept in zip(arrays, outs, strict=True):
+            part = mask.astype(np.float64) if array is None else np.where(mask, array[source],
+                                                                          0.0)
+            kept[out] = ndimage.gaussian_filter(part, self.sigma_cells)[inner]
+
+    def __call__(self, base: NDArray[np.float64], slope: NDArray[np.float64] | None = None,
+                 scale: float = 0.0) -> NDArray[np.float64]:
+        """(rows, cols) ``smoothed(base + scale * slope)`` on the known cells (finite ``base``).
+
+        Args:
+            base: (rows, cols) the values, NaN on unknown cells (or, with ``slope``, their
+                part that does not move with ``scale``).
+            slope: Optional (rows, cols) the values' change per unit of ``scale``.
+            scale: Its multiplier.
+        """
+        known = np.isfinite(base)
         if not known.any():
-            self._values = None
-            return np.full(v.shape, np.nan)
+            self._inputs = None
+            return np.full(base.shape, np.nan)
         known_box = _box(known)
-        if self._values is None or self._values.shape != v.shape:
-            self._smooth = np.full(v.shape, np.nan)
-            self._update(v, known_box, known_box)
+        arrays = [base] if slope is None else [base, slope]
+        last = self._inputs
+        if (last is None or last[0].shape != base.shape
+                or (last[1] is None) != (slope is None)):
+            self._numerators = [np.zeros(base.shape) for _ in arrays]
+            self._denominator = np.zeros(base.shape)
+            self._update(known, [*arrays, None], [*self._numerators, self._denominator],
+                         known_box, known_box)
         else:
-            changed = (v != self._values) & ~(np.isnan(v) & np.isnan(self._values))
+            # the cells that may have changed: those known now or at the last call
+            work = _union(known_box, self._known_box)
+            changed = _changed(base[work], last[0][work])
+            if slope is not None and last[1] is not None:
+                changed |= _changed(slope[work], last[1][work])
             if changed.any():
-                self._update(v, _box(changed), known_box)
-        self._values = v.copy()
-        assert self._smooth is not None
-        return self._smooth
+                self._update(known, list(arrays), self._numerators,
+                             _offset(_box(changed), work), known_box)
+            grown = known[work] != np.isfinite(last[0][work])
+            if grown.any():
+                self._update(known, [None], [self._denominator], _offset(_box(grown), work),
+                             known_box)
+        self._inputs = (base.copy(), None if slope is None else slope.copy())
+        self._known_box = known_box
+        num = self._numerators[0][known_box]
+        if slope is not None:
+            num = num + scale * self._numerators[1][known_box]
+        out = np.full(base.shape, np.nan)
+        out[known_box] = num / np.maximum(self._denominator[known_box], 1e-9)
+        return out
+
+
+def _union(a: tuple[slice, slice], b: tuple[slice, slice]) -> tuple[slice, slice]:
+    """The box holding two boxes (an empty one holds nothing)."""
+    if a[0].stop <= a[0].start or a[1].stop <= a[1].start:
+        return b
+    if b[0].stop <= b[0].start or b[1].stop <= b[1].start:
+        return a
+    return (slice(min(a[0].start, b[0].start), max(a[0].stop, b[0].stop)),
+            slice(min(a[1].start, b[1].start), max(a[1].stop, b[1].stop)))
+
+
+def _offset(box: tuple[slice, slice], within: tuple[slice, slice]) -> tuple[slice, slice]:
+    """A box found in the sub-grid ``within``, in the whole grid's rows and columns."""
+    return (slice(box[0].start + within[0].start, box[0].stop + within[0].start),
+            slice(box[1].start + within[1].start, box[1].stop + within[1].start))
+
+
+def _changed(now: NDArray[np.float64], before: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Cells whose value changed (NaN to NaN is no change)."""
+    return (now != before) & ~(np.isnan(now) & np.isnan(before))
 
 
 def _box(mask: NDArray[np.bool_]) -> tuple[slice, slice]:
@@ -117,16 +184,19 @@ def _within(box: tuple[slice, slice], bounds: tuple[slice, slice]) -> tuple[slic
 
 
 def smoothed_over(v: NDArray[np.float64], sigma_cells: float, labels: NDArray[np.int32],
-                  grids: dict[float, SmoothedGrid]) -> NDArray[np.float64]:
+                  grids: dict[float, SmoothedGrid],
+                  parts: tuple[NDArray[np.float64], NDArray[np.float64], float] | None = None
+                  ) -> NDArray[np.float64]:
     """``smoothed(v)`` on the labelled cells (``labels > 0``), -inf elsewhere.
 
     ``grids`` keeps one :class:`SmoothedGrid` per ``sigma_cells`` between calls, so that a call
-    smooths again only about the cells that changed since the last one.
+    smooths again only about the cells that changed since the last one. ``parts``: ``v`` as
+    ``(base, slope, scale)``, ``v = base + scale * slope`` (:class:`SmoothedGrid`).
     """
     grid = grids.get(sigma_cells)
     if grid is None:
         grid = grids[sigma_cells] = SmoothedGrid(sigma_cells)
-    return np.where(labels > 0, grid(v), -np.inf)
+    return np.where(labels > 0, grid(v) if parts is None else grid(*parts), -np.inf)
 
 
 def evenly(indices: NDArray[np.intp], most: int | None) -> NDArray[np.intp]:

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage, stats
+from scipy import ndimage, special
 
 from radioguide.gamma.grid_ops import SmoothedGrid, evenly, smoothed_over, widened
 from radioguide.gamma.source_fit import (
@@ -81,6 +81,8 @@ class HotSpot:
 
 # a hot spot, its source's fitted amplitude and the surface point straight above the source
 _Fitted = tuple[HotSpot, float, NDArray[np.float64]]
+# a map's values as base + scale * slope: (base, slope, scale)
+_Parts = tuple[NDArray[np.float64], NDArray[np.float64], float]
 
 
 class HotSpotSearch(SourceFit):
@@ -129,17 +131,23 @@ class HotSpotSearch(SourceFit):
         The response-weighted mean of the readings' normalised rates, with ``prior_weight``
         of the background in it.
         """
-        return self._shrunk(self.background())
+        return self._shrunk(self.background())[0]
 
-    def _shrunk(self, bg: float) -> NDArray[np.float64]:
-        """The cells' mean rates with ``prior_weight`` of ``bg`` in them."""
+    def _shrunk(self, bg: float) -> tuple[NDArray[np.float64], _Parts | None]:
+        """The cells' mean rates with ``prior_weight`` of ``bg`` in them, and their parts.
+
+        The parts: the values as ``base + bg * slope`` (the smoothings keep them apart, so a
+        new ``bg`` smooths nothing again: :class:`~radioguide.gamma.grid_ops.SmoothedGrid`);
+        None without a prior.
+        """
         if not (self.prior_weight > 0 and math.isfinite(bg)):
-            return self._mean_rates()
-        out = np.full(self.grid_shape, np.nan)
+            return self._mean_rates(), None
+        base, slope = np.full(self.grid_shape, np.nan), np.full(self.grid_shape, np.nan)
         c = self.covered
-        out[c] = ((self.weighted_rate[c] + self.prior_weight * bg)
-                  / (self.weight[c] + self.prior_weight))
-        return out
+        inv_den = 1.0 / (self.weight[c] + self.prior_weight)
+        base[c] = self.weighted_rate[c] * inv_den
+        slope[c] = self.prior_weight * inv_den
+        return base + bg * slope, (base, slope, bg)
 
     def background(self) -> float:
         """The background in the map's units (contact-equivalent cps; NaN when nothing was read).
@@ -160,7 +168,7 @@ class HotSpotSearch(SourceFit):
         return float(np.median(v[ok])) if ok.any() else math.nan
 
     def _split(self, v: NDArray[np.float64], hot: NDArray[np.bool_],
-               grids: dict[float, SmoothedGrid] | None = None
+               grids: dict[float, SmoothedGrid] | None = None, parts: _Parts | None = None
                ) -> tuple[NDArray[np.int32], list[int]]:
         """Label the hot cells, one label per peak.
 
@@ -174,6 +182,7 @@ class HotSpotSearch(SourceFit):
             hot: (rows, cols) the hot cells.
             grids: The smoothed maps kept between calls (:func:`grid_ops.smoothed_over`;
                 None: smoothed for this call alone).
+            parts: ``v`` in parts, for the smoothing (:meth:`_shrunk`; None: ``v`` itself).
 
         Returns:
             Labels 1..n (0: not hot) and the peak cell (flat index) of each label.
@@ -184,7 +193,7 @@ class HotSpotSearch(SourceFit):
         r = max(1, int(round(_PEAK_SEPARATION_MM / max(self._spacing_mm(), 1e-6))))
         sigma = max(r / 3.0, 1.0)
         boxes = ndimage.find_objects(labels)
-        smooth = smoothed_over(v, sigma, labels, {} if grids is None else grids)
+        smooth = smoothed_over(v, sigma, labels, {} if grids is None else grids, parts)
         # a peak's window of 2 r + 1 cells, each region's box widened by r (the smoothed
         # values of every hot cell are in place: the windows see other regions' cells too)
         is_peak = np.zeros_like(hot)
@@ -223,13 +232,13 @@ class HotSpotSearch(SourceFit):
         keeps the smoothed maps for the next call (None: the live accumulation's).
         """
         grids = self._smoothings if grids is None else grids
-        v = self._shrunk(bg)
+        v, parts = self._shrunk(bg)
         spacing = max(self._spacing_mm(), 1e-6)
         min_cells = min_area_mm2 / spacing ** 2
         hot = np.isfinite(v) & (v >= tbr * bg)
-        labels, peaks = self._split(v, hot, grids)
+        labels, peaks = self._split(v, hot, grids, parts)
         boxes = ndimage.find_objects(labels)
-        marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, grids)
+        marker_map = smoothed_over(v, _MARKER_SMOOTH_MM / spacing, labels, grids, parts)
         spots: list[_Fitted] = []
         flat_points = self.points.reshape(-1, 3)
         width = self.grid_shape[1]
@@ -243,7 +252,9 @@ class HotSpotSearch(SourceFit):
                 continue
             observed = float(self.weighted_counts[box][mine].sum())
             expected = bg * float(self.exposure[box][mine].sum())
-            p = float(stats.poisson.sf(math.floor(observed) - 1, max(expected, 1e-12)))
+            # P(X >= observed) for X ~ Poisson(expected): the survival function at one less
+            p = (1.0 if observed < 1.0 else
+                 float(special.pdtrc(math.floor(observed) - 1, max(expected, 1e-12))))
             if p >= alpha:
                 continue
             peak = float(v[box][mine].max())

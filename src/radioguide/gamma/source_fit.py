@@ -49,6 +49,8 @@ _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._loc
 # a sharp fit's place starts the next fit about a map's peak this near (half the peaks' least
 # separation: another hot spot's peak is further)
 _WARM_MM = 0.5 * _PEAK_SEPARATION_MM
+# ...and it is checked on the sub-grid again once the readings near the peak grew by this share
+_RECHECK_GROWTH = 0.05
 
 
 class _ReadingRows(NamedTuple):
@@ -267,8 +269,9 @@ class SourceFit:
         flat, step = (region, 1) if fit_readings is None else thinned(region, width,
                                                                       _FIT_CELLS)
         near_all = near
-        refined = (self._from_warm(points[map_peak], flat, step, near_all, counts, fit_readings)
-                   if reuse else None)
+        warm = (self._from_warm(points[map_peak], flat, step, near_all, counts, fit_readings)
+                if reuse else None)
+        refined, checked = warm if warm is not None else (None, len(near_all))
         if refined is not None:
             near = evenly(near_all, _BAND_READINGS)  # the amplitude's, as the band's
             c, t = counts[near], t_all[near]
@@ -325,7 +328,7 @@ class SourceFit:
         else:
             source, mean, depth, place = refined
             if reuse:
-                self._warm.keep(points[map_peak], place)
+                self._warm.keep(points[map_peak], place, checked)
             cov = floor
         peak_info = np.eye(3) / _MAP_PEAK_SD_MM ** 2
         fit_info = np.linalg.inv(cov)
@@ -443,13 +446,14 @@ class SourceFit:
     def _from_warm(self, peak: NDArray[np.float64], flat: NDArray[np.intp], step: int,
                    near: NDArray[np.intp], counts: NDArray[np.float64],
                    fit_readings: int | None
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], float,
-                              tuple[int, int]] | None:
+                   ) -> tuple[tuple[NDArray[np.float64], NDArray[np.float64], float,
+                                    tuple[int, int]], int] | None:
         """The fit between the cells from where the last one about this peak was placed.
 
         A bounded fit (:meth:`_locate` with ``fit_readings``, a sub-grid or a subset) whose
         peak kept a place (:class:`~radioguide.gamma.warm_starts.WarmStarts`) checks it on the
-        sub-grid with half the readings: where that fit's best is within a step of the place,
+        sub-grid with half the readings, once the readings have grown by ``_RECHECK_GROWTH``
+        since the last check: where that fit's best is within a step of the place,
         :meth:`_refined` starts there (the band's fit about that best would find the same
         candidate). Readings only add up, so a likelihood once sharper than the grid stays
         so; near that edge a fit from a kept place is placed between the cells where a fit
@@ -465,20 +469,25 @@ class SourceFit:
             fit_readings: The fit's bound on its readings (None: unbounded, no warm start).
 
         Returns:
-            As :meth:`_refined`; None where no place is kept, the fit is not bounded, the
-            place is not beside the check's best, or the fit from it fails.
+            As :meth:`_refined`, and the readings at the place's last check; None where no
+            place is kept, the fit is not bounded, the place is not beside the check's best,
+            or the fit from it fails.
         """
-        place = self._warm.near(peak)
-        if place is None or fit_readings is None or (len(near) <= fit_readings and step == 1):
+        kept = self._warm.near(peak)
+        if kept is None or fit_readings is None or (len(near) <= fit_readings and step == 1):
             return None
         t_all = self._readings.dwell_s
-        check = evenly(near, max(fit_readings // 2, 1))
-        sse, _ = self._fit(flat, check, counts[check], t_all[check])
-        best = int(flat[int(np.argmin(sse.min(axis=0)))])
-        if not WarmStarts.beside(place, best, step, self.grid_shape[1]):
-            return None
+        checked = kept.checked_readings
+        if self._warm.due(kept, len(near)):
+            check = evenly(near, max(fit_readings // 2, 1))
+            sse, _ = self._fit(flat, check, counts[check], t_all[check])
+            best = int(flat[int(np.argmin(sse.min(axis=0)))])
+            if not WarmStarts.beside(kept.place, best, step, self.grid_shape[1]):
+                return None
+            checked = len(near)
         sharp = evenly(near, _REFINE_READINGS)
-        return self._refined(*place, sharp, counts[sharp], t_all[sharp])
+        refined = self._refined(*kept.place, sharp, counts[sharp], t_all[sharp])
+        return None if refined is None else (refined, checked)
 
     def _covered_near(self, cell: int, radius_mm: float) -> NDArray[np.intp]:
         """Flat indices (ascending) of the covered cells within ``radius_mm`` of a cell.

@@ -4,15 +4,27 @@ A live map refits each hot spot's source on every refresh though only a few read
 Where the last fit about a map's peak was sharper than the grid (placed between the cells,
 :meth:`radioguide.gamma.source_fit.SourceFit._refined`), the next one starts from that place:
 a cheaper check that it is still beside the sub-grid's best, then the fit between the cells,
-without the band of candidates about it.
+without the band of candidates about it. The check is made again only once the readings
+near the peak have grown by ``recheck_growth`` since the last one: between checks, readings
+only add up, and the fit between the cells follows a place that drifts (it moves to the
+neighbouring candidate nearest its minimum).
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["WarmStarts"]
+__all__ = ["Kept", "WarmStarts"]
+
+
+class Kept(NamedTuple):
+    """A kept place and the readings near its peak when it was last checked."""
+
+    place: tuple[int, int]  # (cell's flat index, depth index)
+    checked_readings: int
 
 
 class WarmStarts:
@@ -23,24 +35,28 @@ class WarmStarts:
             by (mm): less than the least separation of two hot spots' peaks, so another hot
             spot never starts from it.
         capacity: At most this many places are kept (the oldest go first).
+        recheck_growth: A kept place is checked again once the readings near its peak are
+            this share more than when it was last checked (0: on every fit).
     """
 
-    def __init__(self, within_mm: float, capacity: int) -> None:
+    def __init__(self, within_mm: float, capacity: int, recheck_growth: float = 0.0) -> None:
         self.within_mm = within_mm
         self.capacity = capacity
-        self._kept: list[tuple[NDArray[np.float64], tuple[int, int]]] = []
+        self.recheck_growth = recheck_growth
+        self._kept: list[tuple[NDArray[np.float64], Kept]] = []
 
     def __len__(self) -> int:
         return len(self._kept)
 
-    def near(self, peak: NDArray[np.float64]) -> tuple[int, int] | None:
-        """The place (cell's flat index, depth index) kept by the peak nearest ``peak``.
+    def near(self, peak: NDArray[np.float64]) -> Kept | None:
+        """The place kept by the peak nearest ``peak``.
 
         Args:
             peak: A map's peak (3,), mm.
 
         Returns:
-            The place, or None where no peak kept within ``within_mm`` of it.
+            The place and its readings at the last check, or None where no peak kept within
+            ``within_mm`` of it.
         """
         if not self._kept:
             return None
@@ -62,15 +78,21 @@ class WarmStarts:
         (r0, c0), (r1, c1) = divmod(place[0], width), divmod(best, width)
         return max(abs(r0 - r1), abs(c0 - c1)) <= step
 
-    def keep(self, peak: NDArray[np.float64], place: tuple[int, int]) -> None:
+    def due(self, kept: Kept, readings: int) -> bool:
+        """Whether a kept place is to be checked again, ``readings`` now near its peak."""
+        return readings > kept.checked_readings * (1.0 + self.recheck_growth)
+
+    def keep(self, peak: NDArray[np.float64], place: tuple[int, int],
+             checked_readings: int) -> None:
         """Keep ``place`` (cell, depth index) for fits about ``peak`` (3,), mm.
 
+        ``checked_readings``: the readings near the peak when the place was found or checked.
         It replaces any place kept by a peak within ``within_mm``.
         """
         self.forget(peak)
         if len(self._kept) >= self.capacity:
             self._kept.pop(0)
-        self._kept.append((np.array(peak, dtype=np.float64), place))
+        self._kept.append((np.array(peak, dtype=np.float64), Kept(place, checked_readings)))
 
     def forget(self, peak: NDArray[np.float64]) -> None:
         """Drop the places kept by peaks within ``within_mm`` of ``peak`` (3,), mm."""
