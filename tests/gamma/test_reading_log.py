@@ -51,3 +51,39 @@ def test_queries_asked_again_see_the_readings_added_since():
                 reach = cone + np.arcsin(np.minimum(1.0, radius / d)) + 1e-6
                 truth = np.nonzero(angle <= reach)[0]
                 assert np.array_equal(log.aimed_within(point, radius, cone), truth)
+
+
+def test_a_query_about_a_drifting_point_looks_only_near_it_and_finds_what_brute_force_does():
+    """A marker drifting a few tenths of a millimetre a refresh over a session's readings spread
+    far and wide: each answer equals the search over every reading, and once the session's
+    readings are in, a query about a new point tests the readings near it, not all of them."""
+    rng = np.random.default_rng(2)
+    log = ReadingLog()
+    n = 6000
+    tips = rng.uniform(-150, 150, (n, 3)) * [1, 1, 0] + [0, 0, 95.0]
+    axes = rng.normal(0, 0.2, (n, 3)) + [0, 0, 1.0]
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    dist = rng.uniform(15, 35, n)
+    hits = tips + dist[:, None] * axes
+    half = math.radians(20.0)
+    point = np.array([1.0, 2.0, 120.0])
+    for k in range(n):
+        log.append(1.0, 0.04, tips[k], axes[k], hits[k], dist[k])
+        if k % 40 != 39:
+            continue
+        point = point + rng.normal(0, 0.3, 3) * [1, 1, 0]
+        m = k + 1
+        assert np.array_equal(log.sensed_within(point, 12.0), np.nonzero(
+            np.linalg.norm(hits[:m] - point, axis=1) <= 12.0)[0])
+        v = point - tips[:m]
+        d = np.linalg.norm(v, axis=1)
+        angle = np.arccos(np.clip(np.sum(v * axes[:m], axis=1) / d, -1, 1))
+        reach = half + np.arcsin(np.minimum(1.0, 2.5 / d)) + 1e-6
+        assert np.array_equal(log.aimed_within(point, 2.5, half), np.nonzero(angle <= reach)[0])
+    # a new point whose grid point (4 mm) the last query's was
+    moved = np.round(point / 4.0) * 4.0 + [0.3, -0.2, 0.0]
+    before = log._tested
+    found = log.sensed_within(moved, 12.0)
+    assert np.array_equal(found, np.nonzero(np.linalg.norm(hits - moved, axis=1) <= 12.0)[0])
+    near = np.linalg.norm(hits - moved, axis=1) <= 12.0 + 8.0
+    assert 0 < log._tested - before <= near.sum() < n / 10

@@ -9,10 +9,10 @@ that best explains the readings near the peak under the count model gives depth 
 
 For sessions of an hour (``bench/long_session.py``) each fit takes a bounded number of
 readings and cells, a fit is kept while no new reading reaches its region, and the grid is
-smoothed only about the hot regions. A region's centre is rounded to the millimetre for the
-readings near it, so the query goes on incrementally while the centre drifts within that;
-what still grows with the session is a scan of all readings when a query's point moves
-further (:class:`~radioguide.gamma.reading_log.ReadingLog`).
+smoothed again only where cells changed. A region's centre is rounded to the millimetre for
+the readings near it, so the query goes on incrementally while the centre drifts within that,
+and a query about a new centre looks among the readings near it only
+(:class:`~radioguide.gamma.reading_log.ReadingLog`).
 """
 
 from __future__ import annotations

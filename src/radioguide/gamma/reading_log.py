@@ -5,6 +5,13 @@ search reads all of them every few frames. Kept as Python tuples, every search t
 into arrays again (O(n) interpreter work) and each took ~600 bytes; here each is 12 float64
 (96 bytes) in arrays that double when full, and the median sensing distance (the measured
 background's normalisation) is kept up to date by two heaps instead of sorted anew.
+
+The queries (readings that sensed near a point, or whose cone may reach it) are incremental:
+asked again about the same point, only the readings added since are looked at. A query about a
+new point looks only at the answer of a wider query about the nearest point of a grid
+(``_ANCHOR_MM``), which holds every reading the narrow one can find and is itself kept and
+incremental: a hot spot whose marker drifts by a millimetre looks at the readings near it, not
+at every reading of the session.
 """
 
 from __future__ import annotations
@@ -18,7 +25,14 @@ from numpy.typing import NDArray
 
 __all__ = ["ReadingLog"]
 
-_KEPT_QUERIES = 64  # answers kept for the queries asked again (a few per hot spot)
+_KEPT_QUERIES = 128  # answers kept for the queries asked again (a few per hot spot)
+# a query about a point looks among the answer of one about the nearest point of a grid this
+# fine, widened by the farthest a point lies from its grid point (half the cell's diagonal)
+_ANCHOR_MM = 4.0
+_ANCHOR_REACH_MM = 0.5 * math.sqrt(3.0) * _ANCHOR_MM + 1e-6
+
+# a query's test: which of some readings (a slice or indices) pass
+_Test = Callable[[slice | NDArray[np.intp]], NDArray[np.bool_]]
 
 
 class _RunningMedian:
@@ -59,8 +73,9 @@ class ReadingLog:
         self._data = np.zeros((capacity, 12))
         self.n = 0
         self._median = _RunningMedian()
-        # the answers of recent queries: {query: (readings looked at, indices found)}
+        # the answers of recent queries: {query: (candidates looked at, indices found)}
         self._queries: dict[tuple[object, ...], tuple[int, NDArray[np.intp]]] = {}
+        self._tested = 0  # candidates the queries have tested, all told
 
     def append(self, counts: float, dwell_s: float, tip: NDArray[np.float64],
                axis: NDArray[np.float64], hit: NDArray[np.float64], distance_mm: float) -> None:
@@ -76,49 +91,77 @@ class ReadingLog:
         self._median.add(float(distance_mm))
 
     def sensed_within(self, point: NDArray[np.float64], radius_mm: float) -> NDArray[np.intp]:
-        """Indices of the readings whose sensing point lies within ``radius_mm`` of a point.
+        """Indices (ascending) of the readings whose sensing point lies within ``radius_mm``.
 
-        Asked again for the same point and radius (a hot spot's fit, every few frames), only
-        the readings added since are looked at.
+        Of a point (3,), mm. Incremental (the module's docstring).
         """
-        def test(start: int) -> NDArray[np.bool_]:
-            return np.linalg.norm(self.hits[start:] - point, axis=1) <= radius_mm
+        def test(centre: NDArray[np.float64], radius: float) -> _Test:
+            return lambda rows: np.linalg.norm(self.hits[rows] - centre, axis=1) <= radius
 
-        return self._incremental(("sensed", point.tobytes(), radius_mm), test)
+        return self._query("sensed", point, radius_mm, test)
 
     def aimed_within(self, point: NDArray[np.float64], radius_mm: float, half_angle_rad: float
                      ) -> NDArray[np.intp]:
-        """Indices of the readings whose cone may reach within ``radius_mm`` of a point.
+        """Indices (ascending) of the readings whose cone may reach within ``radius_mm`` of a point.
 
         The cone: ``half_angle_rad`` about the axis, widened by the angle the radius subtends
-        from the tip. Incremental like :meth:`sensed_within`.
+        from the tip (it meets the ball about the point). Incremental (the module's docstring).
         """
         half = half_angle_rad + 1e-6
         cos_half, sin_half = math.cos(half), math.sin(half)
 
-        def test(start: int) -> NDArray[np.bool_]:
-            v = point - self.tips[start:]
-            d = np.maximum(np.linalg.norm(v, axis=1), 1e-9)
-            # angle <= half + asin(s), s = min(1, r / d), as cosines (both angles within
-            # [0, pi]; no arccos or arcsin: a query of an hour's readings is a few ms):
-            # cos(half + asin s) = cos(half) sqrt(1 - s^2) - sin(half) s
-            s = np.minimum(1.0, radius_mm / d)
-            root = np.sqrt(1.0 - s * s)
-            least = cos_half * root - sin_half * s
-            if cos_half < 0.0:  # a cone wider than a half-space: the sum may pass pi
-                least[root < -cos_half] = -1.0
-            return np.einsum("rk,rk->r", v, self.axes[start:]) >= least * d
+        def test(centre: NDArray[np.float64], radius: float) -> _Test:
+            def passes(rows: slice | NDArray[np.intp]) -> NDArray[np.bool_]:
+                v = centre - self.tips[rows]
+                d = np.maximum(np.linalg.norm(v, axis=1), 1e-9)
+                # angle <= half + asin(s), s = min(1, r / d), as cosines (both angles within
+                # [0, pi]; no arccos or arcsin: a query of an hour's readings is a few ms):
+                # cos(half + asin s) = cos(half) sqrt(1 - s^2) - sin(half) s
+                s = np.minimum(1.0, radius / d)
+                root = np.sqrt(1.0 - s * s)
+                least = cos_half * root - sin_half * s
+                if cos_half < 0.0:  # a cone wider than a half-space: the sum may pass pi
+                    least[root < -cos_half] = -1.0
+                return np.einsum("rk,rk->r", v, self.axes[rows]) >= least * d
+            return passes
 
-        return self._incremental(("aimed", point.tobytes(), radius_mm, half_angle_rad), test)
+        return self._query("aimed", point, radius_mm, test, half_angle_rad)
 
-    def _incremental(self, key: tuple[object, ...],
-                     test: Callable[[int], NDArray[np.bool_]]) -> NDArray[np.intp]:
+    def _query(self, kind: str, point: NDArray[np.float64], radius_mm: float,
+               test: Callable[[NDArray[np.float64], float], _Test], *extra: float
+               ) -> NDArray[np.intp]:
+        """A query's answer among the answer of the wider one about its grid point.
+
+        ``test(centre, radius)``: the query's test about a centre. Whatever the query finds
+        within ``radius_mm`` of ``point``, the wider one finds within ``radius_mm`` plus
+        ``_ANCHOR_REACH_MM`` of the grid point (the ball about the point lies in the ball
+        about the grid point).
+        """
+        anchor = np.round(point / _ANCHOR_MM) * _ANCHOR_MM
+        wide = radius_mm + _ANCHOR_REACH_MM
+        among = self._incremental((kind, anchor.tobytes(), wide, *extra), None,
+                                  test(anchor, wide))
+        return self._incremental((kind, point.tobytes(), radius_mm, *extra), among,
+                                 test(point, radius_mm))
+
+    def _incremental(self, key: tuple[object, ...], among: NDArray[np.intp] | None,
+                     test: _Test) -> NDArray[np.intp]:
+        """The readings (of ``among``, ascending; None: all) that pass ``test``, kept by key.
+
+        Asked again, only the candidates added since the last time are tested.
+        """
         checked, found = self._queries.pop(key, (0, np.zeros(0, np.intp)))
-        if checked < self.n:
-            found = np.concatenate([found, checked + np.nonzero(test(checked))[0]])
+        total = self.n if among is None else len(among)
+        if checked < total:
+            rows: slice | NDArray[np.intp] = (slice(checked, total) if among is None
+                                              else among[checked:])
+            self._tested += total - checked
+            passed = np.nonzero(test(rows))[0]
+            found = np.concatenate([found, checked + passed if among is None
+                                    else among[checked:][passed]])
         if len(self._queries) >= _KEPT_QUERIES:
             self._queries.pop(next(iter(self._queries)))
-        self._queries[key] = (self.n, found)
+        self._queries[key] = (total, found)
         return found
 
     @property
