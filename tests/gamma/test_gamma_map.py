@@ -278,18 +278,49 @@ def test_a_fit_is_reused_only_while_nothing_new_reached_it():
                background_cps=20.0)
     gm.hot_spots(second_pass=False)  # fits kept
     model, rng = CountModel(), np.random.default_rng(9)
-    for _ in range(5):  # far from the source, then over it
-        for x in (rng.uniform(15, 25), rng.uniform(-15, -9)):
-            hit = np.array([x, rng.uniform(-20, 20), 120.0])
-            axis = np.array([0.0, 0.0, 1.0])
-            c = model.sample(model.rate(hit - 25 * axis, axis, [_src(-12.0, 0.0, 5.0)]), 0.1, rng)
-            gm.add_reading(c, 0.1, hit - 25 * axis, axis, 25.0)
-            again = gm.hot_spots(second_pass=False)
-            fresh = _replayed(gm).hot_spots(second_pass=False)
-            assert len(again) == len(fresh)
-            for a, b in zip(again, fresh, strict=True):
-                np.testing.assert_allclose(a.position_mm, b.position_mm, atol=1e-9)
-                np.testing.assert_allclose(a.source_mm, b.source_mm, atol=1e-9)
+    axis = np.array([0.0, 0.0, 1.0])
+    for _ in range(5):  # far from the source
+        hit = np.array([rng.uniform(15, 25), rng.uniform(-20, 20), 120.0])
+        c = model.sample(model.rate(hit - 25 * axis, axis, [_src(-12.0, 0.0, 5.0)]), 0.1, rng)
+        gm.add_reading(c, 0.1, hit - 25 * axis, axis, 25.0)
+        again = gm.hot_spots(second_pass=False)
+        fresh = _replayed(gm).hot_spots(second_pass=False)
+        assert len(again) == len(fresh)
+        for a, b in zip(again, fresh, strict=True):
+            np.testing.assert_allclose(a.position_mm, b.position_mm, atol=1e-9)
+            np.testing.assert_allclose(a.source_mm, b.source_mm, atol=1e-9)
+
+
+def test_a_fit_stands_for_the_next_until_the_readings_near_it_grew_five_percent():
+    """Readings over the source one at a time (about 180 near it): each refresh's source is
+    the last one's while the readings near the peak grew by less than 5 %, else fitted again;
+    a kept one is within a millimetre of what a map that never searched fits (which itself
+    moves up to 0.8 mm from one reading to the next here) and as near the true source."""
+    src = _src(-12.0, 0.0, 5.0)
+    gm = _scan([src], n=800, seed=4, half_mm=(25.0, 20.0), background_cps=20.0)
+    last = gm.hot_spots(second_pass=False)[0]
+    model, rng = CountModel(), np.random.default_rng(9)
+    axis = np.array([0.0, 0.0, 1.0])
+    kept = refit = 0
+    errors, fresh_errors = [], []
+    for _ in range(40):
+        hit = np.array([rng.uniform(-15, -9), rng.uniform(-5, 5), 120.0])
+        c = model.sample(model.rate(hit - 25 * axis, axis, [src]), 0.1, rng)
+        gm.add_reading(c, 0.1, hit - 25 * axis, axis, 25.0)
+        fitted = gm._warm.near(last.position_mm).fitted_readings
+        again = gm.hot_spots(second_pass=False)[0]
+        fresh = _replayed(gm).hot_spots(second_pass=False)[0]
+        if np.array_equal(again.source_mm, last.source_mm):
+            kept += 1
+        else:
+            assert gm._warm.near(again.position_mm).fitted_readings != fitted
+            refit += 1
+        assert np.linalg.norm(again.source_mm - fresh.source_mm) <= 1.0
+        errors.append(np.linalg.norm(again.source_mm - src.position_mm))
+        fresh_errors.append(np.linalg.norm(fresh.source_mm - src.position_mm))
+        last = again
+    assert kept > 0 and 0 < refit <= 10  # ~25 new readings near it: a few refits
+    assert np.mean(errors) <= np.mean(fresh_errors) + 0.2
 
 
 def _lines_scan(ys, sources, seed):

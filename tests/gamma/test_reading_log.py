@@ -80,7 +80,7 @@ def test_a_query_about_a_drifting_point_looks_only_near_it_and_finds_what_brute_
         angle = np.arccos(np.clip(np.sum(v * axes[:m], axis=1) / d, -1, 1))
         reach = half + np.arcsin(np.minimum(1.0, 2.5 / d)) + 1e-6
         assert np.array_equal(log.aimed_within(point, 2.5, half), np.nonzero(angle <= reach)[0])
-    # a new point whose grid point (4 mm) the last query's was
+    # a new point whose grid points (4 and 32 mm) the last query's were
     moved = np.round(point / 4.0) * 4.0 + [0.3, -0.2, 0.0]
     before = log._tested
     found = log.sensed_within(moved, 12.0)

@@ -41,7 +41,13 @@ from radioguide.gamma.counts import CountModel
 from radioguide.gamma.grid_ops import SmoothedGrid, grid_normals
 from radioguide.gamma.hot_spots import HotSpot, HotSpotSearch
 from radioguide.gamma.reading_log import ReadingLog
-from radioguide.gamma.source_fit import _KEPT_FITS, _RECHECK_GROWTH, _WARM_MM
+from radioguide.gamma.source_fit import (
+    _KEPT_FITS,
+    _RECHECK_GROWTH,
+    _REFIT_GROWTH,
+    _REFIT_WITHIN_MM,
+    _WARM_MM,
+)
 from radioguide.gamma.warm_starts import WarmStarts
 from radioguide.surface.depth_map import SurfaceEstimate
 
@@ -105,8 +111,9 @@ class GammaMap(HotSpotSearch):
         self.normals = grid_normals(pts)
         self._spacing: float | None = None  # see _spacing_mm
         self._fits = {}
-        # the last sharp fits' places (source_fit._from_warm)
-        self._warm = WarmStarts(_WARM_MM, _KEPT_FITS, _RECHECK_GROWTH)
+        # the last fits about the map's peaks (source_fit._locate, _from_warm)
+        self._warm = WarmStarts(_WARM_MM, _KEPT_FITS, _RECHECK_GROWTH, _REFIT_GROWTH,
+                                _REFIT_WITHIN_MM)
         # the hot-spot search's smoothed maps of the live accumulation, kept between
         # refreshes (grid_ops.SmoothedGrid)
         self._smoothings: dict[float, SmoothedGrid] = {}

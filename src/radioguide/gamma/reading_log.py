@@ -9,9 +9,10 @@ background's normalisation) is kept up to date by two heaps instead of sorted an
 The queries (readings that sensed near a point, or whose cone may reach it) are incremental:
 asked again about the same point, only the readings added since are looked at. A query about a
 new point looks only at the answer of a wider query about the nearest point of a grid
-(``_ANCHOR_MM``), which holds every reading the narrow one can find and is itself kept and
-incremental: a hot spot whose marker drifts by a millimetre looks at the readings near it, not
-at every reading of the session.
+(``_ANCHOR_GRIDS_MM``, 4 mm), which holds every reading the narrow one can find and is itself
+kept and incremental, and that one in turn among a wider one's about a coarser grid (32 mm):
+a hot spot whose marker drifts looks at the readings near it, and all of a session's readings
+are looked at again only when a marker moves to another part of the tissue.
 """
 
 from __future__ import annotations
@@ -27,9 +28,9 @@ __all__ = ["ReadingLog"]
 
 _KEPT_QUERIES = 128  # answers kept for the queries asked again (a few per hot spot)
 # a query about a point looks among the answer of one about the nearest point of a grid this
-# fine, widened by the farthest a point lies from its grid point (half the cell's diagonal)
-_ANCHOR_MM = 4.0
-_ANCHOR_REACH_MM = 0.5 * math.sqrt(3.0) * _ANCHOR_MM + 1e-6
+# fine, widened by the farthest a point lies from its grid point (half the cell's diagonal),
+# and that one among one about a coarser grid's point
+_ANCHOR_GRIDS_MM = (4.0, 32.0)
 
 # a query's test: which of some readings (a slice or indices) pass
 _Test = Callable[[slice | NDArray[np.intp]], NDArray[np.bool_]]
@@ -128,19 +129,21 @@ class ReadingLog:
         return self._query("aimed", point, radius_mm, test, half_angle_rad)
 
     def _query(self, kind: str, point: NDArray[np.float64], radius_mm: float,
-               test: Callable[[NDArray[np.float64], float], _Test], *extra: float
-               ) -> NDArray[np.intp]:
+               test: Callable[[NDArray[np.float64], float], _Test], *extra: float,
+               level: int = 0) -> NDArray[np.intp]:
         """A query's answer among the answer of the wider one about its grid point.
 
         ``test(centre, radius)``: the query's test about a centre. Whatever the query finds
-        within ``radius_mm`` of ``point``, the wider one finds within ``radius_mm`` plus
-        ``_ANCHOR_REACH_MM`` of the grid point (the ball about the point lies in the ball
-        about the grid point).
+        within ``radius_mm`` of ``point``, the wider one finds within ``radius_mm`` plus half
+        the grid cell's diagonal of the grid point (the ball about the point lies in the ball
+        about the grid point); past the coarsest grid, among every reading.
         """
-        anchor = np.round(point / _ANCHOR_MM) * _ANCHOR_MM
-        wide = radius_mm + _ANCHOR_REACH_MM
-        among = self._incremental((kind, anchor.tobytes(), wide, *extra), None,
-                                  test(anchor, wide))
+        among = None
+        if level < len(_ANCHOR_GRIDS_MM):
+            grid = _ANCHOR_GRIDS_MM[level]
+            anchor = np.round(point / grid) * grid
+            among = self._query(kind, anchor, radius_mm + 0.5 * math.sqrt(3.0) * grid + 1e-6,
+                                test, *extra, level=level + 1)
         return self._incremental((kind, point.tobytes(), radius_mm, *extra), among,
                                  test(point, radius_mm))
 

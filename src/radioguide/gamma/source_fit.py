@@ -51,6 +51,10 @@ _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._loc
 _WARM_MM = 0.5 * _PEAK_SEPARATION_MM
 # ...and it is checked on the sub-grid again once the readings near the peak grew by this share
 _RECHECK_GROWTH = 0.05
+# a live refresh's fit about a map's peak stands for the next while the readings near the peak
+# grew by less than this share and the peak stayed within _REFIT_WITHIN_MM (WarmStarts.fresh)
+_REFIT_GROWTH = 0.05
+_REFIT_WITHIN_MM = 1.0
 
 
 class _ReadingRows(NamedTuple):
@@ -266,6 +270,11 @@ class SourceFit:
         if reuse and key in self._fits:
             return self._fits[key]
         region = self._covered_near(map_peak, _FIT_RADIUS_MM)
+        kept = self._warm.near(points[map_peak]) if reuse and fit_readings is not None else None
+        if kept is not None and self._warm.fresh(kept, points[map_peak], len(near)):
+            mean, cov, source, depth, amp = kept.fit  # a few new readings: the kept fit's
+            return self._kept_fit(key, (self._marker(map_peak, region, mean, cov), source,
+                                        mean, depth, amp))
         flat, step = (region, 1) if fit_readings is None else thinned(region, width,
                                                                       _FIT_CELLS)
         near_all = near
@@ -314,8 +323,8 @@ class SourceFit:
                                         counts[sharp], t_all[sharp])
         # the cells' own spacing as the least spread: a sharp likelihood is one cell wide
         floor = (self._spacing_mm() ** 2 / 12.0) * np.eye(3)
+        place = None
         if refined is None:
-            self._warm.forget(points[map_peak])
             w = joint.sum(axis=0)  # per cell, over its depths
             cand = points[flat]
             mean = w @ cand
@@ -327,21 +336,39 @@ class SourceFit:
             source = mean + (depths @ joint) @ (-self.normals.reshape(-1, 3)[flat])
         else:
             source, mean, depth, place = refined
-            if reuse:
-                self._warm.keep(points[map_peak], place, checked)
             cov = floor
+        _, amps = self._least_squares(self._kernel(source[None], self._rows(near),
+                                                   mean[None]), c, t)
+        amp = float(amps[0])
+        if reuse:
+            self._warm.keep(points[map_peak], place, checked, (mean, cov, source, depth, amp),
+                            len(near_all))
+        return self._kept_fit(key, (self._marker(map_peak, region, mean, cov), source, mean,
+                                    depth, amp), reuse)
+
+    def _marker(self, map_peak: int, region: NDArray[np.intp], mean: NDArray[np.float64],
+                cov: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A fit's place (mean (3,), covariance (3, 3)) fused with the map's peak, on the surface.
+
+        The product of Gaussians with the peak taken as ``_MAP_PEAK_SD_MM`` uncertain each way,
+        put on the tangent plane of the region's cell nearest it (:meth:`_locate`).
+        """
+        points = self.points.reshape(-1, 3)
         peak_info = np.eye(3) / _MAP_PEAK_SD_MM ** 2
         fit_info = np.linalg.inv(cov)
         fused = np.linalg.solve(fit_info + peak_info, fit_info @ mean
                                 + peak_info @ points[map_peak])
-        # the marker: the fused point on the tangent plane of the cell nearest it
         cell = int(region[np.argmin(np.linalg.norm(points[region] - fused, axis=1))])
         normal = self.normals.reshape(-1, 3)[cell]
-        marker = fused - float((fused - points[cell]) @ normal) * normal
-        _, amp = self._least_squares(self._kernel(source[None], self._rows(near),
-                                                             mean[None]), c, t)
-        fit = (marker, source, mean, depth, float(amp[0]))
-        if reuse:
+        return fused - float((fused - points[cell]) @ normal) * normal
+
+    def _kept_fit(self, key: tuple[int, int, int | None],
+                  fit: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                             float, float], keep: bool = True
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                             float, float]:
+        """``fit``, kept for the same peak and readings when ``keep``."""
+        if keep:
             if len(self._fits) >= _KEPT_FITS:
                 self._fits.pop(next(iter(self._fits)))
             self._fits[key] = fit
@@ -474,7 +501,8 @@ class SourceFit:
             or the fit from it fails.
         """
         kept = self._warm.near(peak)
-        if kept is None or fit_readings is None or (len(near) <= fit_readings and step == 1):
+        if (kept is None or kept.place is None or fit_readings is None
+                or (len(near) <= fit_readings and step == 1)):
             return None
         t_all = self._readings.dwell_s
         checked = kept.checked_readings

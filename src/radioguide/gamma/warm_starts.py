@@ -1,4 +1,4 @@
-"""Where the last sharp source fits were placed: the start of the next refresh's fits.
+"""The last source fits about map's peaks: the start of the next refresh's fits.
 
 A live map refits each hot spot's source on every refresh though only a few readings are new.
 Where the last fit about a map's peak was sharper than the grid (placed between the cells,
@@ -7,7 +7,9 @@ a cheaper check that it is still beside the sub-grid's best, then the fit betwee
 without the band of candidates about it. The check is made again only once the readings
 near the peak have grown by ``recheck_growth`` since the last one: between checks, readings
 only add up, and the fit between the cells follows a place that drifts (it moves to the
-neighbouring candidate nearest its minimum).
+neighbouring candidate nearest its minimum). And a fit is not made again at all while the
+readings near its peak grew by less than ``refit_growth`` and the peak stayed put: the kept
+one stands for it (its marker fused again with the map's peak).
 """
 
 from __future__ import annotations
@@ -17,52 +19,75 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Kept", "WarmStarts"]
+__all__ = ["Fit", "Kept", "WarmStarts"]
+
+
+# a fit's likelihood: its mean surface point (3,) and covariance (3, 3), mm, the source (3,),
+# its depth (mm) and amplitude
+Fit = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float, float]
 
 
 class Kept(NamedTuple):
-    """A kept place and the readings near its peak when it was last checked."""
+    """The last fit about a map's peak."""
 
-    place: tuple[int, int]  # (cell's flat index, depth index)
-    checked_readings: int
+    peak: NDArray[np.float64]  # (3,) the map's peak it was fitted about, mm
+    place: tuple[int, int] | None  # a sharp fit's (cell, depth index); None: not sharp
+    checked_readings: int  # the readings near the peak when the place was last checked
+    fit: Fit
+    fitted_readings: int  # the readings near the peak in that fit
 
 
 class WarmStarts:
-    """Places of the last sharp fits, each kept by the map's peak it was fitted about.
+    """The last fits about map's peaks, each kept by the peak it was fitted about.
 
     Args:
         within_mm: A place is the start of a fit about a peak this near the one it was kept
             by (mm): less than the least separation of two hot spots' peaks, so another hot
             spot never starts from it.
-        capacity: At most this many places are kept (the oldest go first).
+        capacity: At most this many fits are kept (the oldest go first).
         recheck_growth: A kept place is checked again once the readings near its peak are
             this share more than when it was last checked (0: on every fit).
+        refit_growth: A kept fit stands for the next (:meth:`fresh`) while the readings near
+            its peak are at most this share more than it had (0: never)...
+        refit_within_mm: ...and the peak is within this of the one it was fitted about, mm.
     """
 
-    def __init__(self, within_mm: float, capacity: int, recheck_growth: float = 0.0) -> None:
+    def __init__(self, within_mm: float, capacity: int, recheck_growth: float = 0.0,
+                 refit_growth: float = 0.0, refit_within_mm: float = 0.0) -> None:
         self.within_mm = within_mm
         self.capacity = capacity
         self.recheck_growth = recheck_growth
-        self._kept: list[tuple[NDArray[np.float64], Kept]] = []
+        self.refit_growth = refit_growth
+        self.refit_within_mm = refit_within_mm
+        self._kept: list[Kept] = []
 
     def __len__(self) -> int:
         return len(self._kept)
 
     def near(self, peak: NDArray[np.float64]) -> Kept | None:
-        """The place kept by the peak nearest ``peak``.
+        """The fit kept by the peak nearest ``peak``.
 
         Args:
             peak: A map's peak (3,), mm.
 
         Returns:
-            The place and its readings at the last check, or None where no peak kept within
-            ``within_mm`` of it.
+            The kept fit, or None where no peak kept one within ``within_mm`` of it.
         """
         if not self._kept:
             return None
-        gaps = [float(np.linalg.norm(p - peak)) for p, _ in self._kept]
+        gaps = [float(np.linalg.norm(k.peak - peak)) for k in self._kept]
         nearest = int(np.argmin(gaps))
-        return self._kept[nearest][1] if gaps[nearest] <= self.within_mm else None
+        return self._kept[nearest] if gaps[nearest] <= self.within_mm else None
+
+    def fresh(self, kept: Kept, peak: NDArray[np.float64], readings: int) -> bool:
+        """Whether a kept fit stands for a fit about ``peak`` (3,), ``readings`` near it now.
+
+        A few percent more readings move a likelihood by a few percent of its width: the
+        fit is made again once they are ``refit_growth`` more, or the peak moved.
+        """
+        return (self.refit_growth > 0.0
+                and readings <= kept.fitted_readings * (1.0 + self.refit_growth)
+                and float(np.linalg.norm(kept.peak - peak)) <= self.refit_within_mm)
 
     @staticmethod
     def beside(place: tuple[int, int], best: int, step: int, width: int) -> bool:
@@ -82,22 +107,27 @@ class WarmStarts:
         """Whether a kept place is to be checked again, ``readings`` now near its peak."""
         return readings > kept.checked_readings * (1.0 + self.recheck_growth)
 
-    def keep(self, peak: NDArray[np.float64], place: tuple[int, int],
-             checked_readings: int) -> None:
-        """Keep ``place`` (cell, depth index) for fits about ``peak`` (3,), mm.
+    def keep(self, peak: NDArray[np.float64], place: tuple[int, int] | None,
+             checked_readings: int, fit: Fit, fitted_readings: int) -> None:
+        """Keep a fit about ``peak`` (3,), mm; it replaces any kept by a peak within ``within_mm``.
 
-        ``checked_readings``: the readings near the peak when the place was found or checked.
-        It replaces any place kept by a peak within ``within_mm``.
+        Args:
+            peak: The map's peak the fit was about.
+            place: A sharp fit's (cell, depth index), the next one's start; None: not sharp.
+            checked_readings: The readings near the peak when the place was found or checked.
+            fit: The fit's likelihood, source and amplitude.
+            fitted_readings: The readings near the peak in the fit.
         """
         self.forget(peak)
         if len(self._kept) >= self.capacity:
             self._kept.pop(0)
-        self._kept.append((np.array(peak, dtype=np.float64), Kept(place, checked_readings)))
+        self._kept.append(Kept(np.array(peak, dtype=np.float64), place, checked_readings,
+                               fit, fitted_readings))
 
     def forget(self, peak: NDArray[np.float64]) -> None:
-        """Drop the places kept by peaks within ``within_mm`` of ``peak`` (3,), mm."""
-        self._kept = [(p, at) for p, at in self._kept
-                      if float(np.linalg.norm(p - peak)) > self.within_mm]
+        """Drop the fits kept by peaks within ``within_mm`` of ``peak`` (3,), mm."""
+        self._kept = [k for k in self._kept
+                      if float(np.linalg.norm(k.peak - peak)) > self.within_mm]
 
     def clear(self) -> None:
         """Drop every place (the cells or the readings were replaced)."""
