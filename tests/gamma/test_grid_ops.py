@@ -61,7 +61,7 @@ def test_smoothed_grid_of_values_in_parts_follows_their_scale_without_smoothing_
     calls = []
     real = ndimage.gaussian_filter
     monkeypatch.setattr(ndimage, "gaussian_filter",
-                        lambda a, s: calls.append(a.shape) or real(a, s))
+                        lambda a, s, **kw: calls.append(a.shape) or real(a, s, **kw))
 
     def smoothings(scale: float) -> int:
         calls.clear()

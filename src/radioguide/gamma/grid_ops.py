@@ -12,8 +12,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-__all__ = ["SmoothedGrid", "evenly", "grid_normals", "quadratic_minimum", "smoothed",
+__all__ = ["TRUNCATE", "SmoothedGrid", "evenly", "grid_normals", "quadratic_minimum", "smoothed",
            "smoothed_over", "thinned", "widened"]
+
+
+# the map's Gaussians are cut at this many standard deviations (scipy's default 4: 0.006 % of
+# the weight beyond; 3: 0.27 % on each axis, far below a map's Poisson noise, and a smoothing
+# updated about a change of a few cells costs half as much)
+TRUNCATE = 3.0
 
 
 def grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -38,10 +44,13 @@ def grid_normals(points: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def smoothed(v: NDArray[np.float64], sigma_cells: float) -> NDArray[np.float64]:
-    """A map with unread (NaN) cells smoothed by a Gaussian of the known cells only."""
+    """A map with unread (NaN) cells smoothed by a Gaussian of the known cells only.
+
+    The Gaussian is cut at ``TRUNCATE`` standard deviations.
+    """
     known = np.isfinite(v)
-    num = ndimage.gaussian_filter(np.where(known, v, 0.0), sigma_cells)
-    den = ndimage.gaussian_filter(known.astype(float), sigma_cells)
+    num = ndimage.gaussian_filter(np.where(known, v, 0.0), sigma_cells, truncate=TRUNCATE)
+    den = ndimage.gaussian_filter(known.astype(float), sigma_cells, truncate=TRUNCATE)
     return num / np.maximum(den, 1e-9)
 
 
@@ -62,7 +71,7 @@ class SmoothedGrid:
     one sum, where smoothing ``v`` would redo every cell.
 
     Exact on the known (finite) cells: a smoothed cell depends only on the input within the
-    Gaussian's reach (scipy's ``truncate=4``), so the cells that change lie in the changed
+    Gaussian's reach (``TRUNCATE`` standard deviations), so the cells that change lie in the changed
     cells' box widened by the reach, and all they depend on lies in that box widened once more
     (at the grid's edge both see the same reflection as the whole grid). The smoothing's
     numerators are redone where the values changed, its denominator (the smoothed mask of the
@@ -78,10 +87,11 @@ class SmoothedGrid:
 
     def __init__(self, sigma_cells: float) -> None:
         self.sigma_cells = float(sigma_cells)
-        self.reach = math.ceil(4.0 * self.sigma_cells) + 2
-        # the last call's base and slope, and its known cells' box
-        self._inputs: tuple[NDArray[np.float64], NDArray[np.float64] | None] | None = None
+        self.reach = math.ceil(TRUNCATE * self.sigma_cells) + 2
+        # the last call's base (and slope), its known cells' box, and the output (NaN beyond)
+        self._inputs: tuple[NDArray[np.float64], ...] | None = None
         self._known_box = (slice(0, 0), slice(0, 0))
+        self._out: NDArray[np.float64] = np.zeros((0, 0))
         # the smoothed base and slope over the known cells (zero elsewhere), and the mask's
         self._numerators: list[NDArray[np.float64]] = []
         self._denominator: NDArray[np.float64] = np.zeros((0, 0))
@@ -102,11 +112,14 @@ class SmoothedGrid:
         for array, kept in zip(arrays, outs, strict=True):
             part = mask.astype(np.float64) if array is None else np.where(mask, array[source],
                                                                           0.0)
-            kept[out] = ndimage.gaussian_filter(part, self.sigma_cells)[inner]
+            kept[out] = ndimage.gaussian_filter(part, self.sigma_cells,
+                                                truncate=TRUNCATE)[inner]
 
     def __call__(self, base: NDArray[np.float64], slope: NDArray[np.float64] | None = None,
                  scale: float = 0.0) -> NDArray[np.float64]:
         """(rows, cols) ``smoothed(base + scale * slope)`` on the known cells (finite ``base``).
+
+        A view that the next call updates.
 
         Args:
             base: (rows, cols) the values, NaN on unknown cells (or, with ``slope``, their
@@ -121,17 +134,20 @@ class SmoothedGrid:
         known_box = _box(known)
         arrays = [base] if slope is None else [base, slope]
         last = self._inputs
-        if (last is None or last[0].shape != base.shape
-                or (last[1] is None) != (slope is None)):
+        if last is None or last[0].shape != base.shape or len(last) != len(arrays):
             self._numerators = [np.zeros(base.shape) for _ in arrays]
             self._denominator = np.zeros(base.shape)
             self._update(known, [*arrays, None], [*self._numerators, self._denominator],
                          known_box, known_box)
+            # the last inputs and the output, kept (unknown cells NaN: outside the known box)
+            last = self._inputs = tuple(np.full(base.shape, np.nan) for _ in arrays)
+            self._out = np.full(base.shape, np.nan)
+            self._known_box = known_box
         else:
             # the cells that may have changed: those known now or at the last call
             work = _union(known_box, self._known_box)
             changed = _changed(base[work], last[0][work])
-            if slope is not None and last[1] is not None:
+            if slope is not None:
                 changed |= _changed(slope[work], last[1][work])
             if changed.any():
                 self._update(known, list(arrays), self._numerators,
@@ -140,14 +156,17 @@ class SmoothedGrid:
             if grown.any():
                 self._update(known, [None], [self._denominator], _offset(_box(grown), work),
                              known_box)
-        self._inputs = (base.copy(), None if slope is None else slope.copy())
+        if known_box != self._known_box:  # cells beyond the new box are unknown
+            for kept in (*last, self._out):
+                kept[self._known_box] = np.nan
+        for kept, array in zip(last, arrays, strict=True):
+            kept[known_box] = array[known_box]
         self._known_box = known_box
         num = self._numerators[0][known_box]
         if slope is not None:
             num = num + scale * self._numerators[1][known_box]
-        out = np.full(base.shape, np.nan)
-        out[known_box] = num / np.maximum(self._denominator[known_box], 1e-9)
-        return out
+        self._out[known_box] = num / np.maximum(self._denominator[known_box], 1e-9)
+        return self._out
 
 
 def _union(a: tuple[slice, slice], b: tuple[slice, slice]) -> tuple[slice, slice]:

@@ -1,32 +1,29 @@
-"""The point-source fit under a hot spot: the count model's kernel, least squares, the place.
+"""The point-source fit under a hot spot: candidates, likelihood, the place and the marker.
 
 The fitting half of :class:`~radioguide.gamma.hot_spots.HotSpotSearch` (a mixin over the map's
 cells and readings): for a map's peak, point sources at ``_DEPTHS_MM`` under every covered cell
-near it are fitted to the readings that sensed there (``counts ~ dwell (B + A K)``), and the
-likelihood over cells and depths gives the source's place, fused with the peak's. A fit takes a
-bounded number of readings and cells however long the session, and is kept while no new
-reading reaches its region.
+near it are fitted to the readings that sensed there (``counts ~ dwell (B + A K)``, the kernel
+and least squares of :mod:`~radioguide.gamma.source_kernel`), and the likelihood over cells and
+depths gives the source's place, fused with the peak's. A fit takes a bounded number of
+readings and cells however long the session, and is kept while no new reading reaches its
+region (a live refresh's, while few did: :mod:`~radioguide.gamma.warm_starts`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from radioguide.gamma.counts import CountModel
 from radioguide.gamma.grid_ops import evenly, quadratic_minimum, thinned
-from radioguide.gamma.reading_log import ReadingLog
+from radioguide.gamma.source_kernel import _DEPTHS_MM, SourceKernel
 from radioguide.gamma.warm_starts import WarmStarts
 from radioguide.geometry.camera import PinholeCamera
-from radioguide.utils.fast_arccos import arccos_inplace
 
 __all__ = ["SourceFit"]
 
-_DEPTHS_MM = (0.0, 4.0, 8.0, 12.0)  # candidate source depths below the surface
 _PEAK_SEPARATION_MM = 12.0  # peaks closer than this are one hot spot
 _MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
 _FIT_RADIUS_MM = 15.0  # a source is fitted below the covered cells this near the map's peak
@@ -41,9 +38,6 @@ _MAP_PEAK_SD_MM = 2.0
 # a hot spot's point-source fit, bounded: readings that take part and candidate cells
 _FIT_READINGS = 400
 _FIT_CELLS = 200
-# a fit's kernel is computed this many entries at a time, at most: its arrays then stay in the
-# CPU's cache (a 696 x 400 fit took 2.5 ms in one piece, 1.3 ms in pieces of 65 536)
-_KERNEL_ENTRIES = 65_536
 _CENTRE_GRID_MM = 1.0  # a region's centre is rounded to this for the readings near it
 _KEPT_FITS = 64  # fits kept for regions that nothing new reached (GammaMap._locate)
 # a sharp fit's place starts the next fit about a map's peak this near (half the peaks' least
@@ -57,21 +51,10 @@ _REFIT_GROWTH = 0.05
 _REFIT_WITHIN_MM = 1.0
 
 
-class _ReadingRows(NamedTuple):
-    """Some readings' rows for the kernel's matrix products (float32, about their tips' mean)."""
-
-    centre: NDArray[np.float64]  # (3,) the tips' mean, mm
-    distance: NDArray[np.float32]  # (5, R) [-2 t, 1, |t|^2]
-    axial: NDArray[np.float32]  # (4, R) [a, -t.a]
-    normal: NDArray[np.float32]  # (4, R) [1, t]
-
-
-class SourceFit:
+class SourceFit(SourceKernel):
     """The source fit over a map's cells and readings (mixed into ``GammaMap``).
 
-    Attributes:
-        points: (rows, cols, 3) the cells' surface points, reference frame, mm (NaN: unknown).
-        normals: (rows, cols, 3) their outward unit normals.
+    Attributes (with :class:`~radioguide.gamma.source_kernel.SourceKernel`'s):
         pixels: (rows, cols, 2) their reference-image pixels.
         known: (rows, cols) cells on the surface.
         weight: (rows, cols) response weight the readings gave each cell.
@@ -81,13 +64,10 @@ class SourceFit:
         camera: The reference camera.
         step: Cell spacing, reference pixels.
         grid_shape: (rows, cols).
-        model: The probe's count model.
         prior_weight: Weight of the background prior in each cell's mean.
         background_cps: A measured background rate, cps (None: estimated from the map).
     """
 
-    points: NDArray[np.float64]
-    normals: NDArray[np.float64]
     pixels: NDArray[np.float64]
     known: NDArray[np.bool_]
     weight: NDArray[np.float64]
@@ -97,116 +77,14 @@ class SourceFit:
     camera: PinholeCamera
     step: int
     grid_shape: tuple[int, ...]
-    model: CountModel
     prior_weight: float
     background_cps: float | None
     sharpness: float
-    _readings: ReadingLog
     _spacing: float | None
     _warm: WarmStarts
     _fits: dict[tuple[int, int, int | None],
                 tuple[NDArray[np.float64], NDArray[np.float64],
                       NDArray[np.float64], float, float]]
-
-    def _rows(self, near: NDArray[np.bool_] | NDArray[np.intp]) -> _ReadingRows:
-        """Some readings' rows for :meth:`_kernel` (``near``: a mask or indices)."""
-        f4 = np.float32
-        tips = self._readings.tips[near]
-        axes = self._readings.axes[near].astype(f4)
-        centre = tips.mean(axis=0) if len(tips) else np.zeros(3)
-        tip = (tips - centre).astype(f4)
-        ones = np.ones((len(tip), 1), f4)
-        return _ReadingRows(
-            centre,
-            np.ascontiguousarray(np.hstack([f4(-2.0) * tip, ones,
-                                            (tip * tip).sum(axis=1, keepdims=True)]).T),
-            np.ascontiguousarray(np.hstack([axes, -(tip * axes).sum(axis=1, keepdims=True)]).T),
-            np.ascontiguousarray(np.hstack([ones, tip]).T))
-
-    def _kernel(self, sources: NDArray[np.float64], rows: _ReadingRows,
-                surface: NDArray[np.float64] | None = None) -> NDArray[np.float32]:
-        """(S, R) count-model kernel ``d0^2/(d+d0)^2 R(theta) exp(-mu path)`` for R readings.
-
-        ``rows``: the readings (:meth:`_rows`). ``surface`` (S, 3): the surface point
-        straight above each source along the tissue's normal (None: no attenuation); the
-        tissue path towards a tip is the depth over the cosine to that normal (at least 0.2),
-        as the count model has it: on an oblique scan it changes with the probe's pose (by
-        ~10 % for a source 5 mm deep seen 70 degrees from the normal), so it moves the fitted
-        place, not only ``A``. Distances, axial and normal components are each one matrix
-        product of augmented rows (``|s - t|^2 = [s, |s|^2, 1] . [-2 t, 1, |t|^2]``,
-        ``(s - t).a = [s, 1] . [a, -t.a]``), in float32 about the tips' mean (relative error
-        ~1e-6, far below the counts' Poisson noise), and the rest is done in place.
-        """
-        f4 = np.float32
-        src = (sources - rows.centre).astype(f4)
-        ones = np.ones((len(src), 1), f4)
-        dist = np.hstack([src, (src * src).sum(axis=1, keepdims=True), ones]) @ rows.distance
-        np.sqrt(np.maximum(dist, f4(0.0), out=dist), out=dist)
-        inv_dist = np.reciprocal(np.maximum(dist, f4(1e-9)))
-        # the exponent: -theta^2 / (2 sigma^2), and the tissue path's -mu depth / cos_n
-        expo = np.hstack([src, ones]) @ rows.axial
-        expo *= inv_dist
-        arccos_inplace(expo)  # a polynomial (numpy's float32 arccos is most of the cost)
-        np.square(expo, out=expo)
-        expo *= f4(-0.5 / self.model.sigma_rad ** 2)
-        if surface is not None and self.model.mu_per_mm > 0:
-            up = (surface - sources).astype(f4)  # depth times the outward normal
-            depth = np.linalg.norm(up, axis=1)
-            unit = up / np.maximum(depth, f4(1e-9))[:, None]  # zero for a source on the surface
-            # cos_n = (t - s).n / d; the path's term -mu depth / max(cos_n, 0.2)
-            cos_n = np.hstack([-(src * unit).sum(axis=1, keepdims=True), unit]) @ rows.normal
-            cos_n *= inv_dist
-            np.reciprocal(np.maximum(cos_n, f4(0.2), out=cos_n), out=cos_n)
-            cos_n *= (f4(-self.model.mu_per_mm) * depth)[:, None]
-            expo += cos_n
-        kernel = np.exp(expo, out=expo)
-        dist += f4(self.model.d0_mm)
-        np.square(dist, out=dist)
-        kernel *= f4(self.model.d0_mm ** 2)
-        kernel /= dist
-        return kernel
-
-    def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
-             t: NDArray[np.float64], depths: tuple[float, ...] = _DEPTHS_MM
-             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Least-squares fits of point sources below cells to readings (see :meth:`_locate`).
-
-        Returns:
-            (D, C) residual sums of squares and amplitudes, per depth (mm) and cell.
-        """
-        cand = self.points.reshape(-1, 3)[flat]
-        inward = -self.normals.reshape(-1, 3)[flat]
-        sources = np.concatenate([cand + z * inward for z in depths])
-        tops = np.tile(cand, (len(depths), 1))
-        sse, amp = np.zeros(len(sources)), np.zeros(len(sources))
-        rows = self._rows(near)
-        block = max(1, _KERNEL_ENTRIES // max(len(near), 1))
-        for i in range(0, len(sources), block):
-            part = slice(i, i + block)
-            sse[part], amp[part] = self._least_squares(
-                self._kernel(sources[part], rows, tops[part]), c, t)
-        shape = (len(depths), len(flat))
-        return sse.reshape(shape), amp.reshape(shape)
-
-    @staticmethod
-    def _least_squares(k: NDArray[np.floating], c: NDArray[np.float64], t: NDArray[np.float64]
-                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R)."""
-        # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
-        # from sums in float64 (the SSE from them too: it cancels ~25x, far within float64)
-        k = np.asarray(k, np.float64)
-        tt = t * t
-        s_tt, s_ty, s_yy = float(t @ t), float(t @ c), float(c @ c)
-        s_tk = k @ tt
-        s_kk = (k * k) @ tt
-        s_ky = k @ (t * c)
-        det = np.maximum(s_tt * s_kk - s_tk ** 2, 1e-12)
-        amp = np.maximum((s_tt * s_ky - s_tk * s_ty) / det, 0.0)
-        bgr = (s_ty - s_tk * amp) / s_tt
-        sse = (s_yy + bgr * bgr * s_tt + amp * amp * s_kk - 2.0 * bgr * s_ty
-               - 2.0 * amp * s_ky + 2.0 * amp * bgr * s_tk)
-        sse = np.maximum(sse, 0.0)
-        return sse, amp
 
     def _locate(self, map_peak: int, counts: NDArray[np.float64],
                 fit_readings: int | None = None, reuse: bool = False
