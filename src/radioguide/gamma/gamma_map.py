@@ -119,6 +119,7 @@ class GammaMap(HotSpotSearch):
         self._smoothings: dict[float, SmoothedGrid] = {}
         # _unexplained's gains, per spot and readings (hot_spots._level_gains)
         self._gains: dict[tuple[bytes, int, int], tuple[NDArray[np.float64], float] | None] = {}
+        self._verdicts: dict[tuple[object, ...], bool] = {}  # ...and its verdicts
         n = vs.shape
         self.weight = np.zeros(n)
         self.weighted_rate = np.zeros(n)
@@ -160,6 +161,7 @@ class GammaMap(HotSpotSearch):
         self._fits.clear()
         self._warm.clear()
         self._gains.clear()
+        self._verdicts.clear()
         self._smoothings.clear()  # the cell spacing, and so each sigma, may have changed
         self._stale = self._readings.n > 0
         self.known |= ok
@@ -283,6 +285,7 @@ class GammaMap(HotSpotSearch):
         """Forget every reading (the cells and the surface stay)."""
         self._readings.clear()
         self._gains.clear()
+        self._verdicts.clear()
         self._warm.clear()
         self._stale = True
         self.rebuild()

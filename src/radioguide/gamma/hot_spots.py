@@ -89,12 +89,13 @@ class HotSpotSearch(SourceFit):
     """The hot-spot search over a map's cells and readings (mixed into ``GammaMap``).
 
     The map's attributes are :class:`~radioguide.gamma.source_fit.SourceFit`'s; the search
-    keeps its smoothed maps (``_smoothings``) and the explained test's gains (``_gains``)
-    between refreshes.
+    keeps its smoothed maps (``_smoothings``) and the explained test's gains (``_gains``) and
+    verdicts (``_verdicts``, on the measured counts) between refreshes.
     """
 
     _smoothings: dict[float, SmoothedGrid]
     _gains: dict[tuple[bytes, int, int], tuple[NDArray[np.float64], float] | None]
+    _verdicts: dict[tuple[object, ...], bool]
 
     if TYPE_CHECKING:
         def rebuild(self, counts: NDArray[np.float64] | None = None) -> None:
@@ -356,26 +357,47 @@ class HotSpotSearch(SourceFit):
         readings that reach there (evenly spread over the session).
         """
         kept: list[_Fitted] = []
-        t = self._readings.dwell_s
         for sp, amp, top in spots:
             if kept:  # only the readings that reach the spot's neighbourhood count there
                 # about the marker to the millimetre: the query goes on incrementally, and
                 # the gains are kept, while the marker moves within that
                 grid = np.round(sp.position_mm / _CENTRE_GRID_MM) * _CENTRE_GRID_MM
                 idx = evenly(self._reaching(grid, _MARKER_SMOOTH_MM), fit_readings)
-                gains = self._level_gains(grid, idx)
-                if gains is None:
-                    continue
-                g, prior = gains
-                rows = self._rows(idx)
-                expected = sum(a * t[idx] * self._kernel(k.source_mm[None], rows, above[None])[0]
-                               for k, a, above in kept)
-                left = float(np.maximum(counts[idx] - expected, 0.0) @ g) + prior * bg
-                full = float(counts[idx] @ g) + prior * bg
-                if not sp.peak_cps * left / full >= tbr * bg:
+                # the same place, readings, peak and hotter sources: the same verdict (a spot
+                # at a site that nothing new reached while the surgeon scans another)
+                key = (grid.tobytes(), len(idx), int(idx[-1]) if len(idx) else -1,
+                       sp.peak_cps, bg, tbr,
+                       tuple((k.source_mm.tobytes(), a) for k, a, _ in kept))
+                verdict = self._verdicts.get(key)
+                if verdict is None:
+                    verdict = self._explained_share(sp, grid, idx, kept, counts, bg, tbr)
+                    if len(self._verdicts) >= _KEPT_FITS:
+                        self._verdicts.pop(next(iter(self._verdicts)))
+                    self._verdicts[key] = verdict
+                if not verdict:
                     continue
             kept.append((sp, amp, top))
         return kept
+
+    def _explained_share(self, spot: HotSpot, grid: NDArray[np.float64],
+                         idx: NDArray[np.intp], kept: list[_Fitted],
+                         counts: NDArray[np.float64], bg: float, tbr: float) -> bool:
+        """Whether a spot's peak, scaled by the share the kept spots leave, still reaches tbr.
+
+        ``grid``: its marker rounded; ``idx``: the readings that reach there (see
+        :meth:`_unexplained`).
+        """
+        gains = self._level_gains(grid, idx)
+        if gains is None:
+            return False
+        g, prior = gains
+        t = self._readings.dwell_s
+        rows = self._rows(idx)
+        expected = sum(a * t[idx] * self._kernel(k.source_mm[None], rows, above[None])[0]
+                       for k, a, above in kept)
+        left = float(np.maximum(counts[idx] - expected, 0.0) @ g) + prior * bg
+        full = float(counts[idx] @ g) + prior * bg
+        return bool(spot.peak_cps * left / full >= tbr * bg)
 
     def _cells_within(self, position: NDArray[np.float64], radius_mm: float
                       ) -> NDArray[np.float64]:
