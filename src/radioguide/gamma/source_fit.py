@@ -218,7 +218,7 @@ class SourceFit(SourceKernel):
         _, amps = self._least_squares(self._kernel(source[None], self._rows(near),
                                                    mean[None]), c, t)
         amp = float(amps[0])
-        if reuse:
+        if reuse and fit_readings is not None:  # (an exact fit starts no bounded one)
             self._warm.keep(points[map_peak], place, checked, (mean, cov, source, depth, amp),
                             len(near_all))
         return self._kept_fit(key, (self._marker(map_peak, region, mean, cov), source, mean,
