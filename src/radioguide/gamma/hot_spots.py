@@ -243,6 +243,7 @@ class HotSpotSearch(SourceFit):
         spots: list[_Fitted] = []
         flat_points = self.points.reshape(-1, 3)
         width = self.grid_shape[1]
+        reach = math.ceil(2.0 * _PEAK_SEPARATION_MM / spacing) + 2  # cells
         for k, peak_cell in enumerate(peaks, start=1):
             box = boxes[k - 1]
             if box is None:
@@ -260,10 +261,14 @@ class HotSpotSearch(SourceFit):
                 continue
             peak = float(v[box][mine].max())
             # the smoothed map's peak near the region's peak (a wide region reaches towards
-            # other sources), and the source fitted about it
-            around = np.linalg.norm(self.points[box] - flat_points[peak_cell], axis=2)
-            rr, cc = np.nonzero(mine & (around <= _PEAK_SEPARATION_MM))
-            local = (rr + box[0].start) * width + cc + box[1].start
+            # other sources), and the source fitted about it; looked for in a window of the
+            # box about the peak twice as wide as that reach over the cell spacing
+            i, j = divmod(peak_cell, width)
+            win = (slice(max(box[0].start, i - reach), min(box[0].stop, i + reach + 1)),
+                   slice(max(box[1].start, j - reach), min(box[1].stop, j + reach + 1)))
+            around = np.linalg.norm(self.points[win] - flat_points[peak_cell], axis=2)
+            rr, cc = np.nonzero((labels[win] == k) & (around <= _PEAK_SEPARATION_MM))
+            local = (rr + win[0].start) * width + cc + win[1].start
             map_peak = int(local[np.argmax(marker_map.ravel()[local])])
             found = self._locate(map_peak, counts, fit_readings, reuse)
             if found is None:
