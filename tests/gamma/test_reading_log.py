@@ -87,3 +87,16 @@ def test_a_query_about_a_drifting_point_looks_only_near_it_and_finds_what_brute_
     assert np.array_equal(found, np.nonzero(np.linalg.norm(hits - moved, axis=1) <= 12.0)[0])
     near = np.linalg.norm(hits - moved, axis=1) <= 12.0 + 8.0
     assert 0 < log._tested - before <= near.sum() < n / 10
+
+
+def test_the_bytes_held_count_the_kept_answers_of_the_queries():
+    rng = np.random.default_rng(3)
+    log = ReadingLog()
+    tips, axes, dist = _random_readings(rng, 500)
+    for k in range(500):
+        log.append(1.0, 0.04, tips[k], axes[k], tips[k] + dist[k] * axes[k], dist[k])
+    before = log.nbytes
+    found = log.sensed_within(np.array([0.0, 0.0, 120.0]), 30.0)
+    assert len(found) > 50 and log.nbytes - before >= found.nbytes  # and its grid points'
+    log.clear()
+    assert log.nbytes == log._data.nbytes

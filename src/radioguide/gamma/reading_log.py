@@ -169,8 +169,9 @@ class ReadingLog:
 
     @property
     def nbytes(self) -> int:
-        """Bytes held for the readings (the arrays' capacity and the median's heaps)."""
-        return int(self._data.nbytes) + 32 * self.n  # heaps: a list slot and a float each
+        """Bytes held for the readings: the arrays' capacity, the median's heaps, the queries'."""
+        queries = sum(int(found.nbytes) for _, found in self._queries.values())
+        return int(self._data.nbytes) + 32 * self.n + queries  # heaps: a slot and a float each
 
     def clear(self) -> None:
         """Forget every reading."""
