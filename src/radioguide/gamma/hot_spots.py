@@ -8,8 +8,9 @@ them, a region that the hotter spots' fitted sources explain is dropped, and the
 that best explains the readings near the peak under the count model gives depth and activity.
 
 For sessions of an hour (``bench/long_session.py``) each fit takes a bounded number of
-readings and cells, a fit is kept while no new reading reaches its region, and the grid is
-smoothed again only where cells changed. A region's centre is rounded to the millimetre for
+readings and cells, a fit is kept while no new reading reaches its region (and a live one
+while few did: :mod:`~radioguide.gamma.warm_starts`), and the grid is smoothed again only
+where cells changed. A region's centre is rounded to the millimetre for
 the readings near it, so the query goes on incrementally while the centre drifts within that,
 and a query about a new centre looks among the readings near it only
 (:class:`~radioguide.gamma.reading_log.ReadingLog`).

@@ -82,8 +82,9 @@ class WarmStarts:
     def fresh(self, kept: Kept, peak: NDArray[np.float64], readings: int) -> bool:
         """Whether a kept fit stands for a fit about ``peak`` (3,), ``readings`` near it now.
 
-        A few percent more readings move a likelihood by a few percent of its width: the
-        fit is made again once they are ``refit_growth`` more, or the peak moved.
+        A share ``g`` more readings moves a likelihood's mean by about ``sqrt(g)`` of its
+        width (its standard error) and narrows it by ``g / 2``: the fit is made again once
+        they are ``refit_growth`` more, or the peak moved.
         """
         return (self.refit_growth > 0.0
                 and readings <= kept.fitted_readings * (1.0 + self.refit_growth)
