@@ -71,9 +71,9 @@ class SmoothedGrid:
     one sum, where smoothing ``v`` would redo every cell.
 
     Exact on the known (finite) cells: a smoothed cell depends only on the input within the
-    Gaussian's reach (``TRUNCATE`` standard deviations), so the cells that change lie in the changed
-    cells' box widened by the reach, and all they depend on lies in that box widened once more
-    (at the grid's edge both see the same reflection as the whole grid). The smoothing's
+    Gaussian's reach (``TRUNCATE`` standard deviations), so the cells that change lie in the
+    changed cells' box widened by the reach, and all they depend on lies in that box widened
+    once more (at the grid's edge both see the same reflection as the whole grid). The smoothing's
     numerators are redone where the values changed, its denominator (the smoothed mask of the
     known cells) only where cells became known. Only known cells are smoothed again; the
     values of unknown cells are left as they come (NaN or stale). New readings change the

@@ -55,7 +55,7 @@ class SourceFit(SourceKernel):
     """The source fit over a map's cells and readings (mixed into ``GammaMap``).
 
     Attributes (with :class:`~radioguide.gamma.source_kernel.SourceKernel`'s):
-        pixels: (rows, cols, 2) their reference-image pixels.
+        pixels: (rows, cols, 2) the cells' reference-image pixels.
         known: (rows, cols) cells on the surface.
         weight: (rows, cols) response weight the readings gave each cell.
         weighted_rate: (rows, cols) their normalised rates, weighted.
@@ -133,13 +133,16 @@ class SourceFit(SourceKernel):
         there were more than ``fit_readings``, else with the same readings, the sub-grid's
         other cells standing for the tails. With ``reuse`` (the measured counts) a fit is kept
         until its cells or the readings near it change: a search after readings elsewhere
-        (the surgeon at another site) refits only where they landed.
+        (the surgeon at another site) refits only where they landed. A bounded fit also
+        stands for the next while the readings near its peak grew by less than
+        ``_REFIT_GROWTH`` and the peak moved less than ``_REFIT_WITHIN_MM``
+        (:meth:`~radioguide.gamma.warm_starts.WarmStarts.fresh`; its marker fused again).
         """
         t_all = self._readings.dwell_s
         width = self.grid_shape[1]
         points = self.points.reshape(-1, 3)
-        # the centre to the millimetre: as the peak moves, each new centre would start the
-        # incremental query again over every reading of the session
+        # the centre to the millimetre: as the peak moves, each new centre would start an
+        # incremental query again (over the readings near it: ReadingLog)
         centre = np.round(points[map_peak] / _CENTRE_GRID_MM)
         near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _PEAK_SEPARATION_MM)
         if len(near) < _MIN_READINGS:
