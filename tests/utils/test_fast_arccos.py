@@ -1,15 +1,23 @@
-"""The polynomial arc cosine against numpy's in float64."""
+"""The in-place arc cosine, numpy's and the polynomial, against numpy's in float64."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 
+from radioguide.utils import fast_arccos
 from radioguide.utils.fast_arccos import arccos_inplace
 
 
-def test_the_polynomial_arc_cosine_is_float64s_to_float32s_precision() -> None:
+@pytest.fixture(params=[False, True], ids=["polynomial", "numpy"], autouse=True)
+def _either_way(request, monkeypatch):
+    """Each test with the polynomial and with numpy's arccos (whichever this CPU would use)."""
+    monkeypatch.setattr(fast_arccos, "_NUMPY_VECTORISED", request.param)
+
+
+def test_the_arc_cosine_is_float64s_to_float32s_precision() -> None:
     x = np.concatenate([np.linspace(-1.0, 1.0, 40_001), [-1.0, 1.0, 0.0, -0.0]])
     x32 = x.astype(np.float32)
     reference = np.arccos(x32.astype(np.float64))

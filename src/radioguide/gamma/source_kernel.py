@@ -87,7 +87,7 @@ class SourceKernel:
         # the exponent: -theta^2 / (2 sigma^2), and the tissue path's -mu depth / cos_n
         expo = np.hstack([src, ones]) @ rows.axial
         expo *= inv_dist
-        arccos_inplace(expo)  # a polynomial (numpy's float32 arccos is most of the cost)
+        arccos_inplace(expo)  # numpy's where vectorised, else a polynomial (fast_arccos)
         np.square(expo, out=expo)
         expo *= f4(-0.5 / self.model.sigma_rad ** 2)
         if surface is not None and self.model.mu_per_mm > 0:
