@@ -2,6 +2,7 @@ import numpy as np
 
 from radioguide.gamma.anchoring import FrameAnchor
 from radioguide.geometry.se3 import invert_transform, rotation_angle
+from radioguide.phantom.two_sites import TwoSiteConfig, two_site_poses
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, sweep_trajectory
 from radioguide.surface import SurfaceEstimate
 
@@ -29,9 +30,9 @@ def test_frames_register_to_the_reference_view():
 
 
 def test_a_keyframe_keeps_the_registration_as_the_camera_drifts_away():
-    """30 mm of drift: frame 75 matches the reference weakly; with frame 50 as a keyframe
-    (registered itself, so it carries its own error) it matches with far more inliers and
-    stays within 1 mm (with the probe left out, frame 75 alone registers well too)."""
+    """30 mm of drift: frame 75 matches the reference weakly (110 inliers in a strip of it,
+    1.8 mm off without its own depth); with frame 50 as a keyframe (registered itself, so it
+    carries its own error) it matches with far more inliers and stays within 1 mm."""
     scene = Scene(SceneConfig(seed=0, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=640, height=512)))
     renderer = Renderer(scene)
@@ -55,7 +56,7 @@ def test_a_keyframe_keeps_the_registration_as_the_camera_drifts_away():
     T_kf = anchor.register(frames[75].left.rgb, frames[75].left.part >= 2)
     assert T_kf is not None and anchor.last_inliers > 2 * alone
     assert error(T_kf, 75) < 1.0
-    assert T_far is None or error(T_far, 75) < 1.0
+    assert T_far is None or error(T_kf, 75) < error(T_far, 75)
 
 
 def test_the_frames_own_depth_steadies_a_pose_the_reprojections_leave_loose():
@@ -92,3 +93,25 @@ def test_the_frames_own_depth_steadies_a_pose_the_reprojections_leave_loose():
             assert T is not None
             errors[with_depth].append(float(np.linalg.norm((T @ p - T_true @ p)[:3])))
     assert np.mean(errors[True]) < 0.9 * np.mean(errors[False]), errors
+
+
+def test_low_contrast_tissue_gives_enough_corners_to_follow_a_pan():
+    """Seed 4's tissue is low in contrast: with ORB's default FAST threshold (20) its reference
+    view has under a hundred tissue corners (the probe's marker takes the rest) and a frame
+    24 mm into the pan is lost; the anchor's threshold (5) fills the budget and registers it."""
+    scene = Scene(SceneConfig(seed=4, probe_variant="marker",
+                              laparoscope=LaparoscopeConfig(width=480, height=384)))
+    renderer = Renderer(scene)
+    poses, _, _ = two_site_poses(scene, TwoSiteConfig(seed=4))
+    ref, moved = (renderer.render_frame(poses[i], seed=i) for i in (0, 130))
+    surface = SurfaceEstimate(ref.left.depth, scene.rig.left, "truth")
+    T_true = invert_transform(poses[0].T_tissue_cam) @ poses[130].T_tissue_cam
+    assert np.linalg.norm(T_true[:3, 3]) > 20.0  # the camera really moved
+    default = FrameAnchor(ref.left.rgb, surface, ref.left.part == 1)
+    orb_default = FrameAnchor(ref.left.rgb, surface, ref.left.part == 1, fast_threshold=20)
+    assert orb_default.n_features < 150 < 1500 < default.n_features
+    assert orb_default.register(moved.left.rgb, moved.left.part >= 2) is None
+    T = default.register(moved.left.rgb, moved.left.part >= 2)
+    assert T is not None and default.last_inliers > 100
+    assert np.linalg.norm(T[:3, 3] - T_true[:3, 3]) < 1.0
+    assert np.degrees(rotation_angle(T[:3, :3].T @ T_true[:3, :3])) < 0.5

@@ -13,6 +13,11 @@ a shallow view of tissue leaves the pose's tilt and its shift across the view ne
 interchangeable in the reprojections alone, and the errors of keyframe points, which carry
 their keyframe's pose error, added up along a pan (issue 25: on the phantom's 150 mm pans the
 registration's p90 at the sensing point went from 1.2-5.0 to 1.2-3.0 mm over four seeds).
+
+Tissue is low in contrast, so corners are taken at a low FAST threshold (ORB keeps the
+strongest by their Harris score); at ORB's default the phantom's views gave 71-312 tissue
+corners and three pans of eight were lost. A frame is matched against the features its last
+registered pose sees (with a margin), not every keyframe's of the pan.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from radioguide.surface.depth_map import SurfaceEstimate
 
 __all__ = ["FrameAnchor"]
 
+_VIEW_MARGIN = 0.25  # a frame matches the features within its last pose's image widened by this
+
 
 class FrameAnchor:
     """Registration of frames to a reference view of the (still) tissue.
@@ -36,6 +43,10 @@ class FrameAnchor:
         surface: Its surface (depth in the reference camera).
         tissue_mask: Optional (H, W) pixels that are tissue (tools excluded).
         n_features: ORB features per frame.
+        fast_threshold: ORB's FAST corner threshold (grey levels). Tissue is low in contrast:
+            with ORB's default of 20 one phantom scene gave 71 corners on its tissue (and 580
+            on the probe's marker, masked out), too few to register a pan; with 5 the budget is
+            met and ORB keeps the strongest corners by their Harris score.
         min_inliers: Fewest RANSAC inliers for a pose.
         depth_sigma: 1-sigma of a surface's depth as a fraction of it (stereo at 110 mm with
             a 5 mm baseline and a tenth of a pixel of disparity noise: 0.6 % at 480 px wide),
@@ -45,12 +56,12 @@ class FrameAnchor:
 
     def __init__(self, reference_rgb: NDArray[np.uint8], surface: SurfaceEstimate,
                  tissue_mask: NDArray[np.bool_] | None = None, n_features: int = 2000,
-                 min_inliers: int = 30, depth_sigma: float = 0.006,
+                 fast_threshold: int = 5, min_inliers: int = 30, depth_sigma: float = 0.006,
                  pixel_sigma: float = 0.5) -> None:
         self.camera = surface.camera
         self.min_inliers = min_inliers
         self.depth_sigma, self.pixel_sigma = depth_sigma, pixel_sigma
-        self._orb = cv2.ORB.create(n_features)
+        self._orb = cv2.ORB.create(n_features, fastThreshold=fast_threshold)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         mask = surface.valid if tissue_mask is None else surface.valid & tissue_mask
         self._desc, self._xyz = self._lift(reference_rgb, surface, mask)
@@ -58,7 +69,13 @@ class FrameAnchor:
         self._views: list[int] = []  # features added per keyframe, oldest first
         self._rvec: NDArray[np.float64] | None = None
         self._tvec: NDArray[np.float64] | None = None
+        self._tracking = False  # the last frame registered (its pose picks the features)
         self.last_inliers = 0
+
+    @property
+    def n_features(self) -> int:
+        """Features lifted to 3D: the reference view's and the kept keyframes'."""
+        return len(self._xyz)
 
     @property
     def n_keyframes(self) -> int:
@@ -133,11 +150,15 @@ class FrameAnchor:
         kps, desc = self._orb.detectAndCompute(gray, mask)
         if desc is None or len(kps) < self.min_inliers:
             return None
-        pairs = self._matcher.knnMatch(desc, self._desc, k=2)
+        candidates = self._in_view()
+        train = self._desc if candidates is None else self._desc[candidates]
+        pairs = self._matcher.knnMatch(desc, train, k=2)
         good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
+        self._tracking = False  # until this frame registers
         if len(good) < self.min_inliers:
             return None
-        obj = self._xyz[[m.trainIdx for m in good]]
+        picked = np.array([m.trainIdx for m in good], np.intp)
+        obj = self._xyz[picked if candidates is None else candidates[picked]]
         img = np.array([kps[m.queryIdx].pt for m in good], dtype=np.float64)
         cam = self.camera
         rvec0, tvec0 = self._rvec, self._tvec
@@ -156,8 +177,31 @@ class FrameAnchor:
             rvec, tvec = _with_depth(obj[idx], img[idx], surface, rvec.reshape(3),
                                      tvec.reshape(3), self.pixel_sigma, self.depth_sigma)
         self._rvec, self._tvec = rvec.reshape(3), tvec.reshape(3)
+        self._tracking = True
         R, _ = cv2.Rodrigues(rvec)
         return invert_transform(make_transform(R, tvec.reshape(3)))  # T_cam_ref -> T_ref_cam
+
+    def _in_view(self) -> NDArray[np.intp] | None:
+        """Indices of the features the next frame may show (None: all of them).
+
+        Those in front of the last registered camera, within its image widened by
+        ``_VIEW_MARGIN`` each way; all when the last frame did not register or too few are
+        there. A pan's keyframes hold thousands of features the camera has left behind; matching
+        against them costs time and only adds chances of a wrong match.
+        """
+        if not self._tracking or self._rvec is None or self._tvec is None:
+            return None
+        R, _ = cv2.Rodrigues(self._rvec)
+        cam = self.camera
+        p = self._xyz @ R.T + self._tvec
+        z = p[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = cam.K[0, 0] * p[:, 0] / z + cam.K[0, 2]
+            v = cam.K[1, 1] * p[:, 1] / z + cam.K[1, 2]
+        mu, mv = _VIEW_MARGIN * cam.width, _VIEW_MARGIN * cam.height
+        keep = np.flatnonzero((z > 0) & (u >= -mu) & (u <= cam.width + mu)
+                              & (v >= -mv) & (v <= cam.height + mv))
+        return keep if len(keep) >= 4 * self.min_inliers else None
 
 
 def _with_depth(obj: NDArray[np.float64], img: NDArray[np.float64], surface: SurfaceEstimate,

@@ -26,6 +26,12 @@ __all__ = ["SourceFit"]
 
 _PEAK_SEPARATION_MM = 12.0  # peaks closer than this are one hot spot
 _MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
+# readings that sensed this near the map's peak take part in its fit. Wider tells more on a
+# short scan of one source (twelve 4 s site scans, true surface and poses: the least-squares
+# place within 12 mm was median 1.66, max 5.11 mm off; within 20 mm, median 1.35, max 2.67),
+# but with 20 mm a bright source's fit took in a weak one's readings 18 mm away, and the
+# subtraction pass no longer found it
+_SENSED_WITHIN_MM = 12.0
 _FIT_RADIUS_MM = 15.0  # a source is fitted below the covered cells this near the map's peak
 _LIKELY = 1e-3  # a sub-grid's cells this likely (of the best) are refitted cell by cell
 _BAND_READINGS = 800  # readings in that refit, at most
@@ -123,7 +129,7 @@ class SourceFit(SourceKernel):
         candidate holding more than half of it) is placed between the cells and depths
         instead (:meth:`_refined`, with up to ``_REFINE_READINGS`` readings), and its spread
         is the cells' own. Only readings that sensed the candidates'
-        neighbourhood (sensing point within ``_PEAK_SEPARATION_MM`` of their centre) take
+        neighbourhood (sensing point within ``_SENSED_WITHIN_MM`` of their centre) take
         part, so another source elsewhere does not pull the fit.
 
         With ``fit_readings`` the cost is bounded however long the session: at most that many
@@ -144,7 +150,7 @@ class SourceFit(SourceKernel):
         # the centre to the millimetre: as the peak moves, each new centre would start an
         # incremental query again (over the readings near it: ReadingLog)
         centre = np.round(points[map_peak] / _CENTRE_GRID_MM)
-        near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _PEAK_SEPARATION_MM)
+        near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _SENSED_WITHIN_MM)
         if len(near) < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
         key = (map_peak, len(near), fit_readings)  # the same peak and readings: the same fit
@@ -173,7 +179,7 @@ class SourceFit(SourceKernel):
             if len(near) < len(near_all):
                 # a likelihood sharper than these readings tell: every cell where it is high,
                 # with up to _BAND_READINGS readings (the tails' share is then negligible)
-                flat = self._band(region, flat, step, sse, len(c))
+                flat, _, _ = self._band(region, flat, step, sse, len(c))
                 near = evenly(near_all, _BAND_READINGS)
                 c, t = counts[near], t_all[near]
                 sse, _ = self._fit(flat, near, c, t)
@@ -181,13 +187,17 @@ class SourceFit(SourceKernel):
             elif step > 1:
                 # a likelihood sharper than the sub-grid: every cell where it is high, and the
                 # sub-grid's others for the tails (each standing for step^2 cells)
-                band = self._band(region, flat, step, sse, len(c))
+                band, band_step, likely = self._band(region, flat, step, sse, len(c))
                 fine = np.setdiff1d(band, flat, assume_unique=True)
                 fine_sse, _ = self._fit(fine, near, c, t)
-                area = np.where(np.isin(flat, band), 1.0, float(step * step))
+                # a band thinned to _FIT_CELLS stands for all its cells, and the sub-grid's
+                # cells among those that it left out for none (else they would count twice)
+                cell_area = float(band_step * band_step)
+                area = np.where(np.isin(flat, band), cell_area,
+                                np.where(np.isin(flat, likely), 0.0, float(step * step)))
                 flat = np.concatenate([flat, fine])
                 sse = np.concatenate([sse, fine_sse], axis=1)
-                area = np.concatenate([area, np.ones(len(fine))])
+                area = np.concatenate([area, np.full(len(fine), cell_area)])
             least = float(sse.min())
             var = max(least / max(len(c) - 3, 1), 1e-12)
             # the readings that took part stand for all that sensed there: their SSE's rise
@@ -261,7 +271,8 @@ class SourceFit(SourceKernel):
         return self.weight >= 0.25
 
     def _band(self, region: NDArray[np.intp], flat: NDArray[np.intp], step: int,
-              sse: NDArray[np.float64], n_readings: int) -> NDArray[np.intp]:
+              sse: NDArray[np.float64], n_readings: int
+              ) -> tuple[NDArray[np.intp], int, NDArray[np.intp]]:
         """The region's cells where a sub-grid's fit (:meth:`_locate`) is likely.
 
         Every cell within ``step - 1`` rows and columns of a sub-grid cell whose likelihood is
@@ -273,6 +284,10 @@ class SourceFit(SourceKernel):
             step: The sub-grid's step.
             sse: (D, len(flat)) the sub-grid's SSE per depth.
             n_readings: Readings in that fit.
+
+        Returns:
+            The band's cells (thinned), the step of its thinning (1: all its cells) and all
+            its cells.
         """
         width = self.grid_shape[1]
         least = float(sse.min())
@@ -285,8 +300,9 @@ class SourceFit(SourceKernel):
         seed[fr - r0, fc - c0] = True
         if step > 1:
             seed = ndimage.binary_dilation(seed, np.ones((2 * step - 1, 2 * step - 1), bool))
-        band, _ = thinned(region[seed[rows - r0, cols - c0]], width, _FIT_CELLS)
-        return band
+        whole = region[seed[rows - r0, cols - c0]]
+        band, band_step = thinned(whole, width, _FIT_CELLS)
+        return band, band_step, whole
 
     def _refined(self, cell: int, depth_index: int, near: NDArray[np.intp],
                  c: NDArray[np.float64], t: NDArray[np.float64]
