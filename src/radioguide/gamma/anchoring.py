@@ -46,7 +46,8 @@ class FrameAnchor:
         fast_threshold: ORB's FAST corner threshold (grey levels). Tissue is low in contrast:
             with ORB's default of 20 one phantom scene gave 71 corners on its tissue (and 580
             on the probe's marker, masked out), too few to register a pan; with 5 the budget is
-            met and ORB keeps the strongest corners by their Harris score.
+            met and ORB keeps the strongest corners by their Harris score. (The budget is 1000:
+            with 2000 a registration took 50 ms at 480 x 384, half of it matching.)
         min_inliers: Fewest RANSAC inliers for a pose.
         depth_sigma: 1-sigma of a surface's depth as a fraction of it (stereo at 110 mm with
             a 5 mm baseline and a tenth of a pixel of disparity noise: 0.6 % at 480 px wide),
@@ -55,7 +56,7 @@ class FrameAnchor:
     """
 
     def __init__(self, reference_rgb: NDArray[np.uint8], surface: SurfaceEstimate,
-                 tissue_mask: NDArray[np.bool_] | None = None, n_features: int = 2000,
+                 tissue_mask: NDArray[np.bool_] | None = None, n_features: int = 1000,
                  fast_threshold: int = 5, min_inliers: int = 30, depth_sigma: float = 0.006,
                  pixel_sigma: float = 0.5) -> None:
         self.camera = surface.camera
