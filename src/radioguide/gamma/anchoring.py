@@ -141,6 +141,7 @@ class FrameAnchor:
         :attr:`last_inliers` then holds the RANSAC inliers (0 when lost early).
         """
         self.last_inliers = 0
+        tracking, self._tracking = self._tracking, False  # until this frame registers
         if self._desc is None or len(self._desc) < self.min_inliers:
             return None
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
@@ -151,11 +152,10 @@ class FrameAnchor:
         kps, desc = self._orb.detectAndCompute(gray, mask)
         if desc is None or len(kps) < self.min_inliers:
             return None
-        candidates = self._in_view()
+        candidates = self._in_view() if tracking else None
         train = self._desc if candidates is None else self._desc[candidates]
         pairs = self._matcher.knnMatch(desc, train, k=2)
         good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
-        self._tracking = False  # until this frame registers
         if len(good) < self.min_inliers:
             return None
         picked = np.array([m.trainIdx for m in good], np.intp)
@@ -186,11 +186,12 @@ class FrameAnchor:
         """Indices of the features the next frame may show (None: all of them).
 
         Those in front of the last registered camera, within its image widened by
-        ``_VIEW_MARGIN`` each way; all when the last frame did not register or too few are
-        there. A pan's keyframes hold thousands of features the camera has left behind; matching
-        against them costs time and only adds chances of a wrong match.
+        ``_VIEW_MARGIN`` each way (a pinhole projection: the margin covers the distortion);
+        all when too few are there. :meth:`register` asks only after a frame that
+        registered. A pan's keyframes hold thousands of features the camera has left behind;
+        matching against them costs time and only adds chances of a wrong match.
         """
-        if not self._tracking or self._rvec is None or self._tvec is None:
+        if self._rvec is None or self._tvec is None:
             return None
         R, _ = cv2.Rodrigues(self._rvec)
         cam = self.camera
