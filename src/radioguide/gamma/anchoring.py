@@ -186,23 +186,20 @@ class FrameAnchor:
         """Indices of the features the next frame may show (None: all of them).
 
         Those in front of the last registered camera, within its image widened by
-        ``_VIEW_MARGIN`` each way (a pinhole projection: the margin covers the distortion);
-        all when too few are there. :meth:`register` asks only after a frame that
-        registered. A pan's keyframes hold thousands of features the camera has left behind;
-        matching against them costs time and only adds chances of a wrong match.
+        ``_VIEW_MARGIN`` each way; all when too few are there. :meth:`register` asks only
+        after a frame that registered. A pan's keyframes hold thousands of features the camera
+        has left behind; matching against them costs time and only adds chances of a wrong
+        match.
         """
         if self._rvec is None or self._tvec is None:
             return None
         R, _ = cv2.Rodrigues(self._rvec)
         cam = self.camera
-        p = self._xyz @ R.T + self._tvec
-        z = p[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = cam.K[0, 0] * p[:, 0] / z + cam.K[0, 2]
-            v = cam.K[1, 1] * p[:, 1] / z + cam.K[1, 2]
+        px = cam.project(self._xyz @ R.T + self._tvec)  # NaN behind the camera
         mu, mv = _VIEW_MARGIN * cam.width, _VIEW_MARGIN * cam.height
-        keep = np.flatnonzero((z > 0) & (u >= -mu) & (u <= cam.width + mu)
-                              & (v >= -mv) & (v <= cam.height + mv))
+        with np.errstate(invalid="ignore"):
+            keep = np.flatnonzero((px[:, 0] >= -mu) & (px[:, 0] <= cam.width + mu)
+                                  & (px[:, 1] >= -mv) & (px[:, 1] <= cam.height + mv))
         return keep if len(keep) >= 4 * self.min_inliers else None
 
 
