@@ -8,7 +8,8 @@ the same run. Figures in mm against the
 phantom's truth: each source's surface point to the nearest final hot spot; the registration's
 error at the sensing point (median / p90 / max over the frames with one); back at A, site A's
 hot spot as drawn against where it should be (median / max); at B, B's hot spot as the view
-draws it against its source (median). Run: ``.venv-core/bin/python bench/two_sites.py``.
+draws it against its source (median). Run: ``.venv-core/bin/python bench/two_sites.py``
+(``--scan-frames 250``: 10 s scans instead of 4 s).
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ def _fmt(values: np.ndarray, *stats: str) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=4, help="Seeded scenes (the baseline: 0).")
+    parser.add_argument("--scan-frames", type=int, default=TwoSiteConfig.scan_frames,
+                        help="Frames of each site's scan (25 a second).")
     args = parser.parse_args()
     print(f"{'seed':>4} {'map':<26} {'source A':>9} {'source B':>9} "
           f"{'registration med/p90/max':>26} {'loop med/max':>14} {'B as drawn':>11} "
@@ -39,7 +42,7 @@ def main() -> None:
         (seed, "grows with the tissue", True) for seed in range(args.seeds)]
     for seed, name, grow in runs:
         t0 = time.perf_counter()
-        r = run_two_sites(TwoSiteConfig(seed=seed, grow_map=grow))
+        r = run_two_sites(TwoSiteConfig(seed=seed, grow_map=grow, scan_frames=args.scan_frames))
         a, b = r.source_errors_mm
         print(f"{seed:>4} {name:<26} {a:>9.2f} {b:>9.2f} "
               f"{_fmt(r.registration_mm, 'median', 'p90', 'max'):>26} "

@@ -58,3 +58,27 @@ def test_the_least_squares_of_background_and_amplitude_are_numpys():
         assert coef[1] > 0  # the constraint amp >= 0 is not active
         np.testing.assert_allclose(amp[i], coef[1], rtol=1e-9)
         np.testing.assert_allclose(sse[i], res[0], rtol=1e-7)
+
+
+def test_the_least_squares_beside_other_sources_are_numpys_over_the_whole_design():
+    """Two other sources at fixed places, each with a free amplitude: the candidates' SSE and
+    amplitude are those of the full design's least squares; a candidate that the others and
+    the background explain better than any positive share gets amplitude 0 and their SSE."""
+    rng = np.random.default_rng(2)
+    truth, near, far = rng.random(200), rng.random(200), rng.random(200) ** 3
+    k = truth + 0.3 * rng.random((5, 200))
+    t = rng.uniform(0.05, 0.2, 200)
+    c = rng.poisson(t * (20.0 + 300.0 * truth + 80.0 * near + 40.0 * far)).astype(float)
+    fixed = np.stack([near, far], axis=1)
+    sse, amp = SourceKernel._least_squares(k, c, t, fixed)
+    for i in range(len(k)):
+        design = np.column_stack([t, t * k[i], t[:, None] * fixed])
+        coef, res, _, _ = np.linalg.lstsq(design, c, rcond=None)
+        assert coef[1] > 0
+        np.testing.assert_allclose(amp[i], coef[1], rtol=1e-8)
+        np.testing.assert_allclose(sse[i], res[0], rtol=1e-7)
+    # a candidate anti-correlated with the counts: amp 0, the others' fit alone
+    sse0, amp0 = SourceKernel._least_squares(1.0 - truth[None], c, t, fixed)
+    coef, res, _, _ = np.linalg.lstsq(np.column_stack([t, t[:, None] * fixed]), c, rcond=None)
+    assert amp0[0] == 0.0
+    np.testing.assert_allclose(sse0[0], res[0], rtol=1e-7)

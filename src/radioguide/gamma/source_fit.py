@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from radioguide.gamma.grid_ops import evenly, quadratic_minimum, thinned
-from radioguide.gamma.source_kernel import _DEPTHS_MM, SourceKernel
+from radioguide.gamma.source_kernel import _DEPTHS_MM, Others, SourceKernel
 from radioguide.gamma.warm_starts import WarmStarts
 from radioguide.geometry.camera import PinholeCamera
 
@@ -32,6 +32,10 @@ _MIN_READINGS = 8  # readings that must have sensed a hot spot's neighbourhood
 # but with 20 mm a bright source's fit took in a weak one's readings 18 mm away, and the
 # subtraction pass no longer found it
 _SENSED_WITHIN_MM = 12.0
+# ...and the end-of-session analysis's refit those within this, jointly with the other hot
+# spots' sources (HotSpotSearch._refitted; the live fit has no second pass's spots to fit
+# with, and keeps 12 mm)
+_WIDE_SENSED_MM = 20.0
 _FIT_RADIUS_MM = 15.0  # a source is fitted below the covered cells this near the map's peak
 _LIKELY = 1e-3  # a sub-grid's cells this likely (of the best) are refitted cell by cell
 _BAND_READINGS = 800  # readings in that refit, at most
@@ -88,12 +92,13 @@ class SourceFit(SourceKernel):
     sharpness: float
     _spacing: float | None
     _warm: WarmStarts
-    _fits: dict[tuple[int, int, int | None],
+    _fits: dict[tuple[int, int, int | None, float],
                 tuple[NDArray[np.float64], NDArray[np.float64],
                       NDArray[np.float64], float, float]]
 
     def _locate(self, map_peak: int, counts: NDArray[np.float64],
-                fit_readings: int | None = None, reuse: bool = False
+                fit_readings: int | None = None, reuse: bool = False,
+                sensed_mm: float | None = None, others: Others | None = None
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                            float, float] | None:
         """The point source that best explains the readings near a map's peak, and the marker.
@@ -104,6 +109,10 @@ class SourceFit(SourceKernel):
             counts: Every reading's counts.
             fit_readings: At most this many readings take part (None: all).
             reuse: Keep a fit until its cells or readings change.
+            sensed_mm: The readings that sensed this near the map's peak take part (None:
+                ``_SENSED_WITHIN_MM``).
+            others: Other sources fitted at the same time, at fixed places (each with a
+                free amplitude: :meth:`SourceKernel._least_squares`).
 
         Returns:
             The marker (3,), the source (3,), the surface point above it (3,), its depth (mm)
@@ -129,7 +138,7 @@ class SourceFit(SourceKernel):
         candidate holding more than half of it) is placed between the cells and depths
         instead (:meth:`_refined`, with up to ``_REFINE_READINGS`` readings), and its spread
         is the cells' own. Only readings that sensed the candidates'
-        neighbourhood (sensing point within ``_SENSED_WITHIN_MM`` of their centre) take
+        neighbourhood (sensing point within ``sensed_mm`` of their centre) take
         part, so another source elsewhere does not pull the fit.
 
         With ``fit_readings`` the cost is bounded however long the session: at most that many
@@ -150,10 +159,12 @@ class SourceFit(SourceKernel):
         # the centre to the millimetre: as the peak moves, each new centre would start an
         # incremental query again (over the readings near it: ReadingLog)
         centre = np.round(points[map_peak] / _CENTRE_GRID_MM)
-        near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, _SENSED_WITHIN_MM)
+        sensed_mm = _SENSED_WITHIN_MM if sensed_mm is None else sensed_mm
+        near = self._readings.sensed_within(centre * _CENTRE_GRID_MM, sensed_mm)
         if len(near) < _MIN_READINGS:
             return None  # too few readings sensed it: not a hot spot to trust
-        key = (map_peak, len(near), fit_readings)  # the same peak and readings: the same fit
+        # the same peak and readings: the same fit
+        key = (map_peak, len(near), fit_readings, sensed_mm)
         if reuse and key in self._fits:
             return self._fits[key]
         region = self._covered_near(map_peak, _FIT_RADIUS_MM)
@@ -174,7 +185,7 @@ class SourceFit(SourceKernel):
         else:
             near = evenly(near_all, fit_readings)
             c, t = counts[near], t_all[near]
-            sse, _ = self._fit(flat, near, c, t)
+            sse, _ = self._fit(flat, near, c, t, others=others)
             area = np.ones(len(flat))  # the cells each candidate stands for
             if len(near) < len(near_all):
                 # a likelihood sharper than these readings tell: every cell where it is high,
@@ -182,14 +193,14 @@ class SourceFit(SourceKernel):
                 flat, _, _ = self._band(region, flat, step, sse, len(c))
                 near = evenly(near_all, _BAND_READINGS)
                 c, t = counts[near], t_all[near]
-                sse, _ = self._fit(flat, near, c, t)
+                sse, _ = self._fit(flat, near, c, t, others=others)
                 area = np.ones(len(flat))
             elif step > 1:
                 # a likelihood sharper than the sub-grid: every cell where it is high, and the
                 # sub-grid's others for the tails (each standing for step^2 cells)
                 band, band_step, likely = self._band(region, flat, step, sse, len(c))
                 fine = np.setdiff1d(band, flat, assume_unique=True)
-                fine_sse, _ = self._fit(fine, near, c, t)
+                fine_sse, _ = self._fit(fine, near, c, t, others=others)
                 # a band thinned to _FIT_CELLS stands for all its cells, and the sub-grid's
                 # cells among those that it left out for none (else they would count twice)
                 cell_area = float(band_step * band_step)
@@ -211,7 +222,7 @@ class SourceFit(SourceKernel):
             if joint[best] > 0.5:  # with up to _REFINE_READINGS readings (a few sources' fit)
                 sharp = evenly(near_all, None if fit_readings is None else _REFINE_READINGS)
                 refined = self._refined(int(flat[best[1]]), int(best[0]), sharp,
-                                        counts[sharp], t_all[sharp])
+                                        counts[sharp], t_all[sharp], others)
         # the cells' own spacing as the least spread: a sharp likelihood is one cell wide
         floor = (self._spacing_mm() ** 2 / 12.0) * np.eye(3)
         place = None
@@ -228,8 +239,9 @@ class SourceFit(SourceKernel):
         else:
             source, mean, depth, place = refined
             cov = floor
-        _, amps = self._least_squares(self._kernel(source[None], self._rows(near),
-                                                   mean[None]), c, t)
+        rows = self._rows(near)
+        _, amps = self._least_squares(self._kernel(source[None], rows, mean[None]), c, t,
+                                      self._fixed(others, rows))
         amp = float(amps[0])
         if reuse and fit_readings is not None:  # (an exact fit starts no bounded one)
             self._warm.keep(points[map_peak], place, checked, (mean, cov, source, depth, amp),
@@ -253,7 +265,7 @@ class SourceFit(SourceKernel):
         normal = self.normals.reshape(-1, 3)[cell]
         return fused - float((fused - points[cell]) @ normal) * normal
 
-    def _kept_fit(self, key: tuple[int, int, int | None],
+    def _kept_fit(self, key: tuple[int, int, int | None, float],
                   fit: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                              float, float], keep: bool = True
                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
@@ -305,7 +317,7 @@ class SourceFit(SourceKernel):
         return band, band_step, whole
 
     def _refined(self, cell: int, depth_index: int, near: NDArray[np.intp],
-                 c: NDArray[np.float64], t: NDArray[np.float64]
+                 c: NDArray[np.float64], t: NDArray[np.float64], others: Others | None = None
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], float,
                             tuple[int, int]] | None:
         """The source between the grid's cells and depths, where its likelihood is sharper.
@@ -322,6 +334,7 @@ class SourceFit(SourceKernel):
             near: The readings of the fit (indices).
             c: (R,) their counts.
             t: (R,) their dwell times, s.
+            others: Other sources fitted at the same time (:meth:`_locate`).
 
         Returns:
             The source (3,), the surface point above it (3,), its depth (mm) and the
@@ -343,7 +356,7 @@ class SourceFit(SourceKernel):
             points = self.points.reshape(-1, 3)[around]
             inward = -self.normals.reshape(-1, 3)[around]
             levels = np.arange(depth_index - 1, depth_index + 2)
-            sse = self._fit(around, near, c, t, tuple(depths[levels]))[0]  # (3, 9)
+            sse = self._fit(around, near, c, t, tuple(depths[levels]), others)[0]  # (3, 9)
             n = inward[4]  # the middle cell's
             u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
             u /= np.linalg.norm(u)

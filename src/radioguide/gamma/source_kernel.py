@@ -20,6 +20,10 @@ from radioguide.utils.fast_arccos import arccos_inplace
 
 __all__ = ["SourceKernel"]
 
+# other sources fitted at the same time at fixed places: (M, 3) sources and the surface points
+# above them, mm
+Others = tuple[NDArray[np.float64], NDArray[np.float64]]
+
 _DEPTHS_MM = (0.0, 4.0, 8.0, 12.0)  # candidate source depths below the surface
 # a fit's kernel is computed this many entries at a time, at most: its arrays then stay in the
 # CPU's cache (a 696 x 400 fit took 2.5 ms in one piece, 1.3 ms in pieces of 65 536)
@@ -108,9 +112,13 @@ class SourceKernel:
         return kernel
 
     def _fit(self, flat: NDArray[np.intp], near: NDArray[np.intp], c: NDArray[np.float64],
-             t: NDArray[np.float64], depths: tuple[float, ...] = _DEPTHS_MM
+             t: NDArray[np.float64], depths: tuple[float, ...] = _DEPTHS_MM,
+             others: Others | None = None
              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Least-squares fits of point sources below cells to readings (see :meth:`_locate`).
+
+        ``others``: sources fitted at the same time at fixed places, each with a free
+        amplitude (:meth:`_least_squares`).
 
         Returns:
             (D, C) residual sums of squares and amplitudes, per depth (mm) and cell.
@@ -121,21 +129,47 @@ class SourceKernel:
         tops = np.tile(cand, (len(depths), 1))
         sse, amp = np.zeros(len(sources)), np.zeros(len(sources))
         rows = self._rows(near)
+        fixed = self._fixed(others, rows)
         block = max(1, _KERNEL_ENTRIES // max(len(near), 1))
         for i in range(0, len(sources), block):
             part = slice(i, i + block)
             sse[part], amp[part] = self._least_squares(
-                self._kernel(sources[part], rows, tops[part]), c, t)
+                self._kernel(sources[part], rows, tops[part]), c, t, fixed)
         shape = (len(depths), len(flat))
         return sse.reshape(shape), amp.reshape(shape)
 
+    def _fixed(self, others: Others | None, rows: _ReadingRows) -> NDArray[np.float64] | None:
+        """(R, M) the kernel of ``others`` (sources (M, 3), the surface points above them)."""
+        if others is None or not len(others[0]):
+            return None
+        return np.asarray(self._kernel(others[0], rows, others[1]), np.float64).T
+
     @staticmethod
-    def _least_squares(k: NDArray[np.floating], c: NDArray[np.float64], t: NDArray[np.float64]
+    def _least_squares(k: NDArray[np.floating], c: NDArray[np.float64], t: NDArray[np.float64],
+                       fixed: NDArray[np.float64] | None = None
                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R)."""
+        """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R).
+
+        With ``fixed`` (R, M), the kernels of M other sources at fixed places: ``counts ~
+        t B + t K A + sum_j t K_j A_j``, each ``A_j`` free; the other terms are projected out
+        (Frisch-Waugh-Lovell: the SSE and ``A`` of the full model from the counts and each
+        candidate's column less their parts along the fixed columns' span).
+        """
+        k = np.asarray(k, np.float64)
+        if fixed is not None:
+            design = np.column_stack([t, t[:, None] * fixed])
+            u, singular, _ = np.linalg.svd(design, full_matrices=False)
+            basis = u[:, singular > 1e-9 * singular[0]]  # (R, r) orthonormal
+            along = basis.T @ c
+            x = k * t
+            xq = x @ basis
+            s_xx = np.maximum((x * x).sum(axis=1) - (xq * xq).sum(axis=1), 1e-12)
+            s_xy = x @ c - xq @ along
+            s_yy = float(c @ c - along @ along)
+            amp = np.maximum(s_xy / s_xx, 0.0)
+            return np.maximum(s_yy - 2.0 * amp * s_xy + amp * amp * s_xx, 0.0), amp
         # least squares for (B, A) per candidate: counts ~ t B + t K A (2 x 2 normal equations)
         # from sums in float64 (the SSE from them too: it cancels ~25x, far within float64)
-        k = np.asarray(k, np.float64)
         tt = t * t
         s_tt, s_ty, s_yy = float(t @ t), float(t @ c), float(c @ c)
         s_tk = k @ tt
