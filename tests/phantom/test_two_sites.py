@@ -23,12 +23,12 @@ def test_both_sites_have_a_hot_spot_over_their_source(session, baseline):
     assert session.processed == (2 * CONFIG.scan_frames + 2 * CONFIG.pan_frames
                                  + CONFIG.return_frames)
     assert session.n_patches == 2  # site B's view joined the map, once
-    # both found (the 5 mm is not met on every seed: a 4 s scan localises to 0.4-5.6
-    # mm as drawn, and at B the registration's error over the pan adds 0.8-3.1 mm (p90) over
-    # eight seeds, see docs/ar.md), B drawn over its source where the surgeon looks at it;
-    # without the mosaic B was not found at all
+    # both within the 5 mm (1.8 and 1.6 mm here; over eight seeds of bench/two_sites.py
+    # 15 of the 16 sources were, the worst 5.8 mm: a 4 s scan carries little information, and
+    # at B the registration's error over the pan adds 0.8-3.1 mm (p90), see docs/ar.md), B
+    # drawn over its source where the surgeon looks at it; without the mosaic B was not found
     error_a, error_b = session.source_errors_mm
-    assert error_a < 8.0 and error_b < 10.0
+    assert error_a < 5.0 and error_b < 5.0
     assert np.median(session.drawn_b_mm) < 5.0
     assert baseline.source_errors_mm[1] > 50.0
 
