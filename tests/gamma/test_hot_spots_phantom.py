@@ -13,6 +13,7 @@ from radioguide.phantom.scan import (
     simulate_scan_map,
     sources_in_camera,
 )
+from radioguide.phantom.two_sites import TwoSiteConfig, two_site_session
 from radioguide.sim import LaparoscopeConfig, Scene, SceneConfig, sweep_trajectory
 
 
@@ -73,35 +74,21 @@ def test_a_background_reading_finds_the_deep_source_a_source_centred_sweep_hides
 def _two_site_scan_map(seed: int, site: int):
     """One site's 4 s scan of the two-site session (its 2 MBq source 5 mm deep), true surface
     and poses, the session's counts."""
-    from radioguide.phantom.scan import scan_counts
-    from radioguide.phantom.two_sites import TwoSiteConfig, two_site_poses
-    from radioguide.sim.sources import GammaSource
-
-    cfg = TwoSiteConfig(seed=seed)
-    scene = Scene(SceneConfig(seed=seed, probe_variant="marker",
-                              laparoscope=LaparoscopeConfig(width=cfg.width, height=cfg.height)))
-    poses, sites, segments = two_site_poses(scene, cfg)
-    scene.sources = [GammaSource((float(x), float(y), float(z) - cfg.source_depth_mm),
-                                 cfg.source_depth_mm, 2.0, cfg.activity_mbq) for x, y, z in sites]
-    T_cam0_tissue = invert_transform(poses[0].T_tissue_cam)
     model = CountModel()
-    sources, _ = sources_in_camera(scene, T_cam0_tissue)
-    rng = np.random.default_rng([seed, 12])
-    background = measure_background(scene, T_cam0_tissue, sources, model, 10.0, rng)
-    counts = scan_counts(poses, T_cam0_tissue, sources, model, 1.0 / cfg.fps, rng)
-    _, first, end = segments[2 * site]
-    scan = poses[first:end]
-    gm = simulate_scan_map(scene, scan, model, np.random.default_rng(seed),
-                           counts=counts[first:end])
-    gm.background_cps = background
-    _, above = sources_in_camera(scene, invert_transform(scan[0].T_tissue_cam))
+    session = two_site_session(TwoSiteConfig(seed=seed), model)
+    _, first, end = session.segments[2 * site]
+    scan = session.poses[first:end]
+    gm = simulate_scan_map(session.scene, scan, model, np.random.default_rng(seed),
+                           counts=session.counts[first:end])
+    gm.background_cps = session.background_cps
+    _, above = sources_in_camera(session.scene, invert_transform(scan[0].T_tissue_cam))
     return gm, above[site]
 
 
 def test_the_end_of_session_refit_places_a_short_scans_source_from_its_flank_too():
-    """Seed 7's site A (100 readings, 4-15 counts each): the fit on the readings within 12 mm
-    of the map's peak puts the marker 6.0 mm from the surface point above the source; the
-    end-of-session refit on those within 20 mm, 2.3 mm."""
+    """Seed 7's site A (100 readings, a median of 4.5 counts, at most 15): the fit on the
+    readings within 12 mm of the map's peak puts the marker 6.0 mm from the surface point
+    above the source; the end-of-session refit on those within 20 mm, 2.3 mm."""
     gm, above = _two_site_scan_map(7, 0)
     live = gm.hot_spots(second_pass=False)
     final = gm.hot_spots()

@@ -70,7 +70,7 @@ def test_the_least_squares_beside_other_sources_are_numpys_over_the_whole_design
     t = rng.uniform(0.05, 0.2, 200)
     c = rng.poisson(t * (20.0 + 300.0 * truth + 80.0 * near + 40.0 * far)).astype(float)
     fixed = np.stack([near, far], axis=1)
-    sse, amp = SourceKernel._least_squares(k, c, t, fixed)
+    sse, amp = SourceKernel._least_squares(k, c, t, SourceKernel.fixed_basis(t, fixed))
     for i in range(len(k)):
         design = np.column_stack([t, t * k[i], t[:, None] * fixed])
         coef, res, _, _ = np.linalg.lstsq(design, c, rcond=None)
@@ -78,7 +78,8 @@ def test_the_least_squares_beside_other_sources_are_numpys_over_the_whole_design
         np.testing.assert_allclose(amp[i], coef[1], rtol=1e-8)
         np.testing.assert_allclose(sse[i], res[0], rtol=1e-7)
     # a candidate anti-correlated with the counts: amp 0, the others' fit alone
-    sse0, amp0 = SourceKernel._least_squares(1.0 - truth[None], c, t, fixed)
+    sse0, amp0 = SourceKernel._least_squares(1.0 - truth[None], c, t,
+                                             SourceKernel.fixed_basis(t, fixed))
     coef, res, _, _ = np.linalg.lstsq(np.column_stack([t, t[:, None] * fixed]), c, rcond=None)
     assert amp0[0] == 0.0
     np.testing.assert_allclose(sse0[0], res[0], rtol=1e-7)

@@ -23,7 +23,7 @@ def test_both_sites_have_a_hot_spot_over_their_source(session, baseline):
     assert session.processed == (2 * CONFIG.scan_frames + 2 * CONFIG.pan_frames
                                  + CONFIG.return_frames)
     assert session.n_patches == 2  # site B's view joined the map, once
-    # both within the 5 mm (1.8 and 1.6 mm here; over eight seeds of bench/two_sites.py
+    # both within the 5 mm (1.8 and 1.6 mm in bench/two_sites.py's run; over its eight seeds
     # 15 of the 16 sources were, the worst 5.8 mm: a 4 s scan carries little information, and
     # at B the registration's error over the pan adds 0.8-3.1 mm (p90), see docs/ar.md), B
     # drawn over its source where the surgeon looks at it; without the mosaic B was not found

@@ -241,7 +241,7 @@ class SourceFit(SourceKernel):
             cov = floor
         rows = self._rows(near)
         _, amps = self._least_squares(self._kernel(source[None], rows, mean[None]), c, t,
-                                      self._fixed(others, rows))
+                                      self._fixed(others, rows, t))
         amp = float(amps[0])
         if reuse and fit_readings is not None:  # (an exact fit starts no bounded one)
             self._warm.keep(points[map_peak], place, checked, (mean, cov, source, depth, amp),

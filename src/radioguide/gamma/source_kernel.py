@@ -129,37 +129,51 @@ class SourceKernel:
         tops = np.tile(cand, (len(depths), 1))
         sse, amp = np.zeros(len(sources)), np.zeros(len(sources))
         rows = self._rows(near)
-        fixed = self._fixed(others, rows)
+        basis = self._fixed(others, rows, t)
         block = max(1, _KERNEL_ENTRIES // max(len(near), 1))
         for i in range(0, len(sources), block):
             part = slice(i, i + block)
             sse[part], amp[part] = self._least_squares(
-                self._kernel(sources[part], rows, tops[part]), c, t, fixed)
+                self._kernel(sources[part], rows, tops[part]), c, t, basis)
         shape = (len(depths), len(flat))
         return sse.reshape(shape), amp.reshape(shape)
 
-    def _fixed(self, others: Others | None, rows: _ReadingRows) -> NDArray[np.float64] | None:
-        """(R, M) the kernel of ``others`` (sources (M, 3), the surface points above them)."""
+    def _fixed(self, others: Others | None, rows: _ReadingRows, t: NDArray[np.float64]
+               ) -> NDArray[np.float64] | None:
+        """The fixed terms' basis for :meth:`_least_squares`, with ``others`` (None: none).
+
+        ``others``: sources (M, 3) and the surface points above them; ``t``: (R,) the
+        readings' dwell times, s.
+        """
         if others is None or not len(others[0]):
             return None
-        return np.asarray(self._kernel(others[0], rows, others[1]), np.float64).T
+        return self.fixed_basis(t, np.asarray(self._kernel(others[0], rows, others[1]),
+                                              np.float64).T)
+
+    @staticmethod
+    def fixed_basis(t: NDArray[np.float64], kernels: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(R, r) an orthonormal basis of the background's and M fixed sources' columns.
+
+        The columns ``t`` and ``t K_j`` for kernels (R, M); those the others make up to 1e-9
+        of the largest singular value are left out.
+        """
+        design = np.column_stack([t, t[:, None] * kernels])
+        u, singular, _ = np.linalg.svd(design, full_matrices=False)
+        return u[:, singular > 1e-9 * singular[0]]
 
     @staticmethod
     def _least_squares(k: NDArray[np.floating], c: NDArray[np.float64], t: NDArray[np.float64],
-                       fixed: NDArray[np.float64] | None = None
+                       basis: NDArray[np.float64] | None = None
                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(S,) SSE and amplitudes of ``counts ~ t B + t K A`` per source, kernels ``k`` (S, R).
 
-        With ``fixed`` (R, M), the kernels of M other sources at fixed places: ``counts ~
-        t B + t K A + sum_j t K_j A_j``, each ``A_j`` free; the other terms are projected out
-        (Frisch-Waugh-Lovell: the SSE and ``A`` of the full model from the counts and each
-        candidate's column less their parts along the fixed columns' span).
+        With ``basis`` (:meth:`fixed_basis` of M other sources' kernels at fixed places):
+        ``counts ~ t B + t K A + sum_j t K_j A_j``, each ``A_j`` free; those terms are projected
+        out (Frisch-Waugh-Lovell: the SSE and ``A`` of the full model from the counts and each
+        candidate's column less their parts in the basis's span).
         """
         k = np.asarray(k, np.float64)
-        if fixed is not None:
-            design = np.column_stack([t, t[:, None] * fixed])
-            u, singular, _ = np.linalg.svd(design, full_matrices=False)
-            basis = u[:, singular > 1e-9 * singular[0]]  # (R, r) orthonormal
+        if basis is not None:
             along = basis.T @ c
             x = k * t
             xq = x @ basis

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +45,8 @@ from radioguide.sim.motion import probe_pose
 from radioguide.sim.render import FramePose
 from radioguide.sim.sources import GammaSource
 
-__all__ = ["TwoSiteConfig", "TwoSiteResult", "run_two_sites", "two_site_poses"]
+__all__ = ["TwoSiteConfig", "TwoSiteResult", "TwoSiteSession", "run_two_sites",
+           "two_site_poses", "two_site_session"]
 
 _HIDDEN = make_transform(np.eye(3), np.array([0.0, 0.0, 2000.0]))  # the probe out of view
 
@@ -206,10 +208,30 @@ def _drawn_apart(kept: _Registrations, poses: list[FramePose], T_cam0_tissue: ND
     return np.array(out)
 
 
-def run_two_sites(cfg: TwoSiteConfig | None = None) -> TwoSiteResult:
-    """Render the session, run the pipeline on it and measure it against the truth."""
-    cfg = cfg or TwoSiteConfig()
-    model = CountModel()
+class TwoSiteSession(NamedTuple):
+    """The session's scene, poses and counts (:func:`two_site_session`).
+
+    Attributes:
+        scene: The phantom with a source under each site.
+        poses: Every frame's poses (tissue frame).
+        segments: ``(name, first frame, end frame)`` of each part (:func:`two_site_poses`).
+        T_cam0_tissue: (4, 4) the tissue frame to the first camera's.
+        above: (2, 3) the surface point straight above each source, first camera's frame.
+        background_cps: The background reading (10 s).
+        counts: (frames,) each frame's reading.
+    """
+
+    scene: Scene
+    poses: list[FramePose]
+    segments: list[tuple[str, int, int]]
+    T_cam0_tissue: NDArray[np.float64]
+    above: NDArray[np.float64]
+    background_cps: float
+    counts: NDArray[np.int64]
+
+
+def two_site_session(cfg: TwoSiteConfig, model: CountModel) -> TwoSiteSession:
+    """The scene, its sources, the poses, a background reading and the counts (no rendering)."""
     scene = Scene(SceneConfig(seed=cfg.seed, probe_variant="marker",
                               laparoscope=LaparoscopeConfig(width=cfg.width,
                                                             height=cfg.height)))
@@ -220,9 +242,18 @@ def run_two_sites(cfg: TwoSiteConfig | None = None) -> TwoSiteResult:
     T_cam0_tissue = invert_transform(poses[0].T_tissue_cam)
     sources_cam, above = sources_in_camera(scene, T_cam0_tissue)
     rng = np.random.default_rng([cfg.seed, 12])
-    dwell = 1.0 / cfg.fps
     background = measure_background(scene, T_cam0_tissue, sources_cam, model, 10.0, rng)
-    counts = scan_counts(poses, T_cam0_tissue, sources_cam, model, dwell, rng)
+    counts = scan_counts(poses, T_cam0_tissue, sources_cam, model, 1.0 / cfg.fps, rng)
+    return TwoSiteSession(scene, poses, segments, T_cam0_tissue, above, background, counts)
+
+
+def run_two_sites(cfg: TwoSiteConfig | None = None) -> TwoSiteResult:
+    """Render the session, run the pipeline on it and measure it against the truth."""
+    cfg = cfg or TwoSiteConfig()
+    model = CountModel()
+    scene, poses, segments, T_cam0_tissue, above, background, counts = two_site_session(
+        cfg, model)
+    dwell = 1.0 / cfg.fps
     pipeline = ArPipeline(scene.rig, MarkerDesign.for_working_range(),
                           PipelineConfig(camera_moves=True, grow_map=cfg.grow_map,
                                          background_cps=background), model)
