@@ -162,6 +162,27 @@ def test_phantom_views_within_the_issue_s_tolerance(plain_views):
     assert right >= 11
 
 
+@pytest.mark.parametrize("index", [1, 41, 63, 81, 99])
+def test_a_jaw_along_the_probe_neither_widens_nor_narrows_it(index):
+    """Views of ``bench/plain_axis.py`` (scene seed 2, poses seed 0). In 1, 41, 63 and 81 a
+    grasper's jaw lies along one side of the probe, its edges straight and parallel to the
+    probe's: paired with the far side, the jaw's outer edge gave a wider cylinder (19.0, 14.8
+    and 5.7 px off in 1, 63 and 81) and its inner edge a narrower one (21.2 px in 41), both
+    with more edge points than the probe's own side beside the jaw. In 99 a pair of 8 and 20
+    edge points elsewhere, "whole", outranked the probe cut by the border (328 px off).
+    Measured now: 0.3-0.6 px."""
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, random_poses
+
+    scene = Scene(SceneConfig(seed=2, probe_variant="plain",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    pose = random_poses(scene, index + 1, np.random.default_rng(0))[index]
+    frame = Renderer(scene).render_frame(pose, seed=index)
+    found = silhouette_axis(frame.left.rgb, scene.rig.left)
+    assert found.found, found.reason
+    off, angle = _phantom_errors(scene, frame, found.points_px)
+    assert off <= 3.0 and angle <= 1.0, (off, angle)
+
+
 def test_a_learned_mask_only_guides(plain_views):
     """The phantom's exact body mask in place of the grey region: the same axis."""
     from radioguide.sim import kernels

@@ -21,11 +21,18 @@ instead, with the mask only as a guide:
    projected axis, exact in perspective (the bisector of the two image edges is not).
 4. **Checks**, so that a leaking or wrong mask is caught rather than fitted: the distance must
    be plausible; the region must fill the band between the edges; most of the dark core must
-   lie inside the cylinder; the straight edges, measured along the 3D axis, must not be longer
-   than the probe; and a region wholly in view must not be much shorter than it.
-5. **The choice**: within a region the pair with the longest shorter edge; between regions a
-   probe seen whole first (another black instrument's shaft is a cylinder too, but the image
-   border cuts it). A second probe-like cylinder elsewhere halves the quality.
+   lie inside the cylinder, and hardly any of it beside the cylinder along its length (a
+   grasper's jaw over the probe has a straight inner edge: with the probe's far side it makes
+   a narrower cylinder, the probe's dark side beyond it where the jaw ends); the straight
+   edges, measured along the 3D axis, must not be longer than the probe; and a region wholly
+   in view must not be much shorter than it.
+5. **The choice**: within a region the pair with the longest shorter edge, except that of two
+   pairs sharing an edge, the one whose rims (0.9 radius off the axis, all along it) lie less
+   on probe-coloured pixels gives way (a jaw's outer edge with the probe's far side makes a
+   wider cylinder, whose rim beyond the jaw lies on the tissue); between regions a probe seen
+   whole first (another black instrument's shaft is a cylinder too, but the image border cuts
+   it), unless its edges are much shorter. A second probe-like cylinder elsewhere halves the
+   quality.
 6. **Smoke**: when no pair passes, the same again on the image with the smoke's veil taken
    off (the dark channel prior, :mod:`radioguide.utils.dehaze`); when that fails too, nothing
    is returned (``found`` False, with the commonest reason).
@@ -46,7 +53,14 @@ from numpy.typing import NDArray
 
 from radioguide.errors import DataError
 from radioguide.geometry.camera import PinholeCamera
-from radioguide.sensing.axis import dark_probe_masks
+from radioguide.sensing.axis import colour_cues, dark_probe_masks
+from radioguide.sensing.cylinder_image import (
+    along_axis,
+    band_fill,
+    edge_plane,
+    rim_shares,
+    undistort_px,
+)
 from radioguide.sensing.edge_lines import (
     StraightEdge,
     edge_steps,
@@ -116,6 +130,9 @@ class SilhouetteAxis:
             instrument); where there are any, the quality is halved.
         dehazed: Whether it was found only on the image with smoke taken off.
         reason: Why nothing was found ("" when found).
+        rim_fill: The smaller share, of the two sides, of the cylinder's rims (0.9 radius off
+            the axis, all along it) that lie on the probe's region or on grey or dark pixels
+            beside it, not on tissue.
     """
 
     found: bool
@@ -130,6 +147,7 @@ class SilhouetteAxis:
     rivals: int = 0
     dehazed: bool = False
     reason: str = ""
+    rim_fill: float = math.nan
 
 
 def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
@@ -164,13 +182,16 @@ def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
         candidates = probe_regions(rgb, cfg.max_redness, cfg.max_saturation, cfg.max_value)
     rng = np.random.default_rng(cfg.seed)
     channels = _step_channels(rgb)
+    value, redness, saturation = colour_cues(rgb)
+    # not tissue: grey (the probe, its grasper, highlights on them) or dark, and not red
+    neutral = (redness <= cfg.max_redness) & ((saturation <= cfg.max_saturation) | (value <= 90))
     found: list[tuple[float, SilhouetteAxis]] = []
     reasons: list[str] = []
     for region, core in candidates:
         if region.sum() < 50:
             reasons.append("no probe region")
             continue
-        pair = _best_pair(channels, region, core, camera, cfg, n, rng, reasons)
+        pair = _best_pair(channels, region, core, neutral, camera, cfg, n, rng, reasons)
         if pair is not None:
             found.append(pair)
     if not found:
@@ -183,7 +204,9 @@ def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
     # between regions: a probe seen whole and as long as it is, before one cut by the border
     # (another black instrument's shaft is a cylinder too); then the longer pair of edges (a
     # dark fold's outline has straight pieces, but short ones)
-    best = max(found, key=lambda f: (f[1].whole, f[0]))[1]
+    # (a tiny whole pair, a few pixels of edge, does not outrank a well-seen probe)
+    strongest = max(score for score, _ in found)
+    best = max(found, key=lambda f: (f[1].whole and f[0] >= 0.25 * strongest, f[0]))[1]
     rivals = sum(not _same_axis(best, other) for _, other in found)
     if rivals:  # another probe-like cylinder elsewhere in view: the choice is doubtful
         best = replace(best, quality=0.5 * best.quality, rivals=rivals)
@@ -201,7 +224,8 @@ def _same_axis(a: SilhouetteAxis, b: SilhouetteAxis) -> bool:
 
 
 def _best_pair(channels: tuple[NDArray[np.float32], NDArray[np.float32]],
-               region: NDArray[np.bool_], core: NDArray[np.bool_], camera: PinholeCamera,
+               region: NDArray[np.bool_], core: NDArray[np.bool_],
+               neutral: NDArray[np.bool_], camera: PinholeCamera,
                cfg: SilhouetteConfig, n: int, rng: np.random.Generator, reasons: list[str]
                ) -> tuple[float, SilhouetteAxis] | None:
     """The best pair of edges about one candidate region that passes the checks, and its score.
@@ -216,20 +240,28 @@ def _best_pair(channels: tuple[NDArray[np.float32], NDArray[np.float32]],
         return None
     contour = outline(region)
     core_px, region_px = _sampled(core, 2000), _sampled(region, 3000)
-    best: tuple[float, SilhouetteAxis] | None = None
+    passed: list[tuple[StraightEdge, StraightEdge, SilhouetteAxis]] = []
     for a, b in pairs:
         middle = 0.5 * (a.points.mean(axis=0) + b.points.mean(axis=0))
-        inside = np.append(_undistort(middle[None], camera)[0], 1.0)
-        n1, n2 = _plane(a.points, camera, inside), _plane(b.points, camera, inside)
-        result = _check_pair(a.points, b.points, n1, n2, region, contour, core_px, region_px,
-                             camera, cfg, n)
-        if not result.found:
+        inside = np.append(undistort_px(middle[None], camera)[0], 1.0)
+        n1, n2 = edge_plane(a.points, camera, inside), edge_plane(b.points, camera, inside)
+        result = _check_pair(a.points, b.points, n1, n2, region, region | neutral, contour,
+                             core_px, region_px, camera, cfg, n)
+        if result.found:
+            passed.append((a, b, result))
+        else:
             reasons.append(result.reason)
-            continue
-        score = float(min(len(a.points), len(b.points)))
-        if best is None or score > best[0]:
-            best = (score, result)
-    return best
+    # two pairs that share an edge are two widths of one probe: a jaw along the probe widens
+    # its silhouette only where the jaw is, so the wider cylinder's rim runs over the tissue
+    # beyond it. Such a pair gives way to one whose rims lie on the probe all along.
+    kept = [(a, b, r) for a, b, r in passed
+            if not any(r.rim_fill < other.rim_fill - 0.05 and len({id(a), id(b)}
+                                                                   & {id(c), id(d)}) == 1
+                       for c, d, other in passed)]
+    if not kept:
+        return None
+    a, b, result = max(kept, key=lambda k: min(len(k[0].points), len(k[1].points)))
+    return float(min(len(a.points), len(b.points))), result
 
 
 def _facing(a: StraightEdge, b: StraightEdge) -> bool:
@@ -284,27 +316,16 @@ def _edge_lines(channels: tuple[NDArray[np.float32], NDArray[np.float32]],
                           cfg.line_tolerance_px, cfg.min_edge_points)
 
 
-def _undistort(points_px: NDArray[np.float64], camera: PinholeCamera) -> NDArray[np.float64]:
-    return cv2.undistortPoints(points_px.reshape(-1, 1, 2).astype(np.float64), camera.K,
-                               camera.dist).reshape(-1, 2)
-
-
-def _plane(edge_px: NDArray[np.float64], camera: PinholeCamera, inside: NDArray[np.float64]
-           ) -> NDArray[np.float64]:
-    """Unit normal of the back-projected plane of an edge line, pointing towards ``inside``."""
-    u = _undistort(edge_px, camera)
-    vx, vy, x0, y0 = cv2.fitLine(u.astype(np.float32), cv2.DIST_L2, 0, 1e-7, 1e-7).ravel()
-    normal = np.array([-vy, vx, vy * x0 - vx * y0], np.float64)
-    normal /= np.linalg.norm(normal)
-    return normal if normal @ inside > 0 else -normal
-
-
 def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.float64],
                 n2: NDArray[np.float64], region: NDArray[np.bool_],
-                contour: NDArray[np.float64], core_px: NDArray[np.float64],
-                region_px: NDArray[np.float64], camera: PinholeCamera, cfg: SilhouetteConfig,
-                n: int) -> SilhouetteAxis:
-    """The cylinder of one pair of edges, or why it is not the probe."""
+                not_tissue: NDArray[np.bool_], contour: NDArray[np.float64],
+                core_px: NDArray[np.float64], region_px: NDArray[np.float64],
+                camera: PinholeCamera, cfg: SilhouetteConfig, n: int) -> SilhouetteAxis:
+    """The cylinder of one pair of edges, or why it is not the probe.
+
+    ``not_tissue``: the region and the neutral (grey or dark, not red) pixels beside it, which
+    the probe's rims must lie on (the region is opened and can miss a lit strip of the probe).
+    """
     none = np.full((n, 2), np.nan)
     two_alpha = math.acos(float(np.clip(-n1 @ n2, -1.0, 1.0)))
     distance = cfg.radius_mm / max(math.sin(two_alpha / 2.0), 1e-12)
@@ -314,16 +335,16 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
     u /= np.linalg.norm(u)
     bisector = (n1 + n2) / np.linalg.norm(n1 + n2)
     q = distance * bisector  # the axis's point nearest the camera centre
-    fill = _band_fill(a, b, region)
+    fill = band_fill(a, b, region)
     if fill < cfg.min_fill:
         return SilhouetteAxis(False, none, fill=fill, reason="the region does not fill the band")
-    if len(core_px) and np.mean(_along_axis(core_px, camera, q, u, sort=False)[1]
-                                <= 1.15 * cfg.radius_mm) < 0.5:
+    s_core, off_core = along_axis(core_px, camera, q, u, sort=False)
+    if len(core_px) and np.mean(off_core <= 1.15 * cfg.radius_mm) < 0.5:
         return SilhouetteAxis(False, none, fill=fill,
                               reason="the dark core lies outside the cylinder")
     # the straight edges run along the body only: their extent on the 3D axis (a few points
     # where a grasper's edge runs on in line are not counted)
-    e_lo, e_hi = np.percentile(_along_axis(np.concatenate([a, b]), camera, q, u)[0], [3, 97])
+    e_lo, e_hi = np.percentile(along_axis(np.concatenate([a, b]), camera, q, u)[0], [3, 97])
     if e_hi - e_lo > 1.15 * cfg.length_mm:
         return SilhouetteAxis(False, none, fill=fill, reason="straight edges longer than the probe")
     # the axis's ends: the region's outline (not where the image border cuts it) whose rays
@@ -332,7 +353,7 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
     h, w = region.shape
     cut = (contour[:, 0] <= 1) | (contour[:, 1] <= 1) | (contour[:, 0] >= w - 2) \
         | (contour[:, 1] >= h - 2)
-    along, off = _along_axis(contour[~cut], camera, q, u, sort=False)
+    along, off = along_axis(contour[~cut], camera, q, u, sort=False)
     near = (off <= 1.25 * cfg.radius_mm) & (along >= e_lo - 2.0 * cfg.radius_mm) \
         & (along <= e_hi + 2.0 * cfg.radius_mm)
     lo, hi = (float(along[near].min()), float(along[near].max())) if near.any() \
@@ -341,6 +362,13 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
     if not cut.any() and hi - lo < 0.6 * cfg.length_mm:
         return SilhouetteAxis(False, none, fill=fill,
                               reason="the whole probe in view is shorter than the probe")
+    # a grasper's jaw along the probe has a straight edge too. Paired with the jaw's inner
+    # edge (where the jaw lies over the probe) the probe's far side makes a narrower cylinder,
+    # with the probe's dark side beyond it where the jaw ends; paired with the jaw's outer
+    # edge, a wider one (see ``rim_fill``)
+    beside = (s_core >= lo + cfg.radius_mm) & (s_core <= hi - cfg.radius_mm)
+    if beside.sum() >= 20 and np.mean(off_core[beside] > 1.15 * cfg.radius_mm) > 0.03:
+        return SilhouetteAxis(False, none, fill=fill, reason="the dark core runs on beyond an edge")
     ends = np.array([q + lo * u, q + hi * u])
     pixels = cv2.projectPoints(ends, np.zeros(3), np.zeros(3), camera.K,
                                camera.dist)[0].reshape(-1, 2)
@@ -355,71 +383,12 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
     seen = min(len(a), len(b)) / max(float(np.linalg.norm(points[-1] - points[0])), 1.0)
     # the share of the region this cylinder explains (a region that took in a dark fold or an
     # instrument is explained in part; a region that is not a probe, hardly)
-    s_r, off_r = _along_axis(region_px, camera, q, u, sort=False)
+    s_r, off_r = along_axis(region_px, camera, q, u, sort=False)
     explained = float(np.mean((off_r <= 1.15 * cfg.radius_mm) & (s_r >= lo - cfg.radius_mm)
                               & (s_r <= hi + cfg.radius_mm)))
     quality = float(np.clip(seen, 0.0, 1.0)) * fill * explained
     whole = not cut.any() and 0.75 * cfg.length_mm <= hi - lo <= cfg.length_mm \
         + 4.0 * cfg.radius_mm
+    rim = rim_shares(not_tissue, camera, q, u, lo, hi, cfg.radius_mm, margin_mm=cfg.radius_mm)
     return SilhouetteAxis(True, points.astype(np.float64), q, direction, distance,
-                          (a, b), fill, quality, whole)
-
-
-def _along_axis(points_px: NDArray[np.float64], camera: PinholeCamera,
-                q: NDArray[np.float64], u: NDArray[np.float64], sort: bool = True
-                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Where each pixel's ray passes nearest the 3D axis ``q + s u``: ``s`` (mm) and how far.
-
-    Returns:
-        (k,) ``s`` (sorted if ``sort``) and (k,) the ray's distance from the axis there, mm.
-    """
-    rays = np.column_stack([_undistort(points_px, camera), np.ones(len(points_px))])
-    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-    uv = rays @ u
-    parallel = np.abs(1.0 - uv ** 2) < 1e-12
-    s = np.where(parallel, 0.0, (uv * (rays @ q) - q @ u) / np.where(parallel, 1.0, 1.0 - uv ** 2))
-    nearest = q[None] + s[:, None] * u[None]
-    off = np.linalg.norm(nearest - (rays @ q + s * uv)[:, None] * rays, axis=1)
-    off[parallel] = np.inf
-    if sort:
-        order = np.argsort(s)
-        return s[order], off[order]
-    return s, off
-
-
-def _image_direction(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The mean direction of the two edge lines, unit.
-
-    (A wide, short silhouette's points spread more across than along, so their principal
-    direction would not do.)
-    """
-    va, vb = _fit(a)[1], _fit(b)[1]
-    mean = va + (vb if va @ vb >= 0 else -vb)
-    return mean / np.linalg.norm(mean)
-
-
-def _band_fill(a: NDArray[np.float64], b: NDArray[np.float64], region: NDArray[np.bool_]
-               ) -> float:
-    """Share of samples between the two edges (20-80 % across, over both's extent) in region."""
-    direction = _image_direction(a, b)
-    (pa, va), (pb, vb) = (_fit(a), _fit(b))
-    ta, tb = (a - pa) @ direction, (b - pa) @ direction
-    lo, hi = max(ta.min(), tb.min()), min(ta.max(), tb.max())
-    if hi - lo < 2.0:
-        lo, hi = min(ta.min(), tb.min()), max(ta.max(), tb.max())
-    h, w = region.shape
-    samples = []
-    for t in np.linspace(lo, hi, 25):  # the points of each line at this coordinate along
-        on_a = pa + t / (va @ direction) * va
-        on_b = pb + (t - (pb - pa) @ direction) / (vb @ direction) * vb
-        samples.append(on_a[None] + np.linspace(0.2, 0.8, 7)[:, None] * (on_b - on_a)[None])
-    q = np.round(np.concatenate(samples)).astype(int)
-    inside = (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
-    if not inside.any():
-        return 0.0
-    return float(region[q[inside, 1], q[inside, 0]].mean())
-
-
-def _fit(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    vx, vy, x0, y0 = cv2.fitLine(points.astype(np.float32), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
-    return np.array([x0, y0], np.float64), np.array([vx, vy], np.float64)
+                          (a, b), fill, quality, whole, rim_fill=min(rim) if rim else 1.0)
