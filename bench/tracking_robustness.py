@@ -79,22 +79,28 @@ def main() -> None:
     bins = " / ".join(f"{int(lo)}-{int(hi)}" for lo, hi in BINS_MM)
     skipped = " / ".join(f"{n}" for n in left_out)
     # fewer than --poses in a bin when its drawn views ran out
-    kept = " / ".join(str(n) for n in summarise(ours[conditions[0]])["views"])  # type: ignore[union-attr]
+    kept = " / ".join(str(n) for n in summarise(ours[conditions[0]])["views"])
     print(f"{args.width} x {args.height}, {kept} views per bin with enough of the marker "
           f"in view ({skipped} drawn views left out), seed {args.seed}, "
           f"{time.perf_counter() - t0:.0f} s; detection "
           f"per bin ({bins} mm), tip / axis median, wrong poses (> 5 mm at quality > 0.5); "
           "thesis design (no face code) beside")
-    print(f"{'condition':<22} {'severity':>16} | {'detected, ours':>16} {'tip mm':>7} "
-          f"{'axis deg':>8} {'wrong':>5} | {'thesis design':>16} {'tip mm':>7} {'wrong':>5}")
+    print("covered: views the grasper's jaws or blood leave with less than two lines of four "
+          "features showing, per bin (tracked, their poses among the wrong ones, not counted "
+          "in the rate)")
+    print(f"{'condition':<22} {'severity':>16} | {'detected, ours':>16} {'covered':>9} "
+          f"{'tip mm':>7} {'axis deg':>8} {'wrong':>5} | {'thesis design':>16} {'tip mm':>7} "
+          f"{'wrong':>5}")
     for cond in conditions:
         a, b = summarise(ours[cond]), summarise(thesis[cond])
-        rate = " ".join(f"{100 * r:3.0f}" for r in a["rates"])  # type: ignore[union-attr]
-        rate_b = " ".join(f"{100 * r:3.0f}" for r in b["rates"])  # type: ignore[union-attr]
+        rate = " ".join(f"{100 * r:3.0f}" for r in a["rates"])
+        rate_b = " ".join(f"{100 * r:3.0f}" for r in b["rates"])
+        covered = "/".join(str(n) for n in a["covered"])
         level = cond[1] if cond[0] != "clean" else ""
         sev = f"{level} ({SEVERITY[level]:.2f})" if level else ""
-        print(f"{cond[0]:<22} {sev:>16} | {rate:>16} {a['tip_mm']:>7.2f} {a['axis_deg']:>8.2f} "
-              f"{a['wrong']:>5} | {rate_b:>16} {b['tip_mm']:>7.2f} {b['wrong']:>5}")
+        print(f"{cond[0]:<22} {sev:>16} | {rate:>16} {covered:>9} {a['tip_mm']:>7.2f} "
+              f"{a['axis_deg']:>8.2f} {a['wrong']:>5} | {rate_b:>16} {b['tip_mm']:>7.2f} "
+              f"{b['wrong']:>5}")
 
 
 if __name__ == "__main__":

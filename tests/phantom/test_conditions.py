@@ -7,7 +7,7 @@ import numpy as np
 from radioguide.marker import MarkerDesign
 from radioguide.phantom.conditions import ConditionResult, degradations_for, summarise
 from radioguide.phantom.scenarios import camera_frame_pose, marker_in_view, pose_in_view
-from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
+from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, kernels
 
 
 def test_marker_in_view_needs_two_lines_of_four_inside_the_image():
@@ -24,6 +24,10 @@ def test_marker_in_view_needs_two_lines_of_four_inside_the_image():
     end_on = renderer.render_frame(pose_in_view(
         scene, camera_frame_pose(100.0, yaw=math.pi / 2)), seed=0)
     assert not marker_in_view(design, end_on, scene.rig.left)
+    # what lies over the strip hides its features: all of the probe's body hidden, none show
+    body = whole.left.part == kernels.PART_PROBE_BODY
+    assert not marker_in_view(design, whole, scene.rig.left, hidden=body)
+    assert marker_in_view(design, whole, scene.rig.left, hidden=np.zeros_like(body))
 
 
 def test_summarise_counts_rates_medians_and_wrong_poses():
@@ -38,6 +42,13 @@ def test_summarise_counts_rates_medians_and_wrong_poses():
     assert s["tip_mm"] == np.median([0.2, 6.0, 7.0, 0.4]) and s["wrong"] == 1
     empty = summarise([])
     assert all(math.isnan(r) for r in empty["rates"]) and math.isnan(empty["tip_mm"])
+    # views the occluders leave with too little of the marker: not in the rate, nor in the
+    # medians, but a wrong pose there is still counted
+    covered = [*rows, ConditionResult(0, False, math.nan, math.nan, 0.0, in_view=False),
+               ConditionResult(2, True, 9.0, 6.0, 0.7, in_view=False)]
+    c = summarise(covered)
+    assert c["rates"] == s["rates"] and c["tip_mm"] == s["tip_mm"]
+    assert c["covered"] == [1, 0, 1] and s["covered"] == [0, 0, 0] and c["wrong"] == 2
 
 
 def test_conditions_name_their_degradations():

@@ -84,6 +84,24 @@ def test_strip_factors_stay_on_the_probe(view):
         assert changed.any() and not (changed & ~near_probe).any(), name
 
 
+@pytest.mark.parametrize("name", ["jaws", "fluid"])
+def test_what_lies_over_the_strip_is_reported_where_it_is(view, name):
+    """``apply_covered`` gives the same image as ``apply`` and the pixels it hides: where the
+    jaws are drawn, or the blood is more than half opaque."""
+    scene, frame = view
+    degrader = Degrader(scene, Degradations(**{name: 1.0}))
+    out, covered = degrader.apply_covered(frame, "left", 0)
+    assert np.array_equal(out, degrader.apply(frame, "left", 0))
+    changed = np.abs(out.astype(int) - frame.left.rgb).max(axis=2) > 0
+    assert covered.sum() > 50
+    if name == "jaws":  # drawn on the band only (over the black casing it can look the same)
+        assert not (changed & ~covered).any() and changed[covered].mean() > 0.5
+    else:
+        assert changed[covered].mean() > 0.95
+    none = Degrader(scene, Degradations(glare=1.0)).apply_covered(frame, "left", 0)[1]
+    assert not none.any()
+
+
 def test_glare_brightens_the_strip_facing_the_lens_more_with_severity(view):
     scene, frame = view
     m = scene.probe.marker

@@ -4,8 +4,11 @@ Random working views (probe 20-40 mm over the tissue, tilted up to 40 deg, camer
 off the normal) in three camera-to-tip distance bins, each kept only with enough of the marker
 in view (:func:`~radioguide.phantom.scenarios.marker_in_view`), are tracked by a fresh tracker
 (the full-frame search that runs after a loss) under each condition: clean, one factor of
-:mod:`radioguide.sim.degrade` at a severity, or all factors at once. Used by
-``radioguide validate tracking`` and ``bench/tracking_robustness.py``.
+:mod:`radioguide.sim.degrade` at a severity, or all factors at once. Under the grasper's jaws
+or blood the view is checked again with the features they hide left out: one they leave with
+less than two lines of four is tracked (a pose reported there can still be wrong) but not
+counted in the detection rate, and is reported as covered. Used by ``radioguide validate
+tracking`` and ``bench/tracking_robustness.py``.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
 
@@ -24,8 +28,8 @@ from radioguide.sim.render import FramePose, Renderer
 from radioguide.sim.scene import Scene
 from radioguide.tracking.tracker import ProbeTracker
 
-__all__ = ["BINS_MM", "ConditionResult", "WorkingView", "degradations_for", "summarise",
-           "track_conditions", "working_views"]
+__all__ = ["BINS_MM", "ConditionResult", "ConditionSummary", "WorkingView", "degradations_for",
+           "summarise", "track_conditions", "working_views"]
 
 BINS_MM: tuple[tuple[float, float], ...] = ((50.0, 100.0), (100.0, 150.0), (150.0, 220.0))
 
@@ -49,6 +53,10 @@ class ConditionResult:
         tip_mm: Tip error, mm (NaN when not detected).
         axis_deg: Axis error, degrees (NaN when not detected).
         quality: The reported quality (0 when not detected).
+        in_view: Whether enough of the marker still shows under the condition (two lines of
+            four features, with those under the grasper's jaws or blood not counted). A view
+            the condition's occluders leave below that is tracked all the same (a pose it
+            reports can still be wrong) but not counted in the detection rate.
     """
 
     bin: int
@@ -56,6 +64,7 @@ class ConditionResult:
     tip_mm: float
     axis_deg: float
     quality: float
+    in_view: bool = True
 
 
 def working_views(scene: Scene, design: MarkerDesign, per_bin: int, seed: int,
@@ -132,24 +141,38 @@ def track_conditions(scene: Scene, design: MarkerDesign, views: list[WorkingView
                     scenes[(name, level)] = (own, Renderer(own))
                 where, own_renderer = scenes[(name, level)]
                 frame = own_renderer.render_frame(view.pose, seed=view.seed)
-            image = Degrader(where, deg).apply(frame, "left", view.seed)
+            image, covered = Degrader(where, deg).apply_covered(frame, "left", view.seed)
+            in_view = not covered.any() or marker_in_view(design, frame, where.rig.left,
+                                                          hidden=covered)
             res = ProbeTracker(where.rig.left, design, use_optical_flow=False).process(image)
             if res.detected:
                 T = res.T_cam_probe
                 tip = float(np.linalg.norm(T[:3, 3] - frame.truth.tip_mm))
                 cos = float(np.clip(T[:3, 2] @ frame.truth.axis_dir, -1.0, 1.0))
                 results[(name, level)].append(ConditionResult(
-                    view.bin, True, tip, math.degrees(math.acos(cos)), res.quality))
+                    view.bin, True, tip, math.degrees(math.acos(cos)), res.quality, in_view))
             else:
                 results[(name, level)].append(ConditionResult(view.bin, False, math.nan,
-                                                              math.nan, 0.0))
+                                                              math.nan, 0.0, in_view))
             if progress is not None:
                 progress()
     return results
 
 
+class ConditionSummary(TypedDict):
+    """One condition's figures (:func:`summarise`); per-bin lists follow :data:`BINS_MM`."""
+
+    rates: list[float]
+    detected: list[int]
+    views: list[int]
+    covered: list[int]
+    tip_mm: float
+    axis_deg: float
+    wrong: int
+
+
 def summarise(rows: list[ConditionResult], wrong_mm: float = 5.0, wrong_quality: float = 0.5
-              ) -> dict[str, object]:
+              ) -> ConditionSummary:
     """A condition's figures: detection rate per bin, tip and axis medians, wrong poses.
 
     Args:
@@ -159,16 +182,23 @@ def summarise(rows: list[ConditionResult], wrong_mm: float = 5.0, wrong_quality:
             pose is worse than none).
 
     Returns:
-        ``rates`` (per bin, NaN for an empty bin), ``detected`` and ``views`` per bin,
-        ``tip_mm`` and ``axis_deg`` medians over the detections (NaN without any), ``wrong``.
+        ``rates`` (per bin, NaN for an empty bin), ``detected`` and ``views`` per bin, over the
+        views with enough of the marker in view (:attr:`ConditionResult.in_view`);
+        ``covered`` per bin, the views the condition's occluders left with too little;
+        ``tip_mm`` and ``axis_deg`` medians over the counted detections (NaN without any);
+        ``wrong`` over every detection, counted or not.
     """
-    views = [sum(1 for r in rows if r.bin == b) for b in range(len(BINS_MM))]
-    found = [sum(1 for r in rows if r.bin == b and r.detected) for b in range(len(BINS_MM))]
-    det = [r for r in rows if r.detected]
+    bins = range(len(BINS_MM))
+    counted = [r for r in rows if r.in_view]
+    views = [sum(1 for r in counted if r.bin == b) for b in bins]
+    found = [sum(1 for r in counted if r.bin == b and r.detected) for b in bins]
+    det = [r for r in counted if r.detected]
     return {
         "rates": [f / v if v else math.nan for f, v in zip(found, views, strict=True)],
         "detected": found, "views": views,
+        "covered": [sum(1 for r in rows if r.bin == b and not r.in_view) for b in bins],
         "tip_mm": float(np.median([r.tip_mm for r in det])) if det else math.nan,
         "axis_deg": float(np.median([r.axis_deg for r in det])) if det else math.nan,
-        "wrong": sum(1 for r in det if r.tip_mm > wrong_mm and r.quality > wrong_quality),
+        "wrong": sum(1 for r in rows
+                     if r.detected and r.tip_mm > wrong_mm and r.quality > wrong_quality),
     }

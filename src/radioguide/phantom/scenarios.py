@@ -90,7 +90,8 @@ def wobble_poses(n: int, wobble_deg: float, rng: np.random.Generator, distance_m
 
 
 def marker_in_view(design: MarkerDesign, frame: RenderedFrame, camera: PinholeCamera,
-                   lines: int = 2, per_line: int = 4) -> bool:
+                   lines: int = 2, per_line: int = 4,
+                   hidden: NDArray[np.bool_] | None = None) -> bool:
     """Whether enough of the marker shows for a pose: ``lines`` lines of ``per_line`` features.
 
     A line feature shows when it projects inside the image (3 px from its edge), faces the
@@ -105,6 +106,9 @@ def marker_in_view(design: MarkerDesign, frame: RenderedFrame, camera: PinholeCa
         camera: The camera it was rendered for.
         lines: Lines needed.
         per_line: Features each of them needs.
+        hidden: (H, W) pixels something laid over the strip hides (the grasper's jaws, blood:
+            :meth:`radioguide.sim.degrade.Degrader.apply_covered`); a feature there does not
+            show. None: nothing over it.
     """
     T = frame.truth.T_cam_probe
     feats = [f for f in design.features() if f.line >= 0]
@@ -121,7 +125,8 @@ def marker_in_view(design: MarkerDesign, frame: RenderedFrame, camera: PinholeCa
     for i in np.nonzero(inside & (facing > math.cos(math.radians(70.0))))[0]:
         u, v = iu[i]
         seen[i] = (frame.left.part[v, u] == kernels.PART_PROBE_BODY
-                   and abs(float(frame.left.depth[v, u]) - xyz[i, 2]) < 1.0)
+                   and abs(float(frame.left.depth[v, u]) - xyz[i, 2]) < 1.0
+                   and (hidden is None or not hidden[v, u]))
     per = np.bincount([f.line for f, s in zip(feats, seen, strict=True) if s],
                       minlength=design.n_lines)
     return int(np.sum(per >= per_line)) >= lines

@@ -88,15 +88,20 @@ def _condition_rows(conditions: dict[str, Any] | None) -> list[str]:
         f"{' / '.join(map(str, conditions['left_out']))} drawn views left out), each tracked",
         "from scratch on the left image. Targets (issue 23): ≥ 99 % under each factor at",
         "moderate, ≥ 97 % under all of them, tip ≤ 0.5 mm, axis ≤ 0.5°, no wrong pose (more",
-        "than 5 mm off with a quality above 0.5). docs/phantom.md describes each factor.", "",
-        f"| condition | detected {bins} mm | tip (mm) | axis (deg) | wrong poses |",
-        "| --- | --- | --- | --- | --- |",
+        "than 5 mm off with a quality above 0.5). docs/phantom.md describes each factor.",
+        "A view that the grasper's jaws or blood leave with less than two lines of four",
+        "features showing is tracked but not counted in the rate (\"covered\"; its poses count",
+        "among the wrong ones).", "",
+        f"| condition | detected {bins} mm | covered | tip (mm) | axis (deg) | wrong poses |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for name, v in conditions["by_condition"].items():
         rates = " / ".join("—" if r != r else f"{100 * r:.0f} %" for r in v["rates"])
         tip = "—" if v["tip_mm"] != v["tip_mm"] else f"{v['tip_mm']:.2f}"
         axis = "—" if v["axis_deg"] != v["axis_deg"] else f"{v['axis_deg']:.2f}"
-        lines.append(f"| {name.replace('_', ' ')} | {rates} | {tip} | {axis} | {v['wrong']} |")
+        covered = " / ".join(map(str, v.get("covered", [0] * len(v["rates"]))))
+        lines.append(f"| {name.replace('_', ' ')} | {rates} | {covered} | {tip} | {axis} | "
+                     f"{v['wrong']} |")
     return [*lines, ""]
 
 

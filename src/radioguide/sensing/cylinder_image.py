@@ -79,7 +79,7 @@ def along_axis(points_px: NDArray[np.float64], camera: PinholeCamera,
 
 def rim_shares(mask: NDArray[np.bool_], camera: PinholeCamera, q: NDArray[np.float64],
                u: NDArray[np.float64], lo: float, hi: float, radius_mm: float,
-               margin_mm: float, fraction: float = 0.9, inset_px: float = 3.0) -> list[float]:
+               margin_mm: float, fraction: float = 0.9, inset_px: float = 4.0) -> list[float]:
     """Per side of the axis, the share of the cylinder's rim that lies in ``mask``.
 
     The rim runs ``fraction`` of the radius off the axis, across the viewing ray (nearer the

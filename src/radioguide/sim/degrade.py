@@ -227,6 +227,21 @@ class Degrader:
         Returns:
             (H, W, 3) uint8 RGB.
         """
+        return self.apply_covered(frame, view, index)[0]
+
+    def apply_covered(self, frame: RenderedFrame, view: str = "left", index: int = 0
+                      ) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
+        """The view's image under the degradations, and where something lies over the strip.
+
+        Args:
+            frame: A frame of the scene.
+            view: ``"left"`` or ``"right"``.
+            index: The frame's number (seeds it; picks a background video's frame).
+
+        Returns:
+            (H, W, 3) uint8 RGB, and (H, W) bool: the pixels the grasper's jaws or blood (more
+            than half opaque) hide, where the clean render shows the marker.
+        """
         rendered = frame.left if view == "left" else frame.right
         rig = self.scene.rig
         camera: PinholeCamera = rig.left if view == "left" else rig.right
@@ -245,12 +260,24 @@ class Degrader:
                 self.background.frame(index)))
         geo = ops.ProbeGeometry.of(rendered.depth, rendered.part, camera, T, probe.radius_mm,
                                    span, image)
+        covered = np.zeros(rendered.part.shape, bool)
+
+        def fluid(im: ops.Image) -> ops.Image:
+            cover = ops.fluid_cover(geo, d.fluid, shared)
+            covered[cover > 0.5] = True
+            return ops.fluid(im, geo, cover)
+
+        def jaws(im: ops.Image) -> ops.Image:
+            band = ops.jaws_cover(geo, d.jaws, shared)
+            covered[band] = True
+            return ops.jaws(im, geo, band)
+
         steps = {
             "paper": lambda im: ops.paper(im, geo, d.paper),
             "print_blur": lambda im: ops.print_blur(im, geo, camera, d.print_blur),
             "glare": lambda im: ops.glare(im, geo, d.glare),
-            "fluid": lambda im: ops.fluid(im, geo, d.fluid, shared),
-            "jaws": lambda im: ops.jaws(im, geo, d.jaws, shared),
+            "fluid": fluid,
+            "jaws": jaws,
             "instrument": lambda im: ops.instrument(im, rendered.part, d.instrument, shared),
             "shadow": lambda im: light.shadow(im, rendered.depth, rendered.part, camera, T,
                                               probe, d.shadow, shared),
@@ -270,4 +297,4 @@ class Degrader:
         out = ops.to_srgb(image)
         if d.compression > 0:
             out = ops.jpeg(out, d.compression)
-        return out
+        return out, covered

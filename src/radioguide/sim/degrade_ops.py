@@ -18,9 +18,9 @@ from radioguide.geometry.camera import PinholeCamera
 from radioguide.sim import kernels
 from radioguide.utils.deblur import line_kernel
 
-__all__ = ["ProbeGeometry", "colour_cast", "defocus", "exposure", "fluid", "glare", "haze",
-           "instrument", "jaws", "jpeg", "motion_blur", "noise", "paper", "print_blur",
-           "replace_tissue", "to_linear", "to_srgb"]
+__all__ = ["ProbeGeometry", "colour_cast", "defocus", "exposure", "fluid", "fluid_cover", "glare",
+           "haze", "instrument", "jaws", "jaws_cover", "jpeg", "motion_blur", "noise", "paper",
+           "print_blur", "replace_tissue", "to_linear", "to_srgb"]
 
 Image = NDArray[np.float32]
 _LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
@@ -174,32 +174,48 @@ def _blob(mask: NDArray[np.bool_], area_px: float, rng: np.random.Generator
     return cv2.GaussianBlur(inside, (0, 0), max(0.8, 0.15 * r))
 
 
-def fluid(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Generator) -> Image:
-    """Blood over part of the strip: 8-25 % of its area, dark red with a wet sheen."""
+def fluid_cover(geo: ProbeGeometry, s: float, rng: np.random.Generator) -> Image:
+    """(H, W) opacity of blood over part of the strip: 8-25 % of its area."""
     if not geo.marker.any():
-        return image
+        return np.zeros(geo.probe.shape, np.float32)
     alpha = _blob(geo.marker, 0.25 * s * float(geo.marker.sum()), rng)
-    alpha *= cv2.dilate(geo.probe.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    return (0.9 * alpha * (cv2.dilate(geo.probe.astype(np.uint8), np.ones((3, 3), np.uint8))
+                           > 0)).astype(np.float32)
+
+
+def fluid(image: Image, geo: ProbeGeometry, cover: Image) -> Image:
+    """Blood laid over the strip with the opacity ``cover``: dark red with a wet sheen."""
     white = max(geo.white, 0.05)
     shade = (0.2 + 0.8 * geo.facing)[..., None]
     blood = np.array([0.30, 0.018, 0.012], np.float32) * white * shade
     blood = blood + (0.5 * white * np.power(geo.facing, 40.0))[..., None]
-    a = (0.9 * alpha)[..., None]
+    a = cover[..., None]
     return (image * (1.0 - a) + blood * a).astype(np.float32)
 
 
-def jaws(image: Image, geo: ProbeGeometry, s: float, rng: np.random.Generator) -> Image:
-    """A grasper's jaws across the strip: a metal band 2.3-7 mm wide over it."""
+def jaws_cover(geo: ProbeGeometry, s: float, rng: np.random.Generator) -> NDArray[np.bool_]:
+    """(H, W) where a grasper's jaws lie across the strip: a band 2.3-7 mm wide over it."""
     if not geo.marker.any():
-        return image
+        return np.zeros(geo.probe.shape, bool)
     along = geo.along_mm[geo.marker]
     width = 7.0 * s
     z0 = float(rng.uniform(along.min(), max(along.min(), along.max() - width)))
     with np.errstate(invalid="ignore"):
         band = geo.probe & (geo.along_mm >= z0) & (geo.along_mm <= z0 + width)
-    grow = max(1, round(1.2 * geo.focal_px / max(geo.depth_mm, 1.0)))  # the jaw's thickness
-    band = cv2.dilate(band.astype(np.uint8), cv2.getStructuringElement(
+    grow = _jaw_thickness_px(geo)
+    return cv2.dilate(band.astype(np.uint8), cv2.getStructuringElement(
         cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))) > 0
+
+
+def _jaw_thickness_px(geo: ProbeGeometry) -> int:
+    return max(1, round(1.2 * geo.focal_px / max(geo.depth_mm, 1.0)))
+
+
+def jaws(image: Image, geo: ProbeGeometry, band: NDArray[np.bool_]) -> Image:
+    """The grasper's metal jaws drawn over ``band`` (from :func:`jaws_cover`)."""
+    if not band.any():
+        return image
+    grow = _jaw_thickness_px(geo)
     facing = cv2.dilate(geo.facing, np.ones((2 * grow + 1,) * 2, np.uint8))
     white = max(geo.white, 0.05)
     metal = (np.array([0.30, 0.30, 0.32], np.float32) * white
