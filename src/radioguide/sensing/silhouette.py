@@ -133,6 +133,8 @@ class SilhouetteAxis:
         rim_fill: The smaller share, of the two sides, of the cylinder's rims (0.9 radius off
             the axis, all along it) that lie on the probe's region or on grey or dark pixels
             beside it, not on tissue.
+        core_beside: The share of the dark core's pixels along the cylinder (less a radius at
+            each end) that lie outside it.
     """
 
     found: bool
@@ -148,6 +150,7 @@ class SilhouetteAxis:
     dehazed: bool = False
     reason: str = ""
     rim_fill: float = math.nan
+    core_beside: float = math.nan
 
 
 def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
@@ -251,17 +254,25 @@ def _best_pair(channels: tuple[NDArray[np.float32], NDArray[np.float32]],
             passed.append((a, b, result))
         else:
             reasons.append(result.reason)
-    # two pairs that share an edge are two widths of one probe: a jaw along the probe widens
-    # its silhouette only where the jaw is, so the wider cylinder's rim runs over the tissue
-    # beyond it. Such a pair gives way to one whose rims lie on the probe all along.
+    # two pairs that share an edge are two widths of one probe. A grasper's jaw along the
+    # probe has straight edges too: with the probe's far side, its outer edge makes a wider
+    # cylinder, whose rim beyond the jaw runs over the tissue, and its inner edge (where the
+    # jaw lies over the probe) a narrower one, with the probe's dark side beside it where the
+    # jaw ends. Such a pair gives way to one whose rims lie on the probe, or with less of the
+    # dark core beside it.
     kept = [(a, b, r) for a, b, r in passed
-            if not any(r.rim_fill < other.rim_fill - 0.05 and len({id(a), id(b)}
-                                                                   & {id(c), id(d)}) == 1
+            if not any(_gives_way(r, other) and len({id(a), id(b)} & {id(c), id(d)}) == 1
                        for c, d, other in passed)]
     if not kept:
         return None
     a, b, result = max(kept, key=lambda k: min(len(k[0].points), len(k[1].points)))
     return float(min(len(a.points), len(b.points))), result
+
+
+def _gives_way(pair: SilhouetteAxis, other: SilhouetteAxis) -> bool:
+    """Whether ``pair`` gives way to ``other``, a width of the same probe (one shared edge)."""
+    return (pair.rim_fill < other.rim_fill - 0.05
+            or (pair.core_beside > 0.03 and other.core_beside < pair.core_beside - 0.03))
 
 
 def _facing(a: StraightEdge, b: StraightEdge) -> bool:
@@ -362,13 +373,10 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
     if not cut.any() and hi - lo < 0.6 * cfg.length_mm:
         return SilhouetteAxis(False, none, fill=fill,
                               reason="the whole probe in view is shorter than the probe")
-    # a grasper's jaw along the probe has a straight edge too. Paired with the jaw's inner
-    # edge (where the jaw lies over the probe) the probe's far side makes a narrower cylinder,
-    # with the probe's dark side beyond it where the jaw ends; paired with the jaw's outer
-    # edge, a wider one (see ``rim_fill``)
-    beside = (s_core >= lo + cfg.radius_mm) & (s_core <= hi - cfg.radius_mm)
-    if beside.sum() >= 20 and np.mean(off_core[beside] > 1.15 * cfg.radius_mm) > 0.03:
-        return SilhouetteAxis(False, none, fill=fill, reason="the dark core runs on beyond an edge")
+    # the dark core beside the cylinder along its length (see ``core_beside``)
+    along_body = (s_core >= lo + cfg.radius_mm) & (s_core <= hi - cfg.radius_mm)
+    core_beside = float(np.mean(off_core[along_body] > 1.15 * cfg.radius_mm)) \
+        if along_body.sum() >= 20 else 0.0
     ends = np.array([q + lo * u, q + hi * u])
     pixels = cv2.projectPoints(ends, np.zeros(3), np.zeros(3), camera.K,
                                camera.dist)[0].reshape(-1, 2)
@@ -391,4 +399,5 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
         + 4.0 * cfg.radius_mm
     rim = rim_shares(not_tissue, camera, q, u, lo, hi, cfg.radius_mm, margin_mm=cfg.radius_mm)
     return SilhouetteAxis(True, points.astype(np.float64), q, direction, distance,
-                          (a, b), fill, quality, whole, rim_fill=min(rim) if rim else 1.0)
+                          (a, b), fill, quality, whole, rim_fill=min(rim) if rim else 1.0,
+                          core_beside=core_beside)
