@@ -62,7 +62,10 @@ def test_quick_study_writes_a_report(tmp_path):
     assert set(cond["by_condition"]) >= {"clean", "glare", "motion_blur", "seam", "all"}
     clean = cond["by_condition"]["clean"]
     assert clean["views"] == [1, 1, 1] and sum(clean["detected"]) >= 2
-    assert "| motion blur |" in text
+    assert clean["covered"] == [0, 0, 0]  # nothing over the strip: every view counted
+    jaws = cond["by_condition"]["jaws"]
+    assert [v + c for v, c in zip(jaws["views"], jaws["covered"], strict=True)] == [1, 1, 1]
+    assert "| motion blur |" in text and "covered" in text
 
 
 def test_end_on_rows_bound_the_blind_zone():

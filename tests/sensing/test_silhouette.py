@@ -183,6 +183,58 @@ def test_a_jaw_along_the_probe_neither_widens_nor_narrows_it(index):
     assert off <= 3.0 and angle <= 1.0, (off, angle)
 
 
+def test_a_far_probe_s_edges_are_not_taken_for_a_longer_cylinder():
+    """View 31 of ``bench/plain_axis.py`` (220 mm; the jaws hide most of the probe's upper
+    edge): the two planes are 4-5 deg apart, so the distance and the axis's tilt rest on a
+    fraction of a pixel, and the edges measured 1.2 probe lengths along the axis (no axis
+    found). Within half a pixel of each edge's direction they are as short as the probe."""
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, random_poses
+
+    scene = Scene(SceneConfig(seed=2, probe_variant="plain",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    pose = random_poses(scene, 32, np.random.default_rng(0))[31]
+    frame = Renderer(scene).render_frame(pose, seed=31)
+    found = silhouette_axis(frame.left.rgb, scene.rig.left)
+    assert found.found, found.reason
+    off, angle = _phantom_errors(scene, frame, found.points_px)
+    assert off <= 3.0 and angle <= 1.0, (off, angle)
+
+
+def test_the_least_edge_extent_is_at_most_the_measured_one():
+    """On an exactly drawn probe 35 mm long, seen whole at 100-150 mm: the extent of its edges
+    along the 3D axis is about its length, and turning the edges can only shorten it."""
+    from radioguide.sensing.cylinder_image import (
+        along_axis,
+        edge_plane,
+        least_edge_extent,
+        tangent_axis,
+        undistort_px,
+    )
+    from radioguide.sensing.edge_lines import edge_steps, outline, outward_normals, straight_edges
+
+    for tip, direction in (((10.0, 5.0, 100.0), (-1.0, -0.3, 0.4)),
+                           ((-20.0, 10.0, 150.0), (0.6, -1.0, -0.5))):
+        rgb = _cylinder_image(tip, direction)
+        grey = rgb.astype(float)
+        probe = (grey[..., 0] - grey[..., 1]) < 40  # the grey probe, not the red tissue
+        c = outline(probe)
+        normals = outward_normals(c, probe)
+        pts, which = edge_steps(grey[..., 0].astype(np.float32) - grey[..., 1].astype(np.float32),
+                                c, normals, 4.0)
+        a, b = straight_edges(pts, normals[which], np.random.default_rng(0), 0.7, 8)[:2]
+        inside = np.append(undistort_px(0.5 * (a.points.mean(0) + b.points.mean(0))[None],
+                                        CAMERA)[0], 1.0)
+        n1, n2 = edge_plane(a.points, CAMERA, inside), edge_plane(b.points, CAMERA, inside)
+        q, u, _ = tangent_axis(n1, n2, RADIUS)
+        s = along_axis(np.concatenate([a.points, b.points]), CAMERA, q, u)[0]
+        measured = float(np.percentile(s, 97) - np.percentile(s, 3))
+        assert least_edge_extent(a.points, b.points, n1, n2, CAMERA, RADIUS, 0.0) \
+            == pytest.approx(measured, rel=1e-3)
+        least = least_edge_extent(a.points, b.points, n1, n2, CAMERA, RADIUS, 0.5)
+        assert least <= measured + 1e-9
+        assert 0.8 * LENGTH < least <= measured < 1.1 * LENGTH
+
+
 def test_a_learned_mask_only_guides(plain_views):
     """The phantom's exact body mask in place of the grey region: the same axis."""
     from radioguide.sim import kernels

@@ -12,13 +12,16 @@ generator and back-projected planes).
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
 
-__all__ = ["along_axis", "band_fill", "edge_plane", "rim_shares", "undistort_px"]
+__all__ = ["along_axis", "band_fill", "edge_plane", "least_edge_extent", "rim_shares",
+           "tangent_axis", "undistort_px"]
 
 
 def undistort_px(points_px: NDArray[np.float64], camera: PinholeCamera) -> NDArray[np.float64]:
@@ -44,6 +47,70 @@ def edge_plane(edge_px: NDArray[np.float64], camera: PinholeCamera, inside: NDAr
     normal = np.array([-vy, vx, vy * x0 - vx * y0], np.float64)
     normal /= np.linalg.norm(normal)
     return normal if normal @ inside > 0 else -normal
+
+
+def tangent_axis(n1: NDArray[np.float64], n2: NDArray[np.float64], radius_mm: float
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """The axis of the cylinder of ``radius_mm`` tangent to two planes through the camera.
+
+    Args:
+        n1: (3,) unit normal of one plane, pointing towards the cylinder.
+        n2: (3,) the other's.
+        radius_mm: The cylinder's radius.
+
+    Returns:
+        ``(q, u, distance)``: (3,) the axis's point nearest the camera centre, (3,) its unit
+        direction, and that point's distance, mm (``radius / sin(alpha)``, ``2 alpha`` the
+        angle between the planes). The axis lies in the plane that bisects them.
+    """
+    two_alpha = math.acos(float(np.clip(-n1 @ n2, -1.0, 1.0)))
+    distance = radius_mm / max(math.sin(two_alpha / 2.0), 1e-12)
+    u = np.cross(n1, n2)
+    u /= max(float(np.linalg.norm(u)), 1e-300)
+    bisector = (n1 + n2) / max(float(np.linalg.norm(n1 + n2)), 1e-300)
+    return distance * bisector, u, distance
+
+
+def least_edge_extent(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.float64],
+                      n2: NDArray[np.float64], camera: PinholeCamera, radius_mm: float,
+                      slack_px: float) -> float:
+    """The shortest extent along the 3D axis (mm) that two edges allow within ``slack_px``.
+
+    Far off, the two planes are nearly parallel: the angle between them, and so the distance
+    and the axis's tilt along the line of sight, rest on a fraction of a pixel of each edge's
+    direction, and the edges' extent along the axis with them. Each edge line is also turned
+    about its middle so that its ends move ``slack_px`` across it, both ways; the extent (3rd
+    to 97th percentile of the edge points along the axis) is the least over these.
+
+    Args:
+        a: (k, 2) one edge's points, pixels.
+        b: (m, 2) the other's.
+        n1: (3,) ``a``'s plane normal towards the cylinder (:func:`edge_plane`).
+        n2: (3,) ``b``'s.
+        camera: The calibration.
+        radius_mm: The cylinder's radius.
+        slack_px: How far each edge's ends may move, pixels.
+    """
+    points = np.concatenate([a, b])
+    turned = [[n1], [n2]]
+    for k, (edge, normal) in enumerate(((a, n1), (b, n2))):
+        centre, direction = _fit(edge)
+        t = (edge - centre) @ direction
+        across = np.array([-direction[1], direction[0]])
+        for sign in (-1.0, 1.0):
+            ends = np.array([centre + t.min() * direction + sign * slack_px * across,
+                             centre + t.max() * direction - sign * slack_px * across])
+            rays = np.column_stack([undistort_px(ends, camera), np.ones(2)])
+            plane = np.cross(rays[0], rays[1])
+            plane /= max(float(np.linalg.norm(plane)), 1e-300)
+            turned[k].append(plane if plane @ normal > 0 else -plane)
+    extents = []
+    for m1 in turned[0]:
+        for m2 in turned[1]:
+            q, u, _ = tangent_axis(m1, m2, radius_mm)
+            lo, hi = np.percentile(along_axis(points, camera, q, u)[0], [3, 97])
+            extents.append(float(hi - lo))
+    return min(extents)
 
 
 def along_axis(points_px: NDArray[np.float64], camera: PinholeCamera,

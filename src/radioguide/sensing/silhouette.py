@@ -58,7 +58,9 @@ from radioguide.sensing.cylinder_image import (
     along_axis,
     band_fill,
     edge_plane,
+    least_edge_extent,
     rim_shares,
+    tangent_axis,
     undistort_px,
 )
 from radioguide.sensing.edge_lines import (
@@ -338,14 +340,9 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
     the probe's rims must lie on (the region is opened and can miss a lit strip of the probe).
     """
     none = np.full((n, 2), np.nan)
-    two_alpha = math.acos(float(np.clip(-n1 @ n2, -1.0, 1.0)))
-    distance = cfg.radius_mm / max(math.sin(two_alpha / 2.0), 1e-12)
+    q, u, distance = tangent_axis(n1, n2, cfg.radius_mm)
     if not cfg.distance_mm[0] <= distance <= cfg.distance_mm[1]:
         return SilhouetteAxis(False, none, reason="edges imply an implausible distance")
-    u = np.cross(n1, n2)
-    u /= np.linalg.norm(u)
-    bisector = (n1 + n2) / np.linalg.norm(n1 + n2)
-    q = distance * bisector  # the axis's point nearest the camera centre
     fill = band_fill(a, b, region)
     if fill < cfg.min_fill:
         return SilhouetteAxis(False, none, fill=fill, reason="the region does not fill the band")
@@ -354,9 +351,11 @@ def _check_pair(a: NDArray[np.float64], b: NDArray[np.float64], n1: NDArray[np.f
         return SilhouetteAxis(False, none, fill=fill,
                               reason="the dark core lies outside the cylinder")
     # the straight edges run along the body only: their extent on the 3D axis (a few points
-    # where a grasper's edge runs on in line are not counted)
+    # where a grasper's edge runs on in line are not counted), as short as half a pixel of
+    # each edge's direction allows (far off, the axis's tilt rests on less)
     e_lo, e_hi = np.percentile(along_axis(np.concatenate([a, b]), camera, q, u)[0], [3, 97])
-    if e_hi - e_lo > 1.15 * cfg.length_mm:
+    if e_hi - e_lo > 1.15 * cfg.length_mm and least_edge_extent(
+            a, b, n1, n2, camera, cfg.radius_mm, 0.5) > 1.15 * cfg.length_mm:
         return SilhouetteAxis(False, none, fill=fill, reason="straight edges longer than the probe")
     # the axis's ends: the region's outline (not where the image border cuts it) whose rays
     # pass through the cylinder, within a diameter of the edges' extent (not a grasper's shaft
