@@ -32,12 +32,12 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from dataclasses import replace
 
 import cv2
 import numpy as np
 
 from radioguide.geometry.se3 import apply_transform
+from radioguide.phantom.scenarios import probe_from_border, probe_outside_share
 from radioguide.sensing.axis import axis_points, dark_probe_mask
 from radioguide.sensing.silhouette import silhouette_axis
 from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, random_poses
@@ -78,45 +78,6 @@ def _errors(points: np.ndarray, curve: np.ndarray, width: int, height: int
     return float(d.min(axis=1).max()), math.degrees(math.acos(min(1.0, cos)))
 
 
-def _from_border(scene: Scene, pose: FramePose, rng: np.random.Generator) -> FramePose | None:
-    """The view with the camera moved so that 60-85 % of the probe's length leaves the image."""
-    cam = scene.rig.left
-    T_cam_probe = np.linalg.inv(pose.T_tissue_cam) @ pose.T_tissue_probe
-    length = scene.probe.length_mm
-    ends = apply_transform(T_cam_probe, np.array([[0.0, 0.0, -length], [0.0, 0.0, 0.0]]))
-    px = cv2.projectPoints(ends, np.zeros(3), np.zeros(3), cam.K, cam.dist)[0].reshape(2, 2)
-    back, tip = px
-    v = back - tip
-    if np.linalg.norm(v) < 10.0:
-        return None
-    v /= np.linalg.norm(v)
-    inside_share = rng.uniform(0.15, 0.40)
-    p = tip + inside_share * (back - tip)
-    # how far p must move along v to reach the border
-    steps = []
-    for k, size in ((0, cam.width - 1), (1, cam.height - 1)):
-        if v[k] > 1e-9:
-            steps.append((size - p[k]) / v[k])
-        elif v[k] < -1e-9:
-            steps.append(-p[k] / v[k])
-    shift_px = min(steps)
-    depth = float(ends[:, 2].mean())
-    move = np.eye(4)
-    move[:2, 3] = -shift_px * v * depth / cam.K[0, 0]
-    return replace(pose, T_tissue_cam=pose.T_tissue_cam @ np.linalg.inv(move))
-
-
-def _outside_share(scene: Scene, pose: FramePose) -> float:
-    """Share of the probe's axis (front face to back) projected outside the image."""
-    cam = scene.rig.left
-    z = np.linspace(-scene.probe.length_mm, 0.0, 100)
-    T_cam_probe = np.linalg.inv(pose.T_tissue_cam) @ pose.T_tissue_probe
-    pts = apply_transform(T_cam_probe, np.column_stack([0 * z, 0 * z, z]))
-    px = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), cam.K, cam.dist)[0].reshape(-1, 2)
-    inside = (px[:, 0] >= 0) & (px[:, 0] < cam.width) & (px[:, 1] >= 0) & (px[:, 1] < cam.height)
-    return 1.0 - float(inside.mean())
-
-
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -136,8 +97,8 @@ def main() -> None:
     border: list[FramePose] = []
     renderer = Renderer(scene)
     while len(border) < args.views:
-        moved = _from_border(scene, random_poses(scene, 1, rng)[0], rng)
-        if moved is not None and 0.6 <= _outside_share(scene, moved) <= 0.85:
+        moved = probe_from_border(scene, random_poses(scene, 1, rng)[0], rng)
+        if moved is not None and 0.6 <= probe_outside_share(scene, moved) <= 0.85:
             border.append(moved)
     conditions: list[tuple[str, Degradations, list[FramePose]]] = []
     for name in args.conditions.split(","):

@@ -200,6 +200,30 @@ def test_a_far_probe_s_edges_are_not_taken_for_a_longer_cylinder():
     assert off <= 3.0 and angle <= 1.0, (off, angle)
 
 
+def test_a_highlight_down_the_probe_is_not_one_of_its_edges():
+    """Border view 58 of ``bench/plain_axis.py``: the probe comes in from the image's top edge,
+    lit grey with a highlight down it. The highlight's two edges are straight and run along
+    the probe: about the regions that the highlight splits off, each pairs with a side of the
+    probe into a narrower cylinder (47.8 px off, 4 deg), with more edge points than the
+    probe's own pair. Beyond a highlight edge lies the probe, not the tissue."""
+    from radioguide.phantom.scenarios import probe_from_border, probe_outside_share
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, random_poses
+
+    scene = Scene(SceneConfig(seed=2, probe_variant="plain",
+                              laparoscope=LaparoscopeConfig(width=640, height=512)))
+    rng = np.random.default_rng([0, 1])
+    border = []
+    while len(border) < 59:
+        moved = probe_from_border(scene, random_poses(scene, 1, rng)[0], rng)
+        if moved is not None and 0.6 <= probe_outside_share(scene, moved) <= 0.85:
+            border.append(moved)
+    frame = Renderer(scene).render_frame(border[58], seed=58)
+    found = silhouette_axis(frame.left.rgb, scene.rig.left)
+    assert found.found, found.reason
+    off, angle = _phantom_errors(scene, frame, found.points_px)
+    assert off <= 3.0 and angle <= 1.0, (off, angle)
+
+
 def test_the_least_edge_extent_is_at_most_the_measured_one():
     """On an exactly drawn probe 35 mm long, seen whole at 100-150 mm: the extent of its edges
     along the 3D axis is about its length, and turning the edges can only shorten it."""

@@ -7,18 +7,21 @@ fixed distance behind it.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from radioguide.geometry.camera import PinholeCamera
-from radioguide.geometry.se3 import look_at, make_transform, rotation_y, rotation_z
+from radioguide.geometry.se3 import apply_transform, look_at, make_transform, rotation_y, rotation_z
 from radioguide.marker.design import MarkerDesign
 from radioguide.sim import kernels
 from radioguide.sim.render import FramePose, RenderedFrame
 from radioguide.sim.scene import Scene
 
-__all__ = ["camera_frame_pose", "marker_in_view", "pose_in_view", "wobble_poses"]
+__all__ = ["camera_frame_pose", "marker_in_view", "pose_in_view", "probe_from_border",
+           "probe_outside_share", "wobble_poses"]
 
 # Probe orientation at roll = pitch = yaw = 0: axis along the image's +x, seam towards the lens.
 _R0 = np.column_stack([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -130,3 +133,55 @@ def marker_in_view(design: MarkerDesign, frame: RenderedFrame, camera: PinholeCa
     per = np.bincount([f.line for f, s in zip(feats, seen, strict=True) if s],
                       minlength=design.n_lines)
     return int(np.sum(per >= per_line)) >= lines
+
+
+def probe_from_border(scene: Scene, pose: FramePose, rng: np.random.Generator
+                      ) -> FramePose | None:
+    """The view with the camera moved so that the probe enters from the image's border.
+
+    The camera moves across its image plane until 15-40 % of the probe's projected length is
+    inside the image, its tip in view.
+
+    Args:
+        scene: The scene.
+        pose: A view of the probe.
+        rng: Draws the share left inside.
+
+    Returns:
+        The moved view; None where the probe's image is shorter than 10 px.
+    """
+    cam = scene.rig.left
+    T_cam_probe = np.linalg.inv(pose.T_tissue_cam) @ pose.T_tissue_probe
+    length = scene.probe.length_mm
+    ends = apply_transform(T_cam_probe, np.array([[0.0, 0.0, -length], [0.0, 0.0, 0.0]]))
+    px = cv2.projectPoints(ends, np.zeros(3), np.zeros(3), cam.K, cam.dist)[0].reshape(2, 2)
+    back, tip = px
+    v = back - tip
+    if np.linalg.norm(v) < 10.0:
+        return None
+    v /= np.linalg.norm(v)
+    inside_share = rng.uniform(0.15, 0.40)
+    p = tip + inside_share * (back - tip)
+    # how far p must move along v to reach the border
+    steps = []
+    for k, size in ((0, cam.width - 1), (1, cam.height - 1)):
+        if v[k] > 1e-9:
+            steps.append((size - p[k]) / v[k])
+        elif v[k] < -1e-9:
+            steps.append(-p[k] / v[k])
+    shift_px = min(steps)
+    depth = float(ends[:, 2].mean())
+    move = np.eye(4)
+    move[:2, 3] = -shift_px * v * depth / cam.K[0, 0]
+    return replace(pose, T_tissue_cam=pose.T_tissue_cam @ np.linalg.inv(move))
+
+
+def probe_outside_share(scene: Scene, pose: FramePose) -> float:
+    """The share of the probe's axis (front face to back) projected outside the left image."""
+    cam = scene.rig.left
+    z = np.linspace(-scene.probe.length_mm, 0.0, 100)
+    T_cam_probe = np.linalg.inv(pose.T_tissue_cam) @ pose.T_tissue_probe
+    pts = apply_transform(T_cam_probe, np.column_stack([0 * z, 0 * z, z]))
+    px = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), cam.K, cam.dist)[0].reshape(-1, 2)
+    inside = (px[:, 0] >= 0) & (px[:, 0] < cam.width) & (px[:, 1] >= 0) & (px[:, 1] < cam.height)
+    return 1.0 - float(inside.mean())

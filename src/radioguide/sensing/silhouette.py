@@ -190,15 +190,27 @@ def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
     value, redness, saturation = colour_cues(rgb)
     # not tissue: grey (the probe, its grasper, highlights on them) or dark, and not red
     neutral = (redness <= cfg.max_redness) & ((saturation <= cfg.max_saturation) | (value <= 90))
-    found: list[tuple[float, SilhouetteAxis]] = []
     reasons: list[str] = []
-    for region, core in candidates:
+    passed: list[_Pair] = []
+    for k, (region, core) in enumerate(candidates):
         if region.sum() < 50:
             reasons.append("no probe region")
             continue
-        pair = _best_pair(channels, region, core, neutral, camera, cfg, n, rng, reasons)
-        if pair is not None:
-            found.append(pair)
+        passed += _passing_pairs(k, channels, region, core, neutral, camera, cfg, n, rng,
+                                 reasons)
+    # two pairs that share an edge are two widths of one probe. A grasper's jaw along the
+    # probe has straight edges too: with the probe's far side, its outer edge makes a wider
+    # cylinder, whose rim beyond the jaw runs over the tissue, and its inner edge (where the
+    # jaw lies over the probe) a narrower one, with the probe's dark side beside it where the
+    # jaw ends. A highlight down a lit probe has a straight edge too, with the probe beyond it.
+    # Such a pair gives way to one whose rims lie on the probe, with less of the dark core
+    # beside it, or whose other edge has the tissue beyond it.
+    kept = [p for p in passed if not any(_gives_way(p, other) for other in passed)]
+    best_per_region: dict[int, _Pair] = {}
+    for p in kept:
+        if p.region not in best_per_region or p.score > best_per_region[p.region].score:
+            best_per_region[p.region] = p
+    found = [(p.score, p.result) for p in best_per_region.values()]
     if not found:
         reason = max(set(reasons), key=reasons.count) if reasons else "no probe region"
         if cfg.dehaze:
@@ -228,53 +240,98 @@ def _same_axis(a: SilhouetteAxis, b: SilhouetteAxis) -> bool:
     return cos >= math.cos(math.radians(3.0)) and offset <= 5.0
 
 
-def _best_pair(channels: tuple[NDArray[np.float32], NDArray[np.float32]],
-               region: NDArray[np.bool_], core: NDArray[np.bool_],
-               neutral: NDArray[np.bool_], camera: PinholeCamera,
-               cfg: SilhouetteConfig, n: int, rng: np.random.Generator, reasons: list[str]
-               ) -> tuple[float, SilhouetteAxis] | None:
-    """The best pair of edges about one candidate region that passes the checks, and its score.
+@dataclass(frozen=True)
+class _Pair:
+    """A pair of edges that passed the checks, about one candidate region."""
 
-    The score is the shorter edge's point count; the reasons the other pairs fail are added to
-    ``reasons``.
+    region: int
+    a: StraightEdge
+    b: StraightEdge
+    result: SilhouetteAxis
+    tissue_beyond: tuple[float, float]  # per edge, the share of its points with tissue beyond
+
+    @property
+    def score(self) -> float:
+        """The shorter edge's point count."""
+        return float(min(len(self.a.points), len(self.b.points)))
+
+
+def _passing_pairs(k: int, channels: tuple[NDArray[np.float32], NDArray[np.float32]],
+                   region: NDArray[np.bool_], core: NDArray[np.bool_],
+                   neutral: NDArray[np.bool_], camera: PinholeCamera, cfg: SilhouetteConfig,
+                   n: int, rng: np.random.Generator, reasons: list[str]) -> list[_Pair]:
+    """The pairs of edges about candidate region ``k`` that pass the checks.
+
+    The reasons the other pairs fail are added to ``reasons``.
     """
     lines = _edge_lines(channels, region, core, cfg, rng)
     pairs = [(a, b) for i, a in enumerate(lines) for b in lines[i + 1:] if _facing(a, b)]
     if not pairs:
         reasons.append("no two straight edges facing each other")
-        return None
+        return []
     contour = outline(region)
     core_px, region_px = _sampled(core, 2000), _sampled(region, 3000)
-    passed: list[tuple[StraightEdge, StraightEdge, SilhouetteAxis]] = []
+    not_tissue = region | neutral
+    passed = []
     for a, b in pairs:
         middle = 0.5 * (a.points.mean(axis=0) + b.points.mean(axis=0))
         inside = np.append(undistort_px(middle[None], camera)[0], 1.0)
         n1, n2 = edge_plane(a.points, camera, inside), edge_plane(b.points, camera, inside)
-        result = _check_pair(a.points, b.points, n1, n2, region, region | neutral, contour,
+        result = _check_pair(a.points, b.points, n1, n2, region, not_tissue, contour,
                              core_px, region_px, camera, cfg, n)
         if result.found:
-            passed.append((a, b, result))
+            passed.append(_Pair(k, a, b, result, (_tissue_beyond(a, not_tissue),
+                                                  _tissue_beyond(b, not_tissue))))
         else:
             reasons.append(result.reason)
-    # two pairs that share an edge are two widths of one probe. A grasper's jaw along the
-    # probe has straight edges too: with the probe's far side, its outer edge makes a wider
-    # cylinder, whose rim beyond the jaw runs over the tissue, and its inner edge (where the
-    # jaw lies over the probe) a narrower one, with the probe's dark side beside it where the
-    # jaw ends. Such a pair gives way to one whose rims lie on the probe, or with less of the
-    # dark core beside it.
-    kept = [(a, b, r) for a, b, r in passed
-            if not any(_gives_way(r, other) and len({id(a), id(b)} & {id(c), id(d)}) == 1
-                       for c, d, other in passed)]
-    if not kept:
-        return None
-    a, b, result = max(kept, key=lambda k: min(len(k[0].points), len(k[1].points)))
-    return float(min(len(a.points), len(b.points))), result
+    return passed
 
 
-def _gives_way(pair: SilhouetteAxis, other: SilhouetteAxis) -> bool:
-    """Whether ``pair`` gives way to ``other``, a width of the same probe (one shared edge)."""
-    return (pair.rim_fill < other.rim_fill - 0.05
-            or (pair.core_beside > 0.03 and other.core_beside < pair.core_beside - 0.03))
+def _tissue_beyond(edge: StraightEdge, not_tissue: NDArray[np.bool_], reach_px: float = 3.0
+                   ) -> float:
+    """The share of an edge's points with tissue ``reach_px`` beyond them (outwards)."""
+    h, w = not_tissue.shape
+    p = np.round(edge.points + reach_px * edge.outward).astype(int)
+    inside = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+    if not inside.any():
+        return 1.0
+    return float(1.0 - not_tissue[p[inside, 1], p[inside, 0]].mean())
+
+
+def _same_edge(e: StraightEdge, f: StraightEdge) -> bool:
+    """Whether two edges (perhaps found about different regions) are one line of the image.
+
+    Facing the same way, with most of the shorter's points within a pixel of the longer's line.
+    """
+    if e is f:
+        return True
+    if float(e.outward @ f.outward) < 0.95:
+        return False
+    short, long_ = (e, f) if len(e.points) <= len(f.points) else (f, e)
+    vx, vy, x0, y0 = cv2.fitLine(long_.points.astype(np.float32), cv2.DIST_L2, 0, 0.01,
+                                 0.01).ravel()
+    offset = np.abs((short.points[:, 0] - x0) * -vy + (short.points[:, 1] - y0) * vx)
+    return bool(np.mean(offset <= 1.0) >= 0.5)
+
+
+def _gives_way(pair: _Pair, other: _Pair) -> bool:
+    """Whether ``pair`` gives way to ``other``, another width of the same probe.
+
+    The two share one edge (the same line of the image, perhaps found about another region).
+    ``pair`` gives way when its rims lie less on the probe, when more of the dark core lies
+    beside it, or when its other edge has hardly any tissue beyond it and ``other``'s has.
+    """
+    if pair is other:
+        return False
+    shared = [(i, j) for i, e in enumerate((pair.a, pair.b))
+              for j, f in enumerate((other.a, other.b)) if _same_edge(e, f)]
+    if len(shared) != 1:
+        return False
+    mine, theirs = 1 - shared[0][0], 1 - shared[0][1]
+    p, o = pair.result, other.result
+    return (p.rim_fill < o.rim_fill - 0.05
+            or (p.core_beside > 0.03 and o.core_beside < p.core_beside - 0.03)
+            or (pair.tissue_beyond[mine] <= 0.1 and other.tissue_beyond[theirs] >= 0.5))
 
 
 def _facing(a: StraightEdge, b: StraightEdge) -> bool:
