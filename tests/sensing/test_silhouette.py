@@ -206,18 +206,18 @@ def test_a_highlight_down_the_probe_is_not_one_of_its_edges():
     the probe: about the regions that the highlight splits off, each pairs with a side of the
     probe into a narrower cylinder (47.8 px off, 4 deg), with more edge points than the
     probe's own pair. Beyond a highlight edge lies the probe, not the tissue."""
-    from radioguide.phantom.scenarios import probe_from_border, probe_outside_share
-    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig, random_poses
+    import json
+    from pathlib import Path
 
+    from radioguide.sim import LaparoscopeConfig, Renderer, Scene, SceneConfig
+    from radioguide.sim.render import FramePose
+
+    view = json.loads((Path(__file__).parents[1] / "data" / "plain_border_view58.json")
+                      .read_text())
     scene = Scene(SceneConfig(seed=2, probe_variant="plain",
                               laparoscope=LaparoscopeConfig(width=640, height=512)))
-    rng = np.random.default_rng([0, 1])
-    border = []
-    while len(border) < 59:
-        moved = probe_from_border(scene, random_poses(scene, 1, rng)[0], rng)
-        if moved is not None and 0.6 <= probe_outside_share(scene, moved) <= 0.85:
-            border.append(moved)
-    frame = Renderer(scene).render_frame(border[58], seed=58)
+    pose = FramePose(np.array(view["T_tissue_cam"]), np.array(view["T_tissue_probe"]))
+    frame = Renderer(scene).render_frame(pose, seed=view["render_seed"])
     found = silhouette_axis(frame.left.rgb, scene.rig.left)
     assert found.found, found.reason
     off, angle = _phantom_errors(scene, frame, found.points_px)
