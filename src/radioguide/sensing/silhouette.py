@@ -318,8 +318,9 @@ def _gives_way(pair: _Pair, other: _Pair) -> bool:
     """Whether ``pair`` gives way to ``other``, another width of the same probe.
 
     The two share one edge (the same line of the image, perhaps found about another region).
-    ``pair`` gives way when its rims lie less on the probe, when more of the dark core lies
-    beside it, or when its other edge has hardly any tissue beyond it and ``other``'s has.
+    In this order, the first that tells them apart decides: ``pair`` gives way when its rims
+    lie less on the probe; when more of the dark core lies beside it; when its other edge has
+    hardly any tissue beyond it and ``other``'s has (so that two pairs never both give way).
     """
     if pair is other:
         return False
@@ -329,9 +330,11 @@ def _gives_way(pair: _Pair, other: _Pair) -> bool:
         return False
     mine, theirs = 1 - shared[0][0], 1 - shared[0][1]
     p, o = pair.result, other.result
-    return (p.rim_fill < o.rim_fill - 0.05
-            or (p.core_beside > 0.03 and o.core_beside < p.core_beside - 0.03)
-            or (pair.tissue_beyond[mine] <= 0.1 and other.tissue_beyond[theirs] >= 0.5))
+    if abs(p.rim_fill - o.rim_fill) > 0.05:
+        return p.rim_fill < o.rim_fill
+    if max(p.core_beside, o.core_beside) > 0.03 and abs(p.core_beside - o.core_beside) > 0.03:
+        return p.core_beside > o.core_beside
+    return pair.tissue_beyond[mine] <= 0.1 and other.tissue_beyond[theirs] >= 0.5
 
 
 def _facing(a: StraightEdge, b: StraightEdge) -> bool:
