@@ -21,18 +21,19 @@ instead, with the mask only as a guide:
    projected axis, exact in perspective (the bisector of the two image edges is not).
 4. **Checks**, so that a leaking or wrong mask is caught rather than fitted: the distance must
    be plausible; the region must fill the band between the edges; most of the dark core must
-   lie inside the cylinder, and hardly any of it beside the cylinder along its length (a
-   grasper's jaw over the probe has a straight inner edge: with the probe's far side it makes
-   a narrower cylinder, the probe's dark side beyond it where the jaw ends); the straight
-   edges, measured along the 3D axis, must not be longer than the probe; and a region wholly
-   in view must not be much shorter than it.
-5. **The choice**: within a region the pair with the longest shorter edge, except that of two
-   pairs sharing an edge, the one whose rims (0.9 radius off the axis, all along it) lie less
-   on probe-coloured pixels gives way (a jaw's outer edge with the probe's far side makes a
-   wider cylinder, whose rim beyond the jaw lies on the tissue); between regions a probe seen
-   whole first (another black instrument's shaft is a cylinder too, but the image border cuts
-   it), unless its edges are much shorter. A second probe-like cylinder elsewhere halves the
-   quality.
+   lie inside the cylinder; the straight edges, measured along the 3D axis, must not be longer
+   than the probe even as short as half a pixel of each edge's direction allows (far off, the
+   axis's tilt rests on less); and a region wholly in view must not be much shorter than it.
+5. **The choice**: two pairs that share an edge (the same image line, about any of the
+   regions) are two widths of one probe, and one gives way: the one whose rims (0.9 radius
+   off the axis, all along it) lie less on probe-coloured pixels (a grasper's jaw along the
+   probe, paired with its far side, makes a wider cylinder whose rim beyond the jaw lies on
+   the tissue), else the one with more of the dark core beside it (the jaw's inner edge makes
+   a narrower one, the probe's dark side beyond it where the jaw ends), else the one whose
+   other edge has no tissue beyond it (a highlight down a lit probe). Then within a region
+   the pair with the longest shorter edge; between regions a probe seen whole first (another
+   black instrument's shaft is a cylinder too, but the image border cuts it), unless its
+   edges are much shorter. A second probe-like cylinder elsewhere halves the quality.
 6. **Smoke**: when no pair passes, the same again on the image with the smoke's veil taken
    off (the dark channel prior, :mod:`radioguide.utils.dehaze`); when that fails too, nothing
    is returned (``found`` False, with the commonest reason).
@@ -204,8 +205,9 @@ def silhouette_axis(rgb: NDArray[np.uint8], camera: PinholeCamera, n: int = 50,
     # jaw lies over the probe) a narrower one, with the probe's dark side beside it where the
     # jaw ends. A highlight down a lit probe has a straight edge too, with the probe beyond it.
     # Such a pair gives way to one whose rims lie on the probe, with less of the dark core
-    # beside it, or whose other edge has the tissue beyond it.
-    kept = [p for p in passed if not any(_gives_way(p, other) for other in passed)]
+    # beside it, or whose other edge has the tissue beyond it (if every pair gives way to
+    # another, in a circle, all are kept).
+    kept = [p for p in passed if not any(_gives_way(p, other) for other in passed)] or passed
     best_per_region: dict[int, _Pair] = {}
     for p in kept:
         if p.region not in best_per_region or p.score > best_per_region[p.region].score:
