@@ -239,8 +239,9 @@ class Degrader:
             index: The frame's number (seeds it; picks a background video's frame).
 
         Returns:
-            (H, W, 3) uint8 RGB, and (H, W) bool: the pixels the grasper's jaws or blood (more
-            than half opaque) hide, where the clean render shows the marker.
+            (H, W, 3) uint8 RGB, and (H, W) bool: the pixels the grasper's jaws (their whole
+            band, over the strip and the casing beside it) or blood (where more than half
+            opaque) lie over.
         """
         rendered = frame.left if view == "left" else frame.right
         rig = self.scene.rig
