@@ -68,12 +68,11 @@ def test_fast_path_keeps_the_pose_when_the_stripe_is_hidden(marker_scene):
         second = renderer.render_frame(pose, seed=1)  # same pose, new sensor noise
         img = second.left.rgb.copy()
         green = (img[..., 1].astype(int) - np.maximum(img[..., 0], img[..., 2])) > 30
-        img[green] = (60, 60, 60)  # the stripe is smudged: a fresh search cannot orient it
-        fresh = ProbeTracker(scene.rig.left, design).process(img)
-        if fresh.detected:  # from a face ring, which needs no stripe
-            assert fresh.pattern == "dots" and _errors(fresh, second.truth)[0] < 1.0
-        plain = replace(design, face_code=False)
-        assert not ProbeTracker(scene.rig.left, plain).process(img).detected
+        img[green] = (60, 60, 60)  # the stripe is smudged: only the probe's ends orient it
+        for own in (design, replace(design, face_code=False)):
+            fresh = ProbeTracker(scene.rig.left, own).process(img)
+            # from a face ring or the front end beyond the stripe, which need no stripe
+            assert not fresh.detected or _errors(fresh, second.truth)[0] < 1.0
         res = tracker.process(img)  # but the last pose labels the features
         assert res.detected and res.tracked_by == "detection"
         tip, ang = _errors(res, second.truth)
@@ -351,3 +350,90 @@ def test_a_motion_streak_is_taken_off_before_the_features_are_found(marker_scene
     assert len(streak_only) >= 6 and len(streak_only) >= len(neither) + 3
     assert max(streak_only) < 1.0
     assert len(both) >= len(streak_only) and max(both) < 1.5
+
+
+def _paint_band(rgb, camera, T, z_from_mm, z_to_mm, radius_mm, colour=(118, 118, 122)):
+    """Paint the image of the probe's section between two depths behind its front face (a
+    grasper's jaws across it): the convex hull of that section's projected points."""
+    phi = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    pts = np.array([[radius_mm * np.cos(p), radius_mm * np.sin(p), -z]
+                    for z in np.linspace(z_from_mm, z_to_mm, 8) for p in phi])
+    uv = camera.project(pts @ T[:3, :3].T + T[:3, 3])
+    cv2.fillConvexPoly(rgb, cv2.convexHull(np.round(uv).astype(np.int32)), colour)
+
+
+def test_the_stripe_under_the_jaws_is_replaced_by_the_front_end(marker_scene, monkeypatch):
+    """Jaws over the green stripe and the back rows out of sight leave the labelling free to
+    slide by rows along the axis; the probe's front end beyond the jaws fixes it."""
+    import radioguide.tracking.tracker as tracker_module
+
+    scene, renderer, design = marker_scene
+    cam = scene.rig.left
+    poses = random_poses(scene, 16, np.random.default_rng(12),
+                         PoseRanges(camera_distance_mm=(70.0, 140.0)))
+    images, truths = [], []
+    for i, pose in enumerate(poses):
+        frame = renderer.render_frame(pose, seed=i)
+        rgb = frame.left.rgb.copy()
+        T = frame.truth.T_cam_probe
+        _paint_band(rgb, cam, T, design.z_near_mm - 0.4,
+                    design.z_near_mm + design.stripe_mm + 0.4, design.radius_mm + 0.3)
+        _paint_band(rgb, cam, T, design.row_depth(6) - 0.5 * design.square_mm,
+                    design.z_far_mm + 2.0, design.radius_mm + 0.3)
+        images.append(rgb)
+        truths.append(frame.truth)
+
+    def tips():
+        found = []
+        for rgb, truth in zip(images, truths, strict=True):
+            res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
+            found.append(_errors(res, truth)[0] if res.detected else np.inf)
+        return np.array(found)
+
+    with_end = tips()
+    monkeypatch.setattr(tracker_module, "shift_by_tip_end", lambda *a: None)
+    without = tips()
+    # measured: 8 of 16 posed (tips 0.02-0.25 mm) with the front end, 2 without
+    assert np.sum(with_end < 1.0) >= max(6, np.sum(without < 1.0) + 4)
+    assert np.all((with_end < 1.0) | ~np.isfinite(with_end))  # no pose slid by a row
+
+
+def test_a_line_with_two_features_beside_it_is_posed(marker_scene, monkeypatch):
+    """A far probe's dots lost to a streak or smoke leave its vertex line and a dot or two
+    beside it: one line alone is collinear and poses nothing, two features beside it span
+    the unit's plane."""
+    import radioguide.tracking.tracker as tracker_module
+    from radioguide.tracking.detect import detect_features
+
+    scene, renderer, design = marker_scene
+    cam = scene.rig.left
+    poses = random_poses(scene, 8, np.random.default_rng(30),
+                         PoseRanges(camera_distance_mm=(80.0, 140.0)))
+    tried, tips, alone = 0, [], []
+    for i, pose in enumerate(poses):
+        frame = renderer.render_frame(pose, seed=i)
+        tracker = ProbeTracker(cam, design, use_optical_flow=False)
+        if not tracker.process(frame.left.rgb).detected:
+            continue
+        est = tracker.last_estimate
+        line = np.round(np.arctan2(est.model_points[:, 1], est.model_points[:, 0])
+                        * design.n_lines / (2 * np.pi) - 0.5).astype(int) % design.n_lines
+        detected = detect_features(frame.left.rgb)
+        for k in sorted(set(line[est.kinds == "vertex"])):
+            beside = [j for j in ((k + 1) % design.n_lines, (k - 1) % design.n_lines)
+                      if np.sum((line == j) & (est.kinds == "dot")) >= 2]
+            if np.sum(line == k) < 6 or not beside:
+                continue
+            tried += 1  # the vertex line and two dots of a dot line beside it
+            det = replace(detected, dots=est.image_points[line == beside[0]][:2],
+                          dot_sizes=np.full(2, 4.0), vertices=est.image_points[line == k])
+            found = ProbeTracker(cam, design)._from_lines(det, frame.left.rgb)
+            if found is not None:
+                tips.append(float(np.linalg.norm(found.tvec - frame.truth.T_cam_probe[:3, 3])))
+            with monkeypatch.context() as m:  # the line alone
+                m.setattr(tracker_module, "units_beside_pairs", lambda *a: [])
+                alone.append(ProbeTracker(cam, design)._from_lines(det, frame.left.rgb))
+    # measured: 9 of 10 posed, tips 0.06-0.52 mm; none of the 10 without the two dots' unit
+    assert tried >= 8 and len(tips) >= tried - 2 and max(tips) < 1.5
+    assert all(a is None for a in alone)
+

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FeatureLine", "axis_direction", "group_lines"]
+__all__ = ["FeatureLine", "axis_direction", "group_lines", "units_beside_pairs"]
 
 
 @dataclass
@@ -218,3 +218,38 @@ def _collinear(pts: NDArray[np.float64], tol: float) -> bool:
     centred = pts - pts.mean(0)
     _, _, vt = np.linalg.svd(centred, full_matrices=False)
     return bool(np.abs(centred @ vt[1]).max() < tol)
+
+
+def units_beside_pairs(dots: NDArray[np.float64], vertices: NDArray[np.float64],
+                       axis: NDArray[np.float64], ref: NDArray[np.float64],
+                       lines: list[FeatureLine], min_long: int = 5, most: int = 3
+                       ) -> list[tuple[FeatureLine, FeatureLine]]:
+    """Units of a well-seen line and a neighbour of which only two features were found.
+
+    A far probe's dots vanish under a streak, glare or smoke while its vertex line stays (or
+    the other way round): one line alone is collinear and poses nothing, but two features of
+    the other kind beside it span the unit's plane.
+
+    Args:
+        dots: (N, 2) detected dots.
+        vertices: (M, 2) detected vertices.
+        axis: (2,) unit axis direction in the image.
+        ref: (2,) reference point of the lines' offsets.
+        lines: The lines of at least three features (:func:`group_lines`).
+        min_long: Features the well-seen line needs.
+        most: Units returned at most, those with the most features first.
+
+    Returns:
+        ``(a, b)`` pairs ordered by offset across the axis, as neighbouring lines are; no other
+        line lies between the two.
+    """
+    pairs = [ln for ln in (group_lines(dots, "dot", axis, ref, min_points=2)
+                           + group_lines(vertices, "vertex", axis, ref, min_points=2))
+             if len(ln.points) == 2]
+    units: list[tuple[FeatureLine, FeatureLine]] = []
+    for long in (ln for ln in lines if len(ln.points) >= min_long):
+        for p in pairs:
+            lo, hi = sorted((p.offset, long.offset))
+            if p.kind != long.kind and not any(lo < ln.offset < hi for ln in lines):
+                units.append((long, p) if p.offset > long.offset else (p, long))
+    return sorted(units, key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))[:most]

@@ -27,7 +27,12 @@ from radioguide.tracking.detect import (
 )
 from radioguide.tracking.face import estimate_face_pose, face_rings
 from radioguide.tracking.flow import follow_features
-from radioguide.tracking.lines import FeatureLine, axis_direction, group_lines
+from radioguide.tracking.lines import (
+    FeatureLine,
+    axis_direction,
+    group_lines,
+    units_beside_pairs,
+)
 from radioguide.tracking.pose import (
     PoseEstimate,
     estimate_unit_pose,
@@ -39,6 +44,7 @@ from radioguide.tracking.pose import (
 )
 from radioguide.tracking.refine import MIN_FACING, features_near
 from radioguide.tracking.result import TrackResult
+from radioguide.tracking.tip_end import shift_by_tip_end
 from radioguide.utils.deblur import deblur_region, estimate_line_blur
 from radioguide.utils.srgb import srgb_to_linear
 
@@ -64,6 +70,10 @@ _MIN_STREAK_DEPTH = 6.0
 # (clean phantom views: 0.02-0.16 mm at 50-100 mm, 0.07-0.38 at 100-150, 0.24-1.17 at 150-220;
 # there a 2.5 px blur moved poses by 3-8 mm at spreads of 0.9-2.2 mm)
 _TIP_SD_SCALE_MM = 1.0
+_LONG_LINE = 5  # features a line needs to be posed with a neighbour of two
+# such a pose rests on two features across: its stripe must confirm it clearly (a far streaked
+# view gave one 27 mm off with a stripe score of 0.22; true ones score 0.6-1)
+_PAIR_MIN_STRIPE = 0.5
 
 
 def _pattern(kinds: NDArray[np.str_]) -> str:
@@ -181,7 +191,7 @@ class ProbeTracker:
         if self.design.face_code and self.params.use_dots:
             # the lines on every dot first: a confirmed pose with no dot near either end face
             # in the image had no face ring to mislead it (the ring search costs ~10 ms)
-            lines = self._from_lines(det, rgb.shape[:2])
+            lines = self._from_lines(det, rgb)
             if (lines is not None and lines.stripe > _MIN_STRIPE
                     and not self._dots_near_faces(lines, det.dots)):
                 return lines
@@ -192,9 +202,9 @@ class ProbeTracker:
         if rings:
             ring[np.concatenate(rings[0][:2])] = True  # the largest ring and its centre dot
         side = replace(det, dots=det.dots[~ring], dot_sizes=det.dot_sizes[~ring])
-        lines = self._from_lines(side, rgb.shape[:2])
+        lines = self._from_lines(side, rgb)
         if ring.any() and (lines is None or lines.stripe <= _MIN_STRIPE):
-            lines = self._from_lines(det, rgb.shape[:2])  # a "ring" of side dots, perhaps
+            lines = self._from_lines(det, rgb)  # a "ring" of side dots, perhaps
         if (lines is not None and lines.stripe > _MIN_STRIPE) or not self.params.use_dots:
             return lines
         face = estimate_face_pose(self.camera, self.design, det.dots, rings, rgb)
@@ -219,7 +229,12 @@ class ProbeTracker:
         gap = np.linalg.norm(dots[None] - px[:, None], axis=2)
         return bool(np.any(gap <= reach[:, None]))
 
-    def _from_lines(self, det: Detections, shape: tuple[int, int]) -> PoseEstimate | None:
+    def _from_lines(self, det: Detections, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
+        """The best pose of units of neighbouring lines, else of lines two apart, else of pairs.
+
+        Pairs: a line and two features beside it (:func:`~radioguide.tracking.lines.
+        units_beside_pairs`), kept only with the stripe clearly confirmed.
+        """
         axis = axis_direction([det.dots, det.vertices])
         if axis is None:
             return None
@@ -230,13 +245,13 @@ class ProbeTracker:
         vert = [ln for ln in lines if ln.kind == "vertex"]
         lines = [ln for ln in lines if ln.kind == "vertex" or all(
             abs(ln.offset - v.offset) > 0.5 * _pitch(v) for v in vert)]
-        if len(lines) < 2:
+        if not lines:
             return None
         lines.sort(key=lambda ln: ln.offset)
-        green_mask = _green_mask(det, shape)
+        green_mask = _green_mask(det, rgb.shape[:2])
         units = sorted(zip(lines[:-1], lines[1:], strict=True),
                        key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
-        posed = self._pose_units(units[:3], det, green_mask)
+        posed = self._pose_units(units[:3], det, green_mask, rgb)
         if not any(e.stripe > _MIN_STRIPE for e in posed):
             # a spurious line between two true ones (the checker squares of a vertex line
             # washed out by glare, found as dots every other row) parts every true unit: try
@@ -244,14 +259,22 @@ class ProbeTracker:
             skips = sorted(((a, b) for a, b in zip(lines[:-2], lines[2:], strict=True)
                             if a.kind == b.kind),
                            key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
-            posed += self._pose_units(skips[:2], det, green_mask)
+            posed += self._pose_units(skips[:2], det, green_mask, rgb)
+        if not any(e.stripe > _MIN_STRIPE for e in posed):
+            units = units_beside_pairs(det.dots, det.vertices, axis, ref, lines, _LONG_LINE)
+            posed += [e for e in self._pose_units(units, det, green_mask, rgb)
+                      if e.stripe >= _PAIR_MIN_STRIPE]
         return _choose(posed)
 
     def _pose_units(self, units: list[tuple[FeatureLine, FeatureLine]], det: Detections,
-                    green_mask: NDArray[np.bool_]) -> list[PoseEstimate]:
+                    green_mask: NDArray[np.bool_], rgb: NDArray[np.uint8]
+                    ) -> list[PoseEstimate]:
         """The refined poses of units of two lines that fit and are supported, in order.
 
-        The search ends at a pose that finds every feature it expects with its stripe confirmed.
+        A pose the stripe does not confirm is shifted by the rows whose front end the image
+        shows, if one clearly does (:func:`~radioguide.tracking.tip_end.shift_by_tip_end`: the
+        stripe under the jaws). The search ends at a pose that finds every feature it expects
+        with its stripe confirmed.
         """
         posed: list[PoseEstimate] = []
         for a, b in units:
@@ -263,6 +286,8 @@ class ProbeTracker:
                 continue
             # refinement can carry a wrongly shifted labelling to the right pose: score it anew
             est.stripe = stripe_score(self.camera, self.design, est.rvec, est.tvec, green_mask)
+            if est.stripe <= _MIN_STRIPE:
+                est = shift_by_tip_end(self.camera, self.design, est, green_mask, rgb) or est
             # a pose that predicts many features that are not there is a wrong labelling; a
             # clearly confirmed stripe is independent evidence (features hidden by a grasper or
             # at the image border are predicted but missing; 0.4 rather than 0.5 keeps a far
