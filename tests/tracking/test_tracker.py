@@ -437,3 +437,26 @@ def test_a_line_with_two_features_beside_it_is_posed(marker_scene, monkeypatch):
     assert tried >= 8 and len(tips) >= tried - 2 and max(tips) < 1.5
     assert all(a is None for a in alone)
 
+
+
+def test_a_streak_found_too_long_is_tried_shorter(monkeypatch):
+    """Richardson-Lucy with too long a streak rings over the features; the cepstrum finds
+    streaks a few per cent long, more under a camera shake or along the pattern's pitch, so
+    a streak 0.8 times as long is tried too (its pose must find 80 % of the features it
+    expects, with the stripe confirmed)."""
+    import json
+    from pathlib import Path
+
+    import radioguide.tracking.tracker as tracker_module
+    from radioguide.geometry.camera import PinholeCamera
+
+    data = Path(__file__).parents[1] / "data"
+    meta = json.loads((data / "streak_far_view51.json").read_text())
+    rgb = cv2.imread(str(data / "streak_far_view51.png"))[..., ::-1].copy()
+    cam = PinholeCamera(K=np.array(meta["K"]), width=meta["width"], height=meta["height"])
+    T = np.array(meta["T_cam_probe"])
+    design = MarkerDesign.for_working_range()
+    res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
+    assert res.detected and np.linalg.norm(res.tip_mm - T[:3, 3]) < 2.5  # measured 1.92 mm
+    monkeypatch.setattr(tracker_module, "_STREAK_SCALES", (1.0,))
+    assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected

@@ -66,6 +66,12 @@ _MIN_STREAK_PX = 3.0  # a shorter streak leaves the features to the detector as 
 # phantom's views stood 8-53 robust deviations deep; a sharp marker's pattern makes peaks of
 # 3-25 too, so this spares only the flattest views, and the pose checks catch a wrong streak)
 _MIN_STREAK_DEPTH = 6.0
+# the streak as found, then shorter: the cepstrum finds streaks 0-8 % long on sharp phantom
+# views blurred by a known streak, more under a camera shake or along the pattern's pitch, and
+# Richardson-Lucy with too long a streak rings over the features. A pose from the shorter one
+# must be clearly supported: unchecked, one far view was posed 137 mm off (stripe 0.73, 13 of
+# 20 features expected)
+_STREAK_SCALES = (1.0, 0.8)
 # a pose whose tip the features fix to this first-order standard deviation gets half the quality
 # (clean phantom views: 0.02-0.16 mm at 50-100 mm, 0.07-0.38 at 100-150, 0.24-1.17 at 150-220;
 # there a 2.5 px blur moved poses by 3-8 mm at spreads of 0.9-2.2 mm)
@@ -499,7 +505,9 @@ class ProbeTracker:
         The streak is found in the cepstrum of the marker's pattern and removed by
         Richardson-Lucy (:mod:`radioguide.utils.deblur`); the features are then detected as in
         a sharp image (with the small ring, then the wide one), where they are, since a streak
-        is symmetric about its centre.
+        is symmetric about its centre. If that poses nothing, a streak 0.8 times as long is
+        tried (``_STREAK_SCALES``), its pose kept only with the stripe at 0.6 or more and 80 %
+        of the features it expects found.
 
         Args:
             rgb: The image.
@@ -525,12 +533,16 @@ class ProbeTracker:
         region_box = padded(boxes[0], reach)
         roi = (max(region_box[0], around[0]), max(region_box[1], around[1]),
                min(region_box[2], around[2]), min(region_box[3], around[3]))
-        sharp = deblur_region(rgb, roi, blur)
-        for params in (self.params, wide):
-            if params is not None:
+        for scale in _STREAK_SCALES:
+            sharp = deblur_region(rgb, roi, replace(blur, length_px=scale * blur.length_px))
+            for params in (self.params, wide):
+                if params is None:
+                    continue
                 est = self._confirmed(self._from_detections(detect_features(sharp, roi, params),
                                                             sharp))
-                if est is not None:
+                if est is not None and (scale == 1.0 or (
+                        est.stripe >= 0.6
+                        and len(est.image_points) >= 0.8 * self._expected_visible(est))):
                     return est
         return None
 
