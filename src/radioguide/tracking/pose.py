@@ -138,7 +138,8 @@ def _stripe_scores(cam: PinholeCamera, design: MarkerDesign, R: NDArray, tvec: N
     pts[..., 2] = -(bands[:, :1] + (bands[:, 1:] - bands[:, :1]) * _STRIPE_STEPS)[None, :, None]
     flat = pts.reshape(n_k, -1, 3)
     uv = cam.project(np.einsum("kij,knj->kni", R, flat) + tvec[:, None])
-    uv = np.round(np.nan_to_num(uv, nan=-1.0)).astype(int).reshape(n_k, 3, -1, 2)
+    uv = np.where(np.isfinite(uv) & (np.abs(uv) < 1e7), uv, -1.0)  # off any image
+    uv = np.round(uv).astype(int).reshape(n_k, 3, -1, 2)
     h, w = green_mask.shape
     ok = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
     green = green_mask[np.where(ok, uv[..., 1], 0), np.where(ok, uv[..., 0], 0)] & ok
