@@ -8,6 +8,11 @@ tissue. Each shifted pose predicts that end elsewhere: the right one has probe j
 front end and tissue just beyond, a pose shifted a row towards the tip has tissue inside, one
 shifted away has the probe's cap beyond. Probe and tissue are told apart by colour
 (:func:`radioguide.tracking.face.probe_likeness`: tissue is saturated red to yellow).
+
+Without the stripe nothing else tells the probe's direction either, and the marker sits nearly
+as far from the back face as from the front: read end for end, the features put the back face
+where the front end should be, and it is an end too. That reading is posed as well and its
+ends compete; the back face is told from the front by the tether on its axis beyond it.
 """
 
 from __future__ import annotations
@@ -39,8 +44,9 @@ def tip_end_score(cam: PinholeCamera, design: MarkerDesign, R: NDArray[np.float6
     """How much the image looks like the probe's front end where a pose puts it, in [-1, 1].
 
     The camera-facing side of the cylinder is sampled 0.4-1.6 mm inside the front face and
-    as far beyond it (on the cylinder carried on past the tip); beyond points that fall on the
-    front face's own image are left out (a face seen at an angle covers them).
+    as far beyond it (on the cylinder carried on past the tip), and the axis 2-10 mm beyond it
+    (where a back face's tether would run); beyond points that fall on the front face's own
+    image are left out (a face seen at an angle covers them).
 
     Args:
         cam: The camera.
@@ -50,8 +56,9 @@ def tip_end_score(cam: PinholeCamera, design: MarkerDesign, R: NDArray[np.float6
         rgb: (H, W, 3) uint8 RGB image.
 
     Returns:
-        The share of probe-like pixels inside minus that beyond; NaN when either side has
-        fewer than 12 samples in the image.
+        The share of probe-like pixels inside minus the larger share beyond, on the rim or
+        on the axis (the axis only with three samples in the image); NaN when the inside or
+        the rim beyond has fewer than 12.
     """
     eye = -R.T @ tvec  # the camera centre in frame P
     phis = math.atan2(eye[1], eye[0]) + _SIDE

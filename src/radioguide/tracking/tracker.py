@@ -78,7 +78,7 @@ _STREAK_SCALES = (1.0, 0.8)
 _TIP_SD_SCALE_MM = 1.0
 _LONG_LINE = 5  # features a line needs to be posed with a neighbour of two
 # such a pose rests on two features across: its stripe must confirm it clearly (a far streaked
-# view gave one 27 mm off with a stripe score of 0.22; true ones score 0.6-1)
+# view gave one 27 mm off with a stripe score of 0.22; the true ones seen scored 0.64-1)
 _PAIR_MIN_STRIPE = 0.5
 
 
