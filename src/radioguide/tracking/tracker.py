@@ -66,8 +66,9 @@ _MIN_STREAK_PX = 3.0  # a shorter streak leaves the features to the detector as 
 # phantom's views stood 8-53 robust deviations deep; a sharp marker's pattern makes peaks of
 # 3-25 too, so this spares only the flattest views, and the pose checks catch a wrong streak)
 _MIN_STREAK_DEPTH = 6.0
-# the streak as found, then shorter: the cepstrum finds streaks 0-8 % long on sharp phantom
-# views blurred by a known streak, more under a camera shake or along the pattern's pitch, and
+# the streak as found, then shorter: on sharp phantom views blurred by a known 5-10 px streak
+# the cepstrum found it -3 to +11 % long (+2 to +16 % under a 2.7 px camera shake; 2 of 30
+# far off), and a streak along the pattern's pitch 9.8 px where the motion gives about 7;
 # Richardson-Lucy with too long a streak rings over the features. A pose from the shorter one
 # must be clearly supported: unchecked, one far view was posed 137 mm off (stripe 0.73, 13 of
 # 20 features expected)
