@@ -439,24 +439,48 @@ def test_a_line_with_two_features_beside_it_is_posed(marker_scene, monkeypatch):
 
 
 
+def _cropped_view(name: str):  # noqa: ANN202
+    """A cropped bench view from ``tests/data``: (rgb, its camera, the true T_cam_probe)."""
+    import json
+    from pathlib import Path
+
+    from radioguide.geometry.camera import PinholeCamera
+
+    data = Path(__file__).parents[1] / "data"
+    meta = json.loads((data / f"{name}.json").read_text())
+    rgb = cv2.imread(str(data / f"{name}.png"))[..., ::-1].copy()
+    cam = PinholeCamera(K=np.array(meta["K"]), width=meta["width"], height=meta["height"])
+    return rgb, cam, np.array(meta["T_cam_probe"])
+
+
 def test_a_streak_found_too_long_is_tried_shorter(monkeypatch):
     """Richardson-Lucy with too long a streak rings over the features; the cepstrum finds
     streaks a few per cent long, more under a camera shake or along the pattern's pitch, so
     a streak 0.8 times as long is tried too (its pose must find 80 % of the features it
     expects, with the stripe confirmed)."""
-    import json
-    from pathlib import Path
-
     import radioguide.tracking.tracker as tracker_module
-    from radioguide.geometry.camera import PinholeCamera
 
-    data = Path(__file__).parents[1] / "data"
-    meta = json.loads((data / "streak_far_view51.json").read_text())
-    rgb = cv2.imread(str(data / "streak_far_view51.png"))[..., ::-1].copy()
-    cam = PinholeCamera(K=np.array(meta["K"]), width=meta["width"], height=meta["height"])
-    T = np.array(meta["T_cam_probe"])
+    rgb, cam, T = _cropped_view("streak_far_view51")
     design = MarkerDesign.for_working_range()
     res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
     assert res.detected and np.linalg.norm(res.tip_mm - T[:3, 3]) < 2.5  # measured 1.92 mm
     monkeypatch.setattr(tracker_module, "_STREAK_SCALES", (1.0,))
+    assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected
+
+
+def test_a_streaked_face_ring_is_posed_despite_the_vertices_between_its_dots(monkeypatch):
+    """Far off under a streak, ChESS answers between two neighbouring dots of an end face's
+    ring, in any direction (the test against it holds only along the lines), and the dots
+    beside those "vertices" are dropped as checker squares: the ring is searched among every
+    dark spot enclosed by marker white (``Detections.enclosed_dots``)."""
+    from radioguide.tracking.detect import Detections, detect_features
+
+    rgb, cam, T = _cropped_view("ring_streak_view50")
+    design = MarkerDesign.for_working_range()
+    det = detect_features(rgb)
+    assert len(det.enclosed_dots) > len(det.dots)  # dots beside a vertex, kept for the rings
+    res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
+    assert res.detected and res.pattern == "dots"
+    assert np.linalg.norm(res.tip_mm - T[:3, 3]) < 1.5  # measured 0.15 mm
+    monkeypatch.setattr(Detections, "ring_pool", lambda self: (self.dots, self.dot_sizes))
     assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected

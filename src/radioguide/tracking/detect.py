@@ -66,12 +66,25 @@ class Detections:
         dot_sizes: (N,) dot diameters, px.
         vertices: (M, 2) vertex positions.
         green: (K, 2) pixels of the green stripe.
+        enclosed_dots: (L, 2) every dark spot enclosed by marker white, ``dots`` among them,
+            before the test that drops those beside a vertex (checker squares): under a streak
+            or defocus, neighbouring dots of an end face's ring raise ChESS vertices between
+            them in any direction, and the test would drop the ring (None: ``dots``).
+        enclosed_dot_sizes: (L,) their diameters, px.
     """
 
     dots: NDArray[np.float64]
     dot_sizes: NDArray[np.float64]
     vertices: NDArray[np.float64]
     green: NDArray[np.float64]
+    enclosed_dots: NDArray[np.float64] | None = None
+    enclosed_dot_sizes: NDArray[np.float64] | None = None
+
+    def ring_pool(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The dots to search for end-face rings in, and their sizes (``enclosed_dots``)."""
+        if self.enclosed_dots is None or self.enclosed_dot_sizes is None:
+            return self.dots, self.dot_sizes
+        return self.enclosed_dots, self.enclosed_dot_sizes
 
 
 def _green_pixels(hsv: NDArray[np.uint8], rgb: NDArray[np.int16], p: DetectorParams
@@ -331,6 +344,7 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
     if len(dots):
         ok, dots = _isolated_dark(gray, white[cy0:cy1, cx0:cx1], dots, sizes)
         dots, sizes = dots[ok], sizes[ok]
+    enclosed, enclosed_sizes = dots, sizes
     if len(dots):
         # checker squares look like blobs: find the vertices for this test even when they are
         # not used for the pose
@@ -344,4 +358,5 @@ def detect_features(rgb: NDArray[np.uint8], roi: tuple[int, int, int, int] | Non
             dots, sizes = dots[keep], sizes[keep]
     off = np.array([x0, y0], dtype=np.float64)
     return Detections(dots=dots + off, dot_sizes=sizes, vertices=vpts + off,
-                      green=green_pts)
+                      green=green_pts, enclosed_dots=enclosed + off,
+                      enclosed_dot_sizes=enclosed_sizes)

@@ -204,17 +204,19 @@ class ProbeTracker:
                 return lines
         # near a line's end a face ring's dot would extend the line (at 114 degrees yaw, roll
         # 0.4, into a confirmed pose 8 mm off): the lines are identified without the ring
-        rings = face_rings(det.dots, det.dot_sizes, self.design)
+        pool, pool_sizes = det.ring_pool()
+        rings = face_rings(pool, pool_sizes, self.design)
         ring = np.zeros(len(det.dots), bool)
-        if rings:
-            ring[np.concatenate(rings[0][:2])] = True  # the largest ring and its centre dot
+        if rings and len(det.dots):  # the largest ring and its centre dot, among det.dots
+            members = pool[np.concatenate(rings[0][:2])]
+            ring = np.linalg.norm(det.dots[:, None] - members[None], axis=2).min(1) < 0.5
         side = replace(det, dots=det.dots[~ring], dot_sizes=det.dot_sizes[~ring])
         lines = self._from_lines(side, rgb)
         if ring.any() and (lines is None or lines.stripe <= _MIN_STRIPE):
             lines = self._from_lines(det, rgb)  # a "ring" of side dots, perhaps
         if (lines is not None and lines.stripe > _MIN_STRIPE) or not self.params.use_dots:
             return lines
-        face = estimate_face_pose(self.camera, self.design, det.dots, rings, rgb)
+        face = estimate_face_pose(self.camera, self.design, pool, rings, rgb)
         return face if face is not None else lines
 
     def _dots_near_faces(self, est: PoseEstimate, dots: NDArray[np.float64]) -> bool:
