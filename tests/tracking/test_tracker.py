@@ -484,3 +484,21 @@ def test_a_streaked_face_ring_is_posed_despite_the_vertices_between_its_dots(mon
     assert np.linalg.norm(res.tip_mm - T[:3, 3]) < 1.5  # measured 0.15 mm
     monkeypatch.setattr(Detections, "ring_pool", lambda self: (self.dots, self.dot_sizes))
     assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected
+
+
+def test_the_body_beside_a_defocused_back_face_tells_its_mirrored_poses_apart(monkeypatch):
+    """A defocused cable over the back face is paler: on this far view it alone separates the
+    ring's two mirrored IPPE poses by less than the margin asked for. The body beside the face,
+    probe for the right pose and tissue for its mirror, does."""
+    import radioguide.tracking.face as face_module
+
+    rgb, cam, T = _cropped_view("back_face_defocus_view50")
+    design = MarkerDesign.for_working_range()
+    res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
+    assert res.detected and res.pattern == "dots"
+    assert np.linalg.norm(res.tip_mm - T[:3, 3]) < 1.5  # measured 0.25 mm
+
+    back_evidence = face_module._back_evidence
+    monkeypatch.setattr(face_module, "_back_evidence",
+                        lambda *args: back_evidence(*args[:-1], with_body=False))
+    assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected

@@ -35,6 +35,7 @@ _SLOT_TOL = 0.3  # angle residual of a ring dot, in slots
 _MAX_ERR_PX = 1.5  # RMS reprojection error of an accepted face pose
 _MARGIN = 0.25  # evidence (body or cable) one mirrored pose needs over the other
 _SAME_AXIS_RAD = math.radians(1.5)  # mirrored poses this close need no evidence
+_BODY_APART_RAD = math.radians(30.0)  # back-face poses this far apart: the body beside tells
 
 
 def probe_likeness(hsv: NDArray[np.uint8]) -> NDArray[np.bool_]:
@@ -208,6 +209,27 @@ def _cable_evidence(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tve
     return float((seen - covered) / max(seen, covered, 1.0))
 
 
+def _back_evidence(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec: NDArray,
+                   rgb: NDArray[np.uint8], with_body: bool) -> float:
+    """Evidence for a pose on the back face: the cable over it, and the body beside it.
+
+    The cable (:func:`_cable_evidence`, -1 where it predicts nothing) alone told the mirrored
+    poses apart by 0.24 on two far defocused views (a blurred cable is paler). Where the two
+    poses' axes are far apart (``with_body``), the body beside the face
+    (:func:`_body_evidence`, 0.5 where none is predicted) is added: probe for the right pose
+    (0.85-1.0 on 160 views of seven factors), mostly tissue for its mirror, which turns the body
+    aside (0.04-0.6 there, its axis 70-90 degrees off). A few degrees from end-on the mirror
+    tilts the axis by ~12 degrees only, its body still falls on the probe's casing and cable,
+    and it scored higher than the right pose (0.93 against 0.80).
+    """
+    cable = _cable_evidence(cam, design, rvec, tvec, rgb)
+    score = -1.0 if math.isnan(cable) else cable
+    if with_body:
+        body = _body_evidence(cam, design, "back", rvec, tvec, rgb)
+        score += 0.5 if math.isnan(body) else body
+    return score
+
+
 def _axis_angle(rv_a: NDArray, rv_b: NDArray) -> float:
     za = cv2.Rodrigues(rv_a)[0][:, 2]
     zb = cv2.Rodrigues(rv_b)[0][:, 2]
@@ -270,8 +292,8 @@ def estimate_face_pose(cam: PinholeCamera, design: MarkerDesign, dots: NDArray[n
         rivals = [p for p in poses[1:] if _axis_angle(p[0], best[0]) > _SAME_AXIS_RAD]
         margin = 1.0
         if rivals and face == "back":
-            ev = [_cable_evidence(cam, design, p[0], p[1], rgb) for p in (best, rivals[0])]
-            ev = [-1.0 if math.isnan(e) else e for e in ev]
+            apart = _axis_angle(best[0], rivals[0][0]) >= _BODY_APART_RAD
+            ev = [_back_evidence(cam, design, p[0], p[1], rgb, apart) for p in (best, rivals[0])]
             margin = abs(ev[0] - ev[1])
             if margin < _MARGIN:
                 continue
