@@ -9,8 +9,8 @@ from radioguide.sim import Renderer, Scene, SceneConfig, random_poses
 from radioguide.sim.motion import PoseRanges
 from radioguide.tracking import ProbeTracker
 from radioguide.tracking.detect import detect_features
+from radioguide.tracking.identify import stripe_pixels
 from radioguide.tracking.tip_end import shift_by_tip_end, tip_end_score
-from radioguide.tracking.tracker import _green_mask
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_a_pose_slid_by_rows_is_shifted_back_by_the_front_end(posed_views):
     cam = scene.rig.left
     checked = 0
     for frame, full in views:
-        green = _green_mask(detect_features(frame.left.rgb), frame.left.rgb.shape[:2])
+        green = stripe_pixels(detect_features(frame.left.rgb), frame.left.rgb.shape[:2])
         rows = np.round((-full.model_points[:, 2] - design.row_depth(0)) / design.square_mm)
         near = rows <= 5  # the back rows hidden: the labelling may slide by rows
         est = replace(full, image_points=full.image_points[near],

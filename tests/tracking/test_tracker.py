@@ -7,7 +7,7 @@ import pytest
 from radioguide.marker import MarkerDesign
 from radioguide.sim import Renderer, Scene, SceneConfig, random_poses
 from radioguide.sim.motion import PoseRanges
-from radioguide.tracking import ProbeTracker
+from radioguide.tracking import MarkerPoser, ProbeTracker
 
 
 @pytest.fixture(scope="module")
@@ -82,6 +82,7 @@ def test_fast_path_keeps_the_pose_when_the_stripe_is_hidden(marker_scene):
 
 
 def test_optical_flow_carries_the_pose_when_detection_fails(marker_scene, monkeypatch):
+    import radioguide.tracking.identify as identify_module
     import radioguide.tracking.tracker as tracker_module
     from radioguide.tracking.detect import detect_features
 
@@ -94,9 +95,10 @@ def test_optical_flow_carries_the_pose_when_detection_fails(marker_scene, monkey
             continue
         second = renderer.render_frame(pose, seed=1)
         # the detector finds nothing (glare, smudge): only optical flow can answer
-        monkeypatch.setattr(tracker_module, "detect_features",
-                            lambda rgb, roi=None, params=None: detect_features(
-                                np.zeros_like(rgb), roi, params))
+        for module in (tracker_module, identify_module):
+            monkeypatch.setattr(module, "detect_features",
+                                lambda rgb, roi=None, params=None: detect_features(
+                                    np.zeros_like(rgb), roi, params))
         res = tracker.process(second.left.rgb)
         assert res.detected and res.tracked_by == "optical_flow"
         tip, ang = _errors(res, second.truth)
@@ -104,9 +106,10 @@ def test_optical_flow_carries_the_pose_when_detection_fails(marker_scene, monkey
         no_flow = ProbeTracker(scene.rig.left, design, use_optical_flow=False)
         monkeypatch.undo()
         no_flow.process(renderer.render_frame(pose, seed=0).left.rgb)
-        monkeypatch.setattr(tracker_module, "detect_features",
-                            lambda rgb, roi=None, params=None: detect_features(
-                                np.zeros_like(rgb), roi, params))
+        for module in (tracker_module, identify_module):
+            monkeypatch.setattr(module, "detect_features",
+                                lambda rgb, roi=None, params=None: detect_features(
+                                    np.zeros_like(rgb), roi, params))
         assert not no_flow.process(second.left.rgb).detected
         return
     pytest.fail("no pose was detected in the first frame")
@@ -258,7 +261,7 @@ def test_a_probe_seen_18_degrees_from_end_on_is_posed():
 
 def test_frames_dropped_by_a_live_session_keep_the_fast_path(monkeypatch):
     """Every 4th frame of a sweep (a session that fell behind): followed, not searched anew."""
-    import radioguide.tracking.tracker as tracker_module
+    import radioguide.tracking.identify as identify_module
     from radioguide.sim import LaparoscopeConfig, sweep_trajectory
 
     scene = Scene(SceneConfig(seed=3, probe_variant="marker",
@@ -267,8 +270,8 @@ def test_frames_dropped_by_a_live_session_keep_the_fast_path(monkeypatch):
     poses = sweep_trajectory(scene, 100, np.random.default_rng(4))[::4]
     frames = [renderer.render_frame(p, seed=i) for i, p in enumerate(poses)]
     searches = []
-    identify = tracker_module.estimate_unit_pose
-    monkeypatch.setattr(tracker_module, "estimate_unit_pose",
+    identify = identify_module.estimate_unit_pose
+    monkeypatch.setattr(identify_module, "estimate_unit_pose",
                         lambda *a: searches.append(1) or identify(*a))
     for flow in (True, False):
         tracker = ProbeTracker(scene.rig.left, design, use_optical_flow=flow)
@@ -289,6 +292,7 @@ def test_a_pose_slid_by_a_row_along_the_axis_is_not_kept(marker_scene, monkeypat
     """After dropped frames the predicted pose can be a whole row off along the axis: every
     feature then matches its neighbour and the pose fits as well, but the green stripe is not
     where that pose puts it, and the features are labelled anew."""
+    import radioguide.tracking.identify as identify_module
     import radioguide.tracking.tracker as tracker_module
 
     scene, renderer, design = marker_scene
@@ -296,7 +300,8 @@ def test_a_pose_slid_by_a_row_along_the_axis_is_not_kept(marker_scene, monkeypat
                          PoseRanges(camera_distance_mm=(90.0, 110.0)))
     for stripe_checked in (True, False):
         if not stripe_checked:  # without the check the slid labels are kept
-            monkeypatch.setattr(tracker_module, "stripe_score", lambda *a: 1.0)
+            for module in (tracker_module, identify_module):
+                monkeypatch.setattr(module, "stripe_score", lambda *a: 1.0)
         errors = []
         for i, pose in enumerate(poses):
             frame = renderer.render_frame(pose, seed=i)
@@ -343,7 +348,7 @@ def test_a_motion_streak_is_taken_off_before_the_features_are_found(marker_scene
 
     streak_only = tips(DetectorParams(wide_chess_radii=()))  # no second, wide-ring search
     both = tips()
-    monkeypatch.setattr(ProbeTracker, "_from_blurred", lambda self, rgb: None)
+    monkeypatch.setattr(MarkerPoser, "from_blurred", lambda self, rgb: None)
     neither = tips()
     # measured: 7 of 8 found with the streak taken off (tips 0.17-0.75 mm), the same 7 with
     # the wide ring beside it (0.17-1.18 mm), 2 of 8 with neither
@@ -365,7 +370,7 @@ def _paint_band(rgb, camera, T, z_from_mm, z_to_mm, radius_mm, colour=(118, 118,
 def test_the_stripe_under_the_jaws_is_replaced_by_the_front_end(marker_scene, monkeypatch):
     """Jaws over the green stripe and the back rows out of sight leave the labelling free to
     slide by rows along the axis; the probe's front end beyond the jaws fixes it."""
-    import radioguide.tracking.tracker as tracker_module
+    import radioguide.tracking.identify as identify_module
 
     scene, renderer, design = marker_scene
     cam = scene.rig.left
@@ -391,7 +396,7 @@ def test_the_stripe_under_the_jaws_is_replaced_by_the_front_end(marker_scene, mo
         return np.array(found)
 
     with_end = tips()
-    monkeypatch.setattr(tracker_module, "shift_by_tip_end", lambda *a: None)
+    monkeypatch.setattr(identify_module, "shift_by_tip_end", lambda *a: None)
     without = tips()
     # measured: 8 of 16 posed (tips 0.02-0.25 mm) with the front end, 2 without
     assert np.sum(with_end < 1.0) >= max(6, np.sum(without < 1.0) + 4)
@@ -402,7 +407,7 @@ def test_a_line_with_two_features_beside_it_is_posed(marker_scene, monkeypatch):
     """A far probe's dots lost to a streak or smoke leave its vertex line and a dot or two
     beside it: one line alone is collinear and poses nothing, two features beside it span
     the unit's plane."""
-    import radioguide.tracking.tracker as tracker_module
+    import radioguide.tracking.identify as identify_module
     from radioguide.tracking.detect import detect_features
 
     scene, renderer, design = marker_scene
@@ -427,12 +432,12 @@ def test_a_line_with_two_features_beside_it_is_posed(marker_scene, monkeypatch):
             tried += 1  # the vertex line and two dots of a dot line beside it
             det = replace(detected, dots=est.image_points[line == beside[0]][:2],
                           dot_sizes=np.full(2, 4.0), vertices=est.image_points[line == k])
-            found = ProbeTracker(cam, design)._from_lines(det, frame.left.rgb)
+            found = MarkerPoser(cam, design).from_lines(det, frame.left.rgb)
             if found is not None:
                 tips.append(float(np.linalg.norm(found.tvec - frame.truth.T_cam_probe[:3, 3])))
             with monkeypatch.context() as m:  # the line alone
-                m.setattr(tracker_module, "units_beside_pairs", lambda *a: [])
-                alone.append(ProbeTracker(cam, design)._from_lines(det, frame.left.rgb))
+                m.setattr(identify_module, "units_beside_pairs", lambda *a: [])
+                alone.append(MarkerPoser(cam, design).from_lines(det, frame.left.rgb))
     # measured: 9 of 10 posed, tips 0.06-0.52 mm; none of the 10 without the two dots' unit
     assert tried >= 8 and len(tips) >= tried - 2 and max(tips) < 1.5
     assert all(a is None for a in alone)
@@ -458,13 +463,13 @@ def test_a_streak_found_too_long_is_tried_shorter(monkeypatch):
     streaks a few per cent long, more under a camera shake or along the pattern's pitch, so
     a streak 0.8 times as long is tried too (its pose must find 80 % of the features it
     expects, with the stripe confirmed)."""
-    import radioguide.tracking.tracker as tracker_module
+    import radioguide.tracking.identify as identify_module
 
     rgb, cam, T = _cropped_view("streak_far_view51")
     design = MarkerDesign.for_working_range()
     res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
     assert res.detected and np.linalg.norm(res.tip_mm - T[:3, 3]) < 2.5  # measured 1.92 mm
-    monkeypatch.setattr(tracker_module, "_STREAK_SCALES", (1.0,))
+    monkeypatch.setattr(identify_module, "_STREAK_SCALES", (1.0,))
     assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected
 
 

@@ -2,6 +2,7 @@
 
 from radioguide.tracking.chess import chess_corners, chess_response
 from radioguide.tracking.detect import Detections, DetectorParams, detect_features
+from radioguide.tracking.identify import MarkerPoser
 from radioguide.tracking.result import TrackResult
 from radioguide.tracking.smoothing import OneEuroPoseFilter
 from radioguide.tracking.stereo import MarkerTracker, StereoProbeTracker
@@ -10,6 +11,7 @@ from radioguide.tracking.tracker import ProbeTracker
 __all__ = [
     "Detections",
     "DetectorParams",
+    "MarkerPoser",
     "MarkerTracker",
     "OneEuroPoseFilter",
     "ProbeTracker",
