@@ -272,7 +272,7 @@ def test_frames_dropped_by_a_live_session_keep_the_fast_path(monkeypatch):
     searches = []
     identify = identify_module.estimate_unit_pose
     monkeypatch.setattr(identify_module, "estimate_unit_pose",
-                        lambda *a: searches.append(1) or identify(*a))
+                        lambda *a, **k: searches.append(1) or identify(*a, **k))
     for flow in (True, False):
         tracker = ProbeTracker(scene.rig.left, design, use_optical_flow=flow)
         tips = []
@@ -506,4 +506,19 @@ def test_the_body_beside_a_defocused_back_face_tells_its_mirrored_poses_apart(mo
     back_evidence = face_module._back_evidence
     monkeypatch.setattr(face_module, "_back_evidence",
                         lambda *args: back_evidence(*args[:-1], with_body=False))
+    assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected
+
+
+def test_a_unit_is_posed_at_every_row_shift_when_nothing_else_fits(monkeypatch):
+    """Far off under glare, the row shifts of a unit posed are those whose homography is
+    nearly a rotation's; one feature off its place can leave the right one out. When neither
+    the lines nor a face give a pose, every shift is posed, kept only with the stripe clearly
+    confirmed."""
+    import radioguide.tracking.identify as identify_module
+
+    rgb, cam, T = _cropped_view("glare_far_view41")
+    design = MarkerDesign.for_working_range()
+    res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
+    assert res.detected and np.linalg.norm(res.tip_mm - T[:3, 3]) < 2.0  # measured 1.09 mm
+    monkeypatch.setattr(identify_module, "_EVERY_SHIFT_MIN_STRIPE", 2.0)  # none can pass
     assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected

@@ -61,6 +61,9 @@ _LONG_LINE = 5  # features a line needs to be posed with a neighbour of two
 # such a pose rests on two features across: its stripe must confirm it clearly (a far streaked
 # view gave one 27 mm off with a stripe score of 0.22; the true ones seen scored 0.64-1)
 _PAIR_MIN_STRIPE = 0.5
+# a unit posed at every row shift, when no other unit gave a confirmed pose: the stripe must
+# confirm it clearly
+_EVERY_SHIFT_MIN_STRIPE = 0.6
 
 
 def _pitch(line: FeatureLine) -> float:
@@ -146,7 +149,11 @@ class MarkerPoser:
         if (lines is not None and lines.stripe > MIN_STRIPE) or not self.params.use_dots:
             return lines
         face = estimate_face_pose(self.camera, self.design, pool, rings, rgb)
-        return face if face is not None else lines
+        if face is not None:
+            return face
+        # the homography's test of the row shifts can drop the right one (a far view under
+        # glare: a vertex line of four, one washed out to a stray): every shift
+        return self.from_lines(side, rgb, every_shift=True) or lines
 
     def _dots_near_faces(self, est: PoseEstimate, dots: NDArray[np.float64]) -> bool:
         """Whether a detected dot lies within a face ring and a row of either end face's centre.
@@ -167,7 +174,8 @@ class MarkerPoser:
         gap = np.linalg.norm(dots[None] - px[:, None], axis=2)
         return bool(np.any(gap <= reach[:, None]))
 
-    def from_lines(self, det: Detections, rgb: NDArray[np.uint8]) -> PoseEstimate | None:
+    def from_lines(self, det: Detections, rgb: NDArray[np.uint8], every_shift: bool = False
+                   ) -> PoseEstimate | None:
         """The best pose of units of neighbouring lines, else of lines two apart, else of pairs.
 
         Pairs: a line and two features beside it (:func:`~radioguide.tracking.lines.
@@ -176,6 +184,9 @@ class MarkerPoser:
         Args:
             det: The features detected in the image.
             rgb: (H, W, 3) uint8 RGB image they were found in.
+            every_shift: Only the units of neighbouring lines, posed at every row shift of
+                their second line (:func:`~radioguide.tracking.pose.estimate_unit_pose`),
+                each pose kept only with the stripe clearly confirmed.
 
         Returns:
             The best-supported pose (see :func:`_choose`), or None.
@@ -196,6 +207,9 @@ class MarkerPoser:
         green_mask = stripe_pixels(det, rgb.shape[:2])
         units = sorted(zip(lines[:-1], lines[1:], strict=True),
                        key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
+        if every_shift:
+            return _choose([e for e in self._pose_units(units[:3], det, green_mask, rgb, True)
+                            if e.stripe >= _EVERY_SHIFT_MIN_STRIPE])
         posed = self._pose_units(units[:3], det, green_mask, rgb)
         if not any(e.stripe > MIN_STRIPE for e in posed):
             # a spurious line between two true ones (the checker squares of a vertex line
@@ -206,24 +220,25 @@ class MarkerPoser:
                            key=lambda ab: -(len(ab[0].points) + len(ab[1].points)))
             posed += self._pose_units(skips[:2], det, green_mask, rgb)
         if not any(e.stripe > MIN_STRIPE for e in posed):
-            units = units_beside_pairs(det.dots, det.vertices, axis, ref, lines, _LONG_LINE)
-            posed += [e for e in self._pose_units(units, det, green_mask, rgb)
+            pairs = units_beside_pairs(det.dots, det.vertices, axis, ref, lines, _LONG_LINE)
+            posed += [e for e in self._pose_units(pairs, det, green_mask, rgb)
                       if e.stripe >= _PAIR_MIN_STRIPE]
         return _choose(posed)
 
     def _pose_units(self, units: list[tuple[FeatureLine, FeatureLine]], det: Detections,
-                    green_mask: NDArray[np.bool_], rgb: NDArray[np.uint8]
-                    ) -> list[PoseEstimate]:
+                    green_mask: NDArray[np.bool_], rgb: NDArray[np.uint8],
+                    every_shift: bool = False) -> list[PoseEstimate]:
         """The refined poses of units of two lines that fit and are supported, in order.
 
         A pose the stripe does not confirm is shifted by the rows whose front end the image
         shows, if one clearly does (:func:`~radioguide.tracking.tip_end.shift_by_tip_end`: the
         stripe under the jaws). The search ends at a pose that finds every feature it expects
-        with its stripe confirmed.
+        with its stripe confirmed. ``every_shift``: every row shift of a unit's second line is
+        posed (:func:`~radioguide.tracking.pose.estimate_unit_pose`).
         """
         posed: list[PoseEstimate] = []
         for a, b in units:
-            est = estimate_unit_pose(self.camera, self.design, a, b, green_mask)
+            est = estimate_unit_pose(self.camera, self.design, a, b, green_mask, every_shift)
             if est is None:
                 continue
             est = refine_pose(self.camera, self.design, est, det.dots, det.vertices)

@@ -231,8 +231,8 @@ def _common_rows(line_a: FeatureLine, line_b: FeatureLine) -> tuple[NDArray, NDA
 
 
 def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: FeatureLine,
-                       line_b: FeatureLine, green_mask: NDArray[np.bool_]
-                       ) -> PoseEstimate | None:
+                       line_b: FeatureLine, green_mask: NDArray[np.bool_],
+                       every_shift: bool = False) -> PoseEstimate | None:
     """Label a unit of two lines and pose it.
 
     Any two lines of the marker are parallel generators of the cylinder, hence coplanar; the
@@ -245,6 +245,9 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
         line_a: A line (its index is fixed to 0 for dots, 1 for vertices: roll is symmetric).
         line_b: Another line, neighbouring ``line_a`` across the axis in the image.
         green_mask: (H, W) green pixels of the image.
+        every_shift: Pose every row shift of line b against line a, not only those whose
+            homography is nearly a rotation's (:func:`_plausible_shifts`; a feature off its
+            place, under glare, can spoil that test for the right shift).
 
     Returns:
         The best pose, or None when no labelling gives a valid pose.
@@ -276,7 +279,9 @@ def estimate_unit_pose(cam: PinholeCamera, design: MarkerDesign, line_a: Feature
         for idx_b in ((idx_a + gap) % n, (idx_a - gap) % n):
             th = np.where(np.arange(len(steps)) < n_a, th_a, design.line_angle(idx_b))
             xy = design.radius_mm * np.column_stack([np.cos(th), np.sin(th)])
-            for d in _plausible_shifts(cam, design, xy, steps, n_a, img_ab):
+            shifts = ([int(d) for d in _SHIFTS] if every_shift
+                      else _plausible_shifts(cam, design, xy, steps, n_a, img_ab))
+            for d in shifts:
                 rows0 = steps + np.repeat([0, d], [n_a, len(rows_b)])
                 rows = rows0[None] + o_a[:, None]  # (labellings, features)
                 on_marker = (rows >= 0) & (rows < design.rows)
