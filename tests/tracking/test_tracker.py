@@ -487,8 +487,10 @@ def test_a_streaked_face_ring_is_posed_despite_the_vertices_between_its_dots(mon
     res = ProbeTracker(cam, design, use_optical_flow=False).process(rgb)
     assert res.detected and res.pattern == "dots"
     assert np.linalg.norm(res.tip_mm - T[:3, 3]) < 1.5  # measured 0.15 mm
+    # on the features as detected (the streak's removal finds this view too, another way)
+    assert MarkerPoser(cam, design).from_detections(det, rgb) is not None
     monkeypatch.setattr(Detections, "ring_pool", lambda self: (self.dots, self.dot_sizes))
-    assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected
+    assert MarkerPoser(cam, design).from_detections(det, rgb) is None
 
 
 def test_the_body_beside_a_defocused_back_face_tells_its_mirrored_poses_apart(monkeypatch):
@@ -522,3 +524,12 @@ def test_a_unit_is_posed_at_every_row_shift_when_nothing_else_fits(monkeypatch):
     assert res.detected and np.linalg.norm(res.tip_mm - T[:3, 3]) < 2.0  # measured 1.09 mm
     monkeypatch.setattr(identify_module, "_EVERY_SHIFT_MIN_STRIPE", 2.0)  # none can pass
     assert not ProbeTracker(cam, design, use_optical_flow=False).process(rgb).detected
+
+
+def test_the_streak_is_taken_off_a_window_wider_than_the_marker():
+    """Richardson-Lucy spoils the edge of the window it restores, and the features of a far
+    streaked marker lie near its white region's edge: the window reaches a margin and one
+    streak beyond (with the window the region alone, as before 2ec4495, nothing is found)."""
+    rgb, cam, T = _cropped_view("streak_far_view46")
+    res = ProbeTracker(cam, MarkerDesign.for_working_range(), use_optical_flow=False).process(rgb)
+    assert res.detected and np.linalg.norm(res.tip_mm - T[:3, 3]) < 2.5  # measured 1.32 mm

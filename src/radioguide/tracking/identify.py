@@ -352,13 +352,17 @@ class MarkerPoser:
         region_box = padded(boxes[0], reach)
         roi = (max(region_box[0], around[0]), max(region_box[1], around[1]),
                min(region_box[2], around[2]), min(region_box[3], around[3]))
+        # that region and a margin of 10 px and one streak: Richardson-Lucy spoils the edge of
+        # the window it restores, and a dot or the white about a vertex cut there is lost (a
+        # far view at 204 mm: no pose in the region alone, 0.2-1.0 mm with 10-50 px more)
+        window = padded(roi, reach)
         for scale in _STREAK_SCALES:
-            sharp = deblur_region(rgb, roi, replace(blur, length_px=scale * blur.length_px))
+            sharp = deblur_region(rgb, window, replace(blur, length_px=scale * blur.length_px))
             for params in (self.params, wide):
                 if params is None:
                     continue
-                est = self.confirmed(self.from_detections(detect_features(sharp, roi, params),
-                                                            sharp))
+                est = self.confirmed(self.from_detections(
+                    detect_features(sharp, window, params), sharp))
                 if est is not None and (scale == 1.0 or (
                         est.stripe >= 0.6
                         and len(est.image_points) >= 0.8 * self.expected_visible(est))):
