@@ -8,7 +8,8 @@ taking it to the unit circle) their angles are the ring's angles up to a rotatio
 reflection, which numbers them. The ring is planar: ``cv2.SOLVEPNP_IPPE`` (Collins and Bartoli,
 IJCV 2014) gives two poses mirrored about the line of sight, told apart by what each predicts
 beside the front face: the probe's body (dark casing, marker white, green stripe), not tissue;
-over the back face: the tether cable where it hides the face. The ring is symmetric, so the
+over the back face: the tether cable where it hides the face, and the body beside the face
+where the two poses' axes are far apart. The ring is symmetric, so the
 roll is left free (it does not move the tip, the axis or the sensing area).
 """
 
@@ -218,9 +219,9 @@ def _back_evidence(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec
     poses' axes are far apart (``with_body``), the body beside the face
     (:func:`_body_evidence`, 0.5 where none is predicted) is added: probe for the right pose
     (0.85-1.0 on 160 views of seven factors), mostly tissue for its mirror, which turns the body
-    aside (0.04-0.6 there, its axis 70-90 degrees off). A few degrees from end-on the mirror
-    tilts the axis by ~12 degrees only, its body still falls on the probe's casing and cable,
-    and it scored higher than the right pose (0.93 against 0.80).
+    aside (0.04-0.6 there; 74 and 90 degrees off on the two defocused views). Near end-on the
+    mirror tilts the axis by ~12 degrees only, its body still falls on the probe's casing and
+    cable, and it scored higher than the right pose (0.93 against 0.80).
     """
     cable = _cable_evidence(cam, design, rvec, tvec, rgb)
     score = -1.0 if math.isnan(cable) else cable

@@ -2,8 +2,9 @@
 
 The features are grouped into lines; every unit of two neighbouring lines is labelled and posed
 (:mod:`radioguide.tracking.pose`), and the best kept after refinement on all features; where no
-line pose is confirmed, an end face's ring (:mod:`radioguide.tracking.face`). A blurred marker
-is tried again with a wide ChESS ring and with its motion streak taken off. The tracker
+line pose is confirmed, an end face's ring (:mod:`radioguide.tracking.face`), and where neither
+gives one, the units again at every row shift. A blurred marker is tried again with a wide
+ChESS ring and with its motion streak taken off. The tracker
 (:mod:`radioguide.tracking.tracker`) calls this when the fast path and the last pose fail.
 """
 
