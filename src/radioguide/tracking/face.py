@@ -218,10 +218,11 @@ def _back_evidence(cam: PinholeCamera, design: MarkerDesign, rvec: NDArray, tvec
     poses apart by 0.24 on two far defocused views (a blurred cable is paler). Where the two
     poses' axes are far apart (``with_body``), the body beside the face
     (:func:`_body_evidence`, 0.5 where none is predicted) is added: probe for the right pose
-    (0.85-1.0 on 160 views of seven factors), mostly tissue for its mirror, which turns the body
-    aside (0.04-0.6 there; 74 and 90 degrees off on the two defocused views). Near end-on the
-    mirror tilts the axis by ~12 degrees only, its body still falls on the probe's casing and
-    cable, and it scored higher than the right pose (0.93 against 0.80).
+    (0.85-1.0 on 175 views of seven factors), mostly tissue for its mirror, which turns the body
+    aside (0.04-0.61 on 173 of them, 0.99-1.0 on two that the cable told apart; 74 and 90
+    degrees off on the two defocused views). Near end-on the mirror tilts the axis by ~12
+    degrees only, its body still falls on the probe's casing and cable, and it scored higher
+    than the right pose (0.93 against 0.80).
     """
     cable = _cable_evidence(cam, design, rvec, tvec, rgb)
     score = -1.0 if math.isnan(cable) else cable
